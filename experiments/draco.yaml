@@ -38,7 +38,7 @@ stages:
   ellipsoid:
     probability: 0.95
   pomdp:
-    eps_y: 0.0125
+    eps_y: 0.019
 seeds: [0]
 provenance:
   robot.name:
@@ -82,7 +82,7 @@ provenance:
     note: "0.95 (kappa = 5.991 in 2-D); the paper does not state its probability"
   stages.pomdp.eps_y:
     source: chosen
-    note: "Cell half-size, chosen for about 40 nodes as in the paper; the reach test uses the sampled output velocity (a simplification, see harness/src/stages/pomdp.rs)"
+    note: "Cell half-size, chosen for about 40 nodes as in the paper (42 here; 0.0125 gives 90). The reach test of eq. 23 is the short-horizon eq. 14 test over 0.05 s (chosen; algorithms::waypoints::reach)"
   seeds:
     source: chosen
     note: "One seed for the main job; sweep with --seeds"

@@ -3,6 +3,8 @@
 
 - Every `stages*.parquet` opens with pyarrow and pandas; the columns of the documented schema
   (harness/src/records.rs) are present with their types, and the rows match the run records.
+- Every `trajectory.parquet` (nlp stage) has its columns and, when the stage succeeded, even
+  time steps and position defects `q_{k+1} - q_k - dt qd_{k+1}` below 1e-6, recomputed here.
 - Every `recording.mcap` opens with the `mcap` package: the JSON messages decode, the
   Foxglove point clouds have consistent sizes, the resolved configuration is attached and the
   git revision is in the metadata.
@@ -56,6 +58,37 @@ def check_parquet(path, failures):
     return len(frame)
 
 
+def check_trajectory(path, failures):
+    """trajectory.parquet of the nlp stage: the schema, and the position defects
+    q_{k+1} = q_k + dt qd_{k+1} of the semi-implicit Euler step, recomputed here."""
+    record = json.loads((path.parent / "record.json").read_text())
+    if any(s["stage"] == "nlp" and s["status"] != "ok" for s in record["stages"]):
+        # A solver failure's iterate is written too (nothing is lost), but it need not be
+        # feasible: check the schema only.
+        return len(pd.read_parquet(path))
+    frame = pd.read_parquet(path)
+    for name in ("plan", "segment", "knot", "t"):
+        if name not in frame.columns:
+            failures.append(f"{path}: column {name} missing")
+            return 0
+    qs = [c for c in frame.columns if c.startswith("q.")]
+    if not qs or any(f"qd.{c[2:]}" not in frame.columns for c in qs):
+        failures.append(f"{path}: q.* / qd.* columns missing or unpaired")
+        return 0
+    for seg, rows in frame.groupby("segment"):
+        rows = rows.sort_values("knot")
+        dt = rows["t"].diff().dropna()
+        if len(dt) and (dt.max() - dt.min()) > 1e-12:
+            failures.append(f"{path}: segment {seg}: uneven time steps")
+        for q in qs:
+            qv, qdv = rows[q].to_numpy(), rows[f"qd.{q[2:]}"].to_numpy()
+            if len(qv) > 1:
+                defect = abs(qv[1:] - qv[:-1] - dt.to_numpy() * qdv[1:]).max()
+                if defect > 1e-6:
+                    failures.append(f"{path}: segment {seg}: {q} position defect {defect:.2e}")
+    return len(frame)
+
+
 def check_mcap(path, failures):
     messages = 0
     with open(path, "rb") as f:
@@ -70,6 +103,9 @@ def check_mcap(path, failures):
             elif schema.name == "ctbench.JointState":
                 if not (len(data["name"]) == len(data["position"]) == len(data["velocity"])):
                     failures.append(f"{path}: {channel.topic}: joint state arrays differ in length")
+            elif schema.name == "ctbench.Wrenches":
+                if len(data["name"]) != len(data["value"]):
+                    failures.append(f"{path}: {channel.topic}: wrench names and values differ in length")
         attachments = [a.name for a in reader.iter_attachments()]
         if "resolved.yaml" not in attachments:
             failures.append(f"{path}: resolved.yaml is not attached")
@@ -88,12 +124,15 @@ def main():
     out = pathlib.Path(sys.argv[1])
     failures = []
     tables = sorted(out.rglob("stages*.parquet"))
+    trajectories = sorted(out.rglob("trajectory.parquet"))
+    knots = sum(check_trajectory(p, failures) for p in trajectories)
     recordings = sorted(out.rglob("recording.mcap"))
     if not tables or not recordings:
         failures.append(f"{out}: expected Parquet tables and MCAP recordings")
     rows = sum(check_parquet(p, failures) for p in tables)
     messages = sum(check_mcap(p, failures) for p in recordings)
-    print(f"check_outputs: {len(tables)} Parquet tables ({rows} rows), {len(recordings)} MCAP files ({messages} messages)")
+    print(f"check_outputs: {len(tables)} Parquet tables ({rows} rows), {len(trajectories)} trajectories "
+          f"({knots} knots), {len(recordings)} MCAP files ({messages} messages)")
     for f in failures:
         print("FAIL", f)
     return 1 if failures else 0

@@ -228,6 +228,9 @@ pub struct StagesConfig {
     /// The waypoint POMDP (Section 5).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pomdp: Option<algorithms::waypoints::WaypointSettings>,
+    /// Trajectory optimisation (Section 7).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nlp: Option<crate::stages::nlp::NlpStageConfig>,
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
@@ -375,6 +378,15 @@ impl Experiment {
         if let Some(p) = &self.stages.pomdp {
             if let Err(e) = p.validate() {
                 return err("stages.pomdp", &e.to_string());
+            }
+        }
+        if let Some(nlp) = &self.stages.nlp {
+            nlp.validate(self.output.as_ref().map(|o| o.axes.len()))?;
+            if nlp.plan.needs_waypoints() && self.stages.pomdp.is_none() {
+                return err(
+                    "stages.nlp.plan",
+                    "the staged, single and compare plans need the pomdp stage's waypoints",
+                );
             }
         }
         if let Some(stage) = &self.stages.dynamics_benchmark {

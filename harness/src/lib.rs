@@ -1,10 +1,11 @@
 //! The experiment harness behind `ctbench`: YAML experiments ([`config`]), the run matrix
 //! ([`matrix`]), stages and the runner ([`stages`], [`runner`]), measurement ([`measure`]),
-//! records ([`records`], Parquet; [`recorder`], MCAP), reports ([`report`]) and regression
+//! records ([`records`], Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`]) and regression
 //! tracking ([`bench`]). It drives the algorithms through their public APIs only.
 
 pub mod bench;
 pub mod config;
+pub mod figures;
 pub mod matrix;
 pub mod measure;
 pub mod recorder;

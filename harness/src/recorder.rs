@@ -3,8 +3,9 @@
 //!
 //! Messages are JSON-encoded with JSON Schemas. Point sets, waypoints, obstacles and paths use
 //! Foxglove's well-known schemas (`foxglove.PointCloud`, `foxglove.SceneUpdate`), so they open
-//! in Foxglove's 3-D panel; joint trajectories use a small schema of ours,
-//! `ctbench.JointState` (names, positions, velocities, efforts), which Foxglove plots. The
+//! in Foxglove's 3-D panel; joint trajectories and contact wrenches use small schemas of ours,
+//! `ctbench.JointState` (names, positions, velocities, efforts) and `ctbench.Wrenches` (names,
+//! values), which Foxglove plots. The
 //! resolved configuration is attached (`resolved.yaml`) and the git revision, run id and seed
 //! are written as metadata (`ctbench`).
 //!
@@ -24,6 +25,8 @@ const POINT_CLOUD_SCHEMA: &str = r#"{"title":"foxglove.PointCloud","type":"objec
 const SCENE_UPDATE_SCHEMA: &str = r#"{"title":"foxglove.SceneUpdate","type":"object","properties":{"deletions":{"type":"array"},"entities":{"type":"array","items":{"type":"object","properties":{"timestamp":{"type":"object"},"frame_id":{"type":"string"},"id":{"type":"string"},"lifetime":{"type":"object"},"frame_locked":{"type":"boolean"},"metadata":{"type":"array"},"arrows":{"type":"array"},"cubes":{"type":"array"},"spheres":{"type":"array"},"cylinders":{"type":"array"},"lines":{"type":"array"},"triangles":{"type":"array"},"texts":{"type":"array"},"models":{"type":"array"}}}}}}"#;
 
 const JOINT_STATE_SCHEMA: &str = r#"{"title":"ctbench.JointState","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"name":{"type":"array","items":{"type":"string"}},"position":{"type":"array","items":{"type":"number"}},"velocity":{"type":"array","items":{"type":"number"}},"effort":{"type":"array","items":{"type":"number"}}}}"#;
+
+const WRENCHES_SCHEMA: &str = r#"{"title":"ctbench.Wrenches","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"name":{"type":"array","items":{"type":"string"}},"value":{"type":"array","items":{"type":"number"}}}}"#;
 
 /// Foxglove's `NumericType.FLOAT64`.
 const FLOAT64: u32 = 8;
@@ -203,6 +206,13 @@ impl Recorder {
     ) -> Result<()> {
         let message = json!({"timestamp": stamp(t), "name": names, "position": position, "velocity": velocity, "effort": effort});
         self.write(topic, "ctbench.JointState", JOINT_STATE_SCHEMA, t, &message)
+    }
+
+    /// One sample of the contact wrenches (world axes, stacked per contact, named per
+    /// component).
+    pub fn wrenches(&mut self, topic: &str, t: f64, names: &[String], value: &[f64]) -> Result<()> {
+        let message = json!({"timestamp": stamp(t), "name": names, "value": value});
+        self.write(topic, "ctbench.Wrenches", WRENCHES_SCHEMA, t, &message)
     }
 
     /// Attaches the resolved configuration and writes the run's metadata, then closes the file.

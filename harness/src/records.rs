@@ -174,7 +174,14 @@ pub fn write_parquet(records: &[RunRecord], path: &Path) -> Result<()> {
             .collect();
         columns.push(Column::new(format!("metric.{m}").into(), values));
     }
-    let mut frame = DataFrame::new(rows.len(), columns).context("building the stage table")?;
+    write_columns(columns, path)
+}
+
+/// Writes equal-length columns to a Parquet file, through a temporary file and a rename so
+/// that a reader never sees half a file.
+pub fn write_columns(columns: Vec<Column>, path: &Path) -> Result<()> {
+    let height = columns.first().map_or(0, |c| c.len());
+    let mut frame = DataFrame::new(height, columns).context("building the table")?;
     let tmp = path.with_extension("parquet.tmp");
     let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     ParquetWriter::new(file)

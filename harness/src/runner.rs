@@ -195,8 +195,17 @@ fn execute_run(
             srs: None,
             ellipsoid: None,
             waypoints: Vec::new(),
+            pomdp_nodes: Vec::new(),
+            cell_half_size: 0.0,
+            trajectory: None,
         };
-        run_stages(&mut ctx, exclusive)
+        let stages = run_stages(&mut ctx, exclusive);
+        // Figures of whatever the stages produced, failed runs included; a figure that cannot
+        // be drawn is reported and loses nothing else.
+        if let Err(e) = crate::figures::draw(&ctx) {
+            eprintln!("warning: run {}: figures: {e:#}", run.run_id);
+        }
+        stages
     };
     let metadata = BTreeMap::from([
         ("git_rev".to_string(), GIT_REV.to_string()),

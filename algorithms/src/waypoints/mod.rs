@@ -38,9 +38,11 @@
 //!   `Z(arrived | s', a) = rho(P, a)` with `P` the cell from which `a` leads into `s'`
 //!   (`0` when `P` is not a node: nothing can have arrived in `s'` by `a`), and
 //!   `Z(not_arrived | s', a) = 1 - Z(arrived | s', a)`. As in any POMDP `Z` sees only `s'`.
-//!   The "can reach" test is the oracle's; [`VelocityOracle`] is a geometric one for tests (the
-//!   robot's, a feasible `(qdd, u, F_c)` of eq. 14 over a short horizon with
-//!   `J_y qd+ . d > 0`, lives with the robot code). `max_reach_tests_per_cell` caps the tests.
+//!   The "can reach" test is the oracle's: the robot's is [`ShortHorizonOracle`] (an
+//!   admissible `(qdd, u, F_c)` of eq. 14 that gives `J_y qd+ . d > 0` after a short horizon,
+//!   module [`reach`]); [`VelocityOracle`] (the sign of the sampled output velocity) and
+//!   [`AlwaysReach`] serve tests. [`WaypointSettings::reach`] says which one a caller should
+//!   build. `max_reach_tests_per_cell` caps the tests.
 //! - **Rewards (eq. 25, read as follows).** For `s` not the goal,
 //!
 //!   ```text
@@ -75,6 +77,7 @@
 //! Chebyshev heuristic), the baseline that ignores the probabilities.
 
 pub mod model;
+pub mod reach;
 pub mod settings;
 pub mod synthetic;
 
@@ -82,7 +85,10 @@ pub use model::{
     success_probability, AlwaysReach, BuildTimings, NodeInfo, ReachOracle, VelocityOracle,
     WaypointModel, OBS_ARRIVED, OBS_NOT_ARRIVED,
 };
-pub use settings::{GridWindow, Obstacle, WaypointScene, WaypointSettings, WaypointSolver};
+pub use reach::ShortHorizonOracle;
+pub use settings::{
+    GridWindow, Obstacle, ReachTest, WaypointScene, WaypointSettings, WaypointSolver,
+};
 
 use serde::Serialize;
 use std::cmp::Reverse;

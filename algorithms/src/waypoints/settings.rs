@@ -14,6 +14,18 @@ pub enum GridWindow {
     AroundStartGoal { margin: f64 },
 }
 
+/// Which "can reach" test of eq. 23 a caller builds for the model (the model itself takes any
+/// [`super::ReachOracle`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+pub enum ReachTest {
+    /// The sign of the sampled output velocity, `J_y qd . d > 0` ([`super::VelocityOracle`]).
+    Velocity,
+    /// An admissible input of eq. 14 gives `J_y (qd + h qdd) . d > 0` after `horizon = h`
+    /// seconds ([`super::ShortHorizonOracle`]).
+    ShortHorizon { horizon: f64 },
+}
+
 /// The POMDP solver used for eq. 27.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -61,6 +73,8 @@ pub struct WaypointSettings {
     /// The most reach tests (eq. 23) per cell and action; `0`: every sample. An evenly strided
     /// subset of the cell's samples is tested.
     pub max_reach_tests_per_cell: usize,
+    /// The reach test to build (default: the short-horizon test over 0.05 s).
+    pub reach: ReachTest,
     pub solver: WaypointSolver,
     /// PBVI settings; its `horizon` and `seed` are replaced by `horizon` and `seed` above.
     pub pbvi: PbviSettings,
@@ -86,6 +100,7 @@ impl Default for WaypointSettings {
             min_success: 0.2,
             min_psv_samples: 5,
             max_reach_tests_per_cell: 0,
+            reach: ReachTest::ShortHorizon { horizon: 0.05 },
             solver: WaypointSolver::Pbvi,
             pbvi: PbviSettings {
                 max_beliefs: 200,
@@ -134,6 +149,9 @@ impl WaypointSettings {
                 }
             }
             GridWindow::AroundStartGoal { margin } => non_negative("window.margin", *margin)?,
+        }
+        if let ReachTest::ShortHorizon { horizon } = self.reach {
+            positive("reach.horizon", horizon)?;
         }
         if self.min_samples_per_node == 0 {
             return Err(SettingsError::new("min_samples_per_node", "expected >= 1"));

@@ -14,6 +14,7 @@ use crate::records::StageStatus;
 pub mod dynamics_benchmark;
 pub mod ellipsoid;
 pub mod model;
+pub mod nlp;
 pub mod pomdp;
 pub mod srs;
 
@@ -72,6 +73,11 @@ pub struct RunContext<'a> {
     pub ellipsoid: Option<algorithms::ellipsoid::Ellipsoid>,
     /// Set by the `pomdp` stage: the waypoint cells' centres, start first.
     pub waypoints: Vec<Vec<f64>>,
+    /// Set by the `pomdp` stage: every node's cell centre, and the cell half-size `eps_y`.
+    pub pomdp_nodes: Vec<Vec<f64>>,
+    pub cell_half_size: f64,
+    /// Set by the `nlp` stage.
+    pub trajectory: Option<nlp::Trajectory>,
 }
 
 pub trait Stage {
@@ -96,6 +102,9 @@ pub fn pipeline(experiment: &Experiment) -> Vec<Box<dyn Stage>> {
     }
     if let Some(settings) = &s.pomdp {
         stages.push(Box::new(pomdp::PomdpStage::new(settings.clone())));
+    }
+    if let Some(settings) = &s.nlp {
+        stages.push(Box::new(nlp::NlpStage::new(settings.clone())));
     }
     stages
 }

@@ -1,26 +1,48 @@
 //! The `pomdp` stage (paper Section 5): waypoint subregions from the SRS outputs around the
 //! obstacles, by the waypoint POMDP of `algorithms::waypoints`.
 //!
-//! The "can reach" test of eq. 23 uses each kept sample's output velocity `J_y(q) qd`: a
-//! sample can reach the neighbour in direction `d` when that velocity points toward it
-//! (`VelocityOracle`). This is a simplification chosen here, not the paper's letter nor
-//! DESIGN's short-horizon eq. 14 test; it is recorded as such in the experiments' provenance.
+//! The "can reach" test of eq. 23 is `stages.pomdp.reach`: by default the short-horizon test
+//! of eq. 14 (`algorithms::waypoints::reach`: an admissible input gives the output a velocity
+//! toward the neighbour after `horizon` seconds), or `velocity`, the sign of the sampled output
+//! velocity `J_y(q) qd` alone (which DESIGN.md 2.7 warns says little).
 //!
 //! Counters: nodes, actions, waypoints, the value at the initial belief, reach tests. The
-//! recording holds the obstacles and the waypoint cells with the path (`/pomdp/waypoints`).
+//! recording holds the obstacles and the waypoint cells with the path (`/pomdp/waypoints`);
+//! `pomdp.json` beside it holds `eps_y`, every node's cell centre, the waypoint centres, the
+//! start and goal outputs, the plan status and the value (Fig. 5(a)).
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
-use robots::Data;
+use robots::{Data, Model};
 
 use super::srs::point3;
 use super::{RunContext, Stage, StageReport};
 use crate::config::Obstacle;
 use crate::recorder::SceneBox;
 use crate::records::StageStatus;
+use algorithms::srs::OutputMap;
 use algorithms::waypoints::{
-    self, PlanStatus, VelocityOracle, WaypointModel, WaypointScene, WaypointSettings,
+    self, PlanStatus, ReachTest, ShortHorizonOracle, VelocityOracle, WaypointModel, WaypointScene,
+    WaypointSettings,
 };
+
+/// Output velocities `J_y(q) qd` of the states, by forward-mode autodiff along `qd`.
+fn output_velocities(model: &Model, output: &OutputMap, states: &[DVector<f64>]) -> Vec<Vec<f64>> {
+    let nq = model.nq();
+    states
+        .iter()
+        .map(|x| {
+            let (q, qd) = (x.rows(0, nq).into_owned(), x.rows(nq, nq).into_owned());
+            let mut dual = Data::<num_dual::Dual64>::new(model);
+            let t0 = DVector::from_element(1, 0.0);
+            let (_, d) = robots::derivatives::jacobian(&t0, |t| {
+                let qt = q.map(num_dual::Dual64::from) + qd.map(num_dual::Dual64::from) * t[0];
+                output.eval(model, &mut dual, &qt)
+            });
+            d.column(0).iter().copied().collect()
+        })
+        .collect()
+}
 
 pub struct PomdpStage {
     settings: WaypointSettings,
@@ -54,22 +76,7 @@ impl Stage for PomdpStage {
             bail!("stages.pomdp needs a `goal:`")
         };
         let mut data = Data::new(model);
-        let (nq, dim) = (model.nq(), output.dim());
-        // Output velocities J_y(q) qd of the kept samples, by forward-mode autodiff along qd.
-        let velocities: Vec<Vec<f64>> = srs
-            .states
-            .iter()
-            .map(|x| {
-                let (q, qd) = (x.rows(0, nq).into_owned(), x.rows(nq, nq).into_owned());
-                let mut dual = Data::<num_dual::Dual64>::new(model);
-                let t0 = DVector::from_element(1, 0.0);
-                let (_, d) = robots::derivatives::jacobian(&t0, |t| {
-                    let qt = q.map(num_dual::Dual64::from) + qd.map(num_dual::Dual64::from) * t[0];
-                    output.eval(model, &mut dual, &qt)
-                });
-                d.column(0).iter().copied().collect()
-            })
-            .collect();
+        let dim = output.dim();
         let start = output.eval(model, &mut data, &ctx.q_init);
         let obstacles = ctx
             .experiment
@@ -97,12 +104,22 @@ impl Stage for PomdpStage {
             goal,
             obstacles,
         };
+        let (scene_start, scene_goal) = (scene.start.clone(), scene.goal.clone());
         let flat: Vec<f64> = srs.outputs.iter().flat_map(|y| y.iter().copied()).collect();
-        let oracle = VelocityOracle {
-            velocities,
-            min_cos: 0.0,
+        let built = match self.settings.reach {
+            ReachTest::Velocity => {
+                let oracle = VelocityOracle {
+                    velocities: output_velocities(model, &output, &srs.states),
+                    min_cos: 0.0,
+                };
+                WaypointModel::build_flat(dim, &flat, &oracle, &scene, &self.settings)?
+            }
+            ReachTest::ShortHorizon { horizon } => {
+                let oracle =
+                    ShortHorizonOracle::new(model, &ctx.contacts, &output, &srs.states, horizon);
+                WaypointModel::build_flat(dim, &flat, &oracle, &scene, &self.settings)?
+            }
         };
-        let built = WaypointModel::build_flat(dim, &flat, &oracle, &scene, &self.settings)?;
         let plan = waypoints::plan(&built, &self.settings)?;
         let mut report = match &plan.status {
             PlanStatus::Reached => StageReport::ok(),
@@ -159,6 +176,17 @@ impl Stage for PomdpStage {
             .collect();
         ctx.recorder.scene("/pomdp/waypoints", 0.0, &boxes, &path)?;
         ctx.waypoints = path.iter().map(|p| p[..dim].to_vec()).collect();
+        ctx.pomdp_nodes = built.nodes.iter().map(|n| n.centre.clone()).collect();
+        ctx.cell_half_size = built.eps_y;
+        let json = serde_json::json!({
+            "eps_y": built.eps_y, "nodes": ctx.pomdp_nodes, "waypoints": ctx.waypoints,
+            "start": scene_start, "goal": scene_goal, "status": format!("{:?}", plan.status),
+            "value": plan.initial_value,
+        });
+        std::fs::write(
+            ctx.run_dir.join("pomdp.json"),
+            serde_json::to_string(&json)?,
+        )?;
         Ok(report)
     }
 }

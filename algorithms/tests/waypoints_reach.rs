@@ -1,0 +1,157 @@
+//! The short-horizon reach test of eq. 23 (`algorithms::waypoints::reach`) against an
+//! independent formulation: the full linear programme of eq. 14 in `(qdd, u, F_c)`, solved by
+//! Clarabel, on Draco's SRS states.
+
+use std::f64::consts::PI;
+
+use algorithms::qp::{ClarabelQp, ClarabelQpSettings, QpProblem, QpSolver, QpStatus};
+use algorithms::srs::{run_srs, OutputMap, SrsProblem, SrsSettings};
+use algorithms::waypoints::{ReachOracle, ShortHorizonOracle};
+use nalgebra::{DMatrix, DVector};
+use robots::contact::contact_terms;
+use robots::dynamics::{bias, crba, forward_kinematics, frame_jacobian};
+use robots::{load_robot, Contact, Data, Model, RobotRequest, WrenchCone};
+
+const Q_INIT: [f64; 6] = [0.352, 0.348, 0.0, -0.95, 2.2, -1.25];
+const HORIZON: f64 = 0.05;
+
+/// `max d . J_y (qd + h qdd)` over `(qdd, u, F)` with the dynamics and contact rows of eq. 14 as
+/// equalities, the CWC and the torque limits, by Clarabel (`None` if it is not solved).
+fn reference(
+    model: &Model,
+    contacts: &[Contact],
+    frame: usize,
+    x: &DVector<f64>,
+    d: &[f64],
+) -> Option<f64> {
+    let (nv, nu) = (model.nv(), model.nu());
+    let q = x.rows(0, nv).into_owned();
+    let qd = x.rows(nv, nv).into_owned();
+    let mut data = Data::<f64>::new(model);
+    let m = crba(model, &mut data, &q).clone();
+    let b = bias(model, &mut data, &q, &qd).clone();
+    let t = contact_terms(model, &mut data, contacts, &q, &qd);
+    let nc = t.jacobian.nrows();
+    forward_kinematics(model, &mut data, &q);
+    let mut j6 = DMatrix::zeros(6, nv);
+    frame_jacobian(model, &data, frame, &mut j6);
+    // The output is the frame's world x and z (linear rows 0 and 2).
+    let jy = DMatrix::from_rows(&[j6.row(0).into_owned(), j6.row(2).into_owned()]);
+    let n = nv + nu + nc;
+    // Equalities: M qdd - S^T u - J_c^T F = -b ; J_c qdd = -Jdot_c qd.
+    let mut a_eq = DMatrix::zeros(nv + nc, n);
+    a_eq.view_mut((0, 0), (nv, nv)).copy_from(&m);
+    for (k, &j) in model.actuated.iter().enumerate() {
+        a_eq[(j, nv + k)] = -1.0;
+    }
+    a_eq.view_mut((0, nv + nu), (nv, nc))
+        .copy_from(&(-t.jacobian.transpose()));
+    a_eq.view_mut((nv, 0), (nc, nv)).copy_from(&t.jacobian);
+    let mut b_eq = DVector::zeros(nv + nc);
+    b_eq.rows_mut(0, nv).copy_from(&(-&b));
+    b_eq.rows_mut(nv, nc).copy_from(&(-&t.jdot_qd));
+    // Inequalities: |u| <= limit ; W_c F <= 0.
+    let rows = 2 * nu + t.cone.nrows();
+    let mut a_in = DMatrix::zeros(rows, n);
+    let mut b_in = DVector::zeros(rows);
+    for (k, &j) in model.actuated.iter().enumerate() {
+        a_in[(2 * k, nv + k)] = 1.0;
+        a_in[(2 * k + 1, nv + k)] = -1.0;
+        b_in[2 * k] = model.joints[j].effort_limit;
+        b_in[2 * k + 1] = model.joints[j].effort_limit;
+    }
+    a_in.view_mut((2 * nu, nv + nu), (t.cone.nrows(), nc))
+        .copy_from(&t.cone);
+    // Objective: minimise -h d . J_y qdd (an LP: H = 0).
+    let dy = DVector::from_column_slice(d);
+    let mut f = DVector::zeros(n);
+    f.rows_mut(0, nv)
+        .copy_from(&(-(jy.transpose() * &dy) * HORIZON));
+    let problem = QpProblem::new(DMatrix::zeros(n, n), f, a_eq, b_eq, a_in, b_in).ok()?;
+    let sol = ClarabelQp::new(ClarabelQpSettings::with_tolerance(1e-10))
+        .solve(&problem)
+        .ok()?;
+    (sol.status == QpStatus::Optimal).then(|| -sol.objective + dy.dot(&(&jy * &qd)))
+}
+
+#[test]
+fn short_horizon_reach_matches_the_eq14_linear_programme() {
+    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
+    let q0 = DVector::from_row_slice(&Q_INIT);
+    let cone = WrenchCone::Planar {
+        friction: 0.4,
+        half_length: 0.1,
+    };
+    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q0).unwrap()];
+    let frame = model.frame_id("body").unwrap();
+    let output = OutputMap::FramePosition {
+        frame,
+        axes: vec![0, 2],
+    };
+    let mut mean = DVector::zeros(12);
+    mean.rows_mut(0, 6).copy_from(&q0);
+    let problem = SrsProblem {
+        model: &model,
+        contacts: &contacts,
+        mean,
+        variance: DVector::from_fn(12, |i, _| if i < 6 { PI } else { 2.0 * PI }),
+        output: output.clone(),
+    };
+    let settings = SrsSettings {
+        samples: 400,
+        ..Default::default()
+    };
+    let srs = run_srs(&problem, &settings, 7).unwrap();
+    assert!(
+        srs.states.len() > 100,
+        "only {} states kept",
+        srs.states.len()
+    );
+    let oracle = ShortHorizonOracle::new(&model, &contacts, &output, &srs.states, HORIZON);
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let directions = [
+        [1.0, 0.0],
+        [s, s],
+        [0.0, 1.0],
+        [-s, s],
+        [-1.0, 0.0],
+        [-s, -s],
+        [0.0, -1.0],
+        [s, -s],
+    ];
+    let (mut compared, mut reachable, mut unreachable) = (0, 0, 0);
+    for (i, x) in srs.states.iter().enumerate().take(150) {
+        for d in &directions {
+            let ours = oracle.best_progress(i, d);
+            let theirs = reference(&model, &contacts, frame, x, d);
+            let (Some(a), Some(b)) = (ours, theirs) else {
+                panic!("state {i}, direction {d:?}: ours {ours:?}, Clarabel {theirs:?}");
+            };
+            let scale = 1.0 + b.abs();
+            assert!(
+                (a - b).abs() <= 1e-5 * scale,
+                "state {i}, direction {d:?}: ours {a}, Clarabel {b}"
+            );
+            // The decision agrees wherever the margin exceeds the comparison tolerance.
+            if b.abs() > 1e-4 * scale {
+                assert_eq!(
+                    oracle.can_reach(i, d),
+                    b > 0.0,
+                    "state {i}, direction {d:?}"
+                );
+            }
+            compared += 1;
+            if b > 0.0 {
+                reachable += 1;
+            } else {
+                unreachable += 1;
+            }
+        }
+    }
+    println!("{compared} tests: {reachable} reachable, {unreachable} not");
+    // Both answers occur, so the comparison checks the decision both ways.
+    assert!(
+        reachable > 50 && unreachable > 50,
+        "{reachable} / {unreachable}"
+    );
+}

@@ -1,0 +1,490 @@
+//! PNG figures that `ctbench run` draws into each run directory from what the stages produced,
+//! so that a run's figures need nothing but the binary (plotters' bitmap backend, with DejaVu
+//! Sans embedded by the `dejavu` crate: no system font is looked up). The Python scripts in
+//! `scripts/` draw the same figures from the Parquet and JSON outputs, for papers.
+//!
+//! - `fig4.png` (Fig. 4): the SRS outputs, the ellipsoid `E_kappa`, the start output
+//!   `f_y(q_init)`, the goal and the obstacles; the state histograms before and after the
+//!   projection (densities, so that the two shapes compare).
+//! - `fig5a.png` (Fig. 5(a)): the POMDP nodes (cells), the obstacles and the waypoint sequence.
+//! - `fig5cd.png` (Fig. 5(c)-(d)): the optimised output path through the targets, and the joint
+//!   positions over time.
+//!
+//! A 3-D output is drawn in its first and last coordinates (x-z for a hand position). At most
+//! [`MAX_POINTS`] outputs are drawn, evenly strided, so that 10^6 samples stay cheap.
+
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::{anyhow, Result};
+use nalgebra::{DMatrix, DVector};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::config::{Axis, Obstacle};
+use crate::stages::RunContext;
+
+/// The most SRS outputs drawn in Fig. 4.
+pub const MAX_POINTS: usize = 20_000;
+
+const FONT: &str = "sans-serif";
+const OBSTACLE: RGBColor = RGBColor(200, 50, 50);
+const SAMPLE: RGBColor = RGBColor(220, 60, 60);
+const ELLIPSE: RGBColor = RGBColor(30, 80, 200);
+const PATH: RGBColor = RGBColor(20, 140, 60);
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The embedded font is valid TrueType: failure here is a build defect.
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular())
+            .unwrap_or_else(|_| panic!("the embedded DejaVu Sans font does not parse"));
+    });
+}
+
+fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow!("drawing: {e:?}")
+}
+
+/// The output coordinates drawn: the first and the last.
+fn plane(dim: usize) -> (usize, usize) {
+    (0, dim.saturating_sub(1).max(1))
+}
+
+/// A range around `values` with a 5 % margin (and a minimum width).
+fn range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return 0.0..1.0;
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-3);
+    (lo - pad)..(hi + pad)
+}
+
+/// Points of the ellipse `{m + sqrt(kappa) L u : |u| = 1}` of the marginal covariance in the
+/// plane `(a, b)` (the projection of an ellipsoid is the ellipse of the marginal).
+fn ellipse(
+    mean: &DVector<f64>,
+    cov: &DMatrix<f64>,
+    kappa: f64,
+    (a, b): (usize, usize),
+) -> Vec<(f64, f64)> {
+    let m = nalgebra::Matrix2::new(cov[(a, a)], cov[(a, b)], cov[(b, a)], cov[(b, b)]);
+    let l = m
+        .cholesky()
+        .map(|c| c.l())
+        .unwrap_or_else(nalgebra::Matrix2::zeros);
+    (0..=200)
+        .map(|i| {
+            let t = std::f64::consts::TAU * i as f64 / 200.0;
+            let p = l * nalgebra::Vector2::new(t.cos(), t.sin()) * kappa.sqrt();
+            (mean[a] + p[0], mean[b] + p[1])
+        })
+        .collect()
+}
+
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+fn draw_obstacles(chart: &mut Chart, obstacles: &[Obstacle], (a, b): (usize, usize)) -> Result<()> {
+    for o in obstacles {
+        match o {
+            Obstacle::Box { min, max, .. } if min.len() > a.max(b) => {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(min[a], min[b]), (max[a], max[b])],
+                        OBSTACLE.mix(0.45).filled(),
+                    )))
+                    .map_err(err)?;
+            }
+            Obstacle::Ball { center, radius, .. } if center.len() > a.max(b) => {
+                let ring: Vec<(f64, f64)> = (0..=64)
+                    .map(|i| {
+                        let t = std::f64::consts::TAU * i as f64 / 64.0;
+                        (center[a] + radius * t.cos(), center[b] + radius * t.sin())
+                    })
+                    .collect();
+                chart
+                    .draw_series(std::iter::once(Polygon::new(
+                        ring,
+                        OBSTACLE.mix(0.45).filled(),
+                    )))
+                    .map_err(err)?;
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+fn marker(chart: &mut Chart, p: (f64, f64), label: &str, color: RGBColor) -> Result<()> {
+    chart
+        .draw_series(std::iter::once(Cross::new(p, 8, color.stroke_width(3))))
+        .map_err(err)?
+        .label(label.to_string())
+        .legend(move |(x, y)| Cross::new((x + 10, y), 6, color.stroke_width(3)));
+    Ok(())
+}
+
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 14))
+        .draw()
+        .map_err(err)
+}
+
+fn axes<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    caption: &str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    (x_desc, y_desc): (&str, &str),
+) -> Result<Chart<'a, 'b>> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 18))
+        .margin(8)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(x, y)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style((FONT, 12))
+        .axis_desc_style((FONT, 14))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
+/// The axis label of output coordinate `i`: `body x (m)` and so on.
+fn output_label(ctx: &RunContext, i: usize) -> String {
+    let Some(out) = &ctx.experiment.output else {
+        return format!("y[{i}]");
+    };
+    let point = out.frame.as_deref().unwrap_or("COM");
+    match out.axes.get(i) {
+        Some(Axis::X) => format!("{point} x (m)"),
+        Some(Axis::Y) => format!("{point} y (m)"),
+        Some(Axis::Z) => format!("{point} z (m)"),
+        None => format!("y[{i}]"),
+    }
+}
+
+/// Fig. 4 from the `srs` (and `ellipsoid`) stages.
+fn fig4(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
+    let Some(srs) = &ctx.srs else { return Ok(()) };
+    let dim = start.len();
+    let (a, b) = plane(dim);
+    let root = BitMapBackend::new(path, (1600, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let (left, right) = root.split_horizontally(720);
+    let stride = srs.outputs.len().div_ceil(MAX_POINTS).max(1);
+    let shown: Vec<(f64, f64)> = srs
+        .outputs
+        .iter()
+        .step_by(stride)
+        .map(|y| (y[a], y[b]))
+        .collect();
+    let ell = ctx
+        .ellipsoid
+        .as_ref()
+        .map(|e| ellipse(&e.mean, &e.covariance, e.kappa, (a, b)));
+    let goal = ctx.experiment.goal.as_ref();
+    let extra: Vec<(f64, f64)> = ell
+        .iter()
+        .flatten()
+        .copied()
+        .chain(std::iter::once((start[a], start[b])))
+        .chain(goal.map(|g| (g[a], g[b])))
+        .collect();
+    let all = || shown.iter().chain(extra.iter());
+    let caption = format!(
+        "SRS outputs ({} kept of {}, {} drawn)",
+        srs.counts.kept,
+        srs.counts.samples,
+        shown.len()
+    );
+    let mut chart = axes(
+        &left,
+        &caption,
+        range(all().map(|p| p.0)),
+        range(all().map(|p| p.1)),
+        (&output_label(ctx, a), &output_label(ctx, b)),
+    )?;
+    chart
+        .draw_series(
+            shown
+                .iter()
+                .map(|&p| Circle::new(p, 1, SAMPLE.mix(0.35).filled())),
+        )
+        .map_err(err)?
+        .label("kept outputs")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, SAMPLE.filled()));
+    draw_obstacles(&mut chart, &ctx.experiment.obstacles, (a, b))?;
+    if let (Some(ell), Some(e)) = (ell, &ctx.ellipsoid) {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                ell,
+                ELLIPSE.stroke_width(2),
+            )))
+            .map_err(err)?
+            .label(format!(
+                "E_kappa (p = {}, kappa = {:.3})",
+                e.probability, e.kappa
+            ))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ELLIPSE.stroke_width(2)));
+    }
+    marker(&mut chart, (start[a], start[b]), "start f_y(q_init)", BLACK)?;
+    if let Some(g) = goal {
+        marker(&mut chart, (g[a], g[b]), "goal", PATH)?;
+    }
+    legend(&mut chart)?;
+    let right = right
+        .titled(
+            "state densities: grey before, red after projection",
+            (FONT, 16),
+        )
+        .map_err(err)?;
+    let n = srs.histograms.len().max(1);
+    let cols = n.div_ceil(2).max(1);
+    let cells = right.split_evenly((n.div_ceil(cols), cols));
+    for (h, cell) in srs.histograms.iter().zip(cells.iter()) {
+        let width = |i: usize| h.edges[i + 1] - h.edges[i];
+        let density = |counts: &[u64]| -> Vec<f64> {
+            let total: u64 = counts.iter().sum::<u64>().max(1);
+            counts
+                .iter()
+                .enumerate()
+                .map(|(i, &c)| c as f64 / total as f64 / width(i))
+                .collect()
+        };
+        let (before, after) = (density(&h.before), density(&h.after));
+        let top = before
+            .iter()
+            .chain(after.iter())
+            .fold(0.0, |m: f64, &v| m.max(v))
+            * 1.1;
+        let lo = h.edges.first().copied().unwrap_or(0.0);
+        let hi = h.edges.last().copied().unwrap_or(1.0);
+        let mut chart = ChartBuilder::on(cell)
+            .caption(&h.name, (FONT, 13))
+            .margin(4)
+            .x_label_area_size(20)
+            .y_label_area_size(30)
+            .build_cartesian_2d(lo..hi, 0.0..top.max(1e-12))
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .label_style((FONT, 9))
+            .x_labels(4)
+            .y_labels(3)
+            .draw()
+            .map_err(err)?;
+        for (values, color) in [(&before, RGBColor(150, 150, 150)), (&after, SAMPLE)] {
+            chart
+                .draw_series(values.iter().enumerate().map(|(i, &v)| {
+                    Rectangle::new(
+                        [(h.edges[i], 0.0), (h.edges[i + 1], v)],
+                        color.mix(0.5).filled(),
+                    )
+                }))
+                .map_err(err)?;
+        }
+    }
+    root.present().map_err(err)
+}
+
+/// Fig. 5(a) from the `pomdp` stage.
+fn fig5a(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
+    if ctx.pomdp_nodes.is_empty() {
+        return Ok(());
+    }
+    let dim = start.len();
+    let (a, b) = plane(dim);
+    let e = ctx.cell_half_size;
+    let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let corners = ctx
+        .pomdp_nodes
+        .iter()
+        .flat_map(|c| [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)]);
+    let goal = ctx.experiment.goal.as_ref().map(|g| (g[a], g[b]));
+    let points: Vec<(f64, f64)> = corners
+        .chain(std::iter::once((start[a], start[b])))
+        .chain(goal)
+        .collect();
+    let caption = format!(
+        "POMDP: {} nodes, {} waypoints",
+        ctx.pomdp_nodes.len(),
+        ctx.waypoints.len()
+    );
+    let mut chart = axes(
+        &root,
+        &caption,
+        range(points.iter().map(|p| p.0)),
+        range(points.iter().map(|p| p.1)),
+        (&output_label(ctx, a), &output_label(ctx, b)),
+    )?;
+    chart
+        .draw_series(ctx.pomdp_nodes.iter().map(|c| {
+            Rectangle::new(
+                [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)],
+                RGBColor(120, 120, 200).mix(0.5).stroke_width(1),
+            )
+        }))
+        .map_err(err)?
+        .label("nodes (cells with SRS outputs)")
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], RGBColor(120, 120, 200)));
+    draw_obstacles(&mut chart, &ctx.experiment.obstacles, (a, b))?;
+    chart
+        .draw_series(ctx.waypoints.iter().map(|c| {
+            Rectangle::new(
+                [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)],
+                PATH.mix(0.35).filled(),
+            )
+        }))
+        .map_err(err)?;
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            ctx.waypoints
+                .iter()
+                .map(|c| (c[a], c[b]))
+                .collect::<Vec<_>>(),
+            PATH.stroke_width(3),
+        )))
+        .map_err(err)?
+        .label("waypoint sequence")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PATH.stroke_width(3)));
+    marker(&mut chart, (start[a], start[b]), "start", BLACK)?;
+    if let Some(g) = goal {
+        marker(&mut chart, g, "goal", PATH)?;
+    }
+    legend(&mut chart)?;
+    root.present().map_err(err)
+}
+
+/// Fig. 5(c)-(d) from the `nlp` stage.
+fn fig5cd(ctx: &RunContext, path: &Path) -> Result<()> {
+    let Some(traj) = &ctx.trajectory else {
+        return Ok(());
+    };
+    let Some(dim) = traj.targets.first().map(|t| t.len()) else {
+        return Ok(());
+    };
+    let (a, b) = plane(dim);
+    let root = BitMapBackend::new(path, (1600, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let (left, right) = root.split_horizontally(750);
+    let outputs: Vec<(f64, f64)> = traj
+        .segments
+        .iter()
+        .flat_map(|(_, y)| y.iter().map(|y| (y[a], y[b])))
+        .collect();
+    let targets: Vec<(f64, f64)> = traj.targets.iter().map(|t| (t[a], t[b])).collect();
+    let all = || outputs.iter().chain(targets.iter());
+    let mut chart = axes(
+        &left,
+        &format!("(c) output path, {} plan", traj.plan),
+        range(all().map(|p| p.0)),
+        range(all().map(|p| p.1)),
+        (&output_label(ctx, a), &output_label(ctx, b)),
+    )?;
+    draw_obstacles(&mut chart, &ctx.experiment.obstacles, (a, b))?;
+    if ctx.cell_half_size > 0.0 {
+        let e = ctx.cell_half_size;
+        chart
+            .draw_series(ctx.waypoints.iter().map(|c| {
+                Rectangle::new(
+                    [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)],
+                    PATH.mix(0.2).filled(),
+                )
+            }))
+            .map_err(err)?;
+    }
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            outputs.clone(),
+            ELLIPSE.stroke_width(2),
+        )))
+        .map_err(err)?
+        .label("f_y(q_k)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ELLIPSE.stroke_width(2)));
+    chart
+        .draw_series(targets.iter().map(|&p| Circle::new(p, 4, PATH.filled())))
+        .map_err(err)?
+        .label("segment targets")
+        .legend(|(x, y)| Circle::new((x + 10, y), 4, PATH.filled()));
+    if let Some(&first) = outputs.first() {
+        marker(&mut chart, first, "start", BLACK)?;
+    }
+    legend(&mut chart)?;
+    // Joint positions over time (the segments laid end to end).
+    let mut series: Vec<Vec<(f64, f64)>> = vec![Vec::new(); traj.joint_names.len()];
+    let mut t0 = 0.0;
+    for (q, _) in &traj.segments {
+        for (k, qk) in q.iter().enumerate() {
+            for (j, s) in series.iter_mut().enumerate() {
+                s.push((t0 + k as f64 * traj.dt, qk[j]));
+            }
+        }
+        t0 += (q.len().saturating_sub(1)) as f64 * traj.dt;
+    }
+    let mut chart = axes(
+        &right,
+        "(d) joint positions",
+        range(series.iter().flatten().map(|p| p.0)),
+        range(series.iter().flatten().map(|p| p.1)),
+        ("t (s)", "q (m or rad)"),
+    )?;
+    for (j, s) in series.into_iter().enumerate() {
+        let color = Palette99::pick(j).to_rgba();
+        chart
+            .draw_series(std::iter::once(PathElement::new(s, color.stroke_width(2))))
+            .map_err(err)?
+            .label(traj.joint_names[j].clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    }
+    legend(&mut chart)?;
+    root.present().map_err(err)
+}
+
+/// Draws every figure that the run's stages produced data for; returns the files written.
+pub fn draw(ctx: &RunContext) -> Result<Vec<String>> {
+    register_font();
+    let (Some(model), Some(output)) = (&ctx.model, &ctx.output) else {
+        return Ok(Vec::new());
+    };
+    let start = output.eval(model, &mut robots::Data::new(model), &ctx.q_init);
+    if start.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut written = Vec::new();
+    let mut one = |name: &str, present: bool, f: &dyn Fn(&Path) -> Result<()>| -> Result<()> {
+        if present {
+            f(&ctx.run_dir.join(name))?;
+            written.push(name.to_string());
+        }
+        Ok(())
+    };
+    one("fig4.png", ctx.srs.is_some(), &|p| fig4(ctx, &start, p))?;
+    one("fig5a.png", !ctx.pomdp_nodes.is_empty(), &|p| {
+        fig5a(ctx, &start, p)
+    })?;
+    one("fig5cd.png", ctx.trajectory.is_some(), &|p| fig5cd(ctx, p))?;
+    Ok(written)
+}
