@@ -128,8 +128,8 @@ fn conditions(model: &Model, data: &mut Data<Dual64>, q: &DVector<Dual64>) -> DV
         l.translation.x - r.translation.x,
         (l.translation.y + r.translation.y) * half,
     ];
-    for k in 0..3 {
-        c.push(h.translation[k] - Dual64::from(HAND_START[k]));
+    for (k, target) in HAND_START.iter().enumerate() {
+        c.push(h.translation[k] - Dual64::from(*target));
     }
     c.push(com.x - (l.translation.x + r.translation.x) * half);
     DVector::from_vec(c)
@@ -212,7 +212,11 @@ fn main() {
     for (name, v) in LOCKED {
         println!("  {name}: {v}");
     }
-    let values: Vec<String> = q.iter().map(|v| format!("{v:.6}")).collect();
+    // Ten decimals: the printed values reproduce the conditions to about 1e-10.
+    let values: Vec<String> = q
+        .iter()
+        .map(|v| format!("{}", (v * 1e10).round() / 1e10 + 0.0))
+        .collect();
     println!("q_init: [{}]", values.join(", "));
     println!("# joint, value, prior, limits, distance to the nearer limit:");
     for (j, joint) in model.joints.iter().enumerate() {

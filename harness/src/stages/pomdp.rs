@@ -6,7 +6,10 @@
 //! (`VelocityOracle`). This is a simplification chosen here, not the paper's letter nor
 //! DESIGN's short-horizon eq. 14 test; it is recorded as such in the experiments' provenance.
 //!
-//! Counters: nodes, actions, waypoints, the value at the initial belief, reach tests. The
+//! Counters: nodes, actions, waypoints, the value at the initial belief, reach tests, and two
+//! checks of the sequence: `max_waypoint_step` (the largest Chebyshev cell distance between
+//! consecutive waypoints; 1 when they are neighbours) and `obstacle_waypoints` (waypoints whose
+//! cell overlaps an obstacle). The
 //! recording holds the obstacles and the waypoint cells with the path (`/pomdp/waypoints`).
 
 use anyhow::{bail, Context, Result};
@@ -117,6 +120,27 @@ impl Stage for PomdpStage {
             .counter("waypoints", plan.waypoints.len() as f64)
             .counter("value", plan.initial_value)
             .counter("reach_tests", built.timings.reach_tests as f64);
+        let max_step = plan
+            .waypoints
+            .windows(2)
+            .map(|w| {
+                w[0].cell
+                    .iter()
+                    .zip(&w[1].cell)
+                    .map(|(a, b)| (a - b).abs())
+                    .max()
+                    .unwrap_or(0)
+            })
+            .max()
+            .unwrap_or(0);
+        let in_obstacles = plan
+            .waypoints
+            .iter()
+            .filter(|w| built.nodes[w.node].obstacle)
+            .count();
+        report = report
+            .counter("max_waypoint_step", max_step as f64)
+            .counter("obstacle_waypoints", in_obstacles as f64);
         if let Some(stats) = &plan.stats {
             report = report.counter("iterations", stats.iterations as f64);
         }

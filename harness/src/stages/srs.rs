@@ -5,9 +5,17 @@
 //! `iterations`, mean, max). Metric: samples per second. The recording holds the kept outputs
 //! (`/srs/outputs`, a point cloud; 2-D outputs at z = 0); `srs_histograms.json` beside it holds
 //! the per-coordinate histograms before and after projection (Fig. 4).
+//!
+//! Unbounded joint limits (the virtual joints of a `spatial` or `planar` base carry none) are
+//! given finite stand-ins for the SRS only ([`with_finite_limits`]: +-10 m, +-pi rad, +-100 per
+//! second, the placeholders of the Draco URDF's virtual joints), since every limit is a row of
+//! the eq. 11 and eq. 14 QPs, which need finite data; counter `placeholder_limits` (only when
+//! some were replaced).
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
+
+use robots::Model;
 
 use super::{RunContext, Stage, StageReport};
 use crate::records::StageStatus;
@@ -21,6 +29,40 @@ impl SrsStage {
     pub fn new(settings: SrsSettings) -> Self {
         Self { settings }
     }
+}
+
+/// Stand-in position limit of an unbounded prismatic joint (m).
+pub const PLACEHOLDER_POSITION_LIMIT: f64 = 10.0;
+/// Stand-in position limit of an unbounded rotational joint (rad).
+pub const PLACEHOLDER_ANGLE_LIMIT: f64 = std::f64::consts::PI;
+/// Stand-in velocity limit of a joint without one (m/s or rad/s).
+pub const PLACEHOLDER_VELOCITY_LIMIT: f64 = 100.0;
+
+/// `model` with finite stand-ins for its non-finite joint limits, and how many limits were
+/// replaced (`None` when all are finite).
+pub fn with_finite_limits(model: &Model) -> Option<(Model, usize)> {
+    let mut out = model.clone();
+    let mut replaced = 0;
+    for j in &mut out.joints {
+        let p = if j.kind.is_prismatic() {
+            PLACEHOLDER_POSITION_LIMIT
+        } else {
+            PLACEHOLDER_ANGLE_LIMIT
+        };
+        if !j.lower.is_finite() {
+            j.lower = -p;
+            replaced += 1;
+        }
+        if !j.upper.is_finite() {
+            j.upper = p;
+            replaced += 1;
+        }
+        if !j.velocity_limit.is_finite() {
+            j.velocity_limit = PLACEHOLDER_VELOCITY_LIMIT;
+            replaced += 1;
+        }
+    }
+    (replaced > 0).then_some((out, replaced))
 }
 
 /// An output vector as a 3-D point (missing coordinates are 0).
@@ -44,6 +86,9 @@ impl Stage for SrsStage {
         let Some(output) = ctx.output.clone() else {
             bail!("stages.srs needs an `output:` section")
         };
+        let bounded = with_finite_limits(model);
+        let placeholders = bounded.as_ref().map_or(0, |(_, n)| *n);
+        let model = bounded.as_ref().map_or(model, |(m, _)| m);
         let (nq, nv) = (model.nq(), model.nv());
         let q_init = ctx.q_init.clone();
         let mut mean = DVector::zeros(nq + nv);
@@ -93,6 +138,9 @@ impl Stage for SrsStage {
             ("kept_fraction", c.kept as f64 / c.samples.max(1) as f64),
         ] {
             report = report.counter(name, value);
+        }
+        if placeholders > 0 {
+            report = report.counter("placeholder_limits", placeholders as f64);
         }
         report.metrics.insert(
             "samples_per_second".into(),
