@@ -545,3 +545,110 @@ fn pomdp_solve_matches_the_tiger_value_and_reports_parse_lines() {
         text(&o)
     );
 }
+
+/// The CI Valkyrie experiment (23-DoF reduced model, two rectangular feet, 3-D hand output, 26
+/// actions): every stage succeeds, and its start configuration stands flat on the floor with the
+/// left palm at the paper's start.
+#[test]
+fn valkyrie_ci_runs_srs_ellipsoid_and_pomdp_from_a_flat_footed_start() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/ci/valkyrie.yaml"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let started = Instant::now();
+    let o = run(&["run", file, "--out", out.to_str().unwrap(), "--no-progress"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(started.elapsed() < Duration::from_secs(60));
+    let recs = records(&out);
+    assert_eq!(recs.len(), 1);
+    let rec = recs.values().next().unwrap();
+    let stage = |name: &str| rec.stages.iter().find(|s| s.stage == name).unwrap();
+    for name in ["model", "srs", "ellipsoid", "pomdp"] {
+        let s = stage(name);
+        assert_eq!(s.status.as_str(), "ok", "{name}: {:?}", s.message);
+    }
+    let c = |name: &str, key: &str| stage(name).counters[key];
+    assert_eq!(c("model", "nv"), 23.0);
+    assert_eq!(c("model", "contact_dim"), 12.0);
+    // The six virtual base joints have no limits: three stand-ins each.
+    assert_eq!(c("srs", "placeholder_limits"), 18.0);
+    assert!(c("srs", "kept") > 0.0 && c("srs", "kept") <= c("srs", "samples"));
+    let rejected: f64 = [
+        "rejected_no_convergence",
+        "rejected_projection_infeasible",
+        "rejected_inequality",
+        "rejected_eq14_infeasible",
+        "rejected_numerical",
+    ]
+    .iter()
+    .map(|k| c("srs", k))
+    .sum();
+    assert_eq!(c("srs", "kept") + rejected, c("srs", "samples"));
+    assert_eq!(c("ellipsoid", "goal_inside"), 1.0);
+    assert_eq!(c("pomdp", "actions"), 26.0);
+    assert!(c("pomdp", "nodes") > 0.0);
+    assert!(c("pomdp", "waypoints") >= 2.0);
+    assert_eq!(c("pomdp", "max_waypoint_step"), 1.0);
+    assert_eq!(c("pomdp", "obstacle_waypoints"), 0.0);
+
+    // The start: the full 34-joint configuration (locked joints put back), through `inspect`.
+    let exp = harness::config::ExperimentFile::load(Path::new(file))
+        .unwrap()
+        .base;
+    let o = run(&["inspect", "--robot", "valkyrie", "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let model: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let mut reduced = exp.robot.q_init.as_ref().unwrap().iter();
+    let full: Vec<String> = model["joints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| {
+            let name = j["name"].as_str().unwrap();
+            let v = match exp.robot.locked.get(name) {
+                Some(v) => *v,
+                None => *reduced.next().unwrap(),
+            };
+            v.to_string()
+        })
+        .collect();
+    assert_eq!(full.len(), 34);
+    assert!(reduced.next().is_none());
+    let q = format!("--q={}", full.join(","));
+    let frames = ["leftSole", "rightSole", "leftPalm"];
+    let mut args = vec!["inspect", "--robot", "valkyrie", &q, "--json"];
+    for f in &frames {
+        args.extend(["--frame", f]);
+    }
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let frame = |name: &str| {
+        let f = v["frames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|f| f["name"] == name)
+            .unwrap();
+        let p: Vec<f64> = serde_json::from_value(f["position"].clone()).unwrap();
+        let r: Vec<Vec<f64>> = serde_json::from_value(f["rotation"].clone()).unwrap();
+        (p, r)
+    };
+    for sole in ["leftSole", "rightSole"] {
+        let (p, r) = frame(sole);
+        assert!(p[2].abs() < 1e-8, "{sole} height {}", p[2]);
+        // Level: the sole's z axis is the world's.
+        assert!((r[2][2] - 1.0).abs() < 1e-8, "{sole} tilted: {r:?}");
+    }
+    let (palm, _) = frame("leftPalm");
+    for (k, start) in [-0.0009, 0.3455, 1.3433].iter().enumerate() {
+        assert!((palm[k] - start).abs() < 1e-8, "palm {palm:?}");
+    }
+    // The COM lies between the soles.
+    let com: Vec<f64> = serde_json::from_value(v["com"].clone()).unwrap();
+    let (l, _) = frame("leftSole");
+    let (r, _) = frame("rightSole");
+    assert!((com[0] - l[0]).abs() < 0.0675 && com[1] < l[1] && com[1] > r[1]);
+}
