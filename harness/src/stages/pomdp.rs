@@ -9,8 +9,8 @@
 //! Counters: nodes, actions, waypoints, the value at the initial belief, reach tests, and two
 //! checks of the sequence: `max_waypoint_step` (the largest Chebyshev cell distance between
 //! consecutive waypoints; 1 when they are neighbours) and `obstacle_waypoints` (waypoints whose
-//! cell overlaps an obstacle). The
-//! recording holds the obstacles and the waypoint cells with the path (`/pomdp/waypoints`).
+//! cell overlaps an obstacle). The recording holds the obstacles and the waypoint cells with the
+//! path (`/pomdp/waypoints`).
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;

@@ -14,7 +14,6 @@
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
-
 use robots::Model;
 
 use super::{RunContext, Stage, StageReport};
