@@ -120,4 +120,4 @@ provenance:
     note: "10^5 (the paper: 10^6, as for Draco); about 25 CPU-seconds here"
   stages.pomdp.eps_y:
     source: chosen
-    note: "Cell half-size 1 cm (2 cm cells): about 140 nodes in the window; the reach test uses the sampled output velocity (harness/src/stages/pomdp.rs)"
+    note: "Cell half-size 1 cm (2 cm cells): 140 nodes, 6 waypoints (start and goal cells included; the paper: 5). With 2e4 samples: eps_y 0.0075 -> 297 nodes, 10 waypoints; 0.01 -> 136, 7; 0.0125 -> never arrives (the shelf's cells close the window); 0.015 -> 58, 5; discount 0.9-0.99 changes none. The reach test uses the sampled output velocity (harness/src/stages/pomdp.rs)"
