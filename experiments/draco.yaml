@@ -39,6 +39,15 @@ stages:
     probability: 0.95
   pomdp:
     eps_y: 0.019
+  nlp:
+    backend: interior_point
+    plan: compare
+    start: balanced
+    trajopt:
+      knots: 50
+      dt: 0.01
+      contact:
+        chained_velocity_tolerance: 0.2
 seeds: [0]
 provenance:
   robot.name:
@@ -83,6 +92,21 @@ provenance:
   stages.pomdp.eps_y:
     source: chosen
     note: "Cell half-size, chosen for about 40 nodes as in the paper (42 here; 0.0125 gives 90). The reach test of eq. 23 is the short-horizon eq. 14 test over 0.05 s (chosen; algorithms::waypoints::reach)"
+  stages.nlp.plan:
+    source: paper
+    note: "Table 1: the staged pipeline (Algorithm 2, one NLP per waypoint) against one single NLP over the whole horizon (knots x waypoints intervals)"
+  stages.nlp.start:
+    source: chosen
+    note: "The statically balanced configuration nearest to q_init, at rest (at q_init itself the COM is 0.14 m ahead of the sole centre, DESIGN 4)"
+  stages.nlp.trajopt.knots:
+    source: chosen
+    note: "50 intervals (0.5 s) per segment; the paper gives no segment length"
+  stages.nlp.trajopt.dt:
+    source: paper
+    note: "Fig. 6: discretisation step 0.01 s"
+  stages.nlp.trajopt.contact.chained_velocity_tolerance:
+    source: chosen
+    note: "A chained start's contact velocity J_c qd_0 is O(dt) (phi = 0 is imposed at the position level); 0.2 m/s admits it"
   seeds:
     source: chosen
     note: "One seed for the main job; sweep with --seeds"

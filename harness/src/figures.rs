@@ -393,7 +393,7 @@ fn fig5cd(ctx: &RunContext, path: &Path) -> Result<()> {
     let outputs: Vec<(f64, f64)> = traj
         .segments
         .iter()
-        .flat_map(|(_, y)| y.iter().map(|y| (y[a], y[b])))
+        .flat_map(|s| s.outputs.iter().map(|y| (y[a], y[b])))
         .collect();
     let targets: Vec<(f64, f64)> = traj.targets.iter().map(|t| (t[a], t[b])).collect();
     let all = || outputs.iter().chain(targets.iter());
@@ -436,7 +436,8 @@ fn fig5cd(ctx: &RunContext, path: &Path) -> Result<()> {
     // Joint positions over time (the segments laid end to end).
     let mut series: Vec<Vec<(f64, f64)>> = vec![Vec::new(); traj.joint_names.len()];
     let mut t0 = 0.0;
-    for (q, _) in &traj.segments {
+    for seg in &traj.segments {
+        let q = &seg.q;
         for (k, qk) in q.iter().enumerate() {
             for (j, s) in series.iter_mut().enumerate() {
                 s.push((t0 + k as f64 * traj.dt, qk[j]));

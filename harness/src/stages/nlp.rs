@@ -18,10 +18,11 @@
 //! violations, the velocity-level contact residual, the final output error against the last
 //! segment's target (`*_final_output_error`) and against the goal (`*_goal_error`); metrics: solve
 //! seconds per plan and `single_over_staged`. Outputs beside the recording:
-//! `trajectory.parquet` (one row per knot of the executed plan: `plan`, `segment`, `knot`, `t`,
+//! `trajectory.parquet` (one row per knot of every plan that ran: `plan`, `segment`, `knot`, `t`,
 //! `q.<joint>`, `qd.<joint>`, `u.<joint>`, `f.<i>`, `y.<i>`; `u` and `f` are null at a
-//! segment's last knot). The recording holds the joint states (`/nlp/joint_states`), the
-//! contact wrenches (`/nlp/wrenches`) and the output path with the targets (`/nlp/output_path`).
+//! segment's last knot). The recording holds the first plan's joint states
+//! (`/nlp/joint_states`), contact wrenches (`/nlp/wrenches`) and output path with its targets
+//! (`/nlp/output_path`).
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
@@ -36,7 +37,7 @@ use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::srs;
 use algorithms::trajopt::{
     balanced_start, solve_segment, solve_single, solve_staged, BalanceSettings, MultiResult,
-    OutputMap, TrajoptError, TrajoptSettings,
+    OutputMap, SegmentResult, TrajoptError, TrajoptSettings,
 };
 
 /// The NLP backend.
@@ -111,11 +112,18 @@ impl NlpStageConfig {
                 "give either target or target_offset, not both".into(),
             ));
         }
-        if self.plan != Plan::Segment && (self.target.is_some() || self.target_offset.is_some()) {
-            return Err((
-                "stages.nlp.target".into(),
-                "only the segment plan takes a target; the others aim at the goal".into(),
-            ));
+        if self.plan != Plan::Segment {
+            let field = match (&self.target, &self.target_offset) {
+                (Some(_), _) => Some("stages.nlp.target"),
+                (None, Some(_)) => Some("stages.nlp.target_offset"),
+                (None, None) => None,
+            };
+            if let Some(field) = field {
+                return Err((
+                    field.into(),
+                    "only the segment plan takes a target; the others aim at the goal".into(),
+                ));
+            }
         }
         for (field, v) in [
             ("target", &self.target),
@@ -139,8 +147,7 @@ impl NlpStageConfig {
 pub struct Trajectory {
     pub plan: &'static str,
     pub dt: f64,
-    /// Per segment: `q_k` and `f_y(q_k)` for `k = 0..=N`.
-    pub segments: Vec<(Vec<DVector<f64>>, Vec<DVector<f64>>)>,
+    pub segments: Vec<SegmentResult>,
     /// The segments' targets.
     pub targets: Vec<DVector<f64>>,
     pub joint_names: Vec<String>,
@@ -171,9 +178,7 @@ fn solver(backend: Backend, settings: &TrajoptSettings) -> Result<Box<dyn NlpSol
 
 /// Adds the counters and metric of one plan's result under `prefix`.
 fn summarise(mut report: StageReport, prefix: &str, r: &MultiResult) -> StageReport {
-    let max = |f: &dyn Fn(&algorithms::trajopt::SegmentResult) -> f64| {
-        r.segments.iter().map(f).fold(0.0, f64::max)
-    };
+    let max = |f: &dyn Fn(&SegmentResult) -> f64| r.segments.iter().map(f).fold(0.0, f64::max);
     report = report
         .counter(
             &format!("{prefix}_converged"),
@@ -282,67 +287,61 @@ impl Stage for NlpStage {
             Ok(targets)
         };
         let s = &cfg.trajopt;
-        let attempt = |r: std::result::Result<MultiResult, TrajoptError>| match r {
-            Ok(r) => Ok(Ok(r)),
-            Err(TrajoptError::Start(why)) => Ok(Err(why.to_string())),
-            Err(e) => Err(anyhow::Error::from(e)),
-        };
         let m = solver.as_mut();
         let (c, ctc) = (model, &ctx.contacts);
-        let (runs, targets): (Vec<(&'static str, MultiResult)>, Vec<DVector<f64>>) = {
-            let mut runs = Vec::new();
-            let targets = match cfg.plan {
-                Plan::Segment => {
-                    let target = match (&cfg.target, &cfg.target_offset, &goal) {
-                        (Some(t), _, _) => DVector::from_column_slice(t),
-                        (None, Some(d), _) => &y0 + DVector::from_column_slice(d),
-                        (None, None, Some(g)) => g.clone(),
-                        (None, None, None) => {
-                            bail!("stages.nlp: give a target, a target_offset or a goal")
-                        }
-                    };
-                    let r =
-                        solve_segment(c, ctc, &output, &x0, &target, s, m).map(|seg| MultiResult {
-                            converged: seg.status == NlpStatus::Converged,
-                            total_time: seg.wall_time,
-                            total_iterations: seg.iterations,
-                            total_cost: seg.cost,
-                            segments: vec![seg],
-                        });
-                    match attempt(r)? {
-                        Ok(r) => runs.push(("segment", r)),
-                        Err(why) => return Ok(StageReport::failed(StageStatus::Infeasible, why)),
+        // A rejected start is the stage's `infeasible` status, not an error.
+        let mut runs: Vec<(&'static str, MultiResult)> = Vec::new();
+        let mut push = |name, r: std::result::Result<MultiResult, TrajoptError>| match r {
+            Ok(r) => {
+                runs.push((name, r));
+                Ok(None)
+            }
+            Err(TrajoptError::Start(why)) => Ok(Some(StageReport::failed(
+                StageStatus::Infeasible,
+                format!("{name}: {why}"),
+            ))),
+            Err(e) => Err(anyhow::Error::from(e)),
+        };
+        let targets = match cfg.plan {
+            Plan::Segment => {
+                let target = match (&cfg.target, &cfg.target_offset, &goal) {
+                    (Some(t), _, _) => DVector::from_column_slice(t),
+                    (None, Some(d), _) => &y0 + DVector::from_column_slice(d),
+                    (None, None, Some(g)) => g.clone(),
+                    (None, None, None) => {
+                        bail!("stages.nlp: give a target, a target_offset or a goal")
                     }
-                    vec![target]
+                };
+                let r = solve_segment(c, ctc, &output, &x0, &target, s, m).map(|seg| MultiResult {
+                    converged: seg.status == NlpStatus::Converged,
+                    total_time: seg.wall_time,
+                    total_iterations: seg.iterations,
+                    total_cost: seg.cost,
+                    segments: vec![seg],
+                });
+                if let Some(rejected) = push("segment", r)? {
+                    return Ok(rejected);
                 }
-                plan => {
-                    let targets = waypoint_targets()?;
-                    if matches!(plan, Plan::Staged | Plan::Compare) {
-                        match attempt(solve_staged(c, ctc, &output, &x0, &targets, s, m))? {
-                            Ok(r) => runs.push(("staged", r)),
-                            Err(why) => {
-                                return Ok(StageReport::failed(StageStatus::Infeasible, why))
-                            }
-                        }
-                    }
-                    if matches!(plan, Plan::Single | Plan::Compare) {
-                        let goal = targets.last().expect("a target").clone();
-                        let n_total = s.knots * targets.len();
-                        match attempt(solve_single(c, ctc, &output, &x0, &goal, n_total, s, m))? {
-                            Ok(r) => runs.push(("single", r)),
-                            Err(why) => {
-                                return Ok(StageReport::failed(StageStatus::Infeasible, why))
-                            }
-                        }
-                    }
-                    if plan == Plan::Single {
-                        vec![targets.last().expect("a target").clone()]
-                    } else {
-                        targets
+                vec![target]
+            }
+            plan => {
+                let targets = waypoint_targets()?;
+                if matches!(plan, Plan::Staged | Plan::Compare) {
+                    let r = solve_staged(c, ctc, &output, &x0, &targets, s, m);
+                    if let Some(rejected) = push("staged", r)? {
+                        return Ok(rejected);
                     }
                 }
-            };
-            (runs, targets)
+                if matches!(plan, Plan::Single | Plan::Compare) {
+                    let goal = targets.last().expect("a target").clone();
+                    let n_total = s.knots * targets.len();
+                    let r = solve_single(c, ctc, &output, &x0, &goal, n_total, s, m);
+                    if let Some(rejected) = push("single", r)? {
+                        return Ok(rejected);
+                    }
+                }
+                targets
+            }
         };
         let failures: Vec<String> = runs.iter().filter_map(|(p, r)| failure(p, r)).collect();
         let mut report = if failures.is_empty() {
@@ -366,10 +365,10 @@ impl Stage for NlpStage {
             let Some(y) = r.segments.last().and_then(|s| s.outputs.last()) else {
                 continue;
             };
-            let own = if *prefix == "single" {
-                targets.last()
-            } else {
+            let own = if *prefix == "staged" {
                 targets.get(r.segments.len() - 1)
+            } else {
+                targets.last()
             };
             if let (Some(own), Some(last)) = (own, targets.last()) {
                 report = report
@@ -377,133 +376,150 @@ impl Stage for NlpStage {
                     .counter(&format!("{prefix}_goal_error"), (y - last).amax());
             }
         }
-        // The figures, the table and the recording show the first plan (the staged one when
-        // both ran).
-        let (plan, shown) = &runs[0];
+        // The table holds every plan; the recording and the figure show the first (the staged
+        // one when both ran), with the targets it aimed at.
         let joint_names: Vec<String> = model.joints.iter().map(|j| j.name.clone()).collect();
-        write_trajectory(ctx, plan, shown, &joint_names, &targets)?;
+        write_table(ctx, &runs, &joint_names)?;
+        let (plan, shown) = &runs[0];
+        let shown_targets = if *plan == "single" {
+            targets[targets.len() - 1..].to_vec()
+        } else {
+            targets
+        };
+        write_recording(ctx, shown, &joint_names, &shown_targets)?;
         ctx.trajectory = Some(Trajectory {
             plan,
             dt: s.dt,
-            segments: shown
-                .segments
-                .iter()
-                .map(|seg| (seg.q.clone(), seg.outputs.clone()))
-                .collect(),
-            targets,
+            segments: shown.segments.clone(),
+            targets: shown_targets,
             joint_names,
         });
         Ok(report)
     }
 }
 
-/// `trajectory.parquet` and the recording's `/nlp/*` topics.
-fn write_trajectory(
+/// `trajectory.parquet`: one row per knot of every plan's segments.
+fn write_table(
+    ctx: &RunContext,
+    runs: &[(&'static str, MultiResult)],
+    joint_names: &[String],
+) -> Result<()> {
+    let model = ctx.model.as_ref().context("no model")?;
+    let knots = || {
+        runs.iter().flat_map(|(plan, r)| {
+            let mut t0 = 0.0;
+            r.segments.iter().enumerate().flat_map(move |(i, seg)| {
+                let start = t0;
+                t0 += (seg.q.len() - 1) as f64 * seg.dt;
+                (0..seg.q.len()).map(move |k| (*plan, i, k, start + k as f64 * seg.dt, seg))
+            })
+        })
+    };
+    let float = |name: String, f: &dyn Fn(&SegmentResult, usize) -> f64| {
+        Column::new(
+            name.into(),
+            knots().map(|(_, _, k, _, s)| f(s, k)).collect::<Vec<f64>>(),
+        )
+    };
+    let optional = |name: String, f: &dyn Fn(&SegmentResult, usize) -> Option<f64>| {
+        let values: Vec<Option<f64>> = knots().map(|(_, _, k, _, s)| f(s, k)).collect();
+        Column::new(name.into(), values)
+    };
+    let mut columns = vec![
+        Column::new(
+            "plan".into(),
+            knots().map(|(p, ..)| p.to_string()).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "segment".into(),
+            knots().map(|(_, i, ..)| i as u32).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "knot".into(),
+            knots().map(|(_, _, k, ..)| k as u32).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "t".into(),
+            knots().map(|(_, _, _, t, _)| t).collect::<Vec<_>>(),
+        ),
+    ];
+    for (j, name) in joint_names.iter().enumerate() {
+        columns.push(float(format!("q.{name}"), &|s, k| s.q[k][j]));
+    }
+    for (j, name) in joint_names.iter().enumerate() {
+        columns.push(float(format!("qd.{name}"), &|s, k| s.qd[k][j]));
+    }
+    for (i, &j) in model.actuated.iter().enumerate() {
+        let name = &joint_names[j];
+        columns.push(optional(format!("u.{name}"), &|s, k| {
+            s.u.get(k).map(|u| u[i])
+        }));
+    }
+    let nc = runs[0]
+        .1
+        .segments
+        .first()
+        .and_then(|s| s.f.first())
+        .map_or(0, |f| f.len());
+    for i in 0..nc {
+        columns.push(optional(format!("f.{i}"), &|s, k| s.f.get(k).map(|f| f[i])));
+    }
+    let ny = runs[0].1.segments.first().map_or(0, |s| s.outputs[0].len());
+    for i in 0..ny {
+        columns.push(float(format!("y.{i}"), &|s, k| s.outputs[k][i]));
+    }
+    write_columns(columns, &ctx.run_dir.join("trajectory.parquet"))
+}
+
+/// The recording's `/nlp/*` topics for one plan: a segment's last knot is the next one's first,
+/// so it is written once.
+fn write_recording(
     ctx: &mut RunContext,
-    plan: &str,
     result: &MultiResult,
     joint_names: &[String],
     targets: &[DVector<f64>],
 ) -> Result<()> {
     let model = ctx.model.as_ref().context("no model")?;
-    let (nv, nu) = (model.nv(), model.nu());
-    let nc = result
-        .segments
-        .first()
-        .and_then(|s| s.f.first())
-        .map_or(0, |f| f.len());
-    let ny = targets.first().map_or(0, |t| t.len());
-    let actuated: Vec<String> = model
-        .actuated
-        .iter()
-        .map(|&j| joint_names[j].clone())
-        .collect();
-    let mut segment_col = Vec::new();
-    let mut knot_col = Vec::new();
-    let mut time = Vec::new();
-    let mut q_cols = vec![Vec::new(); nv];
-    let mut qd_cols = vec![Vec::new(); nv];
-    let mut u_cols: Vec<Vec<Option<f64>>> = vec![Vec::new(); nu];
-    let mut f_cols: Vec<Vec<Option<f64>>> = vec![Vec::new(); nc];
-    let mut y_cols = vec![Vec::new(); ny];
     let mut path = Vec::new();
     let mut t0 = 0.0;
     for (i, seg) in result.segments.iter().enumerate() {
+        let last = i + 1 == result.segments.len();
         for k in 0..seg.q.len() {
+            if k + 1 == seg.q.len() && !last {
+                continue;
+            }
             let t = t0 + k as f64 * seg.dt;
-            segment_col.push(i as u32);
-            knot_col.push(k as u32);
-            time.push(t);
-            for j in 0..nv {
-                q_cols[j].push(seg.q[k][j]);
-                qd_cols[j].push(seg.qd[k][j]);
+            let effort = seg
+                .u
+                .get(k)
+                .map(|u| robots::discrete::actuation(model, u).as_slice().to_vec())
+                .unwrap_or_default();
+            ctx.recorder.joint_state(
+                "/nlp/joint_states",
+                t,
+                joint_names,
+                seg.q[k].as_slice(),
+                seg.qd[k].as_slice(),
+                &effort,
+            )?;
+            if let Some(f) = seg.f.get(k) {
+                let names: Vec<String> = (0..f.len()).map(|j| format!("f.{j}")).collect();
+                ctx.recorder
+                    .wrenches("/nlp/wrenches", t, &names, f.as_slice())?;
             }
-            for (j, col) in u_cols.iter_mut().enumerate() {
-                col.push(seg.u.get(k).map(|u| u[j]));
-            }
-            for (j, col) in f_cols.iter_mut().enumerate() {
-                col.push(seg.f.get(k).map(|f| f[j]));
-            }
-            for (j, col) in y_cols.iter_mut().enumerate() {
-                col.push(seg.outputs[k][j]);
-            }
-            // The recording: a segment's last knot is the next one's first, so skip it there.
-            if k + 1 < seg.q.len() || i + 1 == result.segments.len() {
-                let effort = seg
-                    .u
-                    .get(k)
-                    .map(|u| robots::discrete::actuation(model, u).as_slice().to_vec())
-                    .unwrap_or_default();
-                ctx.recorder.joint_state(
-                    "/nlp/joint_states",
-                    t,
-                    joint_names,
-                    seg.q[k].as_slice(),
-                    seg.qd[k].as_slice(),
-                    &effort,
-                )?;
-                if let Some(f) = seg.f.get(k) {
-                    let names: Vec<String> = (0..nc).map(|j| format!("f.{j}")).collect();
-                    ctx.recorder
-                        .wrenches("/nlp/wrenches", t, &names, f.as_slice())?;
-                }
-                path.push(point3(&seg.outputs[k]));
-            }
+            path.push(point3(&seg.outputs[k]));
         }
         t0 += (seg.q.len() - 1) as f64 * seg.dt;
     }
-    let side = 0.004;
     let boxes: Vec<SceneBox> = targets
         .iter()
         .enumerate()
         .map(|(k, t)| SceneBox {
             id: format!("target_{k}"),
             center: point3(t),
-            size: [side; 3],
+            size: [0.004; 3],
             rgba: [0.1, 0.3, 0.9, 0.8],
         })
         .collect();
-    ctx.recorder.scene("/nlp/output_path", 0.0, &boxes, &path)?;
-    let mut columns = vec![
-        Column::new("plan".into(), vec![plan.to_string(); time.len()]),
-        Column::new("segment".into(), segment_col),
-        Column::new("knot".into(), knot_col),
-        Column::new("t".into(), time),
-    ];
-    for (j, name) in joint_names.iter().enumerate() {
-        columns.push(Column::new(format!("q.{name}").into(), q_cols[j].clone()));
-    }
-    for (j, name) in joint_names.iter().enumerate() {
-        columns.push(Column::new(format!("qd.{name}").into(), qd_cols[j].clone()));
-    }
-    for (j, name) in actuated.iter().enumerate() {
-        columns.push(Column::new(format!("u.{name}").into(), u_cols[j].clone()));
-    }
-    for (j, col) in f_cols.into_iter().enumerate() {
-        columns.push(Column::new(format!("f.{j}").into(), col));
-    }
-    for (j, col) in y_cols.into_iter().enumerate() {
-        columns.push(Column::new(format!("y.{j}").into(), col));
-    }
-    write_columns(columns, &ctx.run_dir.join("trajectory.parquet"))
+    ctx.recorder.scene("/nlp/output_path", 0.0, &boxes, &path)
 }

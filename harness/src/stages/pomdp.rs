@@ -6,10 +6,12 @@
 //! toward the neighbour after `horizon` seconds), or `velocity`, the sign of the sampled output
 //! velocity `J_y(q) qd` alone (which DESIGN.md 2.7 warns says little).
 //!
-//! Counters: nodes, actions, waypoints, the value at the initial belief, reach tests. The
-//! recording holds the obstacles and the waypoint cells with the path (`/pomdp/waypoints`);
-//! `pomdp.json` beside it holds `eps_y`, every node's cell centre, the waypoint centres, the
-//! start and goal outputs, the plan status and the value (Fig. 5(a)).
+//! Counters: nodes, actions, waypoints, the value at the initial belief, reach tests, and two
+//! checks of the sequence: `max_waypoint_step` (the largest Chebyshev cell distance between
+//! consecutive waypoints; 1 when they are neighbours) and `obstacle_waypoints` (waypoints whose
+//! cell overlaps an obstacle). The recording holds the obstacles and the waypoint cells with the
+//! path (`/pomdp/waypoints`); `pomdp.json` beside it holds `eps_y`, every node's cell centre, the
+//! waypoint centres, the start and goal outputs, the plan status and the value (Fig. 5(a)).
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
@@ -134,6 +136,27 @@ impl Stage for PomdpStage {
             .counter("waypoints", plan.waypoints.len() as f64)
             .counter("value", plan.initial_value)
             .counter("reach_tests", built.timings.reach_tests as f64);
+        let max_step = plan
+            .waypoints
+            .windows(2)
+            .map(|w| {
+                w[0].cell
+                    .iter()
+                    .zip(&w[1].cell)
+                    .map(|(a, b)| (a - b).abs())
+                    .max()
+                    .unwrap_or(0)
+            })
+            .max()
+            .unwrap_or(0);
+        let in_obstacles = plan
+            .waypoints
+            .iter()
+            .filter(|w| built.nodes[w.node].obstacle)
+            .count();
+        report = report
+            .counter("max_waypoint_step", max_step as f64)
+            .counter("obstacle_waypoints", in_obstacles as f64);
         if let Some(stats) = &plan.stats {
             report = report.counter("iterations", stats.iterations as f64);
         }
