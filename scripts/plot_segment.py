@@ -44,7 +44,7 @@ def main():
     if resolved.get("goal"):
         g = resolved["goal"]
         ax_c.plot(g[0], g[-1], "g*", ms=14, label="goal")
-    ax_c.set_aspect("equal")
+    ax_c.set_aspect("equal", adjustable="datalim")
     ax_c.set_xlabel(f"{a} (m)")
     ax_c.set_ylabel(f"{b} (m)")
     ax_c.set_title(f"(c) output path ({table['plan'].iloc[0]} plan)")

@@ -33,6 +33,9 @@ done
 "$python" scripts/check_outputs.py "$out"
 "$python" scripts/plot_stage_times.py "$out" --output "$out/stage_times.png"
 "$python" scripts/plot_fig4.py "$out"/srs_draco_ci/runs/*/ --output "$out/fig4.png"
+"$python" scripts/plot_fig5a.py "$out"/pomdp_draco_ci/runs/*/ --output "$out/fig5a.png"
+"$python" scripts/plot_fig5a.py "$out"/valkyrie_ci/runs/*/ --output "$out/fig5a_valkyrie.png"
+"$python" scripts/plot_segment.py "$out"/draco_segment_ci/runs/*/ --output "$out/fig5cd.png"
 
 echo "== regression check against results/baselines"
 # Counters must match exactly; timings are calibrated ratios, with a generous threshold on a
