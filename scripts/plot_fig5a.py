@@ -79,7 +79,7 @@ def main():
     ax.set_xlabel(f"output {a} (m)")
     ax.set_ylabel(f"output {b} (m)")
     ax.set_title(f"POMDP: {len(pomdp['nodes'])} nodes, status {pomdp['status']}, "
-                 f"value {pomdp['value']:.3g}")
+                 f"value {pomdp['value']:.3g}" + (" (x-z projection)" if dim == 3 else ""))
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(args.output, dpi=120)

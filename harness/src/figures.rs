@@ -329,9 +329,10 @@ fn fig5a(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
         .chain(goal)
         .collect();
     let caption = format!(
-        "POMDP: {} nodes, {} waypoints",
+        "POMDP: {} nodes, {} waypoints{}",
         ctx.pomdp_nodes.len(),
-        ctx.waypoints.len()
+        ctx.waypoints.len(),
+        if dim == 3 { " (x-z projection)" } else { "" }
     );
     let mut chart = axes(
         &root,
