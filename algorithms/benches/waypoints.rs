@@ -1,9 +1,18 @@
-//! The Draco-like waypoint stage: building the ~40-node 2-D model (including the reach tests)
-//! and solving it with PBVI, and QMDP as the baseline.
+//! The Draco waypoint stage: building the ~40-node 2-D model (including the reach tests) and
+//! solving it with PBVI, and QMDP as the baseline. `waypoints_draco` runs on a synthetic
+//! Draco-like sample set; `waypoints_draco_srs` on a real Draco SRS (10^5 samples, the main
+//! job's `eps_y` and obstacles) with the robot's short-horizon eq. 14 reach test, a fresh oracle
+//! (no cached state maps) per iteration: the whole stage as `ctbench run` executes it.
 
+use algorithms::srs::{run_srs, OutputMap, SrsProblem, SrsSettings};
 use algorithms::waypoints::synthetic::{draco_like_scene, draco_like_settings};
-use algorithms::waypoints::{plan, WaypointModel, WaypointSettings, WaypointSolver};
+use algorithms::waypoints::{
+    plan, Obstacle, ShortHorizonOracle, WaypointModel, WaypointScene, WaypointSettings,
+    WaypointSolver,
+};
 use criterion::{criterion_group, criterion_main, Criterion};
+use nalgebra::DVector;
+use robots::{load_robot, Contact, RobotRequest, WrenchCone};
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
@@ -29,5 +38,64 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+fn bench_real_srs(c: &mut Criterion) {
+    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
+    let q_init = DVector::from_vec(vec![0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
+    let cone = WrenchCone::Planar {
+        friction: 0.4,
+        half_length: 0.1,
+    };
+    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q_init).unwrap()];
+    let output = OutputMap::FramePosition {
+        frame: model.frame_id("body").unwrap(),
+        axes: vec![0, 2],
+    };
+    let mut mean = DVector::zeros(12);
+    mean.rows_mut(0, 6).copy_from(&q_init);
+    let pi = std::f64::consts::PI;
+    let problem = SrsProblem {
+        model: &model,
+        contacts: &contacts,
+        mean,
+        variance: DVector::from_fn(12, |i, _| if i < 6 { pi } else { 2.0 * pi }),
+        output: output.clone(),
+    };
+    let srs_settings = SrsSettings {
+        samples: 100_000,
+        ..SrsSettings::default()
+    };
+    let srs = run_srs(&problem, &srs_settings, 0).unwrap();
+    let flat: Vec<f64> = srs.outputs.iter().flat_map(|y| y.iter().copied()).collect();
+    let start = output.eval(&model, &mut robots::Data::new(&model), &q_init);
+    let obstacle = |name: &str, min: [f64; 2], max: [f64; 2]| Obstacle::Box {
+        name: name.into(),
+        min: min.to_vec(),
+        max: max.to_vec(),
+    };
+    let scene = WaypointScene {
+        start: start.iter().copied().collect(),
+        goal: vec![0.51, 0.52],
+        obstacles: vec![
+            obstacle("table", [0.40, 0.40], [0.46, 0.46]),
+            obstacle("chair", [0.46, 0.33], [0.52, 0.38]),
+        ],
+    };
+    let settings = WaypointSettings {
+        eps_y: 0.019,
+        ..WaypointSettings::default()
+    };
+    let mut group = c.benchmark_group("waypoints_draco_srs");
+    group.sample_size(10);
+    group.bench_function("build_and_solve_pbvi", |b| {
+        b.iter(|| {
+            let oracle = ShortHorizonOracle::new(&model, &contacts, &output, &srs.states, 0.05);
+            let m =
+                WaypointModel::build_flat(2, black_box(&flat), &oracle, &scene, &settings).unwrap();
+            plan(&m, &settings).unwrap()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench, bench_real_srs);
 criterion_main!(benches);
