@@ -391,13 +391,22 @@ fn fig5cd(ctx: &RunContext, path: &Path) -> Result<()> {
     let root = BitMapBackend::new(path, (1600, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let (left, right) = root.split_horizontally(750);
-    let outputs: Vec<(f64, f64)> = traj
-        .segments
-        .iter()
-        .flat_map(|s| s.outputs.iter().map(|y| (y[a], y[b])))
-        .collect();
+    let path_of = |segments: &[algorithms::trajopt::SegmentResult]| -> Vec<(f64, f64)> {
+        segments
+            .iter()
+            .flat_map(|s| s.outputs.iter().map(|y| (y[a], y[b])))
+            .collect()
+    };
+    let outputs = path_of(&traj.segments);
+    let others: Vec<(&str, Vec<(f64, f64)>)> =
+        traj.others.iter().map(|(p, s)| (*p, path_of(s))).collect();
     let targets: Vec<(f64, f64)> = traj.targets.iter().map(|t| (t[a], t[b])).collect();
-    let all = || outputs.iter().chain(targets.iter());
+    let all = || {
+        outputs
+            .iter()
+            .chain(targets.iter())
+            .chain(others.iter().flat_map(|(_, p)| p.iter()))
+    };
     let mut chart = axes(
         &left,
         &format!("(c) output path, {} plan", traj.plan),
@@ -423,8 +432,21 @@ fn fig5cd(ctx: &RunContext, path: &Path) -> Result<()> {
             ELLIPSE.stroke_width(2),
         )))
         .map_err(err)?
-        .label("f_y(q_k)")
+        .label(format!("f_y(q_k), {} plan", traj.plan))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ELLIPSE.stroke_width(2)));
+    for (plan, path) in &others {
+        let color = RGBColor(230, 140, 20);
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                path.clone(),
+                color.stroke_width(2),
+            )))
+            .map_err(err)?
+            .label(format!("f_y(q_k), {plan} plan"))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+    }
     chart
         .draw_series(targets.iter().map(|&p| Circle::new(p, 4, PATH.filled())))
         .map_err(err)?

@@ -148,6 +148,8 @@ pub struct Trajectory {
     pub plan: &'static str,
     pub dt: f64,
     pub segments: Vec<SegmentResult>,
+    /// The other plans that ran (`compare`: the single NLP), drawn beside it.
+    pub others: Vec<(&'static str, Vec<SegmentResult>)>,
     /// The segments' targets.
     pub targets: Vec<DVector<f64>>,
     pub joint_names: Vec<String>,
@@ -391,6 +393,10 @@ impl Stage for NlpStage {
             plan,
             dt: s.dt,
             segments: shown.segments.clone(),
+            others: runs[1..]
+                .iter()
+                .map(|(p, r)| (*p, r.segments.clone()))
+                .collect(),
             targets: shown_targets,
             joint_names,
         });
