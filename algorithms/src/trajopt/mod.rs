@@ -78,6 +78,7 @@
 //! least-squares QP split of gravity over the contacts under the torque limits and the CWC; eq.
 //! 38 is [`whole_body_torques`]), or interpolate toward an output-shifted configuration.
 
+mod ad;
 mod problem;
 mod start;
 

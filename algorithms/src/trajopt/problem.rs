@@ -4,17 +4,17 @@
 #![allow(clippy::needless_range_loop)]
 
 use nalgebra::{DMatrix, DVector};
-use num_dual::{Dual64, HyperDual64};
 use robots::contact::{contact_dim, Contact};
-use robots::derivatives::jacobian;
-use robots::dynamics::{bias, crba, forward_kinematics, frame_jacobian, frame_placement, Data};
+use robots::dynamics::{forward_kinematics, frame_jacobian, frame_placement, rnea, Data};
+use robots::spatial::Real;
 use robots::Model;
 
+use super::ad::{hessian_block, jacobian_columns, DualH, DualJ};
 use super::{OutputMap, TrajoptSettings};
 use crate::nlp::{NlpProblem, SparsityPattern};
 
 /// Kinematic contact terms without the acceleration pass: `phi(q)`, `J_c(q)`, `W_c(q)`.
-pub(crate) fn contact_kinematics<T: robots::spatial::Real>(
+pub(crate) fn contact_kinematics<T: Real>(
     model: &Model,
     data: &mut Data<T>,
     contacts: &[Contact],
@@ -51,7 +51,7 @@ pub(crate) fn contact_kinematics<T: robots::spatial::Real>(
 }
 
 /// The output `f_y(q)`: selected world coordinates of a frame origin.
-pub(crate) fn output_value<T: robots::spatial::Real>(
+pub(crate) fn output_value<T: Real>(
     model: &Model,
     data: &mut Data<T>,
     output: &OutputMap,
@@ -62,34 +62,7 @@ pub(crate) fn output_value<T: robots::spatial::Real>(
     DVector::from_iterator(output.axes.len(), output.axes.iter().map(|&a| p[a]))
 }
 
-/// Second derivatives `d^2 f / dz_a dz_b` of a scalar function for the listed local index
-/// pairs, by forward-over-forward automatic differentiation (`HyperDual64`): one pass per pair.
-fn hessian_pairs<F>(z: &DVector<f64>, pairs: &[(usize, usize)], mut f: F, out: &mut [f64])
-where
-    F: FnMut(&DVector<HyperDual64>) -> HyperDual64,
-{
-    let mut seeded: DVector<HyperDual64> = z.map(HyperDual64::from);
-    for (e, &(a, b)) in pairs.iter().enumerate() {
-        seeded[a].eps1 = 1.0;
-        seeded[b].eps2 = 1.0;
-        out[e] = f(&seeded).eps1eps2;
-        seeded[a].eps1 = 0.0;
-        seeded[b].eps2 = 0.0;
-    }
-}
-
-/// Lower-triangle pairs `(a, b)`, `a >= b`, of the index set `0..n`.
-fn all_pairs(n: usize) -> Vec<(usize, usize)> {
-    let mut p = Vec::new();
-    for a in 0..n {
-        for b in 0..=a {
-            p.push((a, b));
-        }
-    }
-    p
-}
-
-fn dot<T: robots::spatial::Real>(lambda: &[f64], v: &DVector<T>) -> T {
+fn dot<T: Real>(lambda: &[f64], v: &DVector<T>) -> T {
     let mut s = T::zero();
     for (l, x) in lambda.iter().zip(v.iter()) {
         s += *x * T::from_f64(*l).unwrap();
@@ -165,12 +138,19 @@ pub struct SegmentProblem<'a> {
     terminal_tolerance: Option<f64>,
     guess: Vec<f64>,
     pattern: SparsityPattern,
-    /// The Hessian's pattern and the local pairs of the interval blocks.
     hess_pattern: SparsityPattern,
-    interval_pairs: Vec<(usize, usize)>,
+    /// Local indices (in `[q_k, qd_k, u_k, F_k, qd_{k+1}]`) of the Hessian row blocks of an
+    /// interval: `[q_k, qd_k, F_k, qd_{k+1}]` against `q_k`, and `qd_k` against itself.
+    hess_rows: Vec<usize>,
+    q_local: Vec<usize>,
+    qd_local: Vec<usize>,
+    x_local: Vec<usize>,
+    /// Scratch: the Jacobian and Hessian blocks.
+    jac_buf: DMatrix<f64>,
+    hess_buf: [DMatrix<f64>; 4],
     data: Data<f64>,
-    ddata: Data<Dual64>,
-    hdata: Data<HyperDual64>,
+    jdata: Data<DualJ>,
+    hdata: Data<DualH>,
 }
 
 impl<'a> SegmentProblem<'a> {
@@ -213,13 +193,19 @@ impl<'a> SegmentProblem<'a> {
             guess,
             pattern: SparsityPattern::new(),
             hess_pattern: SparsityPattern::new(),
-            interval_pairs: Vec::new(),
+            hess_rows: (0..2 * nv)
+                .chain(2 * nv + layout.nu..layout.stride() + nv)
+                .collect(),
+            q_local: (0..nv).collect(),
+            qd_local: (nv..2 * nv).collect(),
+            x_local: (0..2 * nv).collect(),
+            jac_buf: DMatrix::zeros(0, 0),
+            hess_buf: std::array::from_fn(|_| DMatrix::zeros(0, 0)),
             data: Data::new(model),
-            ddata: Data::new(model),
+            jdata: Data::new(model),
             hdata: Data::new(model),
         };
         p.pattern = p.build_pattern();
-        p.interval_pairs = p.build_interval_pairs();
         p.hess_pattern = p.build_hessian_pattern();
         p
     }
@@ -291,71 +277,38 @@ impl<'a> SegmentProblem<'a> {
         p
     }
 
-    /// The structurally nonzero second-derivative pairs of the dynamics and cone rows over the
-    /// local `z = [q, qd, u, F, qd1]`: `u` enters linearly; `F` and `qd1` enter bilinearly with
-    /// `q` only (`J_c(q)^T F`, `W_c(q) F`, `M(q) qd1`); `qd` enters `b(q, qd)` (q-qd, qd-qd).
-    fn build_interval_pairs(&self) -> Vec<(usize, usize)> {
-        let l = self.layout;
-        let nv = l.nv;
-        let mut pairs = Vec::new();
-        // Pairs with `a` in `F` or `qd1` (bilinear in `q`) are computed separately, see
-        // `bilinear_gradient`; `u` is linear.
-        for a in 0..2 * nv {
-            for b in 0..=a {
-                let b_is_q = b < nv;
-                let both_qd = a >= nv && a < 2 * nv && b >= nv;
-                if b_is_q || both_qd {
-                    pairs.push((a, b));
-                }
-            }
-        }
-        pairs
-    }
-
-    /// The Hessian pattern, in the order in which [`Self::hessian_values`] writes the entries.
+    /// The Hessian pattern, in the order in which [`Self::hessian_values`] writes the entries:
+    /// per interval `k` the block `[q_k, qd_k, F_k, qd_{k+1}] x q_k` (lower triangle in
+    /// `q_k x q_k`), the block `qd_k x qd_k` (lower triangle), the constant diagonals of the
+    /// `Q_x` and `Q_c` terms; then the block `[q_N, qd_N] x q_N` of the last knot. `u` enters
+    /// linearly, and `F_k`, `qd_{k+1}` only through products with functions of `q_k`, so every
+    /// other block is zero.
     fn build_hessian_pattern(&self) -> SparsityPattern {
         let l = self.layout;
         let nv = l.nv;
         let mut p = SparsityPattern::new();
-        let qpairs = all_pairs(nv);
         for k in 0..l.n {
             let cols = self.dyn_cols(k);
-            for &(a, b) in &self.interval_pairs {
-                p.push(cols[a], cols[b]);
-            }
-            for b in 0..nv {
-                for a in 2 * nv + l.nu..l.stride() + nv {
-                    p.push(cols[a], cols[b]);
+            for (i, &r) in self.hess_rows.iter().enumerate() {
+                for j in 0..nv.min(i + 1) {
+                    p.push(cols[r], cols[j]);
                 }
             }
-            for &(a, b) in &qpairs {
-                p.push(l.q(k + 1) + a, l.q(k + 1) + b);
+            for i in 0..nv {
+                for j in 0..=i {
+                    p.push(l.qd(k) + i, l.qd(k) + j);
+                }
+            }
+            for i in 0..2 * nv {
+                p.push(l.q(k) + i, l.q(k) + i);
+            }
+            for i in 0..l.nc {
+                p.push(l.f(k) + i, l.f(k) + i);
             }
         }
-        // Objective: output terms over q_k, constant diagonals on x_k (k < N) and F_k.
-        for k in 0..=l.n {
-            for &(a, b) in &qpairs {
-                p.push(l.q(k) + a, l.q(k) + b);
-            }
-            if k < l.n {
-                for i in 0..2 * nv {
-                    p.push(l.q(k) + i, l.q(k) + i);
-                }
-                for i in 0..l.nc {
-                    p.push(l.f(k) + i, l.f(k) + i);
-                }
-            }
-        }
-        if self.terminal_velocity {
-            for a in 0..2 * nv {
-                for b in 0..=a.min(nv - 1) {
-                    p.push(l.q(l.n) + a, l.q(l.n) + b);
-                }
-            }
-        }
-        if self.terminal_tolerance.is_some() {
-            for &(a, b) in &qpairs {
-                p.push(l.q(l.n) + a, l.q(l.n) + b);
+        for i in 0..2 * nv {
+            for j in 0..nv.min(i + 1) {
+                p.push(l.q(l.n) + i, l.q(l.n) + j);
             }
         }
         p
@@ -369,39 +322,43 @@ impl<'a> SegmentProblem<'a> {
         cols
     }
 
-    /// Dynamics defect and cone rows of one interval, on any scalar.
-    /// `z = [q_k, qd_k, u_k, F_k, qd_{k+1}]`.
-    fn interval_rows<T: robots::spatial::Real>(
+    /// Dynamics defect and cone rows of one interval, on any scalar, and `phi(q_k)`.
+    /// `z = [q_k, qd_k, u_k, F_k, qd_{k+1}]`. The defect is evaluated as
+    /// `dt (rnea(q_k, qd_k, (qd_{k+1} - qd_k) / dt) - S^T u_k - J_c^T F_k)`, which equals
+    /// `M(q_k) (qd_{k+1} - qd_k) + dt (b - S^T u_k - J_c^T F_k)` (one recursive pass instead of
+    /// `M` and `b`).
+    fn interval_rows<T: Real>(
         model: &Model,
         contacts: &[Contact],
         data: &mut Data<T>,
         l: &Layout,
         dt: f64,
         z: &DVector<T>,
-    ) -> DVector<T> {
+    ) -> (DVector<T>, DVector<T>) {
         let nv = l.nv;
         let q = z.rows(0, nv).into_owned();
         let qd = z.rows(nv, nv).into_owned();
         let u = z.rows(2 * nv, l.nu).into_owned();
         let f = z.rows(2 * nv + l.nu, l.nc).into_owned();
         let qd1 = z.rows(l.stride(), nv).into_owned();
-        let (_, jc, w) = contact_kinematics(model, data, contacts, &q);
-        let b = bias(model, data, &q, &qd).clone();
-        let m = crba(model, data, &q).clone();
         let dtt = T::from_f64(dt).unwrap();
+        let qdd = (qd1 - &qd) / dtt;
+        let id = rnea(model, data, &q, &qd, &qdd).clone();
+        let (phi, jc, w) = contact_kinematics(model, data, contacts, &q);
         let tau = robots::discrete::actuation(model, &u) + jc.transpose() * &f;
-        let defect = m * (qd1 - &qd) + (b - tau) * dtt;
+        let defect = (id - tau) * dtt;
         let cone = w * f;
         let mut out = DVector::zeros(nv + l.nw);
         out.rows_mut(0, nv).copy_from(&defect);
         out.rows_mut(nv, l.nw).copy_from(&cone);
-        out
+        (out, phi)
     }
 
     /// The gradient of `lambda_d^T (dynamics rows) + lambda_w^T (cone rows)` with respect to
-    /// `[F_k, qd_{k+1}]`, as a function of `q_k` alone: `[W_c(q)^T lambda_w - dt J_c(q)
-    /// lambda_d; M(q) lambda_d]`. Its `q`-Jacobian is the bilinear Hessian block.
-    fn bilinear_gradient<T: robots::spatial::Real>(
+    /// `[F_k, qd_{k+1}]`, a function of `q_k` alone: `[W_c(q)^T lambda_w - dt J_c(q) lambda_d;
+    /// M(q) lambda_d]`, with `M lambda_d = rnea(q, 0, lambda_d) - rnea(q, 0, 0)`. Its
+    /// `q`-Jacobian is the bilinear Hessian block.
+    fn bilinear_gradient<T: Real>(
         model: &Model,
         contacts: &[Contact],
         data: &mut Data<T>,
@@ -411,29 +368,51 @@ impl<'a> SegmentProblem<'a> {
         q: &DVector<T>,
     ) -> DVector<T> {
         let (_, jc, w) = contact_kinematics(model, data, contacts, q);
-        let ld =
-            DVector::from_iterator(lam_d.len(), lam_d.iter().map(|&v| T::from_f64(v).unwrap()));
-        let lw =
-            DVector::from_iterator(lam_w.len(), lam_w.iter().map(|&v| T::from_f64(v).unwrap()));
+        let lift =
+            |v: &[f64]| DVector::from_iterator(v.len(), v.iter().map(|&x| T::from_f64(x).unwrap()));
+        let (ld, lw) = (lift(lam_d), lift(lam_w));
         let gf = w.transpose() * lw - jc * &ld * T::from_f64(dt).unwrap();
-        let m = crba(model, data, q).clone();
-        let gv = m * ld;
+        let zero = DVector::zeros(q.len());
+        let g = rnea(model, data, q, &zero, &zero).clone();
+        let gv = rnea(model, data, q, &zero, &ld) - g;
         let mut out = DVector::zeros(gf.len() + gv.len());
         out.rows_mut(0, gf.len()).copy_from(&gf);
         out.rows_mut(gf.len(), gv.len()).copy_from(&gv);
         out
     }
 
-    fn dyn_local(&self, x: &[f64], k: usize) -> DVector<f64> {
-        let cols = self.dyn_cols(k);
-        DVector::from_iterator(cols.len(), cols.iter().map(|&c| x[c]))
+    /// `sum_i Q_y,i (y^f_i - f_y,i(q))^2`.
+    fn output_cost<T: Real>(
+        model: &Model,
+        data: &mut Data<T>,
+        output: &OutputMap,
+        target: &DVector<f64>,
+        qy: &DVector<f64>,
+        q: &DVector<T>,
+    ) -> T {
+        let y = output_value(model, data, output, q);
+        let mut s = T::zero();
+        for i in 0..y.len() {
+            let e = T::from_f64(target[i]).unwrap() - y[i];
+            s += e * e * T::from_f64(qy[i]).unwrap();
+        }
+        s
+    }
+
+    /// `[q_k, qd_k, u_k, F_k, qd_{k+1}]` from the decision vector.
+    fn dyn_local(l: &Layout, x: &[f64], k: usize) -> DVector<f64> {
+        let (a, b) = (l.q(k), l.qd(k + 1));
+        DVector::from_iterator(
+            l.stride() + l.nv,
+            x[a..a + l.stride()].iter().chain(&x[b..b + l.nv]).copied(),
+        )
     }
 
     fn q_at(&self, x: &[f64], k: usize) -> DVector<f64> {
         DVector::from_column_slice(&x[self.layout.q(k)..self.layout.q(k) + self.layout.nv])
     }
 
-    fn terminal_velocity_rows<T: robots::spatial::Real>(
+    fn terminal_velocity_rows<T: Real>(
         model: &Model,
         contacts: &[Contact],
         data: &mut Data<T>,
@@ -456,17 +435,19 @@ impl<'a> SegmentProblem<'a> {
         let mut total = 0.0;
         for k in 0..=l.n {
             // Output error: e_y = y^f - f_y(q_k), running (k < N) and final (k = N).
-            let q = self.q_at(x, k);
-            let (y, jy) = if grad.is_some() {
-                let (model, output, dd) = (self.model, self.output, &mut self.ddata);
-                jacobian(&q, |qd: &DVector<Dual64>| {
-                    output_value(model, dd, output, qd)
-                })
-            } else {
-                (
-                    output_value(self.model, &mut self.data, self.output, &q),
-                    DMatrix::zeros(0, 0),
+            let qs = &x[l.q(k)..l.q(k) + nv];
+            let jy = &mut self.jac_buf;
+            let y = if grad.is_some() {
+                let (model, output, dd) = (self.model, self.output, &mut self.jdata);
+                jacobian_columns(
+                    qs,
+                    &self.q_local,
+                    |qd| output_value(model, dd, output, qd),
+                    jy,
                 )
+            } else {
+                let q = DVector::from_column_slice(qs);
+                output_value(self.model, &mut self.data, self.output, &q)
             };
             let e = &self.target - &y;
             for i in 0..l.ny {
@@ -583,8 +564,8 @@ impl NlpProblem for SegmentProblem<'_> {
             for i in 0..nv {
                 g[r0 + i] = x[l.q(k + 1) + i] - x[l.q(k) + i] - self.dt * x[l.qd(k + 1) + i];
             }
-            let z = self.dyn_local(x, k);
-            let rows =
+            let z = Self::dyn_local(&l, x, k);
+            let (rows, _) =
                 Self::interval_rows(self.model, self.contacts, &mut self.data, &l, self.dt, &z);
             g[r0 + nv..r0 + 2 * nv + l.nw].copy_from_slice(rows.as_slice());
             let q1 = self.q_at(x, k + 1);
@@ -618,111 +599,111 @@ impl NlpProblem for SegmentProblem<'_> {
     fn hessian_values(&mut self, x: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
         let l = self.layout;
         let (nv, nc, nw) = (l.nv, l.nc, l.nw);
-        let qpairs = all_pairs(nv);
         let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
-        let zs: Vec<DVector<f64>> = (0..l.n).map(|k| self.dyn_local(x, k)).collect();
-        let hd = &mut self.hdata;
+        let (target, qy) = (&self.target, &self.qy);
+        let (hd, jd) = (&mut self.hdata, &mut self.jdata);
+        let [ha, hb, hc, jb] = &mut self.hess_buf;
+        let (q_loc, qd_loc) = (&self.q_local, &self.qd_local);
         let mut e = 0;
         for k in 0..l.n {
             let r0 = k * l.rows_per_step();
-            let z = &zs[k];
-            let lam = &lambda[r0 + nv..r0 + 2 * nv + nw];
-            let np = self.interval_pairs.len();
-            hessian_pairs(
-                z,
-                &self.interval_pairs,
-                |zh| dot(lam, &Self::interval_rows(model, contacts, hd, &l, dt, zh)),
-                &mut values[e..e + np],
-            );
-            e += np;
-            let qk = z.rows(0, nv).into_owned();
-            let (lam_d, lam_w) = lam.split_at(nv);
-            let dd = &mut self.ddata;
-            let (_, jb) = jacobian(&qk, |qd: &DVector<Dual64>| {
-                Self::bilinear_gradient(model, contacts, dd, dt, lam_d, lam_w, qd)
-            });
-            for b in 0..nv {
-                for a in 0..nc + nv {
-                    values[e] = jb[(a, b)];
-                    e += 1;
-                }
-            }
-            let q1 = DVector::from_column_slice(&x[l.q(k + 1)..l.q(k + 1) + nv]);
-            let lam = &lambda[r0 + 2 * nv + nw..r0 + l.rows_per_step()];
-            hessian_pairs(
-                &q1,
-                &qpairs,
-                |qh| dot(lam, &contact_kinematics(model, hd, contacts, qh).0),
-                &mut values[e..e + qpairs.len()],
-            );
-            e += qpairs.len();
-        }
-        for k in 0..=l.n {
-            let q = DVector::from_column_slice(&x[l.q(k)..l.q(k) + nv]);
-            let target = &self.target;
-            let qy = &self.qy;
-            hessian_pairs(
-                &q,
-                &qpairs,
+            let z = Self::dyn_local(&l, x, k);
+            let zs = z.as_slice();
+            let lam_d = &lambda[r0 + nv..r0 + 2 * nv];
+            let lam_w = &lambda[r0 + 2 * nv..r0 + 2 * nv + nw];
+            // The contact row of interval k - 1 is phi(q_k).
+            let lam_phi = &lambda[r0.saturating_sub(nc)..r0];
+            let f = &x[l.f(k)..l.f(k) + nc];
+            let qs = &x[l.q(k)..l.q(k) + nv];
+            let inertial = |hd: &mut Data<DualH>, zh: &DVector<DualH>| {
+                let q = zh.rows(0, nv).into_owned();
+                let qd = zh.rows(nv, nv).into_owned();
+                let dtt = DualH::from(dt);
+                let qdd = (zh.rows(l.stride(), nv) - &qd) / dtt;
+                dot(lam_d, rnea(model, hd, &q, &qd, &qdd)) * dtt
+            };
+            hessian_block(zs, &self.x_local, q_loc, |zh| inertial(hd, zh), ha);
+            hessian_block(zs, qd_loc, qd_loc, |zh| inertial(hd, zh), hb);
+            hessian_block(
+                qs,
+                q_loc,
+                q_loc,
                 |qh| {
-                    let y = output_value(model, hd, output, qh);
-                    let mut s = HyperDual64::from(0.0);
-                    for i in 0..y.len() {
-                        let ei = HyperDual64::from(target[i]) - y[i];
-                        s += ei * ei * (sigma * qy[i]);
-                    }
-                    s
+                    let (phi, jc, w) = contact_kinematics(model, hd, contacts, qh);
+                    let fh = DVector::from_iterator(nc, f.iter().map(|&v| DualH::from(v)));
+                    let wrench = dot(lam_w, &(w * &fh)) - dot(lam_d, &(jc.transpose() * &fh)) * dt;
+                    wrench
+                        + dot(lam_phi, &phi)
+                        + Self::output_cost(model, hd, output, target, qy, qh) * sigma
                 },
-                &mut values[e..e + qpairs.len()],
+                hc,
             );
-            e += qpairs.len();
-            if k < l.n {
-                for i in 0..2 * nv {
-                    values[e] = 2.0 * sigma * self.qx[i];
-                    e += 1;
-                }
-                // F_k; the final wrench term F_f = F_{N-1} doubles the last one.
-                let w = if k + 1 == l.n { 4.0 } else { 2.0 };
-                for i in 0..nc {
-                    values[e] = w * sigma * self.qc[i];
+            jacobian_columns(
+                qs,
+                q_loc,
+                |qd| Self::bilinear_gradient(model, contacts, jd, dt, lam_d, lam_w, qd),
+                jb,
+            );
+            for i in 0..self.hess_rows.len() {
+                for j in 0..nv.min(i + 1) {
+                    values[e] = if i < nv {
+                        ha[(i, j)] + hc[(i, j)]
+                    } else if i < 2 * nv {
+                        ha[(i, j)]
+                    } else {
+                        jb[(i - 2 * nv, j)]
+                    };
                     e += 1;
                 }
             }
-        }
-        let mut r = l.n * l.rows_per_step();
-        if self.terminal_velocity {
-            let z = DVector::from_column_slice(&x[l.q(l.n)..l.q(l.n) + 2 * nv]);
-            let mut pairs = Vec::new();
-            for a in 0..2 * nv {
-                for b in 0..=a.min(nv - 1) {
-                    pairs.push((a, b));
+            for i in 0..nv {
+                for j in 0..=i {
+                    values[e] = hb[(i, j)];
+                    e += 1;
                 }
             }
-            let lam = &lambda[r..r + nc];
-            hessian_pairs(
-                &z,
-                &pairs,
-                |zh| {
-                    dot(
-                        lam,
-                        &Self::terminal_velocity_rows(model, contacts, hd, nv, zh),
-                    )
-                },
-                &mut values[e..e + pairs.len()],
-            );
-            e += pairs.len();
-            r += nc;
+            for i in 0..2 * nv {
+                values[e] = 2.0 * sigma * self.qx[i];
+                e += 1;
+            }
+            // F_k; the final wrench term F_f = F_{N-1} doubles the last one.
+            let w = if k + 1 == l.n { 4.0 } else { 2.0 };
+            for i in 0..nc {
+                values[e] = w * sigma * self.qc[i];
+                e += 1;
+            }
         }
-        if self.terminal_tolerance.is_some() {
-            let q = DVector::from_column_slice(&x[l.q(l.n)..l.q(l.n) + nv]);
-            let lam = &lambda[r..r + l.ny];
-            hessian_pairs(
-                &q,
-                &qpairs,
-                |qh| dot(lam, &output_value(model, hd, output, qh)),
-                &mut values[e..e + qpairs.len()],
-            );
-            e += qpairs.len();
+        // The last knot: sigma e_y^T Q_y e_y + lambda_phi^T phi(q_N) and the terminal rows.
+        let rn = l.n * l.rows_per_step();
+        let (tv, tt) = (self.terminal_velocity, self.terminal_tolerance.is_some());
+        let zn = &x[l.q(l.n)..l.q(l.n) + 2 * nv];
+        let rows: Vec<usize> = (0..2 * nv).collect();
+        hessian_block(
+            zn,
+            &rows,
+            &self.q_local,
+            |zh| {
+                let q = zh.rows(0, nv).into_owned();
+                let qd = zh.rows(nv, nv).into_owned();
+                let (phi, jc, _) = contact_kinematics(model, hd, contacts, &q);
+                let mut s = dot(&lambda[rn - nc..rn], &phi);
+                let mut r = rn;
+                if tv {
+                    s += dot(&lambda[r..r + nc], &(jc * qd));
+                    r += nc;
+                }
+                if tt {
+                    s += dot(&lambda[r..r + l.ny], &output_value(model, hd, output, &q));
+                }
+                s + Self::output_cost(model, hd, output, target, qy, &q) * sigma
+            },
+            ha,
+        );
+        for i in 0..2 * nv {
+            for j in 0..nv.min(i + 1) {
+                values[e] = ha[(i, j)];
+                e += 1;
+            }
         }
         debug_assert_eq!(e, values.len());
     }
@@ -731,19 +712,25 @@ impl NlpProblem for SegmentProblem<'_> {
         let l = self.layout;
         let (nv, nc, nw) = (l.nv, l.nc, l.nw);
         let nz = l.stride() + nv;
+        let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
+        let dd = &mut self.jdata;
+        let jz = &mut self.jac_buf;
+        let all: Vec<usize> = (0..nz).collect();
         let mut e = 0;
         for k in 0..l.n {
             for _ in 0..nv {
                 values[e] = -1.0;
                 values[e + 1] = 1.0;
-                values[e + 2] = -self.dt;
+                values[e + 2] = -dt;
                 e += 3;
             }
-            let z = self.dyn_local(x, k);
-            let (model, contacts, dt, dd) = (self.model, self.contacts, self.dt, &mut self.ddata);
-            let (_, jz) = jacobian(&z, |zd: &DVector<Dual64>| {
-                Self::interval_rows(model, contacts, dd, &l, dt, zd)
-            });
+            let z = Self::dyn_local(&l, x, k);
+            jacobian_columns(
+                z.as_slice(),
+                &all,
+                |zd| Self::interval_rows(model, contacts, dd, &l, dt, zd).0,
+                jz,
+            );
             for i in 0..nv {
                 for c in 0..nz {
                     values[e] = jz[(i, c)];
@@ -760,39 +747,44 @@ impl NlpProblem for SegmentProblem<'_> {
                     e += 1;
                 }
             }
-            let q1 = DVector::from_column_slice(&x[l.q(k + 1)..l.q(k + 1) + nv]);
-            let (_, jp) = jacobian(&q1, |qd: &DVector<Dual64>| {
-                contact_kinematics(model, &mut *dd, contacts, qd).0
-            });
+            jacobian_columns(
+                &x[l.q(k + 1)..l.q(k + 1) + nv],
+                &self.q_local,
+                |qd| contact_kinematics(model, dd, contacts, qd).0,
+                jz,
+            );
             for i in 0..nc {
                 for j in 0..nv {
-                    values[e] = jp[(i, j)];
+                    values[e] = jz[(i, j)];
                     e += 1;
                 }
             }
         }
-        let (model, contacts, output, dd) =
-            (self.model, self.contacts, self.output, &mut self.ddata);
+        let zn = &x[l.q(l.n)..l.q(l.n) + 2 * nv];
         if self.terminal_velocity {
-            let z = DVector::from_column_slice(&x[l.q(l.n)..l.q(l.n) + 2 * nv]);
-            let (_, jv) = jacobian(&z, |zd: &DVector<Dual64>| {
-                Self::terminal_velocity_rows(model, contacts, dd, nv, zd)
-            });
+            jacobian_columns(
+                zn,
+                &all[..2 * nv],
+                |zd| Self::terminal_velocity_rows(model, contacts, dd, nv, zd),
+                jz,
+            );
             for i in 0..nc {
                 for j in 0..2 * nv {
-                    values[e] = jv[(i, j)];
+                    values[e] = jz[(i, j)];
                     e += 1;
                 }
             }
         }
         if self.terminal_tolerance.is_some() {
-            let q = DVector::from_column_slice(&x[l.q(l.n)..l.q(l.n) + nv]);
-            let (_, jy) = jacobian(&q, |qd: &DVector<Dual64>| {
-                output_value(model, dd, output, qd)
-            });
+            jacobian_columns(
+                &zn[..nv],
+                &self.q_local,
+                |qd| output_value(model, dd, output, qd),
+                jz,
+            );
             for i in 0..l.ny {
                 for j in 0..nv {
-                    values[e] = jy[(i, j)];
+                    values[e] = jz[(i, j)];
                     e += 1;
                 }
             }
