@@ -1,23 +1,21 @@
-//! Chunked forward-mode derivatives on fixed-size vector dual numbers.
+//! Forward-mode derivatives for the transcription.
 //!
-//! A Jacobian over `p` chosen inputs takes `ceil(p / CHUNK)` passes of [`DualJ`] (`CHUNK`
-//! directions per pass); a block of second derivatives over `r` row inputs and `c` column inputs
-//! takes `ceil(r / CHUNK) ceil(c / CHUNK)` passes of [`DualH`] (`HyperDualVec`: one direction set
-//! on `eps1`, one on `eps2`, the `CHUNK x CHUNK` partial Hessian in `eps1eps2`). The chunk width
-//! is fixed at compile time so that the numbers are `Copy` (the dynamics routines need it) and
-//! live on the stack; any input count works, the last chunk is shorter.
+//! A Jacobian over `p` chosen inputs takes `ceil(p / CHUNK)` passes of [`DualJ`], a fixed-size
+//! vector dual number with `CHUNK` directions per pass (fixed at compile time so that the number
+//! is `Copy`, which the dynamics routines need; any input count works, the last chunk is
+//! shorter). Second derivatives use scalar hyper-dual numbers, one pass per lower-triangle pair:
+//! measured on the Draco transcription, num-dual's vector hyper-dual numbers
+//! (`HyperDualVec<6, 6>`, 36 entries per pass) cost about as much per entry as the scalar ones
+//! and more per pass than the 21 scalar passes of a `6 x 6` block.
 
-use nalgebra::{DMatrix, DVector};
-use num_dual::{DualSVec64, HyperDualSVec64};
+use nalgebra::{DMatrix, DMatrixViewMut, DVector};
+use num_dual::{DualSVec64, HyperDual64};
 
 /// The number of directions per pass (Draco's `nv`).
 pub(crate) const CHUNK: usize = 6;
 
 /// The scalar of the Jacobian passes.
 pub(crate) type DualJ = DualSVec64<CHUNK>;
-
-/// The scalar of the Hessian passes.
-pub(crate) type DualH = HyperDualSVec64<CHUNK, CHUNK>;
 
 /// `out[(i, j)] = d f_i / d z[idx[j]]` at `z` (`out` is resized to `m x idx.len()`); returns
 /// `f(z)`.
@@ -53,37 +51,23 @@ where
     value
 }
 
-/// `out[(i, j)] = d^2 f / dz[rows[i]] dz[cols[j]]` at `z` for a scalar `f` (`out` is resized to
-/// `rows.len() x cols.len()`).
-pub(crate) fn hessian_block<F>(
-    z: &[f64],
-    rows: &[usize],
-    cols: &[usize],
-    mut f: F,
-    out: &mut DMatrix<f64>,
-) where
-    F: FnMut(&DVector<DualH>) -> DualH,
+/// The symmetric `n x n` Hessian of a scalar `f` at `z` (`n = z.len()`) by scalar
+/// forward-over-forward passes (`HyperDual64`), one per lower-triangle pair: cheaper than the
+/// vector numbers per entry when `f` is long and `n` small.
+pub(crate) fn hessian_pairs<F>(z: &[f64], mut f: F, out: &mut DMatrixViewMut<f64>)
+where
+    F: FnMut(&DVector<HyperDual64>) -> HyperDual64,
 {
-    out.resize_mut(rows.len(), cols.len(), 0.0);
-    let mut zh: DVector<DualH> = DVector::from_iterator(z.len(), z.iter().map(|&v| v.into()));
-    for (a, rch) in rows.chunks(CHUNK).enumerate() {
-        for (b, cch) in cols.chunks(CHUNK).enumerate() {
-            for (j, &i) in rch.iter().enumerate() {
-                zh[i] = zh[i].derivative1(j);
-            }
-            for (j, &i) in cch.iter().enumerate() {
-                zh[i] = zh[i].derivative2(j);
-            }
-            let y = f(&zh);
-            for i in 0..rch.len() {
-                for j in 0..cch.len() {
-                    out[(a * CHUNK + i, b * CHUNK + j)] =
-                        y.eps1eps2.0.as_ref().map_or(0.0, |h| h[(i, j)]);
-                }
-            }
-            for &i in rch.iter().chain(cch) {
-                zh[i] = z[i].into();
-            }
+    let mut zh: DVector<HyperDual64> = DVector::from_iterator(z.len(), z.iter().map(|&v| v.into()));
+    for a in 0..z.len() {
+        for b in 0..=a {
+            zh[a].eps1 = 1.0;
+            zh[b].eps2 = 1.0;
+            let h = f(&zh).eps1eps2;
+            out[(a, b)] = h;
+            out[(b, a)] = h;
+            zh[a].eps1 = 0.0;
+            zh[b].eps2 = 0.0;
         }
     }
 }
@@ -108,14 +92,17 @@ mod tests {
         assert!((jac[(0, 7)] - z[7].cos()).abs() < 1e-15);
         assert!((jac[(1, 8)] - z[3]).abs() < 1e-15);
         assert_eq!(jac[(1, 0)], 0.0);
-        let mut h = DMatrix::zeros(0, 0);
-        let rows = [7, 0, 3];
-        let cols = [0, 1, 7, 8, 2, 4, 5];
-        hessian_block(&z, &rows, &cols, |zh| f(zh)[0] + f(zh)[1] * 2.0, &mut h);
-        assert!((h[(0, 2)] + z[7].sin()).abs() < 1e-15);
-        assert!((h[(1, 0)] - 2.0 * z[1]).abs() < 1e-15);
-        assert!((h[(1, 1)] - 2.0 * z[0]).abs() < 1e-15);
-        assert!((h[(2, 3)] - 2.0).abs() < 1e-15);
-        assert_eq!(h[(2, 0)], 0.0);
+        let mut h = DMatrix::zeros(9, 9);
+        hessian_pairs(
+            &z,
+            |zh| f(zh)[0] + f(zh)[1] * 2.0,
+            &mut h.view_mut((0, 0), (9, 9)),
+        );
+        assert!((h[(7, 7)] + z[7].sin()).abs() < 1e-15);
+        assert!((h[(0, 1)] - 2.0 * z[0]).abs() < 1e-15);
+        assert!((h[(1, 0)] - 2.0 * z[0]).abs() < 1e-15);
+        assert!((h[(0, 0)] - 2.0 * z[1]).abs() < 1e-15);
+        assert!((h[(8, 3)] - 2.0).abs() < 1e-15);
+        assert_eq!(h[(3, 0)], 0.0);
     }
 }

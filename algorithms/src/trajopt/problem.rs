@@ -9,7 +9,9 @@ use robots::dynamics::{forward_kinematics, frame_jacobian, frame_placement, rnea
 use robots::spatial::Real;
 use robots::Model;
 
-use super::ad::{hessian_block, jacobian_columns, DualH, DualJ};
+use num_dual::HyperDual64;
+
+use super::ad::{hessian_pairs, jacobian_columns, DualJ};
 use super::{OutputMap, TrajoptSettings};
 use crate::nlp::{NlpProblem, SparsityPattern};
 
@@ -143,14 +145,12 @@ pub struct SegmentProblem<'a> {
     /// interval: `[q_k, qd_k, F_k, qd_{k+1}]` against `q_k`, and `qd_k` against itself.
     hess_rows: Vec<usize>,
     q_local: Vec<usize>,
-    qd_local: Vec<usize>,
-    x_local: Vec<usize>,
     /// Scratch: the Jacobian and Hessian blocks.
     jac_buf: DMatrix<f64>,
     hess_buf: [DMatrix<f64>; 4],
     data: Data<f64>,
     jdata: Data<DualJ>,
-    hdata: Data<DualH>,
+    hdata: Data<HyperDual64>,
 }
 
 impl<'a> SegmentProblem<'a> {
@@ -197,8 +197,6 @@ impl<'a> SegmentProblem<'a> {
                 .chain(2 * nv + layout.nu..layout.stride() + nv)
                 .collect(),
             q_local: (0..nv).collect(),
-            qd_local: (nv..2 * nv).collect(),
-            x_local: (0..2 * nv).collect(),
             jac_buf: DMatrix::zeros(0, 0),
             hess_buf: std::array::from_fn(|_| DMatrix::zeros(0, 0)),
             data: Data::new(model),
@@ -379,6 +377,66 @@ impl<'a> SegmentProblem<'a> {
         out.rows_mut(0, gf.len()).copy_from(&gf);
         out.rows_mut(gf.len(), gv.len()).copy_from(&gv);
         out
+    }
+
+    /// `dt lambda_d^T rnea(q, qd, (qd1 - qd) / dt)`.
+    fn inertial<T: Real>(
+        model: &Model,
+        data: &mut Data<T>,
+        dt: f64,
+        lam_d: &[f64],
+        q: &DVector<T>,
+        qd: &DVector<T>,
+        qd1: &DVector<T>,
+    ) -> T {
+        let dtt = T::from_f64(dt).unwrap();
+        let qdd = (qd1 - qd) / dtt;
+        dot(lam_d, rnea(model, data, q, qd, &qdd)) * dtt
+    }
+
+    /// The `qd_k x qd_k` block of `h(qd_k) = dt lambda_d^T rnea(q_k, qd_k, (qd_{k+1} - qd_k) /
+    /// dt)`. Inverse dynamics of a tree of one-degree-of-freedom joints is a quadratic polynomial
+    /// in the velocity and affine in the acceleration, so `h` is quadratic in `qd_k` and its
+    /// second differences are exact: `h(v + e_i + e_j) - h(v + e_i) - h(v + e_j) + h(v) = H_ij`
+    /// (`i = j` included), `1 + nv + nv (nv + 1) / 2` evaluations in `f64`.
+    fn velocity_hessian(
+        model: &Model,
+        data: &mut Data<f64>,
+        l: &Layout,
+        dt: f64,
+        lam_d: &[f64],
+        z: &DVector<f64>,
+        out: &mut DMatrix<f64>,
+    ) {
+        let nv = l.nv;
+        let q = z.rows(0, nv).into_owned();
+        let qd1 = z.rows(l.stride(), nv).into_owned();
+        let mut h = |v: &DVector<f64>| -> f64 {
+            let qdd = (&qd1 - v) / dt;
+            dot(lam_d, rnea(model, data, &q, v, &qdd)) * dt
+        };
+        let mut v = z.rows(nv, nv).into_owned();
+        let h0 = h(&v);
+        let hi: Vec<f64> = (0..nv)
+            .map(|i| {
+                v[i] += 1.0;
+                let r = h(&v);
+                v[i] -= 1.0;
+                r
+            })
+            .collect();
+        out.resize_mut(nv, nv, 0.0);
+        for i in 0..nv {
+            for j in 0..=i {
+                v[i] += 1.0;
+                v[j] += 1.0;
+                let hij = h(&v);
+                v[i] -= 1.0;
+                v[j] -= 1.0;
+                out[(i, j)] = hij - hi[i] - hi[j] + h0;
+                out[(j, i)] = out[(i, j)];
+            }
+        }
     }
 
     /// `sum_i Q_y,i (y^f_i - f_y,i(q))^2`.
@@ -603,40 +661,62 @@ impl NlpProblem for SegmentProblem<'_> {
         let (target, qy) = (&self.target, &self.qy);
         let (hd, jd) = (&mut self.hdata, &mut self.jdata);
         let [ha, hb, hc, jb] = &mut self.hess_buf;
-        let (q_loc, qd_loc) = (&self.q_local, &self.qd_local);
+        let q_loc = &self.q_local;
         let mut e = 0;
         for k in 0..l.n {
             let r0 = k * l.rows_per_step();
             let z = Self::dyn_local(&l, x, k);
-            let zs = z.as_slice();
             let lam_d = &lambda[r0 + nv..r0 + 2 * nv];
             let lam_w = &lambda[r0 + 2 * nv..r0 + 2 * nv + nw];
             // The contact row of interval k - 1 is phi(q_k).
             let lam_phi = &lambda[r0.saturating_sub(nc)..r0];
             let f = &x[l.f(k)..l.f(k) + nc];
             let qs = &x[l.q(k)..l.q(k) + nv];
-            let inertial = |hd: &mut Data<DualH>, zh: &DVector<DualH>| {
-                let q = zh.rows(0, nv).into_owned();
-                let qd = zh.rows(nv, nv).into_owned();
-                let dtt = DualH::from(dt);
-                let qdd = (zh.rows(l.stride(), nv) - &qd) / dtt;
-                dot(lam_d, rnea(model, hd, &q, &qd, &qdd)) * dtt
-            };
-            hessian_block(zs, &self.x_local, q_loc, |zh| inertial(hd, zh), ha);
-            hessian_block(zs, qd_loc, qd_loc, |zh| inertial(hd, zh), hb);
-            hessian_block(
+            let v = z.rows(nv, nv).into_owned();
+            let v1 = z.rows(l.stride(), nv).into_owned();
+            // The inertial part h(q, qd) = dt lambda_d^T rnea(q, qd, (qd_{k+1} - qd) / dt):
+            // q x q by scalar hyper-duals, qd x q by the q-Jacobian of the exact central
+            // differences in qd (h is quadratic in qd), qd x qd by exact second differences.
+            ha.resize_mut(2 * nv, nv, 0.0);
+            hessian_pairs(
+                qs,
+                |qh| {
+                    let lift = |w: &DVector<f64>| w.map(HyperDual64::from);
+                    Self::inertial(model, hd, dt, lam_d, qh, &lift(&v), &lift(&v1))
+                },
+                &mut ha.view_mut((0, 0), (nv, nv)),
+            );
+            jacobian_columns(
                 qs,
                 q_loc,
-                q_loc,
+                |qj| {
+                    let lift = |w: &DVector<f64>| w.map(DualJ::from);
+                    DVector::from_fn(nv, |j, _| {
+                        let mut vp = v.clone();
+                        let mut vm = v.clone();
+                        vp[j] += 1.0;
+                        vm[j] -= 1.0;
+                        let hp = Self::inertial(model, jd, dt, lam_d, qj, &lift(&vp), &lift(&v1));
+                        let hm = Self::inertial(model, jd, dt, lam_d, qj, &lift(&vm), &lift(&v1));
+                        (hp - hm) * 0.5
+                    })
+                },
+                jb,
+            );
+            ha.view_mut((nv, 0), (nv, nv)).copy_from(jb);
+            Self::velocity_hessian(model, &mut self.data, &l, dt, lam_d, &z, hb);
+            hc.resize_mut(nv, nv, 0.0);
+            hessian_pairs(
+                qs,
                 |qh| {
                     let (phi, jc, w) = contact_kinematics(model, hd, contacts, qh);
-                    let fh = DVector::from_iterator(nc, f.iter().map(|&v| DualH::from(v)));
+                    let fh = DVector::from_iterator(nc, f.iter().map(|&v| HyperDual64::from(v)));
                     let wrench = dot(lam_w, &(w * &fh)) - dot(lam_d, &(jc.transpose() * &fh)) * dt;
                     wrench
                         + dot(lam_phi, &phi)
                         + Self::output_cost(model, hd, output, target, qy, qh) * sigma
                 },
-                hc,
+                &mut hc.view_mut((0, 0), (nv, nv)),
             );
             jacobian_columns(
                 qs,
@@ -677,11 +757,9 @@ impl NlpProblem for SegmentProblem<'_> {
         let rn = l.n * l.rows_per_step();
         let (tv, tt) = (self.terminal_velocity, self.terminal_tolerance.is_some());
         let zn = &x[l.q(l.n)..l.q(l.n) + 2 * nv];
-        let rows: Vec<usize> = (0..2 * nv).collect();
-        hessian_block(
+        ha.resize_mut(2 * nv, 2 * nv, 0.0);
+        hessian_pairs(
             zn,
-            &rows,
-            &self.q_local,
             |zh| {
                 let q = zh.rows(0, nv).into_owned();
                 let qd = zh.rows(nv, nv).into_owned();
@@ -697,7 +775,7 @@ impl NlpProblem for SegmentProblem<'_> {
                 }
                 s + Self::output_cost(model, hd, output, target, qy, &q) * sigma
             },
-            ha,
+            &mut ha.view_mut((0, 0), (2 * nv, 2 * nv)),
         );
         for i in 0..2 * nv {
             for j in 0..nv.min(i + 1) {
