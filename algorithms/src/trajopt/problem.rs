@@ -5,7 +5,7 @@
 
 use nalgebra::{DMatrix, DVector};
 use robots::contact::{contact_dim, Contact};
-use robots::dynamics::{forward_kinematics, frame_jacobian, frame_placement, rnea, Data};
+use robots::dynamics::{crba, forward_kinematics, frame_jacobian, frame_placement, rnea, Data};
 use robots::spatial::Real;
 use robots::Model;
 
@@ -60,6 +60,11 @@ pub(crate) fn output_value<T: Real>(
     q: &DVector<T>,
 ) -> DVector<T> {
     forward_kinematics(model, data, q);
+    placed_output(model, data, output)
+}
+
+/// `f_y` from `data` that holds the forward kinematics of `q`.
+fn placed_output<T: Real>(model: &Model, data: &Data<T>, output: &OutputMap) -> DVector<T> {
     let p = frame_placement(model, data, output.frame).translation;
     DVector::from_iterator(output.axes.len(), output.axes.iter().map(|&a| p[a]))
 }
@@ -439,16 +444,8 @@ impl<'a> SegmentProblem<'a> {
         }
     }
 
-    /// `sum_i Q_y,i (y^f_i - f_y,i(q))^2`.
-    fn output_cost<T: Real>(
-        model: &Model,
-        data: &mut Data<T>,
-        output: &OutputMap,
-        target: &DVector<f64>,
-        qy: &DVector<f64>,
-        q: &DVector<T>,
-    ) -> T {
-        let y = output_value(model, data, output, q);
+    /// `sum_i Q_y,i (y^f_i - y_i)^2`.
+    fn output_cost<T: Real>(target: &DVector<f64>, qy: &DVector<f64>, y: &DVector<T>) -> T {
         let mut s = T::zero();
         for i in 0..y.len() {
             let e = T::from_f64(target[i]).unwrap() - y[i];
@@ -714,7 +711,7 @@ impl NlpProblem for SegmentProblem<'_> {
                     let wrench = dot(lam_w, &(w * &fh)) - dot(lam_d, &(jc.transpose() * &fh)) * dt;
                     wrench
                         + dot(lam_phi, &phi)
-                        + Self::output_cost(model, hd, output, target, qy, qh) * sigma
+                        + Self::output_cost(target, qy, &placed_output(model, hd, output)) * sigma
                 },
                 &mut hc.view_mut((0, 0), (nv, nv)),
             );
@@ -770,10 +767,11 @@ impl NlpProblem for SegmentProblem<'_> {
                     s += dot(&lambda[r..r + nc], &(jc * qd));
                     r += nc;
                 }
+                let y = placed_output(model, hd, output);
                 if tt {
-                    s += dot(&lambda[r..r + l.ny], &output_value(model, hd, output, &q));
+                    s += dot(&lambda[r..r + l.ny], &y);
                 }
-                s + Self::output_cost(model, hd, output, target, qy, &q) * sigma
+                s + Self::output_cost(target, qy, &y) * sigma
             },
             &mut ha.view_mut((0, 0), (2 * nv, 2 * nv)),
         );
@@ -802,16 +800,33 @@ impl NlpProblem for SegmentProblem<'_> {
                 values[e + 2] = -dt;
                 e += 3;
             }
+            // Autodiff over [q_k, qd_k]; the rows are affine in [u_k, F_k, qd_{k+1}] with the
+            // coefficients -dt S^T, -dt J_c^T (cone: W_c) and M.
             let z = Self::dyn_local(&l, x, k);
             jacobian_columns(
                 z.as_slice(),
-                &all,
+                &all[..2 * nv],
                 |zd| Self::interval_rows(model, contacts, dd, &l, dt, zd).0,
                 jz,
             );
+            let q = z.rows(0, nv).into_owned();
+            let (_, jc, w) = contact_kinematics(model, &mut self.data, contacts, &q);
+            let m = crba(model, &mut self.data, &q);
             for i in 0..nv {
-                for c in 0..nz {
+                for c in 0..2 * nv {
                     values[e] = jz[(i, c)];
+                    e += 1;
+                }
+                for a in 0..l.nu {
+                    values[e] = if model.actuated[a] == i { -dt } else { 0.0 };
+                    e += 1;
+                }
+                for j in 0..nc {
+                    values[e] = -dt * jc[(j, i)];
+                    e += 1;
+                }
+                for j in 0..nv {
+                    values[e] = m[(i, j)];
                     e += 1;
                 }
             }
@@ -821,7 +836,7 @@ impl NlpProblem for SegmentProblem<'_> {
                     e += 1;
                 }
                 for j in 0..nc {
-                    values[e] = jz[(nv + i, 2 * nv + l.nu + j)];
+                    values[e] = w[(i, j)];
                     e += 1;
                 }
             }
