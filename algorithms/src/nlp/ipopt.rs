@@ -24,7 +24,9 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
 use super::problem::{check_finite, ProblemData};
-use super::{HessianMode, NlpError, NlpProblem, NlpSettings, NlpSolution, NlpSolver, NlpStatus};
+use super::{
+    HessianMode, NlpError, NlpProblem, NlpSettings, NlpSolution, NlpSolver, NlpStatus, WarmStart,
+};
 
 #[allow(non_camel_case_types, non_snake_case, dead_code)]
 mod ffi {
@@ -424,6 +426,29 @@ impl NlpSolver for Ipopt {
     }
 
     fn solve(&mut self, problem: &mut dyn NlpProblem) -> Result<NlpSolution, NlpError> {
+        self.run(problem, None)
+    }
+
+    /// IPOPT's warm start: `warm_start_init_point yes` with the given multipliers, the initial
+    /// barrier `mu_init` at the tolerance, and the bound pushes (`warm_start_bound_push`,
+    /// `..._bound_frac`, `..._slack_bound_push`, `..._slack_bound_frac`,
+    /// `..._mult_bound_push`) at `1e-9`, so that a KKT point is left (almost) where it is.
+    fn solve_warm(
+        &mut self,
+        problem: &mut dyn NlpProblem,
+        start: &WarmStart,
+    ) -> Result<NlpSolution, NlpError> {
+        start.check(problem.num_variables(), problem.num_constraints())?;
+        self.run(problem, Some(start))
+    }
+}
+
+impl Ipopt {
+    fn run(
+        &mut self,
+        problem: &mut dyn NlpProblem,
+        warm: Option<&WarmStart>,
+    ) -> Result<NlpSolution, NlpError> {
         let start = Instant::now();
         let exact = self.settings.hessian == HessianMode::Exact;
         let data = ProblemData::read(problem, exact)?;
@@ -495,6 +520,23 @@ impl NlpSolver for Ipopt {
         let mut mult_g = vec![0.0; m];
         let mut mult_l = vec![0.0; n];
         let mut mult_u = vec![0.0; n];
+        if let Some(w) = warm {
+            handle.str_option("warm_start_init_point", "yes")?;
+            handle.num_option("mu_init", s.tolerance)?;
+            for key in [
+                "warm_start_bound_push",
+                "warm_start_bound_frac",
+                "warm_start_slack_bound_push",
+                "warm_start_slack_bound_frac",
+                "warm_start_mult_bound_push",
+            ] {
+                handle.num_option(key, 1e-9)?;
+            }
+            x.copy_from_slice(&w.x);
+            mult_g.copy_from_slice(&w.constraint_multipliers);
+            mult_l.copy_from_slice(&w.lower_bound_multipliers);
+            mult_u.copy_from_slice(&w.upper_bound_multipliers);
+        }
         let mut ctx = Context {
             problem: &mut *problem,
             data: &data,

@@ -262,6 +262,108 @@ pub enum NlpError {
     Backend(String),
 }
 
+/// A primal-dual start (IPOPT's `warm_start_init_point`), usually a previous solution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WarmStart {
+    /// The primal point (`n` values).
+    pub x: Vec<f64>,
+    /// `lambda` (`m` values, the sign convention of [`NlpSolution`]).
+    pub constraint_multipliers: Vec<f64>,
+    /// `z_l` (`n` values).
+    pub lower_bound_multipliers: Vec<f64>,
+    /// `z_u` (`n` values).
+    pub upper_bound_multipliers: Vec<f64>,
+}
+
+impl From<&NlpSolution> for WarmStart {
+    fn from(s: &NlpSolution) -> Self {
+        Self {
+            x: s.x.clone(),
+            constraint_multipliers: s.constraint_multipliers.clone(),
+            lower_bound_multipliers: s.lower_bound_multipliers.clone(),
+            upper_bound_multipliers: s.upper_bound_multipliers.clone(),
+        }
+    }
+}
+
+impl WarmStart {
+    /// Checks the lengths against `n` variables and `m` constraints.
+    pub fn check(&self, n: usize, m: usize) -> Result<(), NlpError> {
+        for (what, expected, got) in [
+            ("warm start x", n, self.x.len()),
+            (
+                "warm start constraint multipliers",
+                m,
+                self.constraint_multipliers.len(),
+            ),
+            (
+                "warm start lower bound multipliers",
+                n,
+                self.lower_bound_multipliers.len(),
+            ),
+            (
+                "warm start upper bound multipliers",
+                n,
+                self.upper_bound_multipliers.len(),
+            ),
+        ] {
+            if expected != got {
+                return Err(NlpError::Dimension {
+                    what,
+                    expected,
+                    got,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A problem whose initial point is replaced (the default [`NlpSolver::solve_warm`]).
+struct StartedAt<'a> {
+    problem: &'a mut dyn NlpProblem,
+    x: &'a [f64],
+}
+
+impl NlpProblem for StartedAt<'_> {
+    fn num_variables(&self) -> usize {
+        self.problem.num_variables()
+    }
+    fn num_constraints(&self) -> usize {
+        self.problem.num_constraints()
+    }
+    fn variable_bounds(&self, x_l: &mut [f64], x_u: &mut [f64]) {
+        self.problem.variable_bounds(x_l, x_u)
+    }
+    fn constraint_bounds(&self, g_l: &mut [f64], g_u: &mut [f64]) {
+        self.problem.constraint_bounds(g_l, g_u)
+    }
+    fn initial_point(&self, x: &mut [f64]) {
+        x.copy_from_slice(self.x)
+    }
+    fn objective(&mut self, x: &[f64]) -> f64 {
+        self.problem.objective(x)
+    }
+    fn gradient(&mut self, x: &[f64], grad: &mut [f64]) {
+        self.problem.gradient(x, grad)
+    }
+    fn constraints(&mut self, x: &[f64], g: &mut [f64]) {
+        self.problem.constraints(x, g)
+    }
+    fn jacobian_structure(&self) -> SparsityPattern {
+        self.problem.jacobian_structure()
+    }
+    fn jacobian_values(&mut self, x: &[f64], values: &mut [f64]) {
+        self.problem.jacobian_values(x, values)
+    }
+    fn hessian_structure(&self) -> Option<SparsityPattern> {
+        self.problem.hessian_structure()
+    }
+    fn hessian_values(&mut self, x: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
+        self.problem.hessian_values(x, sigma, lambda, values)
+    }
+}
+
 /// A nonlinear programming solver.
 pub trait NlpSolver {
     /// A short name for logs and tables.
@@ -269,4 +371,19 @@ pub trait NlpSolver {
 
     /// Solves `problem` from its [`NlpProblem::initial_point`].
     fn solve(&mut self, problem: &mut dyn NlpProblem) -> Result<NlpSolution, NlpError>;
+
+    /// Solves `problem` from a primal-dual start. This default uses `start.x` only (the
+    /// multipliers are estimated as from a cold start); `Ipopt` (feature `ipopt`) overrides
+    /// it with IPOPT's warm start, which uses the multipliers and a small initial barrier.
+    fn solve_warm(
+        &mut self,
+        problem: &mut dyn NlpProblem,
+        start: &WarmStart,
+    ) -> Result<NlpSolution, NlpError> {
+        start.check(problem.num_variables(), problem.num_constraints())?;
+        self.solve(&mut StartedAt {
+            problem,
+            x: &start.x,
+        })
+    }
 }
