@@ -8,8 +8,8 @@
 use algorithms::nlp::{InteriorPoint, NlpProblem, NlpStatus};
 use algorithms::trajopt::{
     balanced_start, check_start, initial_guess, solve_segment, solve_single, solve_staged,
-    BalanceSettings, OutputMap, SegmentProblem, SegmentResult, StartCheck, StartTolerances,
-    TrajoptError, TrajoptSettings,
+    BalanceSettings, ContactRule, OutputMap, SegmentProblem, SegmentResult, StartCheck,
+    StartTolerances, TrajoptError, TrajoptSettings,
 };
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
@@ -145,11 +145,21 @@ fn balanced_start_is_in_static_equilibrium_inside_the_cwc() {
 
 #[test]
 fn transcription_jacobian_matches_central_differences() {
+    for terminal_velocity in [false, true] {
+        derivatives_match_central_differences(terminal_velocity);
+    }
+}
+
+fn derivatives_match_central_differences(terminal_velocity: bool) {
     let d = draco();
     let x0 = balanced(&d);
     let settings = TrajoptSettings {
         knots: 4,
         terminal_tolerance: Some(1e-3),
+        contact: ContactRule {
+            terminal_velocity,
+            ..ContactRule::default()
+        },
         ..TrajoptSettings::default()
     };
     let target =
@@ -244,7 +254,10 @@ fn transcription_jacobian_matches_central_differences() {
         }
     }
     assert!(herr < 1e-5, "hessian error {herr}");
-    eprintln!("derivative errors: jacobian {max_err:.2e}, gradient {gerr:.2e}, hessian {herr:.2e}");
+    eprintln!(
+        "terminal velocity {terminal_velocity}: derivative errors: jacobian {max_err:.2e}, \
+         gradient {gerr:.2e}, hessian {herr:.2e}"
+    );
 }
 
 /// Independent feasibility check of a result: dynamics by `step_with_wrench`, contact by

@@ -53,20 +53,45 @@
 //!
 //! # Derivatives
 //!
-//! The constraint Jacobian is exact: per interval, forward-mode autodiff
-//! ([`robots::derivatives::jacobian`] on `Dual64`) over the interval's local variables
-//! `[q_k, qd_k, u_k, F_k, qd_{k+1}]` for the dynamics and CWC rows and over `q_{k+1}` for
-//! `phi`; the position defects are linear with constant entries. The sparsity pattern is built
-//! once. The objective gradient is exact (autodiff of `f_y`).
+//! The dynamics defect is evaluated through inverse dynamics,
+//! `M(q_k) (qd_{k+1} - qd_k) + dt b(q_k, qd_k) = dt rnea(q_k, qd_k, (qd_{k+1} - qd_k) / dt)`
+//! (one recursive pass instead of `M` and `b`; the same function, rounded differently).
 //!
-//! The Hessian of the Lagrangian is exact too ([`HessianMode::Exact`], the default): per
-//! interval, forward-over-forward autodiff (`HyperDual64`, one pass per entry) of
-//! `lambda^T (dynamics and cone rows)` on the structurally nonzero pairs only (`u` enters
-//! linearly; `F` and `qd_{k+1}` enter bilinearly with `q_k`, so their blocks come from one
-//! `Dual64` Jacobian of `[W_c^T lambda_w - dt J_c lambda_d; M lambda_d]` over `q_k`), plus
-//! `q`-blocks for `phi`, the output cost and the terminal rows. Measured: with L-BFGS
-//! ([`HessianMode::LimitedMemory`], which the problem also supports) the interior point did not converge on a
-//! 30-interval Draco segment in 1000 iterations; with the exact Hessian it converges in 19.
+//! The constraint Jacobian is exact: per interval, forward-mode autodiff on fixed-size vector
+//! dual numbers (`DualSVec64<6>`, six directions per pass, see `ad.rs`) over `[q_k, qd_k]` for
+//! the dynamics and CWC rows; their `u_k`, `F_k`, `qd_{k+1}` columns are the constant or
+//! `f64` coefficients `-dt S^T`, `-dt J_c(q_k)^T` (cone rows: `W_c(q_k)`) and `M(q_k)`, since
+//! the rows are affine in those variables. `phi(q_{k+1})`, the terminal rows and the output
+//! cost are differentiated over `q`; the position defects are linear with constant entries. The
+//! sparsity pattern is built once. The objective gradient is exact.
+//!
+//! The Hessian of the Lagrangian is exact too ([`HessianMode::Exact`], the default). Per
+//! interval only the blocks that can be nonzero are formed (`u` enters linearly; `F_k` and
+//! `qd_{k+1}` only in products with functions of `q_k`), each from the smallest function that
+//! carries it:
+//!
+//! - `q_k x q_k`: scalar forward-over-forward autodiff (`HyperDual64`, one pass per
+//!   lower-triangle pair) of the inertial part `h = dt lambda_d^T rnea(q, qd, (qd_{k+1} - qd) /
+//!   dt)` and, separately, of the kinematic part `lambda_w^T W_c(q) F_k - dt lambda_d^T
+//!   J_c(q)^T F_k + lambda_phi^T phi(q) + sigma e_y^T Q_y e_y` (with `lambda_phi` the multiplier
+//!   of `phi(q_k)`, a row of interval `k - 1`);
+//! - `qd_k x qd_k` and `qd_k x q_k`: inverse dynamics of a tree of one-degree-of-freedom joints
+//!   is a quadratic polynomial in the velocity and affine in the acceleration, so `h` is
+//!   quadratic in `qd_k`: its second differences with unit steps are exact (`f64`, no
+//!   truncation error), and `dh/dqd_j = (h(qd + e_j) - h(qd - e_j)) / 2` exactly, whose
+//!   `q`-Jacobian (vector duals) is the mixed block;
+//! - `[F_k; qd_{k+1}] x q_k`: the `q`-Jacobian (vector duals) of the gradient
+//!   `[W_c^T lambda_w - dt J_c lambda_d; M lambda_d]`, with `M lambda_d = rnea(q, 0,
+//!   lambda_d) - rnea(q, 0, 0)`;
+//!
+//! plus the constant diagonals of the `Q_x` and `Q_c` terms and one `[q_N, qd_N] x [q_N, qd_N]`
+//! block (scalar hyper-duals) for the last knot. Measured (callgrind, 20 intervals, 16
+//! iterations): 6.4e9 instructions per solve with one hyper-dual pass per entry of the full
+//! interval function (`crba`, `bias` and contact terms), 1.9e9 now; num-dual's vector
+//! hyper-duals (`HyperDualVec<6, 6>`) were no cheaper per entry than the scalar passes. With
+//! L-BFGS ([`HessianMode::LimitedMemory`], which the problem also supports) the interior point
+//! did not converge on a 30-interval Draco segment in 1000 iterations; with the exact Hessian it
+//! converges in 19.
 //!
 //! # Start states
 //!

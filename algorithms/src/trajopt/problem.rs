@@ -10,6 +10,7 @@ use robots::spatial::Real;
 use robots::Model;
 
 use num_dual::HyperDual64;
+use rayon::prelude::*;
 
 use super::ad::{hessian_pairs, jacobian_columns, DualJ};
 use super::{OutputMap, TrajoptSettings};
@@ -124,7 +125,8 @@ impl Layout {
 ///
 /// - position defect `q_{k+1} - q_k - dt qd_{k+1} = 0` (`nv` rows);
 /// - dynamics defect, in impulse form,
-///   `M(q_k) (qd_{k+1} - qd_k) + dt (b(q_k, qd_k) - S^T u_k - J_c(q_k)^T F_k) = 0` (`nv` rows);
+///   `M(q_k) (qd_{k+1} - qd_k) + dt (b(q_k, qd_k) - S^T u_k - J_c(q_k)^T F_k) = 0` (`nv` rows,
+///   evaluated as `dt (rnea(q_k, qd_k, (qd_{k+1} - qd_k) / dt) - S^T u_k - J_c^T F_k)`);
 /// - the CWC `W_c(q_k) F_k <= 0` (eq. 6);
 /// - the contact pose `phi(q_{k+1}) = 0` (`n_c` rows; `phi(q_0) = 0` is checked on the start).
 ///
@@ -150,12 +152,35 @@ pub struct SegmentProblem<'a> {
     /// interval: `[q_k, qd_k, F_k, qd_{k+1}]` against `q_k`, and `qd_k` against itself.
     hess_rows: Vec<usize>,
     q_local: Vec<usize>,
-    /// Scratch: the Jacobian and Hessian blocks.
+    /// The number of Jacobian and Hessian entries of one interval.
+    jac_per_interval: usize,
+    hess_per_interval: usize,
+    /// Scratch of the serial evaluations (the parallel ones have a [`Workspace`] per task).
     jac_buf: DMatrix<f64>,
-    hess_buf: [DMatrix<f64>; 4],
+    data: Data<f64>,
+    jdata: Data<DualJ>,
+}
+
+/// The knots handed to one parallel task at least.
+const MIN_KNOTS_PER_TASK: usize = 8;
+
+/// Scratch of one task's derivative evaluations.
+struct Workspace {
     data: Data<f64>,
     jdata: Data<DualJ>,
     hdata: Data<HyperDual64>,
+    buf: [DMatrix<f64>; 4],
+}
+
+impl Workspace {
+    fn new(model: &Model) -> Self {
+        Self {
+            data: Data::new(model),
+            jdata: Data::new(model),
+            hdata: Data::new(model),
+            buf: std::array::from_fn(|_| DMatrix::zeros(0, 0)),
+        }
+    }
 }
 
 impl<'a> SegmentProblem<'a> {
@@ -202,14 +227,17 @@ impl<'a> SegmentProblem<'a> {
                 .chain(2 * nv + layout.nu..layout.stride() + nv)
                 .collect(),
             q_local: (0..nv).collect(),
+            jac_per_interval: 0,
+            hess_per_interval: 0,
             jac_buf: DMatrix::zeros(0, 0),
-            hess_buf: std::array::from_fn(|_| DMatrix::zeros(0, 0)),
             data: Data::new(model),
             jdata: Data::new(model),
-            hdata: Data::new(model),
         };
         p.pattern = p.build_pattern();
         p.hess_pattern = p.build_hessian_pattern();
+        let (j_last, h_last) = p.last_knot_entries();
+        p.jac_per_interval = (p.pattern.nnz() - j_last) / layout.n;
+        p.hess_per_interval = (p.hess_pattern.nnz() - h_last) / layout.n;
         p
     }
 
@@ -315,6 +343,21 @@ impl<'a> SegmentProblem<'a> {
             }
         }
         p
+    }
+
+    /// The number of Jacobian and Hessian entries after the intervals' (the terminal rows, the
+    /// last knot's Hessian block).
+    fn last_knot_entries(&self) -> (usize, usize) {
+        let l = self.layout;
+        let mut jac = 0;
+        if self.terminal_velocity {
+            jac += l.nc * 2 * l.nv;
+        }
+        if self.terminal_tolerance.is_some() {
+            jac += l.ny * l.nv;
+        }
+        let hess = (0..2 * l.nv).map(|i| l.nv.min(i + 1)).sum();
+        (jac, hess)
     }
 
     /// The columns of the dynamics rows of interval `k`: `q_k, qd_k, u_k, F_k, qd_{k+1}`.
@@ -539,6 +582,247 @@ impl<'a> SegmentProblem<'a> {
         }
         total
     }
+
+    /// The Hessian entries of interval `k` (see [`Self::build_hessian_pattern`]).
+    #[allow(clippy::too_many_arguments)]
+    fn interval_hessian(
+        &self,
+        ws: &mut Workspace,
+        x: &[f64],
+        sigma: f64,
+        lambda: &[f64],
+        k: usize,
+        values: &mut [f64],
+    ) {
+        let l = self.layout;
+        let (nv, nc, nw) = (l.nv, l.nc, l.nw);
+        let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
+        let (target, qy) = (&self.target, &self.qy);
+        let Workspace {
+            data,
+            jdata: jd,
+            hdata: hd,
+            buf: [ha, hb, hc, jb],
+        } = ws;
+        let q_loc = &self.q_local;
+        let mut e = 0;
+        let r0 = k * l.rows_per_step();
+        let z = Self::dyn_local(&l, x, k);
+        let lam_d = &lambda[r0 + nv..r0 + 2 * nv];
+        let lam_w = &lambda[r0 + 2 * nv..r0 + 2 * nv + nw];
+        // The contact row of interval k - 1 is phi(q_k).
+        let lam_phi = &lambda[r0.saturating_sub(nc)..r0];
+        let f = &x[l.f(k)..l.f(k) + nc];
+        let qs = &x[l.q(k)..l.q(k) + nv];
+        let v = z.rows(nv, nv).into_owned();
+        let v1 = z.rows(l.stride(), nv).into_owned();
+        // The inertial part h(q, qd) = dt lambda_d^T rnea(q, qd, (qd_{k+1} - qd) / dt):
+        // q x q by scalar hyper-duals, qd x q by the q-Jacobian of the exact central
+        // differences in qd (h is quadratic in qd), qd x qd by exact second differences.
+        ha.resize_mut(2 * nv, nv, 0.0);
+        hessian_pairs(
+            qs,
+            |qh| {
+                let lift = |w: &DVector<f64>| w.map(HyperDual64::from);
+                Self::inertial(model, hd, dt, lam_d, qh, &lift(&v), &lift(&v1))
+            },
+            &mut ha.view_mut((0, 0), (nv, nv)),
+        );
+        jacobian_columns(
+            qs,
+            q_loc,
+            |qj| {
+                let lift = |w: &DVector<f64>| w.map(DualJ::from);
+                DVector::from_fn(nv, |j, _| {
+                    let mut vp = v.clone();
+                    let mut vm = v.clone();
+                    vp[j] += 1.0;
+                    vm[j] -= 1.0;
+                    let hp = Self::inertial(model, jd, dt, lam_d, qj, &lift(&vp), &lift(&v1));
+                    let hm = Self::inertial(model, jd, dt, lam_d, qj, &lift(&vm), &lift(&v1));
+                    (hp - hm) * 0.5
+                })
+            },
+            jb,
+        );
+        ha.view_mut((nv, 0), (nv, nv)).copy_from(jb);
+        Self::velocity_hessian(model, data, &l, dt, lam_d, &z, hb);
+        hc.resize_mut(nv, nv, 0.0);
+        hessian_pairs(
+            qs,
+            |qh| {
+                let (phi, jc, w) = contact_kinematics(model, hd, contacts, qh);
+                let fh = DVector::from_iterator(nc, f.iter().map(|&v| HyperDual64::from(v)));
+                let wrench = dot(lam_w, &(w * &fh)) - dot(lam_d, &(jc.transpose() * &fh)) * dt;
+                wrench
+                    + dot(lam_phi, &phi)
+                    + Self::output_cost(target, qy, &placed_output(model, hd, output)) * sigma
+            },
+            &mut hc.view_mut((0, 0), (nv, nv)),
+        );
+        jacobian_columns(
+            qs,
+            q_loc,
+            |qd| Self::bilinear_gradient(model, contacts, jd, dt, lam_d, lam_w, qd),
+            jb,
+        );
+        for i in 0..self.hess_rows.len() {
+            for j in 0..nv.min(i + 1) {
+                values[e] = if i < nv {
+                    ha[(i, j)] + hc[(i, j)]
+                } else if i < 2 * nv {
+                    ha[(i, j)]
+                } else {
+                    jb[(i - 2 * nv, j)]
+                };
+                e += 1;
+            }
+        }
+        for i in 0..nv {
+            for j in 0..=i {
+                values[e] = hb[(i, j)];
+                e += 1;
+            }
+        }
+        for i in 0..2 * nv {
+            values[e] = 2.0 * sigma * self.qx[i];
+            e += 1;
+        }
+        // F_k; the final wrench term F_f = F_{N-1} doubles the last one.
+        let w = if k + 1 == l.n { 4.0 } else { 2.0 };
+        for i in 0..nc {
+            values[e] = w * sigma * self.qc[i];
+            e += 1;
+        }
+        debug_assert_eq!(e, values.len());
+    }
+
+    /// The Hessian entries of the last knot: `sigma e_y^T Q_y e_y + lambda_phi^T phi(q_N)` and
+    /// the terminal rows.
+    fn last_knot_hessian(
+        &self,
+        ws: &mut Workspace,
+        x: &[f64],
+        sigma: f64,
+        lambda: &[f64],
+        values: &mut [f64],
+    ) {
+        let l = self.layout;
+        let (nv, nc) = (l.nv, l.nc);
+        let (model, contacts, output) = (self.model, self.contacts, self.output);
+        let (target, qy) = (&self.target, &self.qy);
+        let Workspace {
+            hdata: hd,
+            buf: [ha, ..],
+            ..
+        } = ws;
+        let mut e = 0;
+        let rn = l.n * l.rows_per_step();
+        let (tv, tt) = (self.terminal_velocity, self.terminal_tolerance.is_some());
+        let zn = &x[l.q(l.n)..l.q(l.n) + 2 * nv];
+        ha.resize_mut(2 * nv, 2 * nv, 0.0);
+        hessian_pairs(
+            zn,
+            |zh| {
+                let q = zh.rows(0, nv).into_owned();
+                let qd = zh.rows(nv, nv).into_owned();
+                let (phi, jc, _) = contact_kinematics(model, hd, contacts, &q);
+                let mut s = dot(&lambda[rn - nc..rn], &phi);
+                let mut r = rn;
+                if tv {
+                    s += dot(&lambda[r..r + nc], &(jc * qd));
+                    r += nc;
+                }
+                let y = placed_output(model, hd, output);
+                if tt {
+                    s += dot(&lambda[r..r + l.ny], &y);
+                }
+                s + Self::output_cost(target, qy, &y) * sigma
+            },
+            &mut ha.view_mut((0, 0), (2 * nv, 2 * nv)),
+        );
+        for i in 0..2 * nv {
+            for j in 0..nv.min(i + 1) {
+                values[e] = ha[(i, j)];
+                e += 1;
+            }
+        }
+        debug_assert_eq!(e, values.len());
+    }
+
+    /// The Jacobian entries of interval `k` (see [`Self::build_pattern`]).
+    fn interval_jacobian(&self, ws: &mut Workspace, x: &[f64], k: usize, values: &mut [f64]) {
+        let l = self.layout;
+        let (nv, nc, nw) = (l.nv, l.nc, l.nw);
+        let (model, contacts, dt) = (self.model, self.contacts, self.dt);
+        let Workspace {
+            data,
+            jdata: dd,
+            buf: [jz, ..],
+            ..
+        } = ws;
+        let mut e = 0;
+        let all: Vec<usize> = (0..2 * nv).collect();
+        for _ in 0..nv {
+            values[e] = -1.0;
+            values[e + 1] = 1.0;
+            values[e + 2] = -dt;
+            e += 3;
+        }
+        // Autodiff over [q_k, qd_k]; the rows are affine in [u_k, F_k, qd_{k+1}] with the
+        // coefficients -dt S^T, -dt J_c^T (cone: W_c) and M.
+        let z = Self::dyn_local(&l, x, k);
+        jacobian_columns(
+            z.as_slice(),
+            &all,
+            |zd| Self::interval_rows(model, contacts, dd, &l, dt, zd).0,
+            jz,
+        );
+        let q = z.rows(0, nv).into_owned();
+        let (_, jc, w) = contact_kinematics(model, data, contacts, &q);
+        let m = crba(model, data, &q);
+        for i in 0..nv {
+            for c in 0..2 * nv {
+                values[e] = jz[(i, c)];
+                e += 1;
+            }
+            for a in 0..l.nu {
+                values[e] = if model.actuated[a] == i { -dt } else { 0.0 };
+                e += 1;
+            }
+            for j in 0..nc {
+                values[e] = -dt * jc[(j, i)];
+                e += 1;
+            }
+            for j in 0..nv {
+                values[e] = m[(i, j)];
+                e += 1;
+            }
+        }
+        for i in 0..nw {
+            for j in 0..nv {
+                values[e] = jz[(nv + i, j)];
+                e += 1;
+            }
+            for j in 0..nc {
+                values[e] = w[(i, j)];
+                e += 1;
+            }
+        }
+        jacobian_columns(
+            &x[l.q(k + 1)..l.q(k + 1) + nv],
+            &self.q_local,
+            |qd| contact_kinematics(model, dd, contacts, qd).0,
+            jz,
+        );
+        for i in 0..nc {
+            for j in 0..nv {
+                values[e] = jz[(i, j)];
+                e += 1;
+            }
+        }
+        debug_assert_eq!(e, values.len());
+    }
 }
 
 impl NlpProblem for SegmentProblem<'_> {
@@ -652,212 +936,44 @@ impl NlpProblem for SegmentProblem<'_> {
     }
 
     fn hessian_values(&mut self, x: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
-        let l = self.layout;
-        let (nv, nc, nw) = (l.nv, l.nc, l.nw);
-        let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
-        let (target, qy) = (&self.target, &self.qy);
-        let (hd, jd) = (&mut self.hdata, &mut self.jdata);
-        let [ha, hb, hc, jb] = &mut self.hess_buf;
-        let q_loc = &self.q_local;
-        let mut e = 0;
-        for k in 0..l.n {
-            let r0 = k * l.rows_per_step();
-            let z = Self::dyn_local(&l, x, k);
-            let lam_d = &lambda[r0 + nv..r0 + 2 * nv];
-            let lam_w = &lambda[r0 + 2 * nv..r0 + 2 * nv + nw];
-            // The contact row of interval k - 1 is phi(q_k).
-            let lam_phi = &lambda[r0.saturating_sub(nc)..r0];
-            let f = &x[l.f(k)..l.f(k) + nc];
-            let qs = &x[l.q(k)..l.q(k) + nv];
-            let v = z.rows(nv, nv).into_owned();
-            let v1 = z.rows(l.stride(), nv).into_owned();
-            // The inertial part h(q, qd) = dt lambda_d^T rnea(q, qd, (qd_{k+1} - qd) / dt):
-            // q x q by scalar hyper-duals, qd x q by the q-Jacobian of the exact central
-            // differences in qd (h is quadratic in qd), qd x qd by exact second differences.
-            ha.resize_mut(2 * nv, nv, 0.0);
-            hessian_pairs(
-                qs,
-                |qh| {
-                    let lift = |w: &DVector<f64>| w.map(HyperDual64::from);
-                    Self::inertial(model, hd, dt, lam_d, qh, &lift(&v), &lift(&v1))
-                },
-                &mut ha.view_mut((0, 0), (nv, nv)),
+        let (n, per, model) = (self.layout.n, self.hess_per_interval, self.model);
+        let (intervals, last) = values.split_at_mut(n * per);
+        let this = &*self;
+        intervals
+            .par_chunks_mut(per)
+            .enumerate()
+            .with_min_len(MIN_KNOTS_PER_TASK)
+            .for_each_init(
+                || Workspace::new(model),
+                |ws, (k, out)| this.interval_hessian(ws, x, sigma, lambda, k, out),
             );
-            jacobian_columns(
-                qs,
-                q_loc,
-                |qj| {
-                    let lift = |w: &DVector<f64>| w.map(DualJ::from);
-                    DVector::from_fn(nv, |j, _| {
-                        let mut vp = v.clone();
-                        let mut vm = v.clone();
-                        vp[j] += 1.0;
-                        vm[j] -= 1.0;
-                        let hp = Self::inertial(model, jd, dt, lam_d, qj, &lift(&vp), &lift(&v1));
-                        let hm = Self::inertial(model, jd, dt, lam_d, qj, &lift(&vm), &lift(&v1));
-                        (hp - hm) * 0.5
-                    })
-                },
-                jb,
-            );
-            ha.view_mut((nv, 0), (nv, nv)).copy_from(jb);
-            Self::velocity_hessian(model, &mut self.data, &l, dt, lam_d, &z, hb);
-            hc.resize_mut(nv, nv, 0.0);
-            hessian_pairs(
-                qs,
-                |qh| {
-                    let (phi, jc, w) = contact_kinematics(model, hd, contacts, qh);
-                    let fh = DVector::from_iterator(nc, f.iter().map(|&v| HyperDual64::from(v)));
-                    let wrench = dot(lam_w, &(w * &fh)) - dot(lam_d, &(jc.transpose() * &fh)) * dt;
-                    wrench
-                        + dot(lam_phi, &phi)
-                        + Self::output_cost(target, qy, &placed_output(model, hd, output)) * sigma
-                },
-                &mut hc.view_mut((0, 0), (nv, nv)),
-            );
-            jacobian_columns(
-                qs,
-                q_loc,
-                |qd| Self::bilinear_gradient(model, contacts, jd, dt, lam_d, lam_w, qd),
-                jb,
-            );
-            for i in 0..self.hess_rows.len() {
-                for j in 0..nv.min(i + 1) {
-                    values[e] = if i < nv {
-                        ha[(i, j)] + hc[(i, j)]
-                    } else if i < 2 * nv {
-                        ha[(i, j)]
-                    } else {
-                        jb[(i - 2 * nv, j)]
-                    };
-                    e += 1;
-                }
-            }
-            for i in 0..nv {
-                for j in 0..=i {
-                    values[e] = hb[(i, j)];
-                    e += 1;
-                }
-            }
-            for i in 0..2 * nv {
-                values[e] = 2.0 * sigma * self.qx[i];
-                e += 1;
-            }
-            // F_k; the final wrench term F_f = F_{N-1} doubles the last one.
-            let w = if k + 1 == l.n { 4.0 } else { 2.0 };
-            for i in 0..nc {
-                values[e] = w * sigma * self.qc[i];
-                e += 1;
-            }
-        }
-        // The last knot: sigma e_y^T Q_y e_y + lambda_phi^T phi(q_N) and the terminal rows.
-        let rn = l.n * l.rows_per_step();
-        let (tv, tt) = (self.terminal_velocity, self.terminal_tolerance.is_some());
-        let zn = &x[l.q(l.n)..l.q(l.n) + 2 * nv];
-        ha.resize_mut(2 * nv, 2 * nv, 0.0);
-        hessian_pairs(
-            zn,
-            |zh| {
-                let q = zh.rows(0, nv).into_owned();
-                let qd = zh.rows(nv, nv).into_owned();
-                let (phi, jc, _) = contact_kinematics(model, hd, contacts, &q);
-                let mut s = dot(&lambda[rn - nc..rn], &phi);
-                let mut r = rn;
-                if tv {
-                    s += dot(&lambda[r..r + nc], &(jc * qd));
-                    r += nc;
-                }
-                let y = placed_output(model, hd, output);
-                if tt {
-                    s += dot(&lambda[r..r + l.ny], &y);
-                }
-                s + Self::output_cost(target, qy, &y) * sigma
-            },
-            &mut ha.view_mut((0, 0), (2 * nv, 2 * nv)),
-        );
-        for i in 0..2 * nv {
-            for j in 0..nv.min(i + 1) {
-                values[e] = ha[(i, j)];
-                e += 1;
-            }
-        }
-        debug_assert_eq!(e, values.len());
+        this.last_knot_hessian(&mut Workspace::new(model), x, sigma, lambda, last);
     }
 
     fn jacobian_values(&mut self, x: &[f64], values: &mut [f64]) {
+        let (n, per, model) = (self.layout.n, self.jac_per_interval, self.model);
+        let (intervals, last) = values.split_at_mut(n * per);
+        let this = &*self;
+        intervals
+            .par_chunks_mut(per)
+            .enumerate()
+            .with_min_len(MIN_KNOTS_PER_TASK)
+            .for_each_init(
+                || Workspace::new(model),
+                |ws, (k, out)| this.interval_jacobian(ws, x, k, out),
+            );
         let l = self.layout;
-        let (nv, nc, nw) = (l.nv, l.nc, l.nw);
-        let nz = l.stride() + nv;
-        let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
-        let dd = &mut self.jdata;
-        let jz = &mut self.jac_buf;
-        let all: Vec<usize> = (0..nz).collect();
+        let (nv, nc) = (l.nv, l.nc);
+        let (contacts, output) = (self.contacts, self.output);
+        let (dd, jz) = (&mut self.jdata, &mut self.jac_buf);
+        let values = last;
         let mut e = 0;
-        for k in 0..l.n {
-            for _ in 0..nv {
-                values[e] = -1.0;
-                values[e + 1] = 1.0;
-                values[e + 2] = -dt;
-                e += 3;
-            }
-            // Autodiff over [q_k, qd_k]; the rows are affine in [u_k, F_k, qd_{k+1}] with the
-            // coefficients -dt S^T, -dt J_c^T (cone: W_c) and M.
-            let z = Self::dyn_local(&l, x, k);
-            jacobian_columns(
-                z.as_slice(),
-                &all[..2 * nv],
-                |zd| Self::interval_rows(model, contacts, dd, &l, dt, zd).0,
-                jz,
-            );
-            let q = z.rows(0, nv).into_owned();
-            let (_, jc, w) = contact_kinematics(model, &mut self.data, contacts, &q);
-            let m = crba(model, &mut self.data, &q);
-            for i in 0..nv {
-                for c in 0..2 * nv {
-                    values[e] = jz[(i, c)];
-                    e += 1;
-                }
-                for a in 0..l.nu {
-                    values[e] = if model.actuated[a] == i { -dt } else { 0.0 };
-                    e += 1;
-                }
-                for j in 0..nc {
-                    values[e] = -dt * jc[(j, i)];
-                    e += 1;
-                }
-                for j in 0..nv {
-                    values[e] = m[(i, j)];
-                    e += 1;
-                }
-            }
-            for i in 0..nw {
-                for j in 0..nv {
-                    values[e] = jz[(nv + i, j)];
-                    e += 1;
-                }
-                for j in 0..nc {
-                    values[e] = w[(i, j)];
-                    e += 1;
-                }
-            }
-            jacobian_columns(
-                &x[l.q(k + 1)..l.q(k + 1) + nv],
-                &self.q_local,
-                |qd| contact_kinematics(model, dd, contacts, qd).0,
-                jz,
-            );
-            for i in 0..nc {
-                for j in 0..nv {
-                    values[e] = jz[(i, j)];
-                    e += 1;
-                }
-            }
-        }
+        let all: Vec<usize> = (0..2 * nv).collect();
         let zn = &x[l.q(l.n)..l.q(l.n) + 2 * nv];
         if self.terminal_velocity {
             jacobian_columns(
                 zn,
-                &all[..2 * nv],
+                &all,
                 |zd| Self::terminal_velocity_rows(model, contacts, dd, nv, zd),
                 jz,
             );
