@@ -86,7 +86,7 @@ mod tests {
         let z: Vec<f64> = (0..9).map(|i| 0.3 + 0.1 * i as f64).collect();
         let idx: Vec<usize> = (0..9).collect();
         let mut jac = DMatrix::zeros(0, 0);
-        let v = jacobian_columns(&z, &idx, |zd| f(zd), &mut jac);
+        let v = jacobian_columns(&z, &idx, f, &mut jac);
         assert!((v[0] - (z[0] * z[0] * z[1] + z[7].sin())).abs() < 1e-15);
         assert!((jac[(0, 0)] - 2.0 * z[0] * z[1]).abs() < 1e-15);
         assert!((jac[(0, 7)] - z[7].cos()).abs() < 1e-15);
