@@ -1,4 +1,4 @@
-//! One Draco segment (20 intervals, dt = 0.01 s, from the balanced start, body origin 2 cm
+//! One Draco segment (50 intervals, dt = 0.01 s, from the balanced start, body origin 2 cm
 //! forward, terminal output box 1 mm): the whole `solve_segment` call (start check, guess,
 //! derivative evaluations, solve) with the pure-Rust interior point, and with IPOPT under
 //! `--features ipopt`.
@@ -34,7 +34,7 @@ fn bench(c: &mut Criterion) {
     x0.rows_mut(0, 6).copy_from(&q);
     let target = output.value(&model, &q) + DVector::from_vec(vec![0.02, 0.0]);
     let settings = TrajoptSettings {
-        knots: 20,
+        knots: 50,
         terminal_tolerance: Some(1e-3),
         ..TrajoptSettings::default()
     };
@@ -47,7 +47,7 @@ fn bench(c: &mut Criterion) {
         "ipopt",
         Box::new(algorithms::nlp::Ipopt::new(settings.nlp.clone()).unwrap()),
     ));
-    let mut group = c.benchmark_group("trajopt_draco_segment_n20");
+    let mut group = c.benchmark_group("trajopt_draco_segment_n50");
     group.sample_size(10);
     for (name, solver) in solvers.iter_mut() {
         group.bench_function(*name, |b| {

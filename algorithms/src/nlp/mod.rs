@@ -11,6 +11,12 @@
 //! [`NlpStatus`] says honestly how the run ended; `Err` is reserved for misuse (inconsistent
 //! dimensions, bad bounds, NaN in the start point or in a callback output).
 //!
+//! A solve can also start from a primal-dual point ([`WarmStart`], usually a previous
+//! [`NlpSolution`]) through [`NlpSolver::solve_warm`]: IPOPT uses the multipliers
+//! (`warm_start_init_point`); the pure-Rust backend starts from the primal point only. Warm
+//! starting IPOPT at another solver's optimum is the KKT check of the trajectory tests: at a KKT
+//! point it stops within a few iterations.
+//!
 //! Multiplier convention (IPOPT's): at a KKT point
 //! `grad f(x) + J(x)^T lambda - z_l + z_u = 0`, with `z_l, z_u >= 0`, `lambda_i >= 0` when the
 //! upper bound `g_u[i]` is active and `<= 0` when the lower bound is.
