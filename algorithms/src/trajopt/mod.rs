@@ -85,7 +85,9 @@
 //!   lambda_d) - rnea(q, 0, 0)`;
 //!
 //! plus the constant diagonals of the `Q_x` and `Q_c` terms and one `[q_N, qd_N] x [q_N, qd_N]`
-//! block (scalar hyper-duals) for the last knot. Measured (callgrind, 20 intervals, 16
+//! block (scalar hyper-duals) for the last knot. The per-interval Jacobian and Hessian blocks are
+//! independent and are evaluated in parallel on the current rayon pool (at least 8 intervals
+//! per task, one scratch workspace per task); both backends call the same callbacks. Measured (callgrind, 20 intervals, 16
 //! iterations): 6.4e9 instructions per solve with one hyper-dual pass per entry of the full
 //! interval function (`crba`, `bias` and contact terms), 1.9e9 now; num-dual's vector
 //! hyper-duals (`HyperDualVec<6, 6>`) were no cheaper per entry than the scalar passes. With
