@@ -156,6 +156,7 @@ fn derivatives_match_central_differences(terminal_velocity: bool) {
     let settings = TrajoptSettings {
         knots: 4,
         terminal_tolerance: Some(1e-3),
+        q_v: algorithms::trajopt::Weight::Scalar(3.0),
         contact: ContactRule {
             terminal_velocity,
             ..ContactRule::default()

@@ -51,6 +51,13 @@
 //! identified with `F_{N-1}` (it is counted twice), since a free `F_N` would only be driven to
 //! zero. The paper puts no cost on `u`; neither does this code.
 //!
+//! Beside eq. 35, the final cost may hold `qd_N^T Q_v qd_N` (`q_v`, default 0: the paper's
+//! cost). A staged solve (Algorithm 2) chains segments whose final velocity eq. 35 leaves
+//! free; on Draco, whose waypoints put the COM near or beyond the toe, such a chained start can
+//! carry momentum that no admissible input stops, and the next segment is infeasible. A
+//! positive `Q_v` asks each segment to arrive slowly (the "stabilizable end points" of the
+//! paper's Fig. 4(f)).
+//!
 //! # Derivatives
 //!
 //! The dynamics defect is evaluated through inverse dynamics,
@@ -223,6 +230,9 @@ pub struct TrajoptSettings {
     pub q_c: Weight,
     /// `Q_x`: weight of the state deviation from the start (running cost).
     pub q_x: Weight,
+    /// `Q_v`: weight of the final velocity, `qd_N^T Q_v qd_N` in the final cost (not the
+    /// paper's; default 0, see the module docs).
+    pub q_v: Weight,
     /// If set, the terminal constraint `|f_y(q_N) - y^f|_inf <= tolerance` (m).
     pub terminal_tolerance: Option<f64>,
     /// The contact rule and start-check tolerances.
@@ -241,6 +251,7 @@ impl Default for TrajoptSettings {
             q_y: Weight::Scalar(1e3),
             q_c: Weight::Scalar(1e-6),
             q_x: Weight::Scalar(1.0),
+            q_v: Weight::Scalar(0.0),
             terminal_tolerance: None,
             contact: ContactRule::default(),
             initial_guess: InitialGuess::Hold,
@@ -269,6 +280,7 @@ impl TrajoptSettings {
         self.q_y.check("q_y", None)?;
         self.q_c.check("q_c", None)?;
         self.q_x.check("q_x", None)?;
+        self.q_v.check("q_v", None)?;
         if let Some(t) = self.terminal_tolerance {
             if !(t.is_finite() && t >= 0.0) {
                 return bad("terminal_tolerance: must be finite and >= 0");
@@ -298,7 +310,8 @@ impl TrajoptSettings {
         self.validate()?;
         self.q_y.check("q_y", Some(ny))?;
         self.q_c.check("q_c", Some(nc))?;
-        self.q_x.check("q_x", Some(nx))
+        self.q_x.check("q_x", Some(nx))?;
+        self.q_v.check("q_v", Some(nx / 2))
     }
 
     fn start_tolerances(&self) -> StartTolerances {

@@ -143,6 +143,7 @@ pub struct SegmentProblem<'a> {
     qy: DVector<f64>,
     qc: DVector<f64>,
     qx: DVector<f64>,
+    qv: DVector<f64>,
     terminal_velocity: bool,
     terminal_tolerance: Option<f64>,
     guess: Vec<f64>,
@@ -218,6 +219,7 @@ impl<'a> SegmentProblem<'a> {
             qy: settings.q_y.diagonal(layout.ny),
             qc: settings.q_c.diagonal(nc),
             qx: settings.q_x.diagonal(2 * nv),
+            qv: settings.q_v.diagonal(nv),
             terminal_velocity: settings.contact.terminal_velocity,
             terminal_tolerance: settings.terminal_tolerance,
             guess,
@@ -342,6 +344,9 @@ impl<'a> SegmentProblem<'a> {
                 p.push(l.q(l.n) + i, l.q(l.n) + j);
             }
         }
+        for i in 0..nv {
+            p.push(l.qd(l.n) + i, l.qd(l.n) + i);
+        }
         p
     }
 
@@ -356,7 +361,7 @@ impl<'a> SegmentProblem<'a> {
         if self.terminal_tolerance.is_some() {
             jac += l.ny * l.nv;
         }
-        let hess = (0..2 * l.nv).map(|i| l.nv.min(i + 1)).sum();
+        let hess = (0..2 * l.nv).map(|i| l.nv.min(i + 1)).sum::<usize>() + l.nv;
         (jac, hess)
     }
 
@@ -569,6 +574,16 @@ impl<'a> SegmentProblem<'a> {
                     g[l.f(fk) + i] += 2.0 * self.qc[i] * f;
                 }
             }
+            // Final velocity term qd_N^T Q_v qd_N (not the paper's; see the module docs).
+            if k == l.n {
+                for i in 0..nv {
+                    let v = x[l.qd(k) + i];
+                    total += self.qv[i] * v * v;
+                    if let Some(g) = grad.as_deref_mut() {
+                        g[l.qd(k) + i] += 2.0 * self.qv[i] * v;
+                    }
+                }
+            }
             // State term of the running cost: e_x^0 = x_0 - x_k.
             if k < l.n {
                 for i in 0..2 * nv {
@@ -697,7 +712,7 @@ impl<'a> SegmentProblem<'a> {
         debug_assert_eq!(e, values.len());
     }
 
-    /// The Hessian entries of the last knot: `sigma e_y^T Q_y e_y + lambda_phi^T phi(q_N)` and
+    /// The Hessian entries of the last knot: `sigma (e_y^T Q_y e_y + qd_N^T Q_v qd_N) + lambda_phi^T phi(q_N)` and
     /// the terminal rows.
     fn last_knot_hessian(
         &self,
@@ -746,6 +761,10 @@ impl<'a> SegmentProblem<'a> {
                 values[e] = ha[(i, j)];
                 e += 1;
             }
+        }
+        for i in 0..nv {
+            values[e] = 2.0 * sigma * self.qv[i];
+            e += 1;
         }
         debug_assert_eq!(e, values.len());
     }
