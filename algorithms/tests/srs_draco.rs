@@ -246,7 +246,8 @@ fn explore_rules() {
     }
 }
 
-/// The paper-sized run: `cargo test --release --test srs_draco -- --ignored million --nocapture`.
+/// The paper-sized run: `cargo test --release --test srs_draco -- --ignored million --nocapture`
+/// (`SRS_SAMPLES=100000` for fewer samples). Prints a checksum of the kept set.
 #[test]
 #[ignore]
 fn million() {
@@ -264,6 +265,22 @@ fn million() {
     let t = Instant::now();
     let r = run_srs(&p, &s, 2024).unwrap();
     report("draco million", &r, t.elapsed().as_secs_f64());
+    println!("kept-set checksum {:016x}", checksum(&r));
+}
+
+/// FNV-1a over the bits of the kept states and their sample indices: equal checksums across
+/// builds mean bit-identical kept sets.
+fn checksum(r: &SrsResult) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let mut mix = |v: u64| {
+        h ^= v;
+        h = h.wrapping_mul(0x100_0000_01b3);
+    };
+    for (i, x) in r.sample_indices.iter().zip(&r.states) {
+        mix(*i as u64);
+        x.iter().for_each(|v| mix(v.to_bits()));
+    }
+    h
 }
 
 #[test]
