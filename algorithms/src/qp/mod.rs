@@ -95,18 +95,57 @@ pub struct QpProblem {
 }
 
 fn check_finite_matrix(field: &'static str, m: &DMatrix<f64>) -> Result<(), QpError> {
-    for c in 0..m.ncols() {
-        for r in 0..m.nrows() {
-            if !m[(r, c)].is_finite() {
-                return Err(QpError::NonFinite {
-                    field,
-                    row: r,
-                    col: c,
-                });
+    match m.as_slice().iter().position(|x| !x.is_finite()) {
+        Some(k) => Err(QpError::NonFinite {
+            field,
+            row: k % m.nrows(),
+            col: k / m.nrows(),
+        }),
+        None => Ok(()),
+    }
+}
+
+fn check_shape(
+    field: &'static str,
+    m: &DMatrix<f64>,
+    expected: (usize, usize),
+) -> Result<(), QpError> {
+    if m.shape() != expected {
+        return Err(QpError::DimensionMismatch {
+            field,
+            expected,
+            found: m.shape(),
+        });
+    }
+    Ok(())
+}
+
+/// Checks that the square `h` is symmetric (relative tolerance 1e-10).
+fn check_symmetric(h: &DMatrix<f64>) -> Result<(), QpError> {
+    let n = h.nrows();
+    let scale = h.amax().max(1.0);
+    let hs = h.as_slice();
+    for c in 0..n {
+        for r in 0..c {
+            if (hs[c * n + r] - hs[r * n + c]).abs() > 1e-10 * scale {
+                return Err(QpError::NotSymmetric { row: r, col: c });
             }
         }
     }
     Ok(())
+}
+
+/// Replaces the square `h` by `(H + H^T) / 2`.
+fn symmetrise(h: &mut DMatrix<f64>) {
+    let n = h.nrows();
+    let hs = h.as_mut_slice();
+    for c in 0..n {
+        for r in 0..c {
+            let mean = 0.5 * (hs[c * n + r] + hs[r * n + c]);
+            hs[c * n + r] = mean;
+            hs[r * n + c] = mean;
+        }
+    }
 }
 
 fn check_finite_slice(field: &'static str, v: &[f64]) -> Result<(), QpError> {
@@ -145,28 +184,10 @@ impl QpProblem {
         if n == 0 {
             return Err(QpError::Empty);
         }
-        if h.shape() != (n, n) {
-            return Err(QpError::DimensionMismatch {
-                field: "h",
-                expected: (n, n),
-                found: h.shape(),
-            });
-        }
-        if a_eq.ncols() != n {
-            return Err(QpError::DimensionMismatch {
-                field: "a_eq",
-                expected: (a_eq.nrows(), n),
-                found: a_eq.shape(),
-            });
-        }
+        check_shape("h", &h, (n, n))?;
+        check_shape("a_eq", &a_eq, (a_eq.nrows(), n))?;
         check_len("b_eq", b_eq.len(), a_eq.nrows())?;
-        if a_in.ncols() != n {
-            return Err(QpError::DimensionMismatch {
-                field: "a_in",
-                expected: (a_in.nrows(), n),
-                found: a_in.shape(),
-            });
-        }
+        check_shape("a_in", &a_in, (a_in.nrows(), n))?;
         check_len("b_in", b_in.len(), a_in.nrows())?;
         check_finite_matrix("h", &h)?;
         check_finite_slice("f", f.as_slice())?;
@@ -174,19 +195,9 @@ impl QpProblem {
         check_finite_slice("b_eq", b_eq.as_slice())?;
         check_finite_matrix("a_in", &a_in)?;
         check_finite_slice("b_in", b_in.as_slice())?;
-        let scale = h.amax().max(1.0);
+        check_symmetric(&h)?;
         let mut h = h;
-        for c in 0..n {
-            for r in 0..c {
-                let (upper, lower) = (h[(r, c)], h[(c, r)]);
-                if (upper - lower).abs() > 1e-10 * scale {
-                    return Err(QpError::NotSymmetric { row: r, col: c });
-                }
-                let mean = 0.5 * (upper + lower);
-                h[(r, c)] = mean;
-                h[(c, r)] = mean;
-            }
-        }
+        symmetrise(&mut h);
         Ok(Self {
             h,
             f,
@@ -256,6 +267,31 @@ impl QpProblem {
         &self.b_in
     }
 
+    /// Replaces `H` in place (no allocation), with the checks and the symmetrisation of
+    /// [`QpProblem::new`]. On an error the problem is left unchanged.
+    pub fn set_h(&mut self, h: &DMatrix<f64>) -> Result<(), QpError> {
+        let n = self.n();
+        check_shape("h", h, (n, n))?;
+        check_finite_matrix("h", h)?;
+        check_symmetric(h)?;
+        self.h.copy_from(h);
+        symmetrise(&mut self.h);
+        Ok(())
+    }
+    /// Replaces `A_eq` in place (no allocation); the shape must stay the same.
+    pub fn set_a_eq(&mut self, a_eq: &DMatrix<f64>) -> Result<(), QpError> {
+        check_shape("a_eq", a_eq, self.a_eq.shape())?;
+        check_finite_matrix("a_eq", a_eq)?;
+        self.a_eq.copy_from(a_eq);
+        Ok(())
+    }
+    /// Replaces `A_in` in place (no allocation); the shape must stay the same.
+    pub fn set_a_in(&mut self, a_in: &DMatrix<f64>) -> Result<(), QpError> {
+        check_shape("a_in", a_in, self.a_in.shape())?;
+        check_finite_matrix("a_in", a_in)?;
+        self.a_in.copy_from(a_in);
+        Ok(())
+    }
     /// Replaces `f` in place (no allocation), for hot loops that change only the linear data.
     pub fn set_f(&mut self, f: &[f64]) -> Result<(), QpError> {
         check_len("f", f.len(), self.n())?;

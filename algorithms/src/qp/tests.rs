@@ -312,6 +312,53 @@ fn constructor_names_the_offending_field() {
     assert_eq!(p.f()[1], 2.0);
 }
 
+/// The in-place matrix setters check like the constructor, leave the problem unchanged on an
+/// error, and give the same problem as a fresh build.
+#[test]
+fn matrix_setters_match_the_constructor() {
+    let f = dvector![1.0, -1.0];
+    let mut p = QpProblem::new(
+        DMatrix::identity(2, 2),
+        f.clone(),
+        DMatrix::zeros(1, 2),
+        dvector![0.0],
+        DMatrix::zeros(2, 2),
+        dvector![1.0, 1.0],
+    )
+    .unwrap();
+    // Symmetric to within the tolerance: stored symmetrised.
+    let h = dmatrix![2.0, 0.5; 0.5 + 1e-12, 3.0];
+    let (a_eq, a_in) = (dmatrix![1.0, 1.0], dmatrix![1.0, 0.0; 0.0, -1.0]);
+    p.set_h(&h).unwrap();
+    p.set_a_eq(&a_eq).unwrap();
+    p.set_a_in(&a_in).unwrap();
+    let fresh = QpProblem::new(h, f, a_eq.clone(), dvector![0.0], a_in, dvector![1.0, 1.0]);
+    assert_eq!(p, fresh.unwrap());
+    assert_eq!(p.h()[(0, 1)], p.h()[(1, 0)]);
+    let before = p.clone();
+    assert!(matches!(
+        p.set_h(&dmatrix![1.0, 0.5; 0.0, 1.0]),
+        Err(QpError::NotSymmetric { row: 0, col: 1 })
+    ));
+    assert!(matches!(
+        p.set_h(&DMatrix::identity(3, 3)),
+        Err(QpError::DimensionMismatch { field: "h", .. })
+    ));
+    assert!(matches!(
+        p.set_a_eq(&DMatrix::zeros(2, 2)),
+        Err(QpError::DimensionMismatch { field: "a_eq", .. })
+    ));
+    assert!(matches!(
+        p.set_a_in(&dmatrix![1.0, 0.0; f64::NAN, 1.0]),
+        Err(QpError::NonFinite {
+            field: "a_in",
+            row: 1,
+            col: 0
+        })
+    ));
+    assert_eq!(p, before);
+}
+
 #[test]
 fn iteration_limit_is_reported() {
     let p = QpProblem::with_inequalities(
