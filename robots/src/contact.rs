@@ -26,9 +26,9 @@
 //! wrap(theta - theta_d)]` for a planar one, the angle wrapped to `(-pi, pi]`. At `phi = 0` its
 //! derivative is exactly `J_c qd`.
 
-use nalgebra::{DMatrix, DVector, Matrix3};
+use nalgebra::{DMatrix, DMatrixViewMut, DVector, DVectorViewMut, Matrix3};
 
-use crate::dynamics::{frame_jacobian, frame_jdot_qd, frame_placement, Data};
+use crate::dynamics::{frame_classical_acceleration, frame_jacobian, frame_placement, Data};
 use crate::model::{FrameId, Model};
 use crate::spatial::{lift, lift_mat, lift_vec, log3, Real, Se3};
 
@@ -99,26 +99,38 @@ impl WrenchCone {
     /// The cone in world axes for a contact frame of rotation `rotation`: `W_c(q)`.
     pub fn world_matrix<T: Real>(&self, rotation: &Matrix3<T>) -> DMatrix<T> {
         let local = self.local_matrix().map(lift::<T>);
+        let mut to_local = DMatrix::zeros(self.dim(), self.dim());
+        let mut w = DMatrix::zeros(local.nrows(), self.dim());
+        self.world_matrix_into(&local, rotation, &mut to_local, &mut w.as_view_mut());
+        w
+    }
+
+    /// [`WrenchCone::world_matrix`] into `out` (`local.nrows() x dim`), from this cone's
+    /// [`WrenchCone::local_matrix`] (lifted) and a `dim x dim` scratch `to_local`: no allocation.
+    pub fn world_matrix_into<T: Real>(
+        &self,
+        local: &DMatrix<T>,
+        rotation: &Matrix3<T>,
+        to_local: &mut DMatrix<T>,
+        out: &mut DMatrixViewMut<T>,
+    ) {
         let rt = rotation.transpose();
-        let to_local = match self {
+        to_local.fill(T::zero());
+        match self {
             WrenchCone::Planar { .. } => {
                 // f_local = (R^T f)_{x,z} with f = (f_x, 0, f_z); tau_y is unchanged.
-                let mut m = DMatrix::zeros(3, 3);
-                m[(0, 0)] = rt[(0, 0)];
-                m[(0, 1)] = rt[(0, 2)];
-                m[(1, 0)] = rt[(2, 0)];
-                m[(1, 1)] = rt[(2, 2)];
-                m[(2, 2)] = T::one();
-                m
+                to_local[(0, 0)] = rt[(0, 0)];
+                to_local[(0, 1)] = rt[(0, 2)];
+                to_local[(1, 0)] = rt[(2, 0)];
+                to_local[(1, 1)] = rt[(2, 2)];
+                to_local[(2, 2)] = T::one();
             }
             WrenchCone::Rectangle { .. } => {
-                let mut m = DMatrix::zeros(6, 6);
-                m.view_mut((0, 0), (3, 3)).copy_from(&rt);
-                m.view_mut((3, 3), (3, 3)).copy_from(&rt);
-                m
+                to_local.view_mut((0, 0), (3, 3)).copy_from(&rt);
+                to_local.view_mut((3, 3), (3, 3)).copy_from(&rt);
             }
-        };
-        local * to_local
+        }
+        out.gemm(T::one(), local, to_local, T::zero());
     }
 }
 
@@ -158,6 +170,18 @@ impl Contact {
 
     /// `phi(q)`, after forward kinematics.
     pub fn pose_error<T: Real>(&self, model: &Model, data: &Data<T>) -> DVector<T> {
+        let mut phi = DVector::zeros(self.dim());
+        self.pose_error_into(model, data, &mut phi.as_view_mut());
+        phi
+    }
+
+    /// [`Contact::pose_error`] into `out` (length `dim`): no allocation.
+    pub fn pose_error_into<T: Real>(
+        &self,
+        model: &Model,
+        data: &Data<T>,
+        out: &mut DVectorViewMut<T>,
+    ) {
         let pose = frame_placement(model, data, self.frame);
         let target_p = lift_vec::<T>(&self.target.translation);
         let target_r = lift_mat::<T>(&self.target.rotation);
@@ -167,11 +191,16 @@ impl Contact {
                 // Pitch of a rotation about y: R = [[c, 0, s], [0, 1, 0], [-s, 0, c]].
                 let r = pose.rotation * target_r.transpose();
                 let dtheta = r[(0, 2)].atan2(r[(0, 0)]);
-                DVector::from_vec(vec![dp.x, dp.z, dtheta])
+                out[0] = dp.x;
+                out[1] = dp.z;
+                out[2] = dtheta;
             }
             WrenchCone::Rectangle { .. } => {
                 let w = log3(&(pose.rotation * target_r.transpose()));
-                DVector::from_vec(vec![dp.x, dp.y, dp.z, w.x, w.y, w.z])
+                for k in 0..3 {
+                    out[k] = dp[k];
+                    out[3 + k] = w[k];
+                }
             }
         }
     }
@@ -196,6 +225,36 @@ pub struct ContactTerms<T: Real> {
     pub jdot_qd: DVector<T>,
     /// `W_c(q)`, block diagonal over the contacts.
     pub cone: DMatrix<T>,
+    /// Scratch of [`contact_terms_into`]: per contact its local cone (lifted) and the cone's
+    /// `to_local` map; a frame Jacobian and a zero `qdd`.
+    local_cones: Vec<(DMatrix<T>, DMatrix<T>)>,
+    frame_jac: DMatrix<T>,
+    zero: DVector<T>,
+}
+
+impl<T: Real> ContactTerms<T> {
+    /// Zeroed terms (and scratch) sized for `contacts` on `model`, to be filled by
+    /// [`contact_terms_into`].
+    pub fn zeros(model: &Model, contacts: &[Contact]) -> Self {
+        let nc = contact_dim(contacts);
+        let local_cones: Vec<(DMatrix<T>, DMatrix<T>)> = contacts
+            .iter()
+            .map(|c| {
+                let local = c.cone.local_matrix().map(lift::<T>);
+                (local, DMatrix::zeros(c.dim(), c.dim()))
+            })
+            .collect();
+        let cone_rows = local_cones.iter().map(|(m, _)| m.nrows()).sum();
+        Self {
+            pose_error: DVector::zeros(nc),
+            jacobian: DMatrix::zeros(nc, model.nv()),
+            jdot_qd: DVector::zeros(nc),
+            cone: DMatrix::zeros(cone_rows, nc),
+            local_cones,
+            frame_jac: DMatrix::zeros(6, model.nv()),
+            zero: DVector::zeros(model.nv()),
+        }
+    }
 }
 
 /// Total wrench dimension `n_c` of a set of contacts.
@@ -211,39 +270,52 @@ pub fn contact_terms<T: Real>(
     q: &DVector<T>,
     qd: &DVector<T>,
 ) -> ContactTerms<T> {
-    let nc = contact_dim(contacts);
-    let cone_rows: usize = contacts.iter().map(|c| c.cone.local_matrix().nrows()).sum();
-    let mut terms = ContactTerms {
-        pose_error: DVector::zeros(nc),
-        jacobian: DMatrix::zeros(nc, model.nv()),
-        jdot_qd: DVector::zeros(nc),
-        cone: DMatrix::zeros(cone_rows, nc),
-    };
-    // The acceleration pass also leaves the body placements of `q` in `data`.
-    let mut jdots = Vec::with_capacity(contacts.len());
-    for c in contacts {
-        jdots.push(frame_jdot_qd(model, data, q, qd, c.frame));
-    }
-    let mut frame_jac = DMatrix::zeros(6, model.nv());
+    let mut terms = ContactTerms::zeros(model, contacts);
+    contact_terms_into(model, data, contacts, q, qd, &mut terms);
+    terms
+}
+
+/// [`contact_terms`] into `terms`, made by [`ContactTerms::zeros`] for the same model and
+/// contacts: no allocation (for hot loops). Same arithmetic, so the same bits.
+///
+/// # Panics
+/// When `terms` was sized for other contacts.
+pub fn contact_terms_into<T: Real>(
+    model: &Model,
+    data: &mut Data<T>,
+    contacts: &[Contact],
+    q: &DVector<T>,
+    qd: &DVector<T>,
+    terms: &mut ContactTerms<T>,
+) {
+    assert_eq!(
+        terms.local_cones.len(),
+        contacts.len(),
+        "contact terms sized for other contacts"
+    );
+    terms.cone.fill(T::zero());
     let (mut row, mut cone_row) = (0, 0);
-    for (c, jdot) in contacts.iter().zip(&jdots) {
-        frame_jacobian(model, data, c.frame, &mut frame_jac);
+    for (c, (local, to_local)) in contacts.iter().zip(&mut terms.local_cones) {
+        // The acceleration pass also leaves the body placements of `q` in `data`.
+        let jdot = frame_classical_acceleration(model, data, q, qd, &terms.zero, c.frame);
+        frame_jacobian(model, data, c.frame, &mut terms.frame_jac);
         for (k, &r) in c.rows().iter().enumerate() {
-            terms.jacobian.row_mut(row + k).copy_from(&frame_jac.row(r));
+            terms
+                .jacobian
+                .row_mut(row + k)
+                .copy_from(&terms.frame_jac.row(r));
             terms.jdot_qd[row + k] = jdot[r];
         }
-        terms
-            .pose_error
-            .rows_mut(row, c.dim())
-            .copy_from(&c.pose_error(model, data));
+        c.pose_error_into(model, data, &mut terms.pose_error.rows_mut(row, c.dim()));
         let rotation = frame_placement(model, data, c.frame).rotation;
-        let w = c.cone.world_matrix(&rotation);
-        terms
-            .cone
-            .view_mut((cone_row, row), (w.nrows(), w.ncols()))
-            .copy_from(&w);
-        row += c.dim();
-        cone_row += w.nrows();
+        let d = c.dim();
+        c.cone.world_matrix_into(
+            local,
+            &rotation,
+            to_local,
+            &mut terms.cone.view_mut((cone_row, row), (local.nrows(), d)),
+        );
+        row += d;
+        cone_row += local.nrows();
     }
-    terms
 }

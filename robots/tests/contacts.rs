@@ -434,3 +434,67 @@ fn autodiff_of_f_d_agrees_with_central_differences() {
         assert!(e < 1e-6, "{}: autodiff vs FD of f_D: {e:e}", model.name);
     }
 }
+
+/// `contact_terms_into` reusing one `ContactTerms` over many states gives, bit for bit, the
+/// terms assembled from the single-frame functions (`frame_jdot_qd`, `frame_jacobian`,
+/// `pose_error`, and the cone `W_local * to_local` written out), and `contact_terms` agrees.
+#[test]
+fn contact_terms_into_equals_the_assembled_terms() {
+    use robots::contact::{contact_terms, contact_terms_into, ContactTerms};
+    use robots::dynamics::{forward_kinematics, frame_jacobian, frame_jdot_qd, frame_placement};
+    let mut rng = rng(41);
+    for (model, contacts, q0) in [draco_setup(), valkyrie_setup()] {
+        let mut data = Data::<f64>::new(&model);
+        let mut terms = ContactTerms::zeros(&model, &contacts);
+        for _ in 0..5 {
+            let q = &q0 + random_vector(model.nq(), 0.2, &mut rng);
+            let qd = random_vector(model.nv(), 2.0, &mut rng);
+            contact_terms_into(&model, &mut data, &contacts, &q, &qd, &mut terms);
+            let fresh = contact_terms(&model, &mut data, &contacts, &q, &qd);
+            let mut ref_data = Data::<f64>::new(&model);
+            let (mut row, mut cone_row) = (0, 0);
+            for c in &contacts {
+                let jdot = frame_jdot_qd(&model, &mut ref_data, &q, &qd, c.frame);
+                forward_kinematics(&model, &mut ref_data, &q);
+                let mut jac = nalgebra::DMatrix::zeros(6, model.nv());
+                frame_jacobian(&model, &ref_data, c.frame, &mut jac);
+                let rows: Vec<usize> = match c.cone {
+                    WrenchCone::Planar { .. } => vec![0, 2, 4],
+                    WrenchCone::Rectangle { .. } => (0..6).collect(),
+                };
+                for (k, &r) in rows.iter().enumerate() {
+                    assert_eq!(terms.jdot_qd[row + k], jdot[r]);
+                    for col in 0..model.nv() {
+                        assert_eq!(terms.jacobian[(row + k, col)], jac[(r, col)]);
+                    }
+                }
+                let phi = c.pose_error(&model, &ref_data);
+                assert_eq!(terms.pose_error.rows(row, c.dim()), phi);
+                let rt = frame_placement(&model, &ref_data, c.frame)
+                    .rotation
+                    .transpose();
+                let d = c.dim();
+                let mut to_local = nalgebra::DMatrix::zeros(d, d);
+                if d == 3 {
+                    to_local[(0, 0)] = rt[(0, 0)];
+                    to_local[(0, 1)] = rt[(0, 2)];
+                    to_local[(1, 0)] = rt[(2, 0)];
+                    to_local[(1, 1)] = rt[(2, 2)];
+                    to_local[(2, 2)] = 1.0;
+                } else {
+                    to_local.view_mut((0, 0), (3, 3)).copy_from(&rt);
+                    to_local.view_mut((3, 3), (3, 3)).copy_from(&rt);
+                }
+                let w = c.cone.local_matrix() * to_local;
+                assert_eq!(terms.cone.view((cone_row, row), w.shape()), w);
+                row += d;
+                cone_row += w.nrows();
+            }
+            assert!(terms.cone.abs().sum() > 0.0);
+            assert_eq!(fresh.pose_error, terms.pose_error);
+            assert_eq!(fresh.jacobian, terms.jacobian);
+            assert_eq!(fresh.jdot_qd, terms.jdot_qd);
+            assert_eq!(fresh.cone, terms.cone);
+        }
+    }
+}
