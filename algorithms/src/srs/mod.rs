@@ -72,9 +72,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
-use robots::contact::{contact_dim, contact_terms};
+use robots::contact::{contact_dim, contact_terms, contact_terms_into, ContactTerms};
 use robots::dynamics::{
-    bias, center_of_mass, crba, forward_kinematics, frame_jacobian, frame_placement,
+    center_of_mass, crba, forward_kinematics, frame_jacobian, frame_placement, rnea,
 };
 use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
@@ -273,114 +273,165 @@ pub fn feasibility_qp(
 ) -> Result<Option<QpProblem>, QpError> {
     let mut data = Data::<f64>::new(model);
     let limits = Limits::new(model, settings.alpha);
-    build_feasibility_qp(model, contacts, &mut data, &limits, x, settings)
+    let mut feas = Feasibility::new(model, contacts, settings);
+    Ok(feas
+        .build(model, contacts, &mut data, &limits, x, settings)?
+        .then(|| feas.qp.clone()))
 }
 
-fn build_feasibility_qp(
-    model: &Model,
-    contacts: &[Contact],
-    data: &mut Data<f64>,
-    limits: &Limits,
-    x: &DVector<f64>,
-    s: &SrsSettings,
-) -> Result<Option<QpProblem>, QpError> {
-    let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
-    let nc = contact_dim(contacts);
-    let q = x.rows(0, nq).into_owned();
-    let qd = x.rows(nq, nv).into_owned();
-    let terms = contact_terms(model, data, contacts, &q, &qd);
-    let b = bias(model, data, &q, &qd).clone();
-    let Some(chol) = crba(model, data, &q).clone().cholesky() else {
-        return Ok(None);
-    };
-    let n = nu + nc;
-    // [S^T  J_c^T] and P = M^-1 [S^T J_c^T]; c = -M^-1 b, so qdd = P y + c.
-    let mut st_jt = DMatrix::zeros(nv, n);
-    for (k, &j) in model.actuated.iter().enumerate() {
-        st_jt[(j, k)] = 1.0;
-    }
-    st_jt
-        .view_mut((0, nu), (nv, nc))
-        .copy_from(&terms.jacobian.transpose());
-    let p = chol.solve(&st_jt);
-    let c = -chol.solve(&b);
-    let j = &terms.jacobian;
-    let a_eq = j * &p;
-    let two_zeta_omega = 2.0 * s.baumgarte_zeta * s.baumgarte_omega;
-    let omega_sq = s.baumgarte_omega * s.baumgarte_omega;
-    let b_eq = -(&terms.jdot_qd + j * &qd * two_zeta_omega + &terms.pose_error * omega_sq + j * &c);
-    let cone_rows = terms.cone.nrows();
-    let m_in = 2 * nu + cone_rows + 4 * nv;
-    let mut a_in = DMatrix::zeros(m_in, n);
-    let mut b_in = DVector::zeros(m_in);
-    for k in 0..nu {
-        a_in[(k, k)] = 1.0;
-        b_in[k] = limits.effort[k];
-        a_in[(nu + k, k)] = -1.0;
-        b_in[nu + k] = limits.effort[k];
-    }
-    let mut r = 2 * nu;
-    a_in.view_mut((r, nu), (cone_rows, nc))
-        .copy_from(&terms.cone);
-    r += cone_rows;
-    let dt = s.dt;
-    for i in 0..nv {
-        // Velocity: qd + dt qdd in [lo, hi]  <=>  P_i y <= (hi - qd)/dt - c_i, -P_i y <= ...
-        let (vlo, vhi) = (limits.lo[nq + i], limits.hi[nq + i]);
-        // Position: q + dt qd + dt^2 qdd in [lo, hi].
-        let (plo, phi) = (limits.lo[i], limits.hi[i]);
-        let q_pred = q[i] + dt * qd[i];
-        let rows = [
-            (1.0, (vhi - qd[i]) / dt - c[i]),
-            (-1.0, -(vlo - qd[i]) / dt + c[i]),
-            (1.0, (phi - q_pred) / (dt * dt) - c[i]),
-            (-1.0, -(plo - q_pred) / (dt * dt) + c[i]),
-        ];
-        for (sign, rhs) in rows {
-            for col in 0..n {
-                a_in[(r, col)] = sign * p[(i, col)];
-            }
-            b_in[r] = rhs;
-            r += 1;
-        }
-    }
-    let mut h = DMatrix::zeros(n, n);
-    for k in 0..nu {
-        h[(k, k)] = 2.0 * s.q_u;
-    }
-    for k in 0..nc {
-        h[(nu + k, nu + k)] = 2.0 * s.q_c;
-    }
-    QpProblem::new(h, DVector::zeros(n), a_eq, b_eq, a_in, b_in).map(Some)
-}
-
-/// `b_in` of eq. 11 for the rules `box` and `alpha`: `[hi_s - z; z - lo_s]`.
-fn shrunk_box_rows(lim: &Limits, z: &DVector<f64>) -> DVector<f64> {
-    let nx = z.len();
-    DVector::from_iterator(
-        2 * nx,
-        (0..nx)
-            .map(|j| lim.hi_s[j] - z[j])
-            .chain((0..nx).map(|j| z[j] - lim.lo_s[j])),
-    )
-}
-
-/// Eq. 11 with `w` eliminated: `H = 2 (J_e^T J_e + rho I)`, `f = 2 J_e^T h_e`.
-fn assemble_projection_qp(
-    he: &DVector<f64>,
-    je: &DMatrix<f64>,
+/// The eq. 14 QP of one worker and the buffers that build it in place.
+struct Feasibility {
+    /// The QP (`H` is constant; the constraint data are overwritten per state).
+    qp: QpProblem,
+    terms: ContactTerms<f64>,
+    q: DVector<f64>,
+    qd: DVector<f64>,
+    zero: DVector<f64>,
+    /// `b(q, qd)`, then `c = -M^-1 b`.
+    c: DVector<f64>,
+    /// `M(q)`, factorised in place.
+    mass: DMatrix<f64>,
+    /// `[S^T J_c^T]`, then `P = M^-1 [S^T J_c^T]`.
+    p: DMatrix<f64>,
+    jqd: DVector<f64>,
+    jc: DVector<f64>,
+    a_eq: DMatrix<f64>,
+    b_eq: DVector<f64>,
     a_in: DMatrix<f64>,
     b_in: DVector<f64>,
-    rho: f64,
-) -> Result<QpProblem, QpError> {
-    let nx = je.ncols();
-    let mut h = je.transpose() * je;
-    for j in 0..nx {
-        h[(j, j)] += rho;
+}
+
+impl Feasibility {
+    fn new(model: &Model, contacts: &[Contact], s: &SrsSettings) -> Self {
+        let (nv, nu) = (model.nv(), model.nu());
+        let nc = contact_dim(contacts);
+        let terms = ContactTerms::zeros(model, contacts);
+        let n = nu + nc;
+        let m_in = 2 * nu + terms.cone.nrows() + 4 * nv;
+        let mut h = DMatrix::zeros(n, n);
+        for k in 0..nu {
+            h[(k, k)] = 2.0 * s.q_u;
+        }
+        for k in 0..nc {
+            h[(nu + k, nu + k)] = 2.0 * s.q_c;
+        }
+        let (a_eq, b_eq) = (DMatrix::zeros(nc, n), DVector::zeros(nc));
+        let (a_in, b_in) = (DMatrix::zeros(m_in, n), DVector::zeros(m_in));
+        let qp = QpProblem::new(
+            h,
+            DVector::zeros(n),
+            a_eq.clone(),
+            b_eq.clone(),
+            a_in.clone(),
+            b_in.clone(),
+        )
+        .expect("the eq. 14 QP template is valid");
+        Self {
+            qp,
+            terms,
+            q: DVector::zeros(model.nq()),
+            qd: DVector::zeros(nv),
+            zero: DVector::zeros(nv),
+            c: DVector::zeros(nv),
+            mass: DMatrix::zeros(nv, nv),
+            p: DMatrix::zeros(nv, n),
+            jqd: DVector::zeros(nc),
+            jc: DVector::zeros(nc),
+            a_eq,
+            b_eq,
+            a_in,
+            b_in,
+        }
     }
-    h *= 2.0;
-    let f = je.transpose() * he * 2.0;
-    QpProblem::new(h, f, DMatrix::zeros(0, nx), DVector::zeros(0), a_in, b_in)
+
+    /// Writes the eq. 14 QP of state `x` into `self.qp`. `Ok(false)` when `M(q)` is not
+    /// positive definite; `Err` for non-finite data.
+    fn build(
+        &mut self,
+        model: &Model,
+        contacts: &[Contact],
+        data: &mut Data<f64>,
+        limits: &Limits,
+        x: &DVector<f64>,
+        s: &SrsSettings,
+    ) -> Result<bool, QpError> {
+        let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
+        let nc = contact_dim(contacts);
+        self.q.copy_from(&x.rows(0, nq));
+        self.qd.copy_from(&x.rows(nq, nv));
+        let (q, qd) = (&self.q, &self.qd);
+        contact_terms_into(model, data, contacts, q, qd, &mut self.terms);
+        self.c.copy_from(rnea(model, data, q, qd, &self.zero));
+        self.mass.copy_from(crba(model, data, q));
+        let Some(chol) = std::mem::replace(&mut self.mass, DMatrix::zeros(0, 0)).cholesky() else {
+            self.mass = DMatrix::zeros(nv, nv);
+            return Ok(false);
+        };
+        let n = nu + nc;
+        // [S^T  J_c^T] and P = M^-1 [S^T J_c^T]; c = -M^-1 b, so qdd = P y + c.
+        let p = &mut self.p;
+        p.fill(0.0);
+        for (k, &j) in model.actuated.iter().enumerate() {
+            p[(j, k)] = 1.0;
+        }
+        let j = &self.terms.jacobian;
+        p.view_mut((0, nu), (nv, nc)).tr_copy_from(j);
+        chol.solve_mut(p);
+        chol.solve_mut(&mut self.c);
+        self.c.neg_mut();
+        self.mass = chol.unpack_dirty();
+        let (p, c) = (&self.p, &self.c);
+        self.a_eq.gemm(1.0, j, p, 0.0);
+        let two_zeta_omega = 2.0 * s.baumgarte_zeta * s.baumgarte_omega;
+        let omega_sq = s.baumgarte_omega * s.baumgarte_omega;
+        self.jqd.gemm(1.0, j, qd, 0.0);
+        self.jc.gemm(1.0, j, c, 0.0);
+        let t = &self.terms;
+        for i in 0..nc {
+            self.b_eq[i] = -(t.jdot_qd[i]
+                + self.jqd[i] * two_zeta_omega
+                + t.pose_error[i] * omega_sq
+                + self.jc[i]);
+        }
+        let cone_rows = t.cone.nrows();
+        let (a_in, b_in) = (&mut self.a_in, &mut self.b_in);
+        a_in.fill(0.0);
+        for k in 0..nu {
+            a_in[(k, k)] = 1.0;
+            b_in[k] = limits.effort[k];
+            a_in[(nu + k, k)] = -1.0;
+            b_in[nu + k] = limits.effort[k];
+        }
+        let mut r = 2 * nu;
+        a_in.view_mut((r, nu), (cone_rows, nc)).copy_from(&t.cone);
+        r += cone_rows;
+        let dt = s.dt;
+        for i in 0..nv {
+            // Velocity: qd + dt qdd in [lo, hi]  <=>  P_i y <= (hi - qd)/dt - c_i, -P_i y <= ...
+            let (vlo, vhi) = (limits.lo[nq + i], limits.hi[nq + i]);
+            // Position: q + dt qd + dt^2 qdd in [lo, hi].
+            let (plo, phi) = (limits.lo[i], limits.hi[i]);
+            let q_pred = q[i] + dt * qd[i];
+            let rows = [
+                (1.0, (vhi - qd[i]) / dt - c[i]),
+                (-1.0, -(vlo - qd[i]) / dt + c[i]),
+                (1.0, (phi - q_pred) / (dt * dt) - c[i]),
+                (-1.0, -(plo - q_pred) / (dt * dt) + c[i]),
+            ];
+            for (sign, rhs) in rows {
+                for col in 0..n {
+                    a_in[(r, col)] = sign * p[(i, col)];
+                }
+                b_in[r] = rhs;
+                r += 1;
+            }
+        }
+        self.qp.set_a_eq(&self.a_eq)?;
+        self.qp.set_b_eq(self.b_eq.as_slice())?;
+        self.qp.set_a_in(&self.a_in)?;
+        self.qp.set_b_in(self.b_in.as_slice())?;
+        Ok(true)
+    }
 }
 
 /// The eq. 11 projection QP at `z` (rule `box`/`alpha` rows, the settings' Jacobian), for
@@ -392,19 +443,188 @@ pub fn projection_qp(
 ) -> Result<QpProblem, QpError> {
     let limits = Limits::new(problem.model, settings.alpha);
     let mut w = Worker::new(problem, settings, &limits);
-    let (he, je) = w.constraint(z);
-    assemble_projection_qp(
-        &he,
-        &je,
-        w.a_in_proj.clone(),
-        shrunk_box_rows(&limits, z),
-        settings.step_regularisation,
-    )
+    w.constraint.eval(problem, settings, &mut w.data, z);
+    shrunk_box_rows(&limits, z, &mut w.proj.b_in);
+    w.proj
+        .assemble(&w.constraint, settings.step_regularisation)?;
+    Ok(w.proj.qp.clone())
+}
+
+/// `b_in` of eq. 11 for the rules `box` and `alpha`: `[hi_s - z; z - lo_s]`.
+fn shrunk_box_rows(lim: &Limits, z: &DVector<f64>, b_in: &mut DVector<f64>) {
+    let nx = z.len();
+    for j in 0..nx {
+        b_in[j] = lim.hi_s[j] - z[j];
+        b_in[nx + j] = z[j] - lim.lo_s[j];
+    }
+}
+
+/// `h_e(z)` and the projection Jacobian `J_e(z)`, with their buffers.
+struct Constraint {
+    data_dual: Data<Dual64>,
+    frame_jac: DMatrix<f64>,
+    q: DVector<f64>,
+    qd: DVector<f64>,
+    he: DVector<f64>,
+    je: DMatrix<f64>,
+}
+
+impl Constraint {
+    fn new(model: &Model, contacts: &[Contact]) -> Self {
+        let (nq, nv) = (model.nq(), model.nv());
+        let nc = contact_dim(contacts);
+        Self {
+            data_dual: Data::new(model),
+            frame_jac: DMatrix::zeros(6, nv),
+            q: DVector::zeros(nq),
+            qd: DVector::zeros(nv),
+            he: DVector::zeros(2 * nc),
+            je: DMatrix::zeros(2 * nc, nq + nv),
+        }
+    }
+
+    /// Fills `he = h_e(z)` and `je = J_e(z)`.
+    fn eval(
+        &mut self,
+        problem: &SrsProblem,
+        s: &SrsSettings,
+        data: &mut Data<f64>,
+        z: &DVector<f64>,
+    ) {
+        let model = problem.model;
+        let contacts = problem.contacts;
+        let (nq, nv) = (model.nq(), model.nv());
+        let nc = contact_dim(contacts);
+        self.q.copy_from(&z.rows(0, nq));
+        self.qd.copy_from(&z.rows(nq, nv));
+        let (q, qd) = (&self.q, &self.qd);
+        let (he, je) = (&mut self.he, &mut self.je);
+        // Kinematics only (no acceleration pass, no cone): phi, J_c and J_c qd.
+        forward_kinematics(model, data, q);
+        he.fill(0.0);
+        je.fill(0.0);
+        let mut row = 0;
+        for c in contacts {
+            frame_jacobian(model, data, c.frame, &mut self.frame_jac);
+            let rows: &[usize] = match c.cone {
+                WrenchCone::Planar { .. } => &[0, 2, 4],
+                WrenchCone::Rectangle { .. } => &[0, 1, 2, 3, 4, 5],
+            };
+            c.pose_error_into(model, data, &mut he.rows_mut(row, c.dim()));
+            for (k, &r) in rows.iter().enumerate() {
+                let mut v = 0.0;
+                for col in 0..nv {
+                    let a = self.frame_jac[(r, col)];
+                    je[(nc + row + k, nq + col)] = a;
+                    v += a * qd[col];
+                }
+                he[nc + row + k] = v;
+            }
+            row += c.dim();
+        }
+        match s.jacobian {
+            ProjectionJacobian::Contact => {
+                for col in 0..nv {
+                    for r in 0..nc {
+                        je[(r, col)] = je[(nc + r, nq + col)];
+                    }
+                }
+            }
+            ProjectionJacobian::Exact => {
+                let qd_dual = qd.map(Dual64::from);
+                let mut q_dual = q.map(Dual64::from);
+                for j in 0..nq {
+                    q_dual[j].eps = 1.0;
+                    let td = contact_terms(model, &mut self.data_dual, contacts, &q_dual, &qd_dual);
+                    q_dual[j].eps = 0.0;
+                    let vel = &td.jacobian * &qd_dual;
+                    for r in 0..nc {
+                        je[(r, j)] = td.pose_error[r].eps;
+                        je[(nc + r, j)] = vel[r].eps;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The eq. 11 QP of one worker, the iterates of eqs. 9-10, and their buffers.
+struct Projection {
+    /// The QP (`A_in = J_i = [I; -I]` is constant; `H`, `f`, `b_in` are overwritten).
+    qp: QpProblem,
+    solver: GoldfarbIdnani,
+    solution: QpSolution,
+    warm: Vec<usize>,
+    je_t: DMatrix<f64>,
+    h: DMatrix<f64>,
+    f: DVector<f64>,
+    b_in: DVector<f64>,
+    z: DVector<f64>,
+    z_prev: DVector<f64>,
+    dz_prev: DVector<f64>,
+    sv: DVector<f64>,
+    y: DVector<f64>,
+    /// Literal eq. 12 targets, per row: `[upper rows; lower rows]`.
+    literal: DVector<f64>,
+    residuals: Vec<f64>,
+}
+
+impl Projection {
+    fn new(nx: usize, nh: usize, s: &SrsSettings) -> Self {
+        let mut a_in = DMatrix::zeros(2 * nx, nx);
+        for j in 0..nx {
+            a_in[(j, j)] = 1.0;
+            a_in[(nx + j, j)] = -1.0;
+        }
+        let qp = QpProblem::new(
+            DMatrix::identity(nx, nx),
+            DVector::zeros(nx),
+            DMatrix::zeros(0, nx),
+            DVector::zeros(0),
+            a_in,
+            DVector::zeros(2 * nx),
+        )
+        .expect("the eq. 11 QP template is valid");
+        Self {
+            qp,
+            solver: GoldfarbIdnani::with_dims(GoldfarbIdnaniSettings::default(), nx, 0, 2 * nx),
+            solution: QpSolution::with_dims(nx, 0, 2 * nx),
+            warm: Vec::with_capacity(2 * nx),
+            je_t: DMatrix::zeros(nx, nh),
+            h: DMatrix::zeros(nx, nx),
+            f: DVector::zeros(nx),
+            b_in: DVector::zeros(2 * nx),
+            z: DVector::zeros(nx),
+            z_prev: DVector::zeros(nx),
+            dz_prev: DVector::zeros(nx),
+            sv: DVector::zeros(nx),
+            y: DVector::zeros(nx),
+            literal: DVector::zeros(2 * nx),
+            residuals: Vec::with_capacity(s.max_iterations + 1),
+        }
+    }
+
+    /// Eq. 11 with `w` eliminated, into `self.qp`: `H = 2 (J_e^T J_e + rho I)`,
+    /// `f = 2 J_e^T h_e`, and `b_in` from `self.b_in`.
+    fn assemble(&mut self, con: &Constraint, rho: f64) -> Result<(), QpError> {
+        let nx = con.je.ncols();
+        con.je.transpose_to(&mut self.je_t);
+        self.h.gemm(1.0, &self.je_t, &con.je, 0.0);
+        for j in 0..nx {
+            self.h[(j, j)] += rho;
+        }
+        self.h *= 2.0;
+        self.f.gemm(1.0, &self.je_t, &con.he, 0.0);
+        self.f *= 2.0;
+        self.qp.set_h(&self.h)?;
+        self.qp.set_f(self.f.as_slice())?;
+        self.qp.set_b_in(self.b_in.as_slice())
+    }
 }
 
 /// How one sample ended.
 enum Outcome {
-    Kept(DVector<f64>),
+    Kept,
     NoConvergence,
     ProjectionInfeasible,
     InequalityViolated,
@@ -412,22 +632,21 @@ enum Outcome {
     Numerical,
 }
 
-/// Per-worker scratch: kinematics data and the two solver workspaces.
+/// Per-worker scratch: kinematics data, the eq. 11 and eq. 14 QPs with their solver workspaces,
+/// and every buffer of the per-sample work (nothing is allocated per sample except the kept
+/// states and outputs).
 struct Worker<'p> {
     problem: &'p SrsProblem<'p>,
     settings: &'p SrsSettings,
     limits: &'p Limits,
     std: DVector<f64>,
     data: Data<f64>,
-    data_dual: Data<Dual64>,
-    proj_solver: GoldfarbIdnani,
-    proj_solution: QpSolution,
+    z0: DVector<f64>,
+    constraint: Constraint,
+    proj: Projection,
+    feas: Feasibility,
     feas_solver: GoldfarbIdnani,
     feas_solution: QpSolution,
-    frame_jac: DMatrix<f64>,
-    warm: Vec<usize>,
-    /// `[I; -I]`, the constant `J_i` of eq. 11.
-    a_in_proj: DMatrix<f64>,
 }
 
 /// What one chunk contributes to the result.
@@ -473,216 +692,155 @@ impl<'p> Worker<'p> {
         let model = problem.model;
         let nx = model.nq() + model.nv();
         let (nu, nc) = (model.nu(), contact_dim(problem.contacts));
-        let cone_rows: usize = problem
-            .contacts
-            .iter()
-            .map(|c| c.cone.local_matrix().nrows())
-            .sum();
-        let m_feas = 2 * nu + cone_rows + 4 * model.nv();
+        let feas = Feasibility::new(model, problem.contacts, settings);
+        let m_feas = feas.b_in.len();
         let gi = GoldfarbIdnaniSettings::default();
-        let mut a_in_proj = DMatrix::zeros(2 * nx, nx);
-        for j in 0..nx {
-            a_in_proj[(j, j)] = 1.0;
-            a_in_proj[(nx + j, j)] = -1.0;
-        }
         Self {
             problem,
             settings,
             limits,
             std: problem.variance.map(f64::sqrt),
             data: Data::new(model),
-            data_dual: Data::new(model),
-            proj_solver: GoldfarbIdnani::with_dims(gi.clone(), nx, 0, 2 * nx),
-            proj_solution: QpSolution::with_dims(nx, 0, 2 * nx),
+            z0: DVector::zeros(nx),
+            constraint: Constraint::new(model, problem.contacts),
+            proj: Projection::new(nx, 2 * nc, settings),
+            feas,
             feas_solver: GoldfarbIdnani::with_dims(gi, nu + nc, nc, m_feas),
             feas_solution: QpSolution::with_dims(nu + nc, nc, m_feas),
-            frame_jac: DMatrix::zeros(6, model.nv()),
-            warm: Vec::with_capacity(2 * nx),
-            a_in_proj,
         }
     }
 
-    /// Draws sample `index`.
-    fn draw(&self, seed: u64, index: usize) -> DVector<f64> {
+    /// Draws sample `index` into `self.z0`.
+    fn draw(&mut self, seed: u64, index: usize) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(index as u64);
         let mu = &self.problem.mean;
-        DVector::from_iterator(
-            mu.len(),
-            (0..mu.len()).map(|j| {
-                let n: f64 = rng.sample(StandardNormal);
-                mu[j] + self.std[j] * n
-            }),
-        )
+        for j in 0..mu.len() {
+            let n: f64 = rng.sample(StandardNormal);
+            self.z0[j] = mu[j] + self.std[j] * n;
+        }
     }
 
-    /// `h_e(z)` and the projection Jacobian `J_e(z)`.
-    fn constraint(&mut self, z: &DVector<f64>) -> (DVector<f64>, DMatrix<f64>) {
-        let model = self.problem.model;
-        let contacts = self.problem.contacts;
-        let (nq, nv) = (model.nq(), model.nv());
-        let nc = contact_dim(contacts);
-        let q = z.rows(0, nq).into_owned();
-        let qd = z.rows(nq, nv).into_owned();
-        // Kinematics only (no acceleration pass, no cone): phi, J_c and J_c qd.
-        forward_kinematics(model, &mut self.data, &q);
-        let mut he = DVector::zeros(2 * nc);
-        let mut je = DMatrix::zeros(2 * nc, nq + nv);
-        let mut row = 0;
-        for c in contacts {
-            frame_jacobian(model, &self.data, c.frame, &mut self.frame_jac);
-            let rows: &[usize] = match c.cone {
-                WrenchCone::Planar { .. } => &[0, 2, 4],
-                WrenchCone::Rectangle { .. } => &[0, 1, 2, 3, 4, 5],
-            };
-            he.rows_mut(row, c.dim())
-                .copy_from(&c.pose_error(model, &self.data));
-            for (k, &r) in rows.iter().enumerate() {
-                let mut v = 0.0;
-                for col in 0..nv {
-                    let a = self.frame_jac[(r, col)];
-                    je[(nc + row + k, nq + col)] = a;
-                    v += a * qd[col];
-                }
-                he[nc + row + k] = v;
-            }
-            row += c.dim();
-        }
-        match self.settings.jacobian {
-            ProjectionJacobian::Contact => {
-                let jc = je.view((nc, nq), (nc, nv)).into_owned();
-                je.view_mut((0, 0), (nc, nv)).copy_from(&jc);
-            }
-            ProjectionJacobian::Exact => {
-                let qd_dual = qd.map(Dual64::from);
-                let mut q_dual = q.map(Dual64::from);
-                for j in 0..nq {
-                    q_dual[j].eps = 1.0;
-                    let td = contact_terms(model, &mut self.data_dual, contacts, &q_dual, &qd_dual);
-                    q_dual[j].eps = 0.0;
-                    let vel = &td.jacobian * &qd_dual;
-                    for r in 0..nc {
-                        je[(r, j)] = td.pose_error[r].eps;
-                        je[(nc + r, j)] = vel[r].eps;
-                    }
-                }
-            }
-        }
-        (he, je)
-    }
-
-    /// Projects `z` (eqs. 9-12). Returns the final point, the iteration count, and whether it
-    /// converged (`None` for an infeasible or failed eq. 11 QP).
-    fn project(
-        &mut self,
-        z0: &DVector<f64>,
-        counts: &mut SrsCounts,
-    ) -> (DVector<f64>, usize, Option<bool>) {
+    /// Projects `self.z0` into `self.proj.z` (eqs. 9-12). Returns the iteration count and
+    /// whether it converged (`None` for an infeasible or failed eq. 11 QP).
+    fn project(&mut self, counts: &mut SrsCounts) -> (usize, Option<bool>) {
         let s = self.settings;
         let lim = self.limits;
-        let nx = z0.len();
-        let mut z = match s.limit_target {
-            LimitTarget::Box => z0.zip_zip_map(&lim.lo_s, &lim.hi_s, |v, l, h| v.clamp(l, h)),
-            _ => z0.clone(),
-        };
-        // Literal eq. 12 targets, per row: [upper rows; lower rows].
-        let literal: Option<DVector<f64>> = (s.limit_target == LimitTarget::Literal).then(|| {
-            DVector::from_iterator(
-                2 * nx,
-                (0..nx)
-                    .map(|j| (z0[j] - lim.hi[j]).min(s.alpha))
-                    .chain((0..nx).map(|j| (lim.lo[j] - z0[j]).min(s.alpha))),
-            )
-        });
-        let mut z_prev = z.clone();
-        let mut dz_prev = DVector::zeros(nx);
-        let mut residuals = Vec::with_capacity(s.max_iterations + 1);
+        let nx = self.z0.len();
+        let z0 = &self.z0;
+        let pr = &mut self.proj;
+        match s.limit_target {
+            LimitTarget::Box => {
+                for j in 0..nx {
+                    pr.z[j] = z0[j].clamp(lim.lo_s[j], lim.hi_s[j]);
+                }
+            }
+            _ => pr.z.copy_from(z0),
+        }
+        let literal = s.limit_target == LimitTarget::Literal;
+        if literal {
+            for j in 0..nx {
+                pr.literal[j] = (z0[j] - lim.hi[j]).min(s.alpha);
+                pr.literal[nx + j] = (lim.lo[j] - z0[j]).min(s.alpha);
+            }
+        }
+        pr.z_prev.copy_from(&pr.z);
+        pr.dz_prev.fill(0.0);
+        pr.residuals.clear();
         for k in 0..=s.max_iterations {
-            let (he, je) = self.constraint(&z);
-            let r = he.norm();
+            self.constraint.eval(self.problem, s, &mut self.data, &pr.z);
+            let r = self.constraint.he.norm();
             if r <= s.eps {
-                return (z, k, Some(true));
+                return (k, Some(true));
             }
             let w = s.stall_window;
-            if k == s.max_iterations || (w > 0 && k >= w && r > 0.1 * residuals[k - w]) {
-                return (z, k, Some(false));
+            if k == s.max_iterations || (w > 0 && k >= w && r > 0.1 * pr.residuals[k - w]) {
+                return (k, Some(false));
             }
-            residuals.push(r);
-            let b_in = match &literal {
-                None => shrunk_box_rows(lim, &z),
-                Some(target) => DVector::from_iterator(
-                    2 * nx,
-                    (0..nx)
-                        .map(|j| target[j] - (z[j] - lim.hi[j]))
-                        .chain((0..nx).map(|j| target[nx + j] - (lim.lo[j] - z[j]))),
-                ),
-            };
-            let Ok(qp) = assemble_projection_qp(
-                &he,
-                &je,
-                self.a_in_proj.clone(),
-                b_in,
-                s.step_regularisation,
-            ) else {
-                return (z, k, None);
-            };
+            pr.residuals.push(r);
+            if literal {
+                let z = &pr.z;
+                for j in 0..nx {
+                    pr.b_in[j] = pr.literal[j] - (z[j] - lim.hi[j]);
+                    pr.b_in[nx + j] = pr.literal[nx + j] - (lim.lo[j] - z[j]);
+                }
+            } else {
+                shrunk_box_rows(lim, &pr.z, &mut pr.b_in);
+            }
+            if pr
+                .assemble(&self.constraint, s.step_regularisation)
+                .is_err()
+            {
+                return (k, None);
+            }
             counts.projection_qps += 1;
             // Warm start from the previous iteration's active set (within this sample only, so
             // that the result does not depend on which worker ran the previous sample).
-            self.warm.clear();
+            pr.warm.clear();
             if k > 0 {
-                self.warm.extend_from_slice(&self.proj_solution.active_set);
+                pr.warm.extend_from_slice(&pr.solution.active_set);
             }
-            if self
-                .proj_solver
-                .solve_warm_into(&qp, &self.warm, &mut self.proj_solution)
+            if pr
+                .solver
+                .solve_warm_into(&pr.qp, &pr.warm, &mut pr.solution)
                 .is_err()
-                || self.proj_solution.status != QpStatus::Optimal
+                || pr.solution.status != QpStatus::Optimal
             {
-                return (z, k, None);
+                return (k, None);
             }
-            let dz = &self.proj_solution.x;
+            let dz = &pr.solution.x;
             let gamma = if k == 0 || s.step_rule == StepRule::Unit {
                 1.0
             } else {
-                let sv = &z - &z_prev;
-                let y = dz - &dz_prev;
-                let yy = y.norm_squared();
-                let g = if yy > 0.0 { sv.dot(&y).abs() / yy } else { 1.0 };
+                pr.sv.copy_from(&pr.z);
+                pr.sv -= &pr.z_prev;
+                pr.y.copy_from(dz);
+                pr.y -= &pr.dz_prev;
+                let yy = pr.y.norm_squared();
+                let g = if yy > 0.0 {
+                    pr.sv.dot(&pr.y).abs() / yy
+                } else {
+                    1.0
+                };
                 if g.is_finite() {
                     g.clamp(MIN_STEP, 1.0)
                 } else {
                     1.0
                 }
             };
-            z_prev.copy_from(&z);
-            dz_prev.copy_from(dz);
-            z.axpy(gamma, dz, 1.0);
+            pr.z_prev.copy_from(&pr.z);
+            pr.dz_prev.copy_from(dz);
+            pr.z.axpy(gamma, dz, 1.0);
         }
-        (z, s.max_iterations, Some(false))
+        (s.max_iterations, Some(false))
     }
 
-    fn sample(&mut self, z0: &DVector<f64>, counts: &mut SrsCounts) -> (Outcome, usize) {
-        let (z, iters, converged) = self.project(z0, counts);
+    /// Processes `self.z0`; on [`Outcome::Kept`] the state is `self.proj.z`.
+    fn sample(&mut self, counts: &mut SrsCounts) -> (Outcome, usize) {
+        let (iters, converged) = self.project(counts);
+        let z = &self.proj.z;
         let outcome = match converged {
             None => Outcome::ProjectionInfeasible,
             Some(false) => Outcome::NoConvergence,
-            Some(true) if self.limits.max_violation(&z) > 0.0 => Outcome::InequalityViolated,
+            Some(true) if self.limits.max_violation(z) > 0.0 => Outcome::InequalityViolated,
             Some(true) => {
                 let p = self.problem;
-                match build_feasibility_qp(
+                match self.feas.build(
                     p.model,
                     p.contacts,
                     &mut self.data,
                     self.limits,
-                    &z,
+                    z,
                     self.settings,
                 ) {
-                    Ok(Some(qp)) => {
+                    Ok(true) => {
                         counts.feasibility_qps += 1;
-                        match self.feas_solver.solve_into(&qp, &mut self.feas_solution) {
+                        match self
+                            .feas_solver
+                            .solve_into(&self.feas.qp, &mut self.feas_solution)
+                        {
                             Ok(()) => match self.feas_solution.status {
-                                QpStatus::Optimal => Outcome::Kept(z),
+                                QpStatus::Optimal => Outcome::Kept,
                                 QpStatus::Infeasible => Outcome::Infeasible,
                                 _ => Outcome::Numerical,
                             },
@@ -711,20 +869,21 @@ impl<'p> Worker<'p> {
             above_after: vec![0; nx],
         };
         for index in start..end {
-            let z0 = self.draw(seed, index);
+            self.draw(seed, index);
             for j in 0..nx {
-                match bins.locate(j, z0[j]) {
+                match bins.locate(j, self.z0[j]) {
                     Ok(b) => sum.before[j][b] += 1,
                     Err(true) => sum.below_before[j] += 1,
                     Err(false) => sum.above_before[j] += 1,
                 }
             }
-            let (outcome, iters) = self.sample(&z0, &mut sum.counts);
+            let (outcome, iters) = self.sample(&mut sum.counts);
             sum.counts.samples += 1;
             sum.iter_total += iters as u64;
             sum.iter_max = sum.iter_max.max(iters);
             match outcome {
-                Outcome::Kept(z) => {
+                Outcome::Kept => {
+                    let z = self.proj.z.clone();
                     for j in 0..nx {
                         match bins.locate(j, z[j]) {
                             Ok(b) => sum.after[j][b] += 1,
