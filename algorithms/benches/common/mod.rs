@@ -1,12 +1,16 @@
-//! Seeded random QPs shared by the QP benchmarks.
+//! Seeded random QPs shared by the QP benchmarks, and Draco's real SRS QPs (eqs. 11 and 14).
 // Each benchmark uses only some of these.
 #![allow(dead_code)]
 
+use std::f64::consts::PI;
+
 use algorithms::qp::QpProblem;
+use algorithms::srs::{feasibility_qp, projection_qp, run_srs, OutputMap, SrsProblem, SrsSettings};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
+use robots::{load_robot, Contact, Model, RobotRequest, WrenchCone};
 
 pub fn gaussian(rng: &mut ChaCha8Rng, r: usize, c: usize) -> DMatrix<f64> {
     DMatrix::from_fn(r, c, |_, _| rng.sample::<f64, _>(StandardNormal))
@@ -48,4 +52,71 @@ pub fn seeded_problem(n: usize, m_eq: usize, m_in: usize) -> QpProblem {
     let mut rng = ChaCha8Rng::seed_from_u64(0x1c0u64 + n as u64);
     let h = random_h(&mut rng, n);
     random_problem(&mut rng, &h, m_eq, m_in)
+}
+
+pub const DRACO_Q_INIT: [f64; 6] = [0.352, 0.348, 0.0, -0.95, 2.2, -1.25];
+
+/// Draco with its sole contact planned at `q_init`.
+pub fn draco() -> (Model, Vec<Contact>) {
+    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
+    let q0 = DVector::from_row_slice(&DRACO_Q_INIT);
+    let cone = WrenchCone::Planar {
+        friction: 0.4,
+        half_length: 0.1,
+    };
+    let contact = Contact::at_configuration(&model, "foot_sole", cone, &q0).unwrap();
+    (model, vec![contact])
+}
+
+/// The Draco SRS problem of the paper's Section 4.1 (the harness's and tests' setting).
+pub fn draco_problem<'a>(model: &'a Model, contacts: &'a [Contact]) -> SrsProblem<'a> {
+    let mut mean = DVector::zeros(12);
+    mean.rows_mut(0, 6).copy_from_slice(&DRACO_Q_INIT);
+    SrsProblem {
+        model,
+        contacts,
+        mean,
+        variance: DVector::from_fn(12, |i, _| if i < 6 { PI } else { 2.0 * PI }),
+        output: OutputMap::FramePosition {
+            frame: model.frame_id("body").unwrap(),
+            axes: vec![0, 2],
+        },
+    }
+}
+
+/// `count` real Draco QPs of each kind: eq. 11 at drawn samples clamped into the limits, eq. 14
+/// at kept SRS states (as `run_srs` builds them).
+pub fn draco_srs_qps(count: usize) -> (Vec<QpProblem>, Vec<QpProblem>) {
+    let (model, contacts) = draco();
+    let p = draco_problem(&model, &contacts);
+    let s = SrsSettings {
+        samples: 8 * count,
+        ..Default::default()
+    };
+    let r = run_srs(&p, &s, 1).unwrap();
+    let eq14: Vec<QpProblem> = r
+        .states
+        .iter()
+        .take(count)
+        .map(|x| feasibility_qp(&model, &contacts, x, &s).unwrap().unwrap())
+        .collect();
+    assert_eq!(eq14.len(), count, "too few kept states");
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let eq11: Vec<QpProblem> = (0..count)
+        .map(|_| {
+            let z = DVector::from_fn(12, |j, _| {
+                let n: f64 = rng.sample(StandardNormal);
+                let v = p.mean[j] + p.variance[j].sqrt() * n;
+                let joint = &model.joints[j % 6];
+                let (lo, hi) = if j < 6 {
+                    (joint.lower, joint.upper)
+                } else {
+                    (-joint.velocity_limit, joint.velocity_limit)
+                };
+                v.clamp(lo + 1e-3, hi - 1e-3)
+            });
+            projection_qp(&p, &s, &z).unwrap()
+        })
+        .collect();
+    (eq11, eq14)
 }

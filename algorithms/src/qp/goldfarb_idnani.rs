@@ -91,7 +91,13 @@
 //! [`QpSolver`] entry points allocate only the returned [`QpSolution`]). When `H` is bit-identical
 //! to the previous solve's, its Cholesky factor and `L^{-T}` are reused (an `O(n^2)` comparison
 //! instead of an `O(n^3)` factorisation), for sequences of QPs that share the cost and differ in
-//! `f`, the constraints or the bounds.
+//! `f`, the constraints or the bounds. Likewise, when `A_eq` and `A_in` are bit-identical to the
+//! previous solve's, the unit normals are kept and only `c` is recomputed.
+//!
+//! A row with a single non-zero entry (a bound, such as the box rows of the SRS projection QP)
+//! is marked at load time; its products with `x` and with the columns of `J` (the slack scan of
+//! step 1 and `d = J^T n`) then cost one multiplication instead of `n`. The result is the same
+//! number as the dense dot product (see `Workspace::row_dot`), so this changes speed only.
 
 use super::{objective_of, QpError, QpProblem, QpSolution, QpSolver, QpStatus};
 
@@ -109,7 +115,8 @@ pub struct GoldfarbIdnaniSettings {
     /// A redundant (dependent) equality is consistent when `|s_i| <= eq_consistency_tol
     /// (1 + |c_i| + |x|_inf)`.
     pub eq_consistency_tol: f64,
-    /// Reuse the Cholesky factor when `H` is bit-identical to the previous solve's.
+    /// Reuse the Cholesky factor when `H` is bit-identical to the previous solve's, and the
+    /// unit normals when `A_eq` and `A_in` are.
     pub reuse_factorization: bool,
 }
 
@@ -157,6 +164,12 @@ struct Workspace {
     c: Vec<f64>,
     inv_norm: Vec<f64>,
     kind: Vec<RowKind>,
+    /// Per row, the index of its only non-zero entry, or `DENSE`.
+    single: Vec<usize>,
+    /// The raw `[A_eq; A_in]` (column-major blocks) the normals were made from, and whether
+    /// they are valid.
+    a_copy: Vec<f64>,
+    normals_valid: bool,
     /// Active rows (global index: equalities `0..m_eq`, inequality `i` at `m_eq + i`) and their
     /// multipliers `u` (same order).
     active: Vec<usize>,
@@ -190,6 +203,9 @@ impl Workspace {
             c: vec![0.0; m],
             inv_norm: vec![0.0; m],
             kind: vec![RowKind::Normal; m],
+            single: vec![DENSE; m],
+            a_copy: vec![0.0; n * m],
+            normals_valid: false,
             active: Vec::with_capacity(n),
             is_active: vec![false; m],
             u: vec![0.0; n],
@@ -263,24 +279,54 @@ impl Workspace {
         Ok(())
     }
 
-    /// Copies the constraints as unit normals of `n^T x >= c`.
-    fn load_constraints(&mut self, p: &QpProblem) {
+    /// Copies the constraints as unit normals of `n^T x >= c`. When `reuse` is set and `A_eq`,
+    /// `A_in` are bit-identical to the previous solve's, the normals are kept and only `c` is
+    /// recomputed (the same arithmetic, so the same values).
+    fn load_constraints(&mut self, p: &QpProblem, reuse: bool) {
         let (n, m_eq, m_in) = (self.n, self.m_eq, self.m_in);
-        let blocks = [
-            (p.a_eq(), p.b_eq(), 0usize, m_eq),
-            (p.a_in(), p.b_in(), m_eq, m_in),
-        ];
-        for (a, b, off, m) in blocks {
-            let a = a.as_slice();
+        let (a_eq, a_in) = (p.a_eq().as_slice(), p.a_in().as_slice());
+        let split = n * m_eq;
+        let same = reuse
+            && self.normals_valid
+            && bit_equal(&self.a_copy[..split], a_eq)
+            && bit_equal(&self.a_copy[split..], a_in);
+        let blocks = [(p.b_eq(), 0usize, m_eq), (p.b_in(), m_eq, m_in)];
+        if same {
+            for (b, off, m) in blocks {
+                for i in 0..m {
+                    let g = off + i;
+                    self.c[g] = match self.kind[g] {
+                        RowKind::Zero => b[i],
+                        _ => b[i] * -self.inv_norm[g],
+                    };
+                    if self.kind[g] == RowKind::Redundant {
+                        self.kind[g] = RowKind::Normal;
+                    }
+                    self.is_active[g] = false;
+                }
+            }
+            return;
+        }
+        self.a_copy[..split].copy_from_slice(a_eq);
+        self.a_copy[split..].copy_from_slice(a_in);
+        self.normals_valid = true;
+        for (a, (b, off, m)) in [a_eq, a_in].into_iter().zip(blocks) {
             for i in 0..m {
                 let g = off + i;
                 let col = &mut self.nmat[g * n..(g + 1) * n];
                 let mut nrm2 = 0.0;
+                let mut nonzeros = 0;
+                let mut last = DENSE;
                 for (k, v) in col.iter_mut().enumerate() {
                     let aik = a[k * m + i];
                     *v = aik;
                     nrm2 += aik * aik;
+                    if aik != 0.0 {
+                        nonzeros += 1;
+                        last = k;
+                    }
                 }
+                self.single[g] = if nonzeros == 1 { last } else { DENSE };
                 let nrm = nrm2.sqrt();
                 if nrm == 0.0 {
                     self.kind[g] = RowKind::Zero;
@@ -300,13 +346,21 @@ impl Workspace {
         }
     }
 
-    fn normal(&self, g: usize) -> &[f64] {
-        &self.nmat[g * self.n..(g + 1) * self.n]
+    /// `n_g^T v`. A row with one non-zero entry `n_gj` costs one product: `n_gj v_j + 0`
+    /// equals the four-way [`dot`] exactly for finite `v` (the other products are zeros, which
+    /// leave the partial sums at `+0`).
+    #[inline]
+    fn row_dot(&self, g: usize, v: &[f64]) -> f64 {
+        let n = self.n;
+        match self.single[g] {
+            DENSE => dot(&self.nmat[g * n..(g + 1) * n], v),
+            j => self.nmat[g * n + j] * v[j] + 0.0,
+        }
     }
 
     /// `s_g(x) = n_g^T x - c_g`.
     fn slack(&self, g: usize) -> f64 {
-        dot(self.normal(g), &self.x) - self.c[g]
+        self.row_dot(g, &self.x) - self.c[g]
     }
 
     /// `d = J^T n_g`; returns `(|d|^2, |d2|^2)` with `d2 = d[q..]`.
@@ -314,9 +368,14 @@ impl Workspace {
         let n = self.n;
         let q = self.active.len();
         let ng = &self.nmat[g * n..(g + 1) * n];
+        let single = self.single[g];
         let (mut all, mut tail) = (0.0, 0.0);
         for k in 0..n {
-            let v = dot(&self.j[k * n..(k + 1) * n], ng);
+            let v = match single {
+                DENSE => dot(&self.j[k * n..(k + 1) * n], ng),
+                // As in `row_dot`.
+                j => self.j[k * n + j] * ng[j] + 0.0,
+            };
             self.d[k] = v;
             all += v * v;
             if k >= q {
@@ -420,7 +479,7 @@ impl Workspace {
         let q = self.active.len();
         for k in 0..q {
             let g = self.active[k];
-            self.tmp[k] = self.c[g] - dot(&self.nmat[g * n..(g + 1) * n], &self.x0);
+            self.tmp[k] = self.c[g] - self.row_dot(g, &self.x0);
         }
         // Forward substitution with R^T (column i of R holds row i of R^T).
         for i in 0..q {
@@ -435,6 +494,14 @@ impl Workspace {
         self.u[..q].copy_from_slice(&self.tmp[..q]);
         back_substitute(&self.r, n, q, &mut self.u);
     }
+}
+
+/// Marks a row with more than one non-zero entry in `Workspace::single`.
+const DENSE: usize = usize::MAX;
+
+/// Bitwise equality (unlike `==`, it tells `0.0` from `-0.0`).
+fn bit_equal(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 /// Dot product with four independent partial sums (vectorisable, no serial FP chain).
@@ -543,7 +610,8 @@ impl GoldfarbIdnani {
         self.ws.ensure(n, m_eq, m_in);
         self.ws
             .factor(p.h().as_slice(), self.settings.reuse_factorization)?;
-        self.ws.load_constraints(p);
+        self.ws
+            .load_constraints(p, self.settings.reuse_factorization);
         out.fit(n, m_eq, m_in);
         let (status, iterations) = self.iterate(p, warm);
         self.write_solution(p, status, iterations, out);

@@ -123,8 +123,8 @@ fn check_shape(
 /// Checks that the square `h` is symmetric (relative tolerance 1e-10).
 fn check_symmetric(h: &DMatrix<f64>) -> Result<(), QpError> {
     let n = h.nrows();
-    let scale = h.amax().max(1.0);
     let hs = h.as_slice();
+    let scale = hs.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1.0);
     for c in 0..n {
         for r in 0..c {
             if (hs[c * n + r] - hs[r * n + c]).abs() > 1e-10 * scale {

@@ -374,3 +374,45 @@ fn iteration_limit_is_reported() {
     });
     assert_eq!(gi.solve(&p).unwrap().status, QpStatus::IterationLimit);
 }
+
+/// Reusing the factor and the normals (same `H`, same `A`, new `f` and `b`; then new `A`) gives
+/// bit for bit what a solver without reuse gives, with bound rows, a zero row and a redundant
+/// equality in the mix.
+#[test]
+fn reused_normals_give_the_same_solutions() {
+    let h = dmatrix![2.0, 0.5, 0.0; 0.5, 1.0, 0.1; 0.0, 0.1, 3.0];
+    let a_eq = dmatrix![1.0, 1.0, 0.0; 2.0, 2.0, 0.0];
+    let a_in = dmatrix![1.0, 0.0, 0.0; 0.0, -3.0, 0.0; 0.0, 0.0, 0.0; 1.0, 1.0, 1.0];
+    let build = |f: DVector<f64>, s: f64, a_in: &DMatrix<f64>| {
+        QpProblem::new(
+            h.clone(),
+            f,
+            a_eq.clone(),
+            dvector![1.0, 2.0] * s,
+            a_in.clone(),
+            dvector![0.2, 0.5, 1.0, 0.3] * s,
+        )
+        .unwrap()
+    };
+    let mut a_in2 = a_in.clone();
+    a_in2[(3, 2)] = -1.0;
+    let problems = [
+        build(dvector![-1.0, -1.0, -1.0], 1.0, &a_in),
+        build(dvector![-2.0, 1.0, -1.0], 0.5, &a_in),
+        build(dvector![-2.0, 1.0, -1.0], 0.5, &a_in2),
+        build(dvector![1.0, -3.0, 2.0], 1.5, &a_in2),
+    ];
+    let mut reuse = GoldfarbIdnani::default();
+    let mut fresh = GoldfarbIdnani::new(GoldfarbIdnaniSettings {
+        reuse_factorization: false,
+        ..Default::default()
+    });
+    let mut active = 0;
+    for p in &problems {
+        let (a, b) = (reuse.solve(p).unwrap(), fresh.solve(p).unwrap());
+        assert_eq!(a.status, QpStatus::Optimal);
+        assert_eq!(a, b);
+        active += a.active_set.len();
+    }
+    assert!(active > 0, "no inequality was active: the test is vacuous");
+}
