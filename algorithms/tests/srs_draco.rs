@@ -265,12 +265,16 @@ fn million() {
     let t = Instant::now();
     let r = run_srs(&p, &s, 2024).unwrap();
     report("draco million", &r, t.elapsed().as_secs_f64());
-    println!("kept-set checksum {:016x}", checksum(&r));
+    println!(
+        "kept-set checksum {:016x} (states), {:016x} (sample indices)",
+        checksum(&r, true),
+        checksum(&r, false)
+    );
 }
 
-/// FNV-1a over the bits of the kept states and their sample indices: equal checksums across
-/// builds mean bit-identical kept sets.
-fn checksum(r: &SrsResult) -> u64 {
+/// FNV-1a over the sample indices of the kept states and, with `bits`, the bits of the states:
+/// equal checksums across builds mean the same kept samples (bit-identical states).
+fn checksum(r: &SrsResult, bits: bool) -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325u64;
     let mut mix = |v: u64| {
         h ^= v;
@@ -278,7 +282,9 @@ fn checksum(r: &SrsResult) -> u64 {
     };
     for (i, x) in r.sample_indices.iter().zip(&r.states) {
         mix(*i as u64);
-        x.iter().for_each(|v| mix(v.to_bits()));
+        if bits {
+            x.iter().for_each(|v| mix(v.to_bits()));
+        }
     }
     h
 }

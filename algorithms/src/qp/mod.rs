@@ -274,7 +274,7 @@ impl QpProblem {
         check_shape("h", h, (n, n))?;
         check_finite_matrix("h", h)?;
         check_symmetric(h)?;
-        self.h.copy_from(h);
+        self.h.as_mut_slice().copy_from_slice(h.as_slice());
         symmetrise(&mut self.h);
         Ok(())
     }
@@ -282,14 +282,14 @@ impl QpProblem {
     pub fn set_a_eq(&mut self, a_eq: &DMatrix<f64>) -> Result<(), QpError> {
         check_shape("a_eq", a_eq, self.a_eq.shape())?;
         check_finite_matrix("a_eq", a_eq)?;
-        self.a_eq.copy_from(a_eq);
+        self.a_eq.as_mut_slice().copy_from_slice(a_eq.as_slice());
         Ok(())
     }
     /// Replaces `A_in` in place (no allocation); the shape must stay the same.
     pub fn set_a_in(&mut self, a_in: &DMatrix<f64>) -> Result<(), QpError> {
         check_shape("a_in", a_in, self.a_in.shape())?;
         check_finite_matrix("a_in", a_in)?;
-        self.a_in.copy_from(a_in);
+        self.a_in.as_mut_slice().copy_from_slice(a_in.as_slice());
         Ok(())
     }
     /// Replaces `f` in place (no allocation), for hot loops that change only the linear data.

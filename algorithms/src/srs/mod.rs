@@ -434,20 +434,25 @@ impl Feasibility {
     }
 }
 
-/// The eq. 11 projection QP at `z` (rule `box`/`alpha` rows, the settings' Jacobian), for
-/// benchmarks and tests; `run_srs` builds the same problem internally.
+/// The eq. 11 projection QP at `z` (rule `box`/`alpha` rows, the settings' Jacobian) in all
+/// `nq + nv` variables, for benchmarks and tests. `run_srs` solves the same problem, split into
+/// its diagonal blocks when the Jacobian is [`ProjectionJacobian::Contact`] (see the module docs).
 pub fn projection_qp(
     problem: &SrsProblem,
     settings: &SrsSettings,
     z: &DVector<f64>,
 ) -> Result<QpProblem, QpError> {
-    let limits = Limits::new(problem.model, settings.alpha);
-    let mut w = Worker::new(problem, settings, &limits);
-    w.constraint.eval(problem, settings, &mut w.data, z);
-    shrunk_box_rows(&limits, z, &mut w.proj.b_in);
-    w.proj
-        .assemble(&w.constraint, settings.step_regularisation)?;
-    Ok(w.proj.qp.clone())
+    let model = problem.model;
+    let limits = Limits::new(model, settings.alpha);
+    let mut data = Data::new(model);
+    let mut constraint = Constraint::new(model, problem.contacts);
+    constraint.eval(problem, settings, &mut data, z);
+    let nx = z.len();
+    let mut b_in = DVector::zeros(2 * nx);
+    shrunk_box_rows(&limits, z, &mut b_in);
+    let mut block = Block::new(0..constraint.he.len(), 0..nx);
+    block.assemble(&constraint, &b_in, settings.step_regularisation)?;
+    Ok(block.qp)
 }
 
 /// `b_in` of eq. 11 for the rules `box` and `alpha`: `[hi_s - z; z - lo_s]`.
@@ -548,16 +553,98 @@ impl Constraint {
     }
 }
 
-/// The eq. 11 QP of one worker, the iterates of eqs. 9-10, and their buffers.
-struct Projection {
-    /// The QP (`A_in = J_i = [I; -I]` is constant; `H`, `f`, `b_in` are overwritten).
+/// One diagonal block of the eq. 11 QP: the variables `cols` of `Delta z` and the rows `rows` of
+/// `J_e` and `h_e` that act on them (see [`Projection`]).
+struct Block {
+    rows: std::ops::Range<usize>,
+    cols: std::ops::Range<usize>,
+    /// The block QP (`A_in = [I; -I]` is constant; `H`, `f`, `b_in` are overwritten).
     qp: QpProblem,
-    solver: GoldfarbIdnani,
     solution: QpSolution,
     warm: Vec<usize>,
-    je_t: DMatrix<f64>,
     h: DMatrix<f64>,
     f: DVector<f64>,
+    b_in: DVector<f64>,
+}
+
+impl Block {
+    fn new(rows: std::ops::Range<usize>, cols: std::ops::Range<usize>) -> Self {
+        let n = cols.len();
+        let mut a_in = DMatrix::zeros(2 * n, n);
+        for j in 0..n {
+            a_in[(j, j)] = 1.0;
+            a_in[(n + j, j)] = -1.0;
+        }
+        let qp = QpProblem::new(
+            DMatrix::identity(n, n),
+            DVector::zeros(n),
+            DMatrix::zeros(0, n),
+            DVector::zeros(0),
+            a_in,
+            DVector::zeros(2 * n),
+        )
+        .expect("the eq. 11 QP template is valid");
+        Self {
+            rows,
+            cols,
+            qp,
+            solution: QpSolution::with_dims(n, 0, 2 * n),
+            warm: Vec::with_capacity(2 * n),
+            h: DMatrix::zeros(n, n),
+            f: DVector::zeros(n),
+            b_in: DVector::zeros(2 * n),
+        }
+    }
+
+    /// Writes the block QP into `self.qp`: `H = 2 (J^T J + rho I)` and `f = 2 J^T h_e` with
+    /// `J = J_e[rows, cols]`, and `b_in` from the full `[upper rows; lower rows]` vector `b_full`.
+    fn assemble(
+        &mut self,
+        con: &Constraint,
+        b_full: &DVector<f64>,
+        rho: f64,
+    ) -> Result<(), QpError> {
+        let nr = con.je.nrows();
+        let (je, he) = (con.je.as_slice(), &con.he.as_slice()[self.rows.clone()]);
+        let (n, c0) = (self.cols.len(), self.cols.start);
+        let nx = b_full.len() / 2;
+        // Column `c0 + i` of `J_e`, restricted to the block's rows (column-major storage).
+        let col = |i: usize| &je[(c0 + i) * nr..(c0 + i + 1) * nr][self.rows.clone()];
+        let (h, f) = (self.h.as_mut_slice(), self.f.as_mut_slice());
+        for i in 0..n {
+            let ci = col(i);
+            for j in i..n {
+                let mut v: f64 = ci.iter().zip(col(j)).map(|(a, b)| a * b).sum();
+                if i == j {
+                    v += rho;
+                }
+                h[i * n + j] = 2.0 * v;
+                h[j * n + i] = 2.0 * v;
+            }
+            f[i] = 2.0 * ci.iter().zip(he).map(|(a, b)| a * b).sum::<f64>();
+            self.b_in[i] = b_full[c0 + i];
+            self.b_in[n + i] = b_full[nx + c0 + i];
+        }
+        self.qp.set_h(&self.h)?;
+        self.qp.set_f(self.f.as_slice())?;
+        self.qp.set_b_in(self.b_in.as_slice())
+    }
+}
+
+/// The eq. 11 QP of one worker, split into its diagonal blocks, the iterates of eqs. 9-10, and
+/// their buffers.
+///
+/// With [`ProjectionJacobian::Contact`], `J_e = [[J_c, 0], [0, J_c]]`, so `H` is block diagonal,
+/// `f = [2 J_c^T phi; 2 J_c^T (J_c qd)]`, and the box rows act on one coordinate each: eq. 11
+/// is *exactly* two independent QPs in `Delta q` and `Delta qd`, with the same `H` (one
+/// Cholesky factorisation, reused by the solver for the second block). With
+/// [`ProjectionJacobian::Exact`] it is one block of all `nq + nv` variables.
+struct Projection {
+    blocks: Vec<Block>,
+    solver: GoldfarbIdnani,
+    /// `Delta z`, gathered from the blocks.
+    dz: DVector<f64>,
+    /// `b_in` of the full QP, `[upper rows; lower rows]`.
     b_in: DVector<f64>,
     z: DVector<f64>,
     z_prev: DVector<f64>,
@@ -570,29 +657,20 @@ struct Projection {
 }
 
 impl Projection {
-    fn new(nx: usize, nh: usize, s: &SrsSettings) -> Self {
-        let mut a_in = DMatrix::zeros(2 * nx, nx);
-        for j in 0..nx {
-            a_in[(j, j)] = 1.0;
-            a_in[(nx + j, j)] = -1.0;
-        }
-        let qp = QpProblem::new(
-            DMatrix::identity(nx, nx),
-            DVector::zeros(nx),
-            DMatrix::zeros(0, nx),
-            DVector::zeros(0),
-            a_in,
-            DVector::zeros(2 * nx),
-        )
-        .expect("the eq. 11 QP template is valid");
+    /// `blocks`: `(rows of J_e, columns)` of each diagonal block.
+    fn new(
+        nx: usize,
+        blocks: Vec<(std::ops::Range<usize>, std::ops::Range<usize>)>,
+        s: &SrsSettings,
+    ) -> Self {
+        let nb = blocks[0].1.len();
         Self {
-            qp,
-            solver: GoldfarbIdnani::with_dims(GoldfarbIdnaniSettings::default(), nx, 0, 2 * nx),
-            solution: QpSolution::with_dims(nx, 0, 2 * nx),
-            warm: Vec::with_capacity(2 * nx),
-            je_t: DMatrix::zeros(nx, nh),
-            h: DMatrix::zeros(nx, nx),
-            f: DVector::zeros(nx),
+            blocks: blocks
+                .into_iter()
+                .map(|(rows, cols)| Block::new(rows, cols))
+                .collect(),
+            solver: GoldfarbIdnani::with_dims(GoldfarbIdnaniSettings::default(), nb, 0, 2 * nb),
+            dz: DVector::zeros(nx),
             b_in: DVector::zeros(2 * nx),
             z: DVector::zeros(nx),
             z_prev: DVector::zeros(nx),
@@ -604,21 +682,45 @@ impl Projection {
         }
     }
 
-    /// Eq. 11 with `w` eliminated, into `self.qp`: `H = 2 (J_e^T J_e + rho I)`,
-    /// `f = 2 J_e^T h_e`, and `b_in` from `self.b_in`.
-    fn assemble(&mut self, con: &Constraint, rho: f64) -> Result<(), QpError> {
-        let nx = con.je.ncols();
-        con.je.transpose_to(&mut self.je_t);
-        self.h.gemm(1.0, &self.je_t, &con.je, 0.0);
-        for j in 0..nx {
-            self.h[(j, j)] += rho;
+    /// The blocks of eq. 11 for the settings' Jacobian (see [`Projection`]).
+    fn blocks_for(
+        model: &Model,
+        nc: usize,
+        jacobian: ProjectionJacobian,
+    ) -> Vec<(std::ops::Range<usize>, std::ops::Range<usize>)> {
+        let (nq, nx) = (model.nq(), model.nq() + model.nv());
+        match jacobian {
+            ProjectionJacobian::Contact => vec![(0..nc, 0..nq), (nc..2 * nc, nq..nx)],
+            ProjectionJacobian::Exact => vec![(0..2 * nc, 0..nx)],
         }
-        self.h *= 2.0;
-        self.f.gemm(1.0, &self.je_t, &con.he, 0.0);
-        self.f *= 2.0;
-        self.qp.set_h(&self.h)?;
-        self.qp.set_f(self.f.as_slice())?;
-        self.qp.set_b_in(self.b_in.as_slice())
+    }
+
+    /// Solves eq. 11 at the current constraint values into `self.dz`, block by block, each
+    /// warm-started from its previous active set when `warm` (within one sample only, so that
+    /// the result does not depend on which worker ran the previous sample). `false` when a
+    /// block QP is invalid or not solved to optimality.
+    fn solve(&mut self, con: &Constraint, rho: f64, warm: bool) -> bool {
+        for b in &mut self.blocks {
+            if b.assemble(con, &self.b_in, rho).is_err() {
+                return false;
+            }
+            b.warm.clear();
+            if warm {
+                b.warm.extend_from_slice(&b.solution.active_set);
+            }
+            if self
+                .solver
+                .solve_warm_into(&b.qp, &b.warm, &mut b.solution)
+                .is_err()
+                || b.solution.status != QpStatus::Optimal
+            {
+                return false;
+            }
+            self.dz
+                .rows_mut(b.cols.start, b.cols.len())
+                .copy_from(&b.solution.x);
+        }
+        true
     }
 }
 
@@ -703,7 +805,11 @@ impl<'p> Worker<'p> {
             data: Data::new(model),
             z0: DVector::zeros(nx),
             constraint: Constraint::new(model, problem.contacts),
-            proj: Projection::new(nx, 2 * nc, settings),
+            proj: Projection::new(
+                nx,
+                Projection::blocks_for(model, nc, settings.jacobian),
+                settings,
+            ),
             feas,
             feas_solver: GoldfarbIdnani::with_dims(gi, nu + nc, nc, m_feas),
             feas_solution: QpSolution::with_dims(nu + nc, nc, m_feas),
@@ -767,28 +873,11 @@ impl<'p> Worker<'p> {
             } else {
                 shrunk_box_rows(lim, &pr.z, &mut pr.b_in);
             }
-            if pr
-                .assemble(&self.constraint, s.step_regularisation)
-                .is_err()
-            {
-                return (k, None);
-            }
             counts.projection_qps += 1;
-            // Warm start from the previous iteration's active set (within this sample only, so
-            // that the result does not depend on which worker ran the previous sample).
-            pr.warm.clear();
-            if k > 0 {
-                pr.warm.extend_from_slice(&pr.solution.active_set);
-            }
-            if pr
-                .solver
-                .solve_warm_into(&pr.qp, &pr.warm, &mut pr.solution)
-                .is_err()
-                || pr.solution.status != QpStatus::Optimal
-            {
+            if !pr.solve(&self.constraint, s.step_regularisation, k > 0) {
                 return (k, None);
             }
-            let dz = &pr.solution.x;
+            let dz = &pr.dz;
             let gamma = if k == 0 || s.step_rule == StepRule::Unit {
                 1.0
             } else {
