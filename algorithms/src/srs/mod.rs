@@ -562,6 +562,8 @@ struct Block {
     qp: QpProblem,
     solution: QpSolution,
     warm: Vec<usize>,
+    /// `J_e[rows, cols]`, column-major.
+    jb: Vec<f64>,
     h: DMatrix<f64>,
     f: DVector<f64>,
     b_in: DVector<f64>,
@@ -569,7 +571,7 @@ struct Block {
 
 impl Block {
     fn new(rows: std::ops::Range<usize>, cols: std::ops::Range<usize>) -> Self {
-        let n = cols.len();
+        let (n, m) = (cols.len(), rows.len());
         let mut a_in = DMatrix::zeros(2 * n, n);
         for j in 0..n {
             a_in[(j, j)] = 1.0;
@@ -590,6 +592,7 @@ impl Block {
             qp,
             solution: QpSolution::with_dims(n, 0, 2 * n),
             warm: Vec::with_capacity(2 * n),
+            jb: vec![0.0; n * m],
             h: DMatrix::zeros(n, n),
             f: DVector::zeros(n),
             b_in: DVector::zeros(2 * n),
@@ -606,25 +609,28 @@ impl Block {
     ) -> Result<(), QpError> {
         let nr = con.je.nrows();
         let (je, he) = (con.je.as_slice(), &con.he.as_slice()[self.rows.clone()]);
-        let (n, c0) = (self.cols.len(), self.cols.start);
+        let (n, m, c0) = (self.cols.len(), self.rows.len(), self.cols.start);
         let nx = b_full.len() / 2;
-        // Column `c0 + i` of `J_e`, restricted to the block's rows (column-major storage).
-        let col = |i: usize| &je[(c0 + i) * nr..(c0 + i + 1) * nr][self.rows.clone()];
+        // J = J_e[rows, cols], column-major and contiguous.
+        for (i, dst) in self.jb.chunks_exact_mut(m).enumerate() {
+            let start = (c0 + i) * nr + self.rows.start;
+            dst.copy_from_slice(&je[start..start + m]);
+        }
+        let dot = |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| x * y).sum() };
         let (h, f) = (self.h.as_mut_slice(), self.f.as_mut_slice());
-        for i in 0..n {
-            let ci = col(i);
-            for j in i..n {
-                let mut v: f64 = ci.iter().zip(col(j)).map(|(a, b)| a * b).sum();
+        for (i, ci) in self.jb.chunks_exact(m).enumerate() {
+            for (j, cj) in self.jb.chunks_exact(m).enumerate().skip(i) {
+                let mut v = dot(ci, cj);
                 if i == j {
                     v += rho;
                 }
                 h[i * n + j] = 2.0 * v;
                 h[j * n + i] = 2.0 * v;
             }
-            f[i] = 2.0 * ci.iter().zip(he).map(|(a, b)| a * b).sum::<f64>();
-            self.b_in[i] = b_full[c0 + i];
-            self.b_in[n + i] = b_full[nx + c0 + i];
+            f[i] = 2.0 * dot(ci, he);
         }
+        self.b_in.rows_mut(0, n).copy_from(&b_full.rows(c0, n));
+        self.b_in.rows_mut(n, n).copy_from(&b_full.rows(nx + c0, n));
         self.qp.set_h(&self.h)?;
         self.qp.set_f(self.f.as_slice())?;
         self.qp.set_b_in(self.b_in.as_slice())
