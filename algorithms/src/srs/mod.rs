@@ -450,9 +450,10 @@ pub fn projection_qp(
     let nx = z.len();
     let mut b_in = DVector::zeros(2 * nx);
     shrunk_box_rows(&limits, z, &mut b_in);
-    let mut block = Block::new(0..constraint.he.len(), 0..nx);
-    block.assemble(&constraint, &b_in, settings.step_regularisation)?;
-    Ok(block.qp)
+    let mut qp = box_qp(nx);
+    let mut block = Block::new(0..constraint.he.len(), 0..nx, false);
+    block.assemble(&constraint, &b_in, settings.step_regularisation, &mut qp)?;
+    Ok(qp)
 }
 
 /// `b_in` of eq. 11 for the rules `box` and `alpha`: `[hi_s - z; z - lo_s]`.
@@ -558,8 +559,8 @@ impl Constraint {
 struct Block {
     rows: std::ops::Range<usize>,
     cols: std::ops::Range<usize>,
-    /// The block QP (`A_in = [I; -I]` is constant; `H`, `f`, `b_in` are overwritten).
-    qp: QpProblem,
+    /// `J_e[rows, cols]` equals the previous block's, so the block shares its QP and `H`.
+    same_h: bool,
     solution: QpSolution,
     warm: Vec<usize>,
     /// `J_e[rows, cols]`, column-major.
@@ -569,27 +570,32 @@ struct Block {
     b_in: DVector<f64>,
 }
 
+/// A box-constrained QP template of `n` variables: `A_in = [I; -I]` (constant), `H`, `f`,
+/// `b_in` to be overwritten.
+fn box_qp(n: usize) -> QpProblem {
+    let mut a_in = DMatrix::zeros(2 * n, n);
+    for j in 0..n {
+        a_in[(j, j)] = 1.0;
+        a_in[(n + j, j)] = -1.0;
+    }
+    QpProblem::new(
+        DMatrix::identity(n, n),
+        DVector::zeros(n),
+        DMatrix::zeros(0, n),
+        DVector::zeros(0),
+        a_in,
+        DVector::zeros(2 * n),
+    )
+    .expect("the eq. 11 QP template is valid")
+}
+
 impl Block {
-    fn new(rows: std::ops::Range<usize>, cols: std::ops::Range<usize>) -> Self {
+    fn new(rows: std::ops::Range<usize>, cols: std::ops::Range<usize>, same_h: bool) -> Self {
         let (n, m) = (cols.len(), rows.len());
-        let mut a_in = DMatrix::zeros(2 * n, n);
-        for j in 0..n {
-            a_in[(j, j)] = 1.0;
-            a_in[(n + j, j)] = -1.0;
-        }
-        let qp = QpProblem::new(
-            DMatrix::identity(n, n),
-            DVector::zeros(n),
-            DMatrix::zeros(0, n),
-            DVector::zeros(0),
-            a_in,
-            DVector::zeros(2 * n),
-        )
-        .expect("the eq. 11 QP template is valid");
         Self {
             rows,
             cols,
-            qp,
+            same_h,
             solution: QpSolution::with_dims(n, 0, 2 * n),
             warm: Vec::with_capacity(2 * n),
             jb: vec![0.0; n * m],
@@ -599,13 +605,15 @@ impl Block {
         }
     }
 
-    /// Writes the block QP into `self.qp`: `H = 2 (J^T J + rho I)` and `f = 2 J^T h_e` with
-    /// `J = J_e[rows, cols]`, and `b_in` from the full `[upper rows; lower rows]` vector `b_full`.
+    /// Writes the block QP into `qp`: `H = 2 (J^T J + rho I)` (unless `same_h`: then `qp` holds
+    /// it already) and `f = 2 J^T h_e` with `J = J_e[rows, cols]`, and `b_in` from the full
+    /// `[upper rows; lower rows]` vector `b_full`.
     fn assemble(
         &mut self,
         con: &Constraint,
         b_full: &DVector<f64>,
         rho: f64,
+        qp: &mut QpProblem,
     ) -> Result<(), QpError> {
         let nr = con.je.nrows();
         let (je, he) = (con.je.as_slice(), &con.he.as_slice()[self.rows.clone()]);
@@ -619,21 +627,25 @@ impl Block {
         let dot = |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| x * y).sum() };
         let (h, f) = (self.h.as_mut_slice(), self.f.as_mut_slice());
         for (i, ci) in self.jb.chunks_exact(m).enumerate() {
-            for (j, cj) in self.jb.chunks_exact(m).enumerate().skip(i) {
-                let mut v = dot(ci, cj);
-                if i == j {
-                    v += rho;
+            if !self.same_h {
+                for (j, cj) in self.jb.chunks_exact(m).enumerate().skip(i) {
+                    let mut v = dot(ci, cj);
+                    if i == j {
+                        v += rho;
+                    }
+                    h[i * n + j] = 2.0 * v;
+                    h[j * n + i] = 2.0 * v;
                 }
-                h[i * n + j] = 2.0 * v;
-                h[j * n + i] = 2.0 * v;
             }
             f[i] = 2.0 * dot(ci, he);
         }
         self.b_in.rows_mut(0, n).copy_from(&b_full.rows(c0, n));
         self.b_in.rows_mut(n, n).copy_from(&b_full.rows(nx + c0, n));
-        self.qp.set_h(&self.h)?;
-        self.qp.set_f(self.f.as_slice())?;
-        self.qp.set_b_in(self.b_in.as_slice())
+        if !self.same_h {
+            qp.set_h(&self.h)?;
+        }
+        qp.set_f(self.f.as_slice())?;
+        qp.set_b_in(self.b_in.as_slice())
     }
 }
 
@@ -642,11 +654,14 @@ impl Block {
 ///
 /// With [`ProjectionJacobian::Contact`], `J_e = [[J_c, 0], [0, J_c]]`, so `H` is block diagonal,
 /// `f = [2 J_c^T phi; 2 J_c^T (J_c qd)]`, and the box rows act on one coordinate each: eq. 11
-/// is *exactly* two independent QPs in `Delta q` and `Delta qd`, with the same `H` (one
-/// Cholesky factorisation, reused by the solver for the second block). With
-/// [`ProjectionJacobian::Exact`] it is one block of all `nq + nv` variables.
+/// is *exactly* two independent QPs in `Delta q` and `Delta qd`, with the same `H` and the same
+/// box rows: one QP object, one `H` build and one Cholesky factorisation (the solver reuses it
+/// for the second block). With [`ProjectionJacobian::Exact`] it is one block of all `nq + nv`
+/// variables.
 struct Projection {
     blocks: Vec<Block>,
+    /// The QP the blocks share (they have the same size).
+    qp: QpProblem,
     solver: GoldfarbIdnani,
     /// `Delta z`, gathered from the blocks.
     dz: DVector<f64>,
@@ -663,18 +678,23 @@ struct Projection {
 }
 
 impl Projection {
-    /// `blocks`: `(rows of J_e, columns)` of each diagonal block.
+    /// `blocks`: `(rows of J_e, columns, same J as the previous block)` of each diagonal block.
     fn new(
         nx: usize,
-        blocks: Vec<(std::ops::Range<usize>, std::ops::Range<usize>)>,
+        blocks: Vec<(std::ops::Range<usize>, std::ops::Range<usize>, bool)>,
         s: &SrsSettings,
     ) -> Self {
         let nb = blocks[0].1.len();
+        assert!(
+            blocks.iter().all(|b| b.1.len() == nb),
+            "blocks of unequal size"
+        );
         Self {
             blocks: blocks
                 .into_iter()
-                .map(|(rows, cols)| Block::new(rows, cols))
+                .map(|(rows, cols, same_h)| Block::new(rows, cols, same_h))
                 .collect(),
+            qp: box_qp(nb),
             solver: GoldfarbIdnani::with_dims(GoldfarbIdnaniSettings::default(), nb, 0, 2 * nb),
             dz: DVector::zeros(nx),
             b_in: DVector::zeros(2 * nx),
@@ -693,11 +713,14 @@ impl Projection {
         model: &Model,
         nc: usize,
         jacobian: ProjectionJacobian,
-    ) -> Vec<(std::ops::Range<usize>, std::ops::Range<usize>)> {
+    ) -> Vec<(std::ops::Range<usize>, std::ops::Range<usize>, bool)> {
         let (nq, nx) = (model.nq(), model.nq() + model.nv());
         match jacobian {
-            ProjectionJacobian::Contact => vec![(0..nc, 0..nq), (nc..2 * nc, nq..nx)],
-            ProjectionJacobian::Exact => vec![(0..2 * nc, 0..nx)],
+            // Both diagonal blocks of J_e are J_c (`Constraint::eval`).
+            ProjectionJacobian::Contact => {
+                vec![(0..nc, 0..nq, false), (nc..2 * nc, nq..nx, true)]
+            }
+            ProjectionJacobian::Exact => vec![(0..2 * nc, 0..nx, false)],
         }
     }
 
@@ -707,7 +730,7 @@ impl Projection {
     /// block QP is invalid or not solved to optimality.
     fn solve(&mut self, con: &Constraint, rho: f64, warm: bool) -> bool {
         for b in &mut self.blocks {
-            if b.assemble(con, &self.b_in, rho).is_err() {
+            if b.assemble(con, &self.b_in, rho, &mut self.qp).is_err() {
                 return false;
             }
             b.warm.clear();
@@ -716,7 +739,7 @@ impl Projection {
             }
             if self
                 .solver
-                .solve_warm_into(&b.qp, &b.warm, &mut b.solution)
+                .solve_warm_into(&self.qp, &b.warm, &mut b.solution)
                 .is_err()
                 || b.solution.status != QpStatus::Optimal
             {
