@@ -55,6 +55,37 @@
 //!   met to second order in `dt` by the acceleration row, not exactly (DESIGN.md 2.3).
 //!   The position rows are scaled by `1/dt^2` and the velocity rows by `1/dt` (same set).
 //!
+//! # Cost per sample and the structure chosen for it
+//!
+//! A Draco sample costs about 5.5 projection iterations and, for the ~88 % that converge, one
+//! eq. 14 QP. Measured with callgrind (3000 samples, one thread), per sample: about 200 k
+//! instructions (350 k before the restructuring below, same results), of which
+//! ~47 % Goldfarb-Idnani solves (eq. 11 blocks ~38 %, eq. 14 ~9 %), ~19 % `h_e` and `J_e`
+//! (forward kinematics, the frame Jacobian, `phi`), ~16 % building eq. 14 (contact terms, `M(q)`
+//! by CRBA and its Cholesky factor, `b(q, qd)` by RNEA, the dense `P = M^-1 [S^T J_c^T]`),
+//! ~11 % assembling eq. 11. The default Jacobian is [`ProjectionJacobian::Contact`], which needs
+//! no autodiff (`d(J_c qd)/dq` is dropped by design); only [`ProjectionJacobian::Exact`] runs the
+//! `nq` dual-number passes.
+//!
+//! - **No allocation per sample or iteration.** Each rayon worker owns every buffer (`Worker`):
+//!   the kinematics data, `h_e`/`J_e`, the QPs themselves (updated in place through
+//!   [`QpProblem::set_h`], `set_f`, `set_a_eq`, `set_a_in`, `set_b_eq`, `set_b_in`), the contact
+//!   terms ([`robots::contact::contact_terms_into`]), `M(q)` (factorised in place) and the
+//!   solver workspaces. Only kept states and their outputs are allocated.
+//! - **Eq. 11 in blocks.** With the default Jacobian, `J_e = [[J_c, 0], [0, J_c]]`, so
+//!   `H = 2 (J_e^T J_e + rho I)` is block diagonal with two equal blocks, `f` splits, and the box
+//!   rows act on one coordinate each: eq. 11 is *exactly* two independent `nv`-variable QPs (in
+//!   `Delta q` and `Delta qd`) with the same `H` and box rows. They share one QP object, one `H`
+//!   and one Cholesky factorisation (the solver reuses a bit-identical `H` and constraint
+//!   matrix), and each is warm-started from its own previous active set. The step is the same
+//!   as the coupled QP's up to rounding: on 10^5 samples the kept samples and all counts are
+//!   identical to the coupled solve's; the states differ in the last bits.
+//!   [`projection_qp`] still returns the coupled QP (for benchmarks); `projection_qps` counts
+//!   eq. 11 QPs, one per iteration, however many blocks.
+//! - **Solver side** (`crate::qp`): the box rows have one non-zero each, so their slacks and
+//!   `J^T n` cost one product (same numbers as the dense dot products); unchanged constraint
+//!   matrices keep their normals; the eq. 14 `H` is constant, so its factor is reused.
+//!
 //! # Determinism
 //!
 //! Samples are processed in fixed chunks of `chunk_size` indices (rayon, one solver workspace per
@@ -273,7 +304,7 @@ pub fn feasibility_qp(
 ) -> Result<Option<QpProblem>, QpError> {
     let mut data = Data::<f64>::new(model);
     let limits = Limits::new(model, settings.alpha);
-    let mut feas = Feasibility::new(model, contacts, settings);
+    let mut feas = Feasibility::new(model, contacts, &limits, settings);
     Ok(feas
         .build(model, contacts, &mut data, &limits, x, settings)?
         .then(|| feas.qp.clone()))
@@ -302,7 +333,7 @@ struct Feasibility {
 }
 
 impl Feasibility {
-    fn new(model: &Model, contacts: &[Contact], s: &SrsSettings) -> Self {
+    fn new(model: &Model, contacts: &[Contact], limits: &Limits, s: &SrsSettings) -> Self {
         let (nv, nu) = (model.nv(), model.nu());
         let nc = contact_dim(contacts);
         let terms = ContactTerms::zeros(model, contacts);
@@ -316,7 +347,14 @@ impl Feasibility {
             h[(nu + k, nu + k)] = 2.0 * s.q_c;
         }
         let (a_eq, b_eq) = (DMatrix::zeros(nc, n), DVector::zeros(nc));
-        let (a_in, b_in) = (DMatrix::zeros(m_in, n), DVector::zeros(m_in));
+        let (mut a_in, mut b_in) = (DMatrix::zeros(m_in, n), DVector::zeros(m_in));
+        // The torque limits `|u| <= effort` (constant rows; the rest is written per state).
+        for k in 0..nu {
+            a_in[(k, k)] = 1.0;
+            b_in[k] = limits.effort[k];
+            a_in[(nu + k, k)] = -1.0;
+            b_in[nu + k] = limits.effort[k];
+        }
         let qp = QpProblem::new(
             h,
             DVector::zeros(n),
@@ -395,16 +433,21 @@ impl Feasibility {
         }
         let cone_rows = t.cone.nrows();
         let (a_in, b_in) = (&mut self.a_in, &mut self.b_in);
-        a_in.fill(0.0);
-        for k in 0..nu {
-            a_in[(k, k)] = 1.0;
-            b_in[k] = limits.effort[k];
-            a_in[(nu + k, k)] = -1.0;
-            b_in[nu + k] = limits.effort[k];
-        }
         let mut r = 2 * nu;
         a_in.view_mut((r, nu), (cone_rows, nc)).copy_from(&t.cone);
         r += cone_rows;
+        // The next-state rows, four per joint: `+-P_i y <= ...` (column-major writes).
+        let m_in = a_in.nrows();
+        let (a_s, p_s) = (a_in.as_mut_slice(), p.as_slice());
+        for col in 0..n {
+            let a_col = &mut a_s[col * m_in + r..(col + 1) * m_in];
+            for (rows, &v) in a_col
+                .chunks_exact_mut(4)
+                .zip(&p_s[col * nv..(col + 1) * nv])
+            {
+                rows.copy_from_slice(&[v, -v, v, -v]);
+            }
+        }
         let dt = s.dt;
         for i in 0..nv {
             // Velocity: qd + dt qdd in [lo, hi]  <=>  P_i y <= (hi - qd)/dt - c_i, -P_i y <= ...
@@ -412,19 +455,11 @@ impl Feasibility {
             // Position: q + dt qd + dt^2 qdd in [lo, hi].
             let (plo, phi) = (limits.lo[i], limits.hi[i]);
             let q_pred = q[i] + dt * qd[i];
-            let rows = [
-                (1.0, (vhi - qd[i]) / dt - c[i]),
-                (-1.0, -(vlo - qd[i]) / dt + c[i]),
-                (1.0, (phi - q_pred) / (dt * dt) - c[i]),
-                (-1.0, -(plo - q_pred) / (dt * dt) + c[i]),
-            ];
-            for (sign, rhs) in rows {
-                for col in 0..n {
-                    a_in[(r, col)] = sign * p[(i, col)];
-                }
-                b_in[r] = rhs;
-                r += 1;
-            }
+            b_in[r] = (vhi - qd[i]) / dt - c[i];
+            b_in[r + 1] = -(vlo - qd[i]) / dt + c[i];
+            b_in[r + 2] = (phi - q_pred) / (dt * dt) - c[i];
+            b_in[r + 3] = -(plo - q_pred) / (dt * dt) + c[i];
+            r += 4;
         }
         self.qp.set_a_eq(&self.a_eq)?;
         self.qp.set_b_eq(self.b_eq.as_slice())?;
@@ -823,7 +858,7 @@ impl<'p> Worker<'p> {
         let model = problem.model;
         let nx = model.nq() + model.nv();
         let (nu, nc) = (model.nu(), contact_dim(problem.contacts));
-        let feas = Feasibility::new(model, problem.contacts, settings);
+        let feas = Feasibility::new(model, problem.contacts, limits, settings);
         let m_feas = feas.b_in.len();
         let gi = GoldfarbIdnaniSettings::default();
         Self {
