@@ -542,8 +542,10 @@ impl Constraint {
         let (he, je) = (&mut self.he, &mut self.je);
         // Kinematics only (no acceleration pass, no cone): phi, J_c and J_c qd.
         forward_kinematics(model, data, q);
-        he.fill(0.0);
-        je.fill(0.0);
+        // Every call writes the same entries of `h_e` and `J_e` (all of `h_e`; the blocks
+        // `[phi, q]`, `[J_c qd, q]` and `[J_c qd, qd]` of `J_e`); the block `[phi, qd]` stays 0.
+        let nr = 2 * nc;
+        let je_s = je.as_mut_slice();
         let mut row = 0;
         for c in contacts {
             frame_jacobian(model, data, c.frame, &mut self.frame_jac);
@@ -552,11 +554,12 @@ impl Constraint {
                 WrenchCone::Rectangle { .. } => &[0, 1, 2, 3, 4, 5],
             };
             c.pose_error_into(model, data, &mut he.rows_mut(row, c.dim()));
+            let fj = self.frame_jac.as_slice();
             for (k, &r) in rows.iter().enumerate() {
                 let mut v = 0.0;
                 for col in 0..nv {
-                    let a = self.frame_jac[(r, col)];
-                    je[(nc + row + k, nq + col)] = a;
+                    let a = fj[col * 6 + r];
+                    je_s[(nq + col) * nr + nc + row + k] = a;
                     v += a * qd[col];
                 }
                 he[nc + row + k] = v;
@@ -566,9 +569,8 @@ impl Constraint {
         match s.jacobian {
             ProjectionJacobian::Contact => {
                 for col in 0..nv {
-                    for r in 0..nc {
-                        je[(r, col)] = je[(nc + r, nq + col)];
-                    }
+                    let (left, right) = je_s.split_at_mut((nq + col) * nr);
+                    left[col * nr..col * nr + nc].copy_from_slice(&right[nc..nr]);
                 }
             }
             ProjectionJacobian::Exact => {
