@@ -2,7 +2,9 @@
 //! and reusing the factorisation of the same `H`) against Clarabel, on a seeded problem of the
 //! paper's size (12 variables, 6 equalities, 20 inequalities), and on Draco's real SRS QPs: eq. 11
 //! (12 variables, 24 box rows) at a drawn sample and eq. 14 (7 variables, 3 equalities, 36
-//! inequalities) at a kept state, as `run_srs` builds them. Deterministic on a noisy machine.
+//! inequalities) at a kept state, as `run_srs` builds them, and a seeded 6-variable box QP (the
+//! form and size of one eq. 11 block as `run_srs` solves it, with the same `H` as the previous
+//! solve). Deterministic on a noisy machine.
 //! Run with `bash scripts/instruction_counts.sh`.
 
 use std::hint::black_box;
@@ -45,6 +47,7 @@ fn goldfarb_idnani(p: QpProblem) -> f64 {
 
 #[library_benchmark]
 #[bench::n12(warmed_solver(problem()))]
+#[bench::box_n6(warmed_solver(common::seeded_box_problem(6)))]
 #[bench::draco_eq14(warmed_solver(draco_qp(false)))]
 fn goldfarb_idnani_same_h(input: (GoldfarbIdnani, QpProblem)) -> (GoldfarbIdnani, QpProblem) {
     let (mut gi, p) = input;

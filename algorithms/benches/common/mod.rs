@@ -47,6 +47,21 @@ pub fn random_problem(
     QpProblem::new(h.clone(), f, a_eq, b_eq, a_in, b_in).unwrap()
 }
 
+/// A seeded box-constrained QP `-1 <= x <= 1` (`A_in = [I; -I]`) of `n` variables, the form of
+/// one block of the SRS eq. 11 QP; its unconstrained minimum violates some bounds.
+pub fn seeded_box_problem(n: usize) -> QpProblem {
+    let mut rng = ChaCha8Rng::seed_from_u64(0xb0c5 + n as u64);
+    let h = random_h(&mut rng, n);
+    let f = gaussian(&mut rng, n, 1).column(0).into_owned() * 2.0;
+    let mut a_in = DMatrix::zeros(2 * n, n);
+    for j in 0..n {
+        a_in[(j, j)] = 1.0;
+        a_in[(n + j, j)] = -1.0;
+    }
+    let b_in = DVector::from_element(2 * n, 1.0);
+    QpProblem::new(h, f, DMatrix::zeros(0, n), DVector::zeros(0), a_in, b_in).unwrap()
+}
+
 /// One problem of `n` variables, `m_eq` equalities and `m_in` inequalities, from a fixed seed.
 pub fn seeded_problem(n: usize, m_eq: usize, m_in: usize) -> QpProblem {
     let mut rng = ChaCha8Rng::seed_from_u64(0x1c0u64 + n as u64);
