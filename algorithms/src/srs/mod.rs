@@ -58,12 +58,13 @@
 //! # Cost per sample and the structure chosen for it
 //!
 //! A Draco sample costs about 5.5 projection iterations and, for the ~88 % that converge, one
-//! eq. 14 QP. Measured with callgrind (3000 samples, one thread), per sample: about 200 k
-//! instructions (350 k before the restructuring below, same results), of which
-//! ~47 % Goldfarb-Idnani solves (eq. 11 blocks ~38 %, eq. 14 ~9 %), ~19 % `h_e` and `J_e`
-//! (forward kinematics, the frame Jacobian, `phi`), ~16 % building eq. 14 (contact terms, `M(q)`
-//! by CRBA and its Cholesky factor, `b(q, qd)` by RNEA, the dense `P = M^-1 [S^T J_c^T]`),
-//! ~11 % assembling eq. 11. The default Jacobian is [`ProjectionJacobian::Contact`], which needs
+//! eq. 14 QP. Measured with callgrind (3000 samples, one thread), per sample: about 185 k
+//! instructions (350 k before the restructuring below, same kept samples), of which ~50 %
+//! Goldfarb-Idnani solves (eq. 11 blocks ~37 %, about 6 k instructions each, mostly fixed cost:
+//! on average 0.2 active-set changes per block solve; eq. 14 ~14 %, about 29 k each), ~15 %
+//! `h_e` and `J_e` (forward kinematics, the frame Jacobian, `phi`), ~15 % building eq. 14
+//! (contact terms, `M(q)` by CRBA and its Cholesky factor, `b(q, qd)` by RNEA, the dense
+//! `P = M^-1 [S^T J_c^T]`), ~12 % assembling eq. 11. The default Jacobian is [`ProjectionJacobian::Contact`], which needs
 //! no autodiff (`d(J_c qd)/dq` is dropped by design); only [`ProjectionJacobian::Exact`] runs the
 //! `nq` dual-number passes.
 //!
