@@ -55,6 +55,38 @@
 //!   met to second order in `dt` by the acceleration row, not exactly (DESIGN.md 2.3).
 //!   The position rows are scaled by `1/dt^2` and the velocity rows by `1/dt` (same set).
 //!
+//! # Cost per sample and the structure chosen for it
+//!
+//! A Draco sample costs about 5.5 projection iterations and, for the ~88 % that converge, one
+//! eq. 14 QP. Measured with callgrind (3000 samples, one thread), per sample: about 185 k
+//! instructions (350 k before the restructuring below, same kept samples), of which ~50 %
+//! Goldfarb-Idnani solves (eq. 11 blocks ~37 %, about 6 k instructions each, mostly fixed cost:
+//! on average 0.2 active-set changes per block solve; eq. 14 ~14 %, about 29 k each), ~15 %
+//! `h_e` and `J_e` (forward kinematics, the frame Jacobian, `phi`), ~15 % building eq. 14
+//! (contact terms, `M(q)` by CRBA and its Cholesky factor, `b(q, qd)` by RNEA, the dense
+//! `P = M^-1 [S^T J_c^T]`), ~12 % assembling eq. 11. The default Jacobian is [`ProjectionJacobian::Contact`], which needs
+//! no autodiff (`d(J_c qd)/dq` is dropped by design); only [`ProjectionJacobian::Exact`] runs the
+//! `nq` dual-number passes.
+//!
+//! - **No allocation per sample or iteration.** Each rayon worker owns every buffer (`Worker`):
+//!   the kinematics data, `h_e`/`J_e`, the QPs themselves (updated in place through
+//!   [`QpProblem::set_h`], `set_f`, `set_a_eq`, `set_a_in`, `set_b_eq`, `set_b_in`), the contact
+//!   terms ([`robots::contact::contact_terms_into`]), `M(q)` (factorised in place) and the
+//!   solver workspaces. Only kept states and their outputs are allocated.
+//! - **Eq. 11 in blocks.** With the default Jacobian, `J_e = [[J_c, 0], [0, J_c]]`, so
+//!   `H = 2 (J_e^T J_e + rho I)` is block diagonal with two equal blocks, `f` splits, and the box
+//!   rows act on one coordinate each: eq. 11 is *exactly* two independent `nv`-variable QPs (in
+//!   `Delta q` and `Delta qd`) with the same `H` and box rows. They share one QP object, one `H`
+//!   and one Cholesky factorisation (the solver reuses a bit-identical `H` and constraint
+//!   matrix), and each is warm-started from its own previous active set. The step is the same
+//!   as the coupled QP's up to rounding: on 10^5 samples the kept samples and all counts are
+//!   identical to the coupled solve's; the states differ in the last bits.
+//!   [`projection_qp`] still returns the coupled QP (for benchmarks); `projection_qps` counts
+//!   eq. 11 QPs, one per iteration, however many blocks.
+//! - **Solver side** (`crate::qp`): the box rows have one non-zero each, so their slacks and
+//!   `J^T n` cost one product (same numbers as the dense dot products); unchanged constraint
+//!   matrices keep their normals; the eq. 14 `H` is constant, so its factor is reused.
+//!
 //! # Determinism
 //!
 //! Samples are processed in fixed chunks of `chunk_size` indices (rayon, one solver workspace per
@@ -72,9 +104,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
-use robots::contact::{contact_dim, contact_terms};
+use robots::contact::{contact_dim, contact_terms, contact_terms_into, ContactTerms};
 use robots::dynamics::{
-    bias, center_of_mass, crba, forward_kinematics, frame_jacobian, frame_placement,
+    center_of_mass, crba, forward_kinematics, frame_jacobian, frame_placement, rnea,
 };
 use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
@@ -273,138 +305,495 @@ pub fn feasibility_qp(
 ) -> Result<Option<QpProblem>, QpError> {
     let mut data = Data::<f64>::new(model);
     let limits = Limits::new(model, settings.alpha);
-    build_feasibility_qp(model, contacts, &mut data, &limits, x, settings)
+    let mut feas = Feasibility::new(model, contacts, &limits, settings);
+    Ok(feas
+        .build(model, contacts, &mut data, &limits, x, settings)?
+        .then(|| feas.qp.clone()))
 }
 
-fn build_feasibility_qp(
-    model: &Model,
-    contacts: &[Contact],
-    data: &mut Data<f64>,
-    limits: &Limits,
-    x: &DVector<f64>,
-    s: &SrsSettings,
-) -> Result<Option<QpProblem>, QpError> {
-    let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
-    let nc = contact_dim(contacts);
-    let q = x.rows(0, nq).into_owned();
-    let qd = x.rows(nq, nv).into_owned();
-    let terms = contact_terms(model, data, contacts, &q, &qd);
-    let b = bias(model, data, &q, &qd).clone();
-    let Some(chol) = crba(model, data, &q).clone().cholesky() else {
-        return Ok(None);
-    };
-    let n = nu + nc;
-    // [S^T  J_c^T] and P = M^-1 [S^T J_c^T]; c = -M^-1 b, so qdd = P y + c.
-    let mut st_jt = DMatrix::zeros(nv, n);
-    for (k, &j) in model.actuated.iter().enumerate() {
-        st_jt[(j, k)] = 1.0;
-    }
-    st_jt
-        .view_mut((0, nu), (nv, nc))
-        .copy_from(&terms.jacobian.transpose());
-    let p = chol.solve(&st_jt);
-    let c = -chol.solve(&b);
-    let j = &terms.jacobian;
-    let a_eq = j * &p;
-    let two_zeta_omega = 2.0 * s.baumgarte_zeta * s.baumgarte_omega;
-    let omega_sq = s.baumgarte_omega * s.baumgarte_omega;
-    let b_eq = -(&terms.jdot_qd + j * &qd * two_zeta_omega + &terms.pose_error * omega_sq + j * &c);
-    let cone_rows = terms.cone.nrows();
-    let m_in = 2 * nu + cone_rows + 4 * nv;
-    let mut a_in = DMatrix::zeros(m_in, n);
-    let mut b_in = DVector::zeros(m_in);
-    for k in 0..nu {
-        a_in[(k, k)] = 1.0;
-        b_in[k] = limits.effort[k];
-        a_in[(nu + k, k)] = -1.0;
-        b_in[nu + k] = limits.effort[k];
-    }
-    let mut r = 2 * nu;
-    a_in.view_mut((r, nu), (cone_rows, nc))
-        .copy_from(&terms.cone);
-    r += cone_rows;
-    let dt = s.dt;
-    for i in 0..nv {
-        // Velocity: qd + dt qdd in [lo, hi]  <=>  P_i y <= (hi - qd)/dt - c_i, -P_i y <= ...
-        let (vlo, vhi) = (limits.lo[nq + i], limits.hi[nq + i]);
-        // Position: q + dt qd + dt^2 qdd in [lo, hi].
-        let (plo, phi) = (limits.lo[i], limits.hi[i]);
-        let q_pred = q[i] + dt * qd[i];
-        let rows = [
-            (1.0, (vhi - qd[i]) / dt - c[i]),
-            (-1.0, -(vlo - qd[i]) / dt + c[i]),
-            (1.0, (phi - q_pred) / (dt * dt) - c[i]),
-            (-1.0, -(plo - q_pred) / (dt * dt) + c[i]),
-        ];
-        for (sign, rhs) in rows {
-            for col in 0..n {
-                a_in[(r, col)] = sign * p[(i, col)];
-            }
-            b_in[r] = rhs;
-            r += 1;
-        }
-    }
-    let mut h = DMatrix::zeros(n, n);
-    for k in 0..nu {
-        h[(k, k)] = 2.0 * s.q_u;
-    }
-    for k in 0..nc {
-        h[(nu + k, nu + k)] = 2.0 * s.q_c;
-    }
-    QpProblem::new(h, DVector::zeros(n), a_eq, b_eq, a_in, b_in).map(Some)
-}
-
-/// `b_in` of eq. 11 for the rules `box` and `alpha`: `[hi_s - z; z - lo_s]`.
-fn shrunk_box_rows(lim: &Limits, z: &DVector<f64>) -> DVector<f64> {
-    let nx = z.len();
-    DVector::from_iterator(
-        2 * nx,
-        (0..nx)
-            .map(|j| lim.hi_s[j] - z[j])
-            .chain((0..nx).map(|j| z[j] - lim.lo_s[j])),
-    )
-}
-
-/// Eq. 11 with `w` eliminated: `H = 2 (J_e^T J_e + rho I)`, `f = 2 J_e^T h_e`.
-fn assemble_projection_qp(
-    he: &DVector<f64>,
-    je: &DMatrix<f64>,
+/// The eq. 14 QP of one worker and the buffers that build it in place.
+struct Feasibility {
+    /// The QP (`H` is constant; the constraint data are overwritten per state).
+    qp: QpProblem,
+    terms: ContactTerms<f64>,
+    q: DVector<f64>,
+    qd: DVector<f64>,
+    zero: DVector<f64>,
+    /// `b(q, qd)`, then `c = -M^-1 b`.
+    c: DVector<f64>,
+    /// `M(q)`, factorised in place.
+    mass: DMatrix<f64>,
+    /// `[S^T J_c^T]`, then `P = M^-1 [S^T J_c^T]`.
+    p: DMatrix<f64>,
+    jqd: DVector<f64>,
+    jc: DVector<f64>,
+    a_eq: DMatrix<f64>,
+    b_eq: DVector<f64>,
     a_in: DMatrix<f64>,
     b_in: DVector<f64>,
-    rho: f64,
-) -> Result<QpProblem, QpError> {
-    let nx = je.ncols();
-    let mut h = je.transpose() * je;
-    for j in 0..nx {
-        h[(j, j)] += rho;
-    }
-    h *= 2.0;
-    let f = je.transpose() * he * 2.0;
-    QpProblem::new(h, f, DMatrix::zeros(0, nx), DVector::zeros(0), a_in, b_in)
 }
 
-/// The eq. 11 projection QP at `z` (rule `box`/`alpha` rows, the settings' Jacobian), for
-/// benchmarks and tests; `run_srs` builds the same problem internally.
+impl Feasibility {
+    fn new(model: &Model, contacts: &[Contact], limits: &Limits, s: &SrsSettings) -> Self {
+        let (nv, nu) = (model.nv(), model.nu());
+        let nc = contact_dim(contacts);
+        let terms = ContactTerms::zeros(model, contacts);
+        let n = nu + nc;
+        let m_in = 2 * nu + terms.cone.nrows() + 4 * nv;
+        let mut h = DMatrix::zeros(n, n);
+        for k in 0..nu {
+            h[(k, k)] = 2.0 * s.q_u;
+        }
+        for k in 0..nc {
+            h[(nu + k, nu + k)] = 2.0 * s.q_c;
+        }
+        let (a_eq, b_eq) = (DMatrix::zeros(nc, n), DVector::zeros(nc));
+        let (mut a_in, mut b_in) = (DMatrix::zeros(m_in, n), DVector::zeros(m_in));
+        // The torque limits `|u| <= effort` (constant rows; the rest is written per state).
+        for k in 0..nu {
+            a_in[(k, k)] = 1.0;
+            b_in[k] = limits.effort[k];
+            a_in[(nu + k, k)] = -1.0;
+            b_in[nu + k] = limits.effort[k];
+        }
+        let qp = QpProblem::new(
+            h,
+            DVector::zeros(n),
+            a_eq.clone(),
+            b_eq.clone(),
+            a_in.clone(),
+            b_in.clone(),
+        )
+        .expect("the eq. 14 QP template is valid");
+        Self {
+            qp,
+            terms,
+            q: DVector::zeros(model.nq()),
+            qd: DVector::zeros(nv),
+            zero: DVector::zeros(nv),
+            c: DVector::zeros(nv),
+            mass: DMatrix::zeros(nv, nv),
+            p: DMatrix::zeros(nv, n),
+            jqd: DVector::zeros(nc),
+            jc: DVector::zeros(nc),
+            a_eq,
+            b_eq,
+            a_in,
+            b_in,
+        }
+    }
+
+    /// Writes the eq. 14 QP of state `x` into `self.qp`. `Ok(false)` when `M(q)` is not
+    /// positive definite; `Err` for non-finite data.
+    fn build(
+        &mut self,
+        model: &Model,
+        contacts: &[Contact],
+        data: &mut Data<f64>,
+        limits: &Limits,
+        x: &DVector<f64>,
+        s: &SrsSettings,
+    ) -> Result<bool, QpError> {
+        let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
+        let nc = contact_dim(contacts);
+        self.q.copy_from(&x.rows(0, nq));
+        self.qd.copy_from(&x.rows(nq, nv));
+        let (q, qd) = (&self.q, &self.qd);
+        contact_terms_into(model, data, contacts, q, qd, &mut self.terms);
+        self.c.copy_from(rnea(model, data, q, qd, &self.zero));
+        self.mass.copy_from(crba(model, data, q));
+        let Some(chol) = std::mem::replace(&mut self.mass, DMatrix::zeros(0, 0)).cholesky() else {
+            self.mass = DMatrix::zeros(nv, nv);
+            return Ok(false);
+        };
+        let n = nu + nc;
+        // [S^T  J_c^T] and P = M^-1 [S^T J_c^T]; c = -M^-1 b, so qdd = P y + c.
+        let p = &mut self.p;
+        p.fill(0.0);
+        for (k, &j) in model.actuated.iter().enumerate() {
+            p[(j, k)] = 1.0;
+        }
+        let j = &self.terms.jacobian;
+        p.view_mut((0, nu), (nv, nc)).tr_copy_from(j);
+        chol.solve_mut(p);
+        chol.solve_mut(&mut self.c);
+        self.c.neg_mut();
+        self.mass = chol.unpack_dirty();
+        let (p, c) = (&self.p, &self.c);
+        self.a_eq.gemm(1.0, j, p, 0.0);
+        let two_zeta_omega = 2.0 * s.baumgarte_zeta * s.baumgarte_omega;
+        let omega_sq = s.baumgarte_omega * s.baumgarte_omega;
+        self.jqd.gemm(1.0, j, qd, 0.0);
+        self.jc.gemm(1.0, j, c, 0.0);
+        let t = &self.terms;
+        for i in 0..nc {
+            self.b_eq[i] = -(t.jdot_qd[i]
+                + self.jqd[i] * two_zeta_omega
+                + t.pose_error[i] * omega_sq
+                + self.jc[i]);
+        }
+        let cone_rows = t.cone.nrows();
+        let (a_in, b_in) = (&mut self.a_in, &mut self.b_in);
+        let mut r = 2 * nu;
+        a_in.view_mut((r, nu), (cone_rows, nc)).copy_from(&t.cone);
+        r += cone_rows;
+        // The next-state rows, four per joint: `+-P_i y <= ...` (column-major writes).
+        let m_in = a_in.nrows();
+        let (a_s, p_s) = (a_in.as_mut_slice(), p.as_slice());
+        for col in 0..n {
+            let a_col = &mut a_s[col * m_in + r..(col + 1) * m_in];
+            for (rows, &v) in a_col
+                .chunks_exact_mut(4)
+                .zip(&p_s[col * nv..(col + 1) * nv])
+            {
+                rows.copy_from_slice(&[v, -v, v, -v]);
+            }
+        }
+        let dt = s.dt;
+        for i in 0..nv {
+            // Velocity: qd + dt qdd in [lo, hi]  <=>  P_i y <= (hi - qd)/dt - c_i, -P_i y <= ...
+            let (vlo, vhi) = (limits.lo[nq + i], limits.hi[nq + i]);
+            // Position: q + dt qd + dt^2 qdd in [lo, hi].
+            let (plo, phi) = (limits.lo[i], limits.hi[i]);
+            let q_pred = q[i] + dt * qd[i];
+            b_in[r] = (vhi - qd[i]) / dt - c[i];
+            b_in[r + 1] = -(vlo - qd[i]) / dt + c[i];
+            b_in[r + 2] = (phi - q_pred) / (dt * dt) - c[i];
+            b_in[r + 3] = -(plo - q_pred) / (dt * dt) + c[i];
+            r += 4;
+        }
+        self.qp.set_a_eq(&self.a_eq)?;
+        self.qp.set_b_eq(self.b_eq.as_slice())?;
+        self.qp.set_a_in(&self.a_in)?;
+        self.qp.set_b_in(self.b_in.as_slice())?;
+        Ok(true)
+    }
+}
+
+/// The eq. 11 projection QP at `z` (rule `box`/`alpha` rows, the settings' Jacobian) in all
+/// `nq + nv` variables, for benchmarks and tests. `run_srs` solves the same problem, split into
+/// its diagonal blocks when the Jacobian is [`ProjectionJacobian::Contact`] (see the module docs).
 pub fn projection_qp(
     problem: &SrsProblem,
     settings: &SrsSettings,
     z: &DVector<f64>,
 ) -> Result<QpProblem, QpError> {
-    let limits = Limits::new(problem.model, settings.alpha);
-    let mut w = Worker::new(problem, settings, &limits);
-    let (he, je) = w.constraint(z);
-    assemble_projection_qp(
-        &he,
-        &je,
-        w.a_in_proj.clone(),
-        shrunk_box_rows(&limits, z),
-        settings.step_regularisation,
+    let model = problem.model;
+    let limits = Limits::new(model, settings.alpha);
+    let mut data = Data::new(model);
+    let mut constraint = Constraint::new(model, problem.contacts);
+    constraint.eval(problem, settings, &mut data, z);
+    let nx = z.len();
+    let mut b_in = DVector::zeros(2 * nx);
+    shrunk_box_rows(&limits, z, &mut b_in);
+    let mut qp = box_qp(nx);
+    let mut block = Block::new(0..constraint.he.len(), 0..nx, false);
+    block.assemble(&constraint, &b_in, settings.step_regularisation, &mut qp)?;
+    Ok(qp)
+}
+
+/// `b_in` of eq. 11 for the rules `box` and `alpha`: `[hi_s - z; z - lo_s]`.
+fn shrunk_box_rows(lim: &Limits, z: &DVector<f64>, b_in: &mut DVector<f64>) {
+    let nx = z.len();
+    for j in 0..nx {
+        b_in[j] = lim.hi_s[j] - z[j];
+        b_in[nx + j] = z[j] - lim.lo_s[j];
+    }
+}
+
+/// `h_e(z)` and the projection Jacobian `J_e(z)`, with their buffers.
+struct Constraint {
+    data_dual: Data<Dual64>,
+    frame_jac: DMatrix<f64>,
+    q: DVector<f64>,
+    qd: DVector<f64>,
+    he: DVector<f64>,
+    je: DMatrix<f64>,
+}
+
+impl Constraint {
+    fn new(model: &Model, contacts: &[Contact]) -> Self {
+        let (nq, nv) = (model.nq(), model.nv());
+        let nc = contact_dim(contacts);
+        Self {
+            data_dual: Data::new(model),
+            frame_jac: DMatrix::zeros(6, nv),
+            q: DVector::zeros(nq),
+            qd: DVector::zeros(nv),
+            he: DVector::zeros(2 * nc),
+            je: DMatrix::zeros(2 * nc, nq + nv),
+        }
+    }
+
+    /// Fills `he = h_e(z)` and `je = J_e(z)`.
+    fn eval(
+        &mut self,
+        problem: &SrsProblem,
+        s: &SrsSettings,
+        data: &mut Data<f64>,
+        z: &DVector<f64>,
+    ) {
+        let model = problem.model;
+        let contacts = problem.contacts;
+        let (nq, nv) = (model.nq(), model.nv());
+        let nc = contact_dim(contacts);
+        self.q.copy_from(&z.rows(0, nq));
+        self.qd.copy_from(&z.rows(nq, nv));
+        let (q, qd) = (&self.q, &self.qd);
+        let (he, je) = (&mut self.he, &mut self.je);
+        // Kinematics only (no acceleration pass, no cone): phi, J_c and J_c qd.
+        forward_kinematics(model, data, q);
+        // Every call writes the same entries of `h_e` and `J_e` (all of `h_e`; the blocks
+        // `[phi, q]`, `[J_c qd, q]` and `[J_c qd, qd]` of `J_e`); the block `[phi, qd]` stays 0.
+        let nr = 2 * nc;
+        let je_s = je.as_mut_slice();
+        let mut row = 0;
+        for c in contacts {
+            frame_jacobian(model, data, c.frame, &mut self.frame_jac);
+            let rows: &[usize] = match c.cone {
+                WrenchCone::Planar { .. } => &[0, 2, 4],
+                WrenchCone::Rectangle { .. } => &[0, 1, 2, 3, 4, 5],
+            };
+            c.pose_error_into(model, data, &mut he.rows_mut(row, c.dim()));
+            let fj = self.frame_jac.as_slice();
+            for (k, &r) in rows.iter().enumerate() {
+                let mut v = 0.0;
+                for col in 0..nv {
+                    let a = fj[col * 6 + r];
+                    je_s[(nq + col) * nr + nc + row + k] = a;
+                    v += a * qd[col];
+                }
+                he[nc + row + k] = v;
+            }
+            row += c.dim();
+        }
+        match s.jacobian {
+            ProjectionJacobian::Contact => {
+                for col in 0..nv {
+                    let (left, right) = je_s.split_at_mut((nq + col) * nr);
+                    left[col * nr..col * nr + nc].copy_from_slice(&right[nc..nr]);
+                }
+            }
+            ProjectionJacobian::Exact => {
+                let qd_dual = qd.map(Dual64::from);
+                let mut q_dual = q.map(Dual64::from);
+                for j in 0..nq {
+                    q_dual[j].eps = 1.0;
+                    let td = contact_terms(model, &mut self.data_dual, contacts, &q_dual, &qd_dual);
+                    q_dual[j].eps = 0.0;
+                    let vel = &td.jacobian * &qd_dual;
+                    for r in 0..nc {
+                        je[(r, j)] = td.pose_error[r].eps;
+                        je[(nc + r, j)] = vel[r].eps;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One diagonal block of the eq. 11 QP: the variables `cols` of `Delta z` and the rows `rows` of
+/// `J_e` and `h_e` that act on them (see [`Projection`]).
+struct Block {
+    rows: std::ops::Range<usize>,
+    cols: std::ops::Range<usize>,
+    /// `J_e[rows, cols]` equals the previous block's, so the block shares its QP and `H`.
+    same_h: bool,
+    solution: QpSolution,
+    warm: Vec<usize>,
+    /// `J_e[rows, cols]`, column-major.
+    jb: Vec<f64>,
+    h: DMatrix<f64>,
+    f: DVector<f64>,
+    b_in: DVector<f64>,
+}
+
+/// A box-constrained QP template of `n` variables: `A_in = [I; -I]` (constant), `H`, `f`,
+/// `b_in` to be overwritten.
+fn box_qp(n: usize) -> QpProblem {
+    let mut a_in = DMatrix::zeros(2 * n, n);
+    for j in 0..n {
+        a_in[(j, j)] = 1.0;
+        a_in[(n + j, j)] = -1.0;
+    }
+    QpProblem::new(
+        DMatrix::identity(n, n),
+        DVector::zeros(n),
+        DMatrix::zeros(0, n),
+        DVector::zeros(0),
+        a_in,
+        DVector::zeros(2 * n),
     )
+    .expect("the eq. 11 QP template is valid")
+}
+
+impl Block {
+    fn new(rows: std::ops::Range<usize>, cols: std::ops::Range<usize>, same_h: bool) -> Self {
+        let (n, m) = (cols.len(), rows.len());
+        Self {
+            rows,
+            cols,
+            same_h,
+            solution: QpSolution::with_dims(n, 0, 2 * n),
+            warm: Vec::with_capacity(2 * n),
+            jb: vec![0.0; n * m],
+            h: DMatrix::zeros(n, n),
+            f: DVector::zeros(n),
+            b_in: DVector::zeros(2 * n),
+        }
+    }
+
+    /// Writes the block QP into `qp`: `H = 2 (J^T J + rho I)` (unless `same_h`: then `qp` holds
+    /// it already) and `f = 2 J^T h_e` with `J = J_e[rows, cols]`, and `b_in` from the full
+    /// `[upper rows; lower rows]` vector `b_full`.
+    fn assemble(
+        &mut self,
+        con: &Constraint,
+        b_full: &DVector<f64>,
+        rho: f64,
+        qp: &mut QpProblem,
+    ) -> Result<(), QpError> {
+        let nr = con.je.nrows();
+        let (je, he) = (con.je.as_slice(), &con.he.as_slice()[self.rows.clone()]);
+        let (n, m, c0) = (self.cols.len(), self.rows.len(), self.cols.start);
+        let nx = b_full.len() / 2;
+        // J = J_e[rows, cols], column-major and contiguous.
+        for (i, dst) in self.jb.chunks_exact_mut(m).enumerate() {
+            let start = (c0 + i) * nr + self.rows.start;
+            dst.copy_from_slice(&je[start..start + m]);
+        }
+        let dot = |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| x * y).sum() };
+        let (h, f) = (self.h.as_mut_slice(), self.f.as_mut_slice());
+        for (i, ci) in self.jb.chunks_exact(m).enumerate() {
+            if !self.same_h {
+                for (j, cj) in self.jb.chunks_exact(m).enumerate().skip(i) {
+                    let mut v = dot(ci, cj);
+                    if i == j {
+                        v += rho;
+                    }
+                    h[i * n + j] = 2.0 * v;
+                    h[j * n + i] = 2.0 * v;
+                }
+            }
+            f[i] = 2.0 * dot(ci, he);
+        }
+        self.b_in.rows_mut(0, n).copy_from(&b_full.rows(c0, n));
+        self.b_in.rows_mut(n, n).copy_from(&b_full.rows(nx + c0, n));
+        if !self.same_h {
+            qp.set_h(&self.h)?;
+        }
+        qp.set_f(self.f.as_slice())?;
+        qp.set_b_in(self.b_in.as_slice())
+    }
+}
+
+/// The eq. 11 QP of one worker, split into its diagonal blocks, the iterates of eqs. 9-10, and
+/// their buffers.
+///
+/// With [`ProjectionJacobian::Contact`], `J_e = [[J_c, 0], [0, J_c]]`, so `H` is block diagonal,
+/// `f = [2 J_c^T phi; 2 J_c^T (J_c qd)]`, and the box rows act on one coordinate each: eq. 11
+/// is *exactly* two independent QPs in `Delta q` and `Delta qd`, with the same `H` and the same
+/// box rows: one QP object, one `H` build and one Cholesky factorisation (the solver reuses it
+/// for the second block). With [`ProjectionJacobian::Exact`] it is one block of all `nq + nv`
+/// variables.
+struct Projection {
+    blocks: Vec<Block>,
+    /// The QP the blocks share (they have the same size).
+    qp: QpProblem,
+    solver: GoldfarbIdnani,
+    /// `Delta z`, gathered from the blocks.
+    dz: DVector<f64>,
+    /// `b_in` of the full QP, `[upper rows; lower rows]`.
+    b_in: DVector<f64>,
+    z: DVector<f64>,
+    z_prev: DVector<f64>,
+    dz_prev: DVector<f64>,
+    sv: DVector<f64>,
+    y: DVector<f64>,
+    /// Literal eq. 12 targets, per row: `[upper rows; lower rows]`.
+    literal: DVector<f64>,
+    residuals: Vec<f64>,
+}
+
+impl Projection {
+    /// `blocks`: `(rows of J_e, columns, same J as the previous block)` of each diagonal block.
+    fn new(
+        nx: usize,
+        blocks: Vec<(std::ops::Range<usize>, std::ops::Range<usize>, bool)>,
+        s: &SrsSettings,
+    ) -> Self {
+        let nb = blocks[0].1.len();
+        assert!(
+            blocks.iter().all(|b| b.1.len() == nb),
+            "blocks of unequal size"
+        );
+        Self {
+            blocks: blocks
+                .into_iter()
+                .map(|(rows, cols, same_h)| Block::new(rows, cols, same_h))
+                .collect(),
+            qp: box_qp(nb),
+            solver: GoldfarbIdnani::with_dims(GoldfarbIdnaniSettings::default(), nb, 0, 2 * nb),
+            dz: DVector::zeros(nx),
+            b_in: DVector::zeros(2 * nx),
+            z: DVector::zeros(nx),
+            z_prev: DVector::zeros(nx),
+            dz_prev: DVector::zeros(nx),
+            sv: DVector::zeros(nx),
+            y: DVector::zeros(nx),
+            literal: DVector::zeros(2 * nx),
+            residuals: Vec::with_capacity(s.max_iterations + 1),
+        }
+    }
+
+    /// The blocks of eq. 11 for the settings' Jacobian (see [`Projection`]).
+    fn blocks_for(
+        model: &Model,
+        nc: usize,
+        jacobian: ProjectionJacobian,
+    ) -> Vec<(std::ops::Range<usize>, std::ops::Range<usize>, bool)> {
+        let (nq, nx) = (model.nq(), model.nq() + model.nv());
+        match jacobian {
+            // Both diagonal blocks of J_e are J_c (`Constraint::eval`).
+            ProjectionJacobian::Contact => {
+                vec![(0..nc, 0..nq, false), (nc..2 * nc, nq..nx, true)]
+            }
+            ProjectionJacobian::Exact => vec![(0..2 * nc, 0..nx, false)],
+        }
+    }
+
+    /// Solves eq. 11 at the current constraint values into `self.dz`, block by block, each
+    /// warm-started from its previous active set when `warm` (within one sample only, so that
+    /// the result does not depend on which worker ran the previous sample). `false` when a
+    /// block QP is invalid or not solved to optimality.
+    fn solve(&mut self, con: &Constraint, rho: f64, warm: bool) -> bool {
+        for b in &mut self.blocks {
+            if b.assemble(con, &self.b_in, rho, &mut self.qp).is_err() {
+                return false;
+            }
+            b.warm.clear();
+            if warm {
+                b.warm.extend_from_slice(&b.solution.active_set);
+            }
+            if self
+                .solver
+                .solve_warm_into(&self.qp, &b.warm, &mut b.solution)
+                .is_err()
+                || b.solution.status != QpStatus::Optimal
+            {
+                return false;
+            }
+            self.dz
+                .rows_mut(b.cols.start, b.cols.len())
+                .copy_from(&b.solution.x);
+        }
+        true
+    }
 }
 
 /// How one sample ended.
 enum Outcome {
-    Kept(DVector<f64>),
+    Kept,
     NoConvergence,
     ProjectionInfeasible,
     InequalityViolated,
@@ -412,22 +801,21 @@ enum Outcome {
     Numerical,
 }
 
-/// Per-worker scratch: kinematics data and the two solver workspaces.
+/// Per-worker scratch: kinematics data, the eq. 11 and eq. 14 QPs with their solver workspaces,
+/// and every buffer of the per-sample work (nothing is allocated per sample except the kept
+/// states and outputs).
 struct Worker<'p> {
     problem: &'p SrsProblem<'p>,
     settings: &'p SrsSettings,
     limits: &'p Limits,
     std: DVector<f64>,
     data: Data<f64>,
-    data_dual: Data<Dual64>,
-    proj_solver: GoldfarbIdnani,
-    proj_solution: QpSolution,
+    z0: DVector<f64>,
+    constraint: Constraint,
+    proj: Projection,
+    feas: Feasibility,
     feas_solver: GoldfarbIdnani,
     feas_solution: QpSolution,
-    frame_jac: DMatrix<f64>,
-    warm: Vec<usize>,
-    /// `[I; -I]`, the constant `J_i` of eq. 11.
-    a_in_proj: DMatrix<f64>,
 }
 
 /// What one chunk contributes to the result.
@@ -473,216 +861,142 @@ impl<'p> Worker<'p> {
         let model = problem.model;
         let nx = model.nq() + model.nv();
         let (nu, nc) = (model.nu(), contact_dim(problem.contacts));
-        let cone_rows: usize = problem
-            .contacts
-            .iter()
-            .map(|c| c.cone.local_matrix().nrows())
-            .sum();
-        let m_feas = 2 * nu + cone_rows + 4 * model.nv();
+        let feas = Feasibility::new(model, problem.contacts, limits, settings);
+        let m_feas = feas.b_in.len();
         let gi = GoldfarbIdnaniSettings::default();
-        let mut a_in_proj = DMatrix::zeros(2 * nx, nx);
-        for j in 0..nx {
-            a_in_proj[(j, j)] = 1.0;
-            a_in_proj[(nx + j, j)] = -1.0;
-        }
         Self {
             problem,
             settings,
             limits,
             std: problem.variance.map(f64::sqrt),
             data: Data::new(model),
-            data_dual: Data::new(model),
-            proj_solver: GoldfarbIdnani::with_dims(gi.clone(), nx, 0, 2 * nx),
-            proj_solution: QpSolution::with_dims(nx, 0, 2 * nx),
+            z0: DVector::zeros(nx),
+            constraint: Constraint::new(model, problem.contacts),
+            proj: Projection::new(
+                nx,
+                Projection::blocks_for(model, nc, settings.jacobian),
+                settings,
+            ),
+            feas,
             feas_solver: GoldfarbIdnani::with_dims(gi, nu + nc, nc, m_feas),
             feas_solution: QpSolution::with_dims(nu + nc, nc, m_feas),
-            frame_jac: DMatrix::zeros(6, model.nv()),
-            warm: Vec::with_capacity(2 * nx),
-            a_in_proj,
         }
     }
 
-    /// Draws sample `index`.
-    fn draw(&self, seed: u64, index: usize) -> DVector<f64> {
+    /// Draws sample `index` into `self.z0`.
+    fn draw(&mut self, seed: u64, index: usize) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(index as u64);
         let mu = &self.problem.mean;
-        DVector::from_iterator(
-            mu.len(),
-            (0..mu.len()).map(|j| {
-                let n: f64 = rng.sample(StandardNormal);
-                mu[j] + self.std[j] * n
-            }),
-        )
+        for j in 0..mu.len() {
+            let n: f64 = rng.sample(StandardNormal);
+            self.z0[j] = mu[j] + self.std[j] * n;
+        }
     }
 
-    /// `h_e(z)` and the projection Jacobian `J_e(z)`.
-    fn constraint(&mut self, z: &DVector<f64>) -> (DVector<f64>, DMatrix<f64>) {
-        let model = self.problem.model;
-        let contacts = self.problem.contacts;
-        let (nq, nv) = (model.nq(), model.nv());
-        let nc = contact_dim(contacts);
-        let q = z.rows(0, nq).into_owned();
-        let qd = z.rows(nq, nv).into_owned();
-        // Kinematics only (no acceleration pass, no cone): phi, J_c and J_c qd.
-        forward_kinematics(model, &mut self.data, &q);
-        let mut he = DVector::zeros(2 * nc);
-        let mut je = DMatrix::zeros(2 * nc, nq + nv);
-        let mut row = 0;
-        for c in contacts {
-            frame_jacobian(model, &self.data, c.frame, &mut self.frame_jac);
-            let rows: &[usize] = match c.cone {
-                WrenchCone::Planar { .. } => &[0, 2, 4],
-                WrenchCone::Rectangle { .. } => &[0, 1, 2, 3, 4, 5],
-            };
-            he.rows_mut(row, c.dim())
-                .copy_from(&c.pose_error(model, &self.data));
-            for (k, &r) in rows.iter().enumerate() {
-                let mut v = 0.0;
-                for col in 0..nv {
-                    let a = self.frame_jac[(r, col)];
-                    je[(nc + row + k, nq + col)] = a;
-                    v += a * qd[col];
-                }
-                he[nc + row + k] = v;
-            }
-            row += c.dim();
-        }
-        match self.settings.jacobian {
-            ProjectionJacobian::Contact => {
-                let jc = je.view((nc, nq), (nc, nv)).into_owned();
-                je.view_mut((0, 0), (nc, nv)).copy_from(&jc);
-            }
-            ProjectionJacobian::Exact => {
-                let qd_dual = qd.map(Dual64::from);
-                let mut q_dual = q.map(Dual64::from);
-                for j in 0..nq {
-                    q_dual[j].eps = 1.0;
-                    let td = contact_terms(model, &mut self.data_dual, contacts, &q_dual, &qd_dual);
-                    q_dual[j].eps = 0.0;
-                    let vel = &td.jacobian * &qd_dual;
-                    for r in 0..nc {
-                        je[(r, j)] = td.pose_error[r].eps;
-                        je[(nc + r, j)] = vel[r].eps;
-                    }
-                }
-            }
-        }
-        (he, je)
-    }
-
-    /// Projects `z` (eqs. 9-12). Returns the final point, the iteration count, and whether it
-    /// converged (`None` for an infeasible or failed eq. 11 QP).
-    fn project(
-        &mut self,
-        z0: &DVector<f64>,
-        counts: &mut SrsCounts,
-    ) -> (DVector<f64>, usize, Option<bool>) {
+    /// Projects `self.z0` into `self.proj.z` (eqs. 9-12). Returns the iteration count and
+    /// whether it converged (`None` for an infeasible or failed eq. 11 QP).
+    fn project(&mut self, counts: &mut SrsCounts) -> (usize, Option<bool>) {
         let s = self.settings;
         let lim = self.limits;
-        let nx = z0.len();
-        let mut z = match s.limit_target {
-            LimitTarget::Box => z0.zip_zip_map(&lim.lo_s, &lim.hi_s, |v, l, h| v.clamp(l, h)),
-            _ => z0.clone(),
-        };
-        // Literal eq. 12 targets, per row: [upper rows; lower rows].
-        let literal: Option<DVector<f64>> = (s.limit_target == LimitTarget::Literal).then(|| {
-            DVector::from_iterator(
-                2 * nx,
-                (0..nx)
-                    .map(|j| (z0[j] - lim.hi[j]).min(s.alpha))
-                    .chain((0..nx).map(|j| (lim.lo[j] - z0[j]).min(s.alpha))),
-            )
-        });
-        let mut z_prev = z.clone();
-        let mut dz_prev = DVector::zeros(nx);
-        let mut residuals = Vec::with_capacity(s.max_iterations + 1);
+        let nx = self.z0.len();
+        let z0 = &self.z0;
+        let pr = &mut self.proj;
+        match s.limit_target {
+            LimitTarget::Box => {
+                for j in 0..nx {
+                    pr.z[j] = z0[j].clamp(lim.lo_s[j], lim.hi_s[j]);
+                }
+            }
+            _ => pr.z.copy_from(z0),
+        }
+        let literal = s.limit_target == LimitTarget::Literal;
+        if literal {
+            for j in 0..nx {
+                pr.literal[j] = (z0[j] - lim.hi[j]).min(s.alpha);
+                pr.literal[nx + j] = (lim.lo[j] - z0[j]).min(s.alpha);
+            }
+        }
+        pr.z_prev.copy_from(&pr.z);
+        pr.dz_prev.fill(0.0);
+        pr.residuals.clear();
         for k in 0..=s.max_iterations {
-            let (he, je) = self.constraint(&z);
-            let r = he.norm();
+            self.constraint.eval(self.problem, s, &mut self.data, &pr.z);
+            let r = self.constraint.he.norm();
             if r <= s.eps {
-                return (z, k, Some(true));
+                return (k, Some(true));
             }
             let w = s.stall_window;
-            if k == s.max_iterations || (w > 0 && k >= w && r > 0.1 * residuals[k - w]) {
-                return (z, k, Some(false));
+            if k == s.max_iterations || (w > 0 && k >= w && r > 0.1 * pr.residuals[k - w]) {
+                return (k, Some(false));
             }
-            residuals.push(r);
-            let b_in = match &literal {
-                None => shrunk_box_rows(lim, &z),
-                Some(target) => DVector::from_iterator(
-                    2 * nx,
-                    (0..nx)
-                        .map(|j| target[j] - (z[j] - lim.hi[j]))
-                        .chain((0..nx).map(|j| target[nx + j] - (lim.lo[j] - z[j]))),
-                ),
-            };
-            let Ok(qp) = assemble_projection_qp(
-                &he,
-                &je,
-                self.a_in_proj.clone(),
-                b_in,
-                s.step_regularisation,
-            ) else {
-                return (z, k, None);
-            };
+            pr.residuals.push(r);
+            if literal {
+                let z = &pr.z;
+                for j in 0..nx {
+                    pr.b_in[j] = pr.literal[j] - (z[j] - lim.hi[j]);
+                    pr.b_in[nx + j] = pr.literal[nx + j] - (lim.lo[j] - z[j]);
+                }
+            } else {
+                shrunk_box_rows(lim, &pr.z, &mut pr.b_in);
+            }
             counts.projection_qps += 1;
-            // Warm start from the previous iteration's active set (within this sample only, so
-            // that the result does not depend on which worker ran the previous sample).
-            self.warm.clear();
-            if k > 0 {
-                self.warm.extend_from_slice(&self.proj_solution.active_set);
+            if !pr.solve(&self.constraint, s.step_regularisation, k > 0) {
+                return (k, None);
             }
-            if self
-                .proj_solver
-                .solve_warm_into(&qp, &self.warm, &mut self.proj_solution)
-                .is_err()
-                || self.proj_solution.status != QpStatus::Optimal
-            {
-                return (z, k, None);
-            }
-            let dz = &self.proj_solution.x;
+            let dz = &pr.dz;
             let gamma = if k == 0 || s.step_rule == StepRule::Unit {
                 1.0
             } else {
-                let sv = &z - &z_prev;
-                let y = dz - &dz_prev;
-                let yy = y.norm_squared();
-                let g = if yy > 0.0 { sv.dot(&y).abs() / yy } else { 1.0 };
+                pr.sv.copy_from(&pr.z);
+                pr.sv -= &pr.z_prev;
+                pr.y.copy_from(dz);
+                pr.y -= &pr.dz_prev;
+                let yy = pr.y.norm_squared();
+                let g = if yy > 0.0 {
+                    pr.sv.dot(&pr.y).abs() / yy
+                } else {
+                    1.0
+                };
                 if g.is_finite() {
                     g.clamp(MIN_STEP, 1.0)
                 } else {
                     1.0
                 }
             };
-            z_prev.copy_from(&z);
-            dz_prev.copy_from(dz);
-            z.axpy(gamma, dz, 1.0);
+            pr.z_prev.copy_from(&pr.z);
+            pr.dz_prev.copy_from(dz);
+            pr.z.axpy(gamma, dz, 1.0);
         }
-        (z, s.max_iterations, Some(false))
+        (s.max_iterations, Some(false))
     }
 
-    fn sample(&mut self, z0: &DVector<f64>, counts: &mut SrsCounts) -> (Outcome, usize) {
-        let (z, iters, converged) = self.project(z0, counts);
+    /// Processes `self.z0`; on [`Outcome::Kept`] the state is `self.proj.z`.
+    fn sample(&mut self, counts: &mut SrsCounts) -> (Outcome, usize) {
+        let (iters, converged) = self.project(counts);
+        let z = &self.proj.z;
         let outcome = match converged {
             None => Outcome::ProjectionInfeasible,
             Some(false) => Outcome::NoConvergence,
-            Some(true) if self.limits.max_violation(&z) > 0.0 => Outcome::InequalityViolated,
+            Some(true) if self.limits.max_violation(z) > 0.0 => Outcome::InequalityViolated,
             Some(true) => {
                 let p = self.problem;
-                match build_feasibility_qp(
+                match self.feas.build(
                     p.model,
                     p.contacts,
                     &mut self.data,
                     self.limits,
-                    &z,
+                    z,
                     self.settings,
                 ) {
-                    Ok(Some(qp)) => {
+                    Ok(true) => {
                         counts.feasibility_qps += 1;
-                        match self.feas_solver.solve_into(&qp, &mut self.feas_solution) {
+                        match self
+                            .feas_solver
+                            .solve_into(&self.feas.qp, &mut self.feas_solution)
+                        {
                             Ok(()) => match self.feas_solution.status {
-                                QpStatus::Optimal => Outcome::Kept(z),
+                                QpStatus::Optimal => Outcome::Kept,
                                 QpStatus::Infeasible => Outcome::Infeasible,
                                 _ => Outcome::Numerical,
                             },
@@ -711,20 +1025,21 @@ impl<'p> Worker<'p> {
             above_after: vec![0; nx],
         };
         for index in start..end {
-            let z0 = self.draw(seed, index);
+            self.draw(seed, index);
             for j in 0..nx {
-                match bins.locate(j, z0[j]) {
+                match bins.locate(j, self.z0[j]) {
                     Ok(b) => sum.before[j][b] += 1,
                     Err(true) => sum.below_before[j] += 1,
                     Err(false) => sum.above_before[j] += 1,
                 }
             }
-            let (outcome, iters) = self.sample(&z0, &mut sum.counts);
+            let (outcome, iters) = self.sample(&mut sum.counts);
             sum.counts.samples += 1;
             sum.iter_total += iters as u64;
             sum.iter_max = sum.iter_max.max(iters);
             match outcome {
-                Outcome::Kept(z) => {
+                Outcome::Kept => {
+                    let z = self.proj.z.clone();
                     for j in 0..nx {
                         match bins.locate(j, z[j]) {
                             Ok(b) => sum.after[j][b] += 1,
