@@ -7,22 +7,18 @@
 
 use std::hint::black_box;
 
+mod common;
+
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::trajopt::{
     balanced_start, solve_segment, BalanceSettings, OutputMap, TrajoptSettings,
 };
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::DVector;
-use robots::{load_robot, Contact, RobotRequest, WrenchCone};
 
 fn bench(c: &mut Criterion) {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let q_init = DVector::from_vec(vec![0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: 0.1,
-    };
-    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q_init).unwrap()];
+    let (model, contacts) = common::draco();
+    let q_init = DVector::from_row_slice(&common::DRACO_Q_INIT);
     let output = OutputMap {
         frame: model.frame_id("body").unwrap(),
         axes: vec![0, 2],

@@ -4,7 +4,9 @@
 //! job's `eps_y` and obstacles) with the robot's short-horizon eq. 14 reach test, a fresh oracle
 //! (no cached state maps) per iteration: the whole stage as `ctbench run` executes it.
 
-use algorithms::srs::{run_srs, OutputMap, SrsProblem, SrsSettings};
+mod common;
+
+use algorithms::srs::{run_srs, SrsSettings};
 use algorithms::waypoints::synthetic::{draco_like_scene, draco_like_settings};
 use algorithms::waypoints::{
     plan, Obstacle, ShortHorizonOracle, WaypointModel, WaypointScene, WaypointSettings,
@@ -12,7 +14,6 @@ use algorithms::waypoints::{
 };
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::DVector;
-use robots::{load_robot, Contact, RobotRequest, WrenchCone};
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
@@ -39,27 +40,10 @@ fn bench(c: &mut Criterion) {
 }
 
 fn bench_real_srs(c: &mut Criterion) {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let q_init = DVector::from_vec(vec![0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: 0.1,
-    };
-    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q_init).unwrap()];
-    let output = OutputMap::FramePosition {
-        frame: model.frame_id("body").unwrap(),
-        axes: vec![0, 2],
-    };
-    let mut mean = DVector::zeros(12);
-    mean.rows_mut(0, 6).copy_from(&q_init);
-    let pi = std::f64::consts::PI;
-    let problem = SrsProblem {
-        model: &model,
-        contacts: &contacts,
-        mean,
-        variance: DVector::from_fn(12, |i, _| if i < 6 { pi } else { 2.0 * pi }),
-        output: output.clone(),
-    };
+    let (model, contacts) = common::draco();
+    let problem = common::draco_problem(&model, &contacts);
+    let output = problem.output.clone();
+    let q_init = DVector::from_row_slice(&common::DRACO_Q_INIT);
     let srs_settings = SrsSettings {
         samples: 100_000,
         ..SrsSettings::default()

@@ -185,6 +185,25 @@ impl Workspace {
 }
 
 impl<'a> SegmentProblem<'a> {
+    /// Fills the first `N * per` entries of `values`, `per` per interval, with `fill(ws, k,
+    /// entries)` in parallel (at least [`MIN_KNOTS_PER_TASK`] intervals and one workspace per
+    /// task); returns the entries after them (the last knot's).
+    fn per_interval<'v>(
+        &self,
+        values: &'v mut [f64],
+        per: usize,
+        fill: impl Fn(&mut Workspace, usize, &mut [f64]) + Sync + Send,
+    ) -> &'v mut [f64] {
+        let (intervals, last) = values.split_at_mut(self.layout.n * per);
+        let model = self.model;
+        intervals
+            .par_chunks_mut(per)
+            .enumerate()
+            .with_min_len(MIN_KNOTS_PER_TASK)
+            .for_each_init(|| Workspace::new(model), |ws, (k, out)| fill(ws, k, out));
+        last
+    }
+
     /// Builds the transcription. `x0 = [q_0; qd_0]`, `target = y^f`; `guess` is a full decision
     /// vector (see [`super::initial_guess`]). Dimensions are checked by the caller
     /// ([`super::solve_segment`]).
@@ -955,33 +974,17 @@ impl NlpProblem for SegmentProblem<'_> {
     }
 
     fn hessian_values(&mut self, x: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
-        let (n, per, model) = (self.layout.n, self.hess_per_interval, self.model);
-        let (intervals, last) = values.split_at_mut(n * per);
-        let this = &*self;
-        intervals
-            .par_chunks_mut(per)
-            .enumerate()
-            .with_min_len(MIN_KNOTS_PER_TASK)
-            .for_each_init(
-                || Workspace::new(model),
-                |ws, (k, out)| this.interval_hessian(ws, x, sigma, lambda, k, out),
-            );
-        this.last_knot_hessian(&mut Workspace::new(model), x, sigma, lambda, last);
+        let last = self.per_interval(values, self.hess_per_interval, |ws, k, out| {
+            self.interval_hessian(ws, x, sigma, lambda, k, out)
+        });
+        self.last_knot_hessian(&mut Workspace::new(self.model), x, sigma, lambda, last);
     }
 
     fn jacobian_values(&mut self, x: &[f64], values: &mut [f64]) {
-        let (n, per, model) = (self.layout.n, self.jac_per_interval, self.model);
-        let (intervals, last) = values.split_at_mut(n * per);
-        let this = &*self;
-        intervals
-            .par_chunks_mut(per)
-            .enumerate()
-            .with_min_len(MIN_KNOTS_PER_TASK)
-            .for_each_init(
-                || Workspace::new(model),
-                |ws, (k, out)| this.interval_jacobian(ws, x, k, out),
-            );
-        let l = self.layout;
+        let last = self.per_interval(values, self.jac_per_interval, |ws, k, out| {
+            self.interval_jacobian(ws, x, k, out)
+        });
+        let (l, model) = (self.layout, self.model);
         let (nv, nc) = (l.nv, l.nc);
         let (contacts, output) = (self.contacts, self.output);
         let (dd, jz) = (&mut self.jdata, &mut self.jac_buf);
