@@ -39,6 +39,7 @@ stages:
     probability: 0.95
   pomdp:
     eps_y: 0.019
+    max_reach_tests_per_cell: 256
   nlp:
     backend: interior_point
     plan: compare
@@ -92,6 +93,9 @@ provenance:
   stages.pomdp.eps_y:
     source: chosen
     note: "Cell half-size, chosen for about 40 nodes as in the paper (42 here; 0.0125 gives 90). The reach test of eq. 23 is the short-horizon eq. 14 test over 0.05 s (chosen; algorithms::waypoints::reach)"
+  stages.pomdp.max_reach_tests_per_cell:
+    source: chosen
+    note: "Eq. 24's reach fraction per cell and action from an evenly strided subset of 256 of the cell's ~6000 samples (all samples: 252,946 tests and 0.99 s; 256: 62,341 tests, 0.3 s, the same 42 nodes, 7 waypoints and value)"
   stages.nlp.plan:
     source: paper
     note: "Table 1: the staged pipeline (Algorithm 2, one NLP per waypoint) against one single NLP over the whole horizon (knots x waypoints intervals)"
