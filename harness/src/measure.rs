@@ -25,7 +25,11 @@ impl CountingAllocator {
     fn grow(size: usize) {
         if ENABLED.load(Ordering::Relaxed) {
             let live = LIVE.fetch_add(size, Ordering::Relaxed) + size;
-            PEAK.fetch_max(live, Ordering::Relaxed);
+            // A plain load first: the read-modify-write (a compare-and-swap loop that two
+            // threads fight over) is needed only for a new high-water mark.
+            if live > PEAK.load(Ordering::Relaxed) {
+                PEAK.fetch_max(live, Ordering::Relaxed);
+            }
         }
     }
 
