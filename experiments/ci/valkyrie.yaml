@@ -28,13 +28,13 @@ contacts:
   - frame: leftSole
     cone: rectangle
     friction: 0.7
-    half_length: 0.0675
-    half_width: 0.04
+    half_length: 0.135
+    half_width: 0.08
   - frame: rightSole
     cone: rectangle
     friction: 0.7
-    half_length: 0.0675
-    half_width: 0.04
+    half_length: 0.135
+    half_width: 0.08
 output:
   kind: frame_position
   frame: leftPalm
@@ -79,11 +79,11 @@ provenance:
     source: paper
     note: "Section 8.2: friction coefficient 0.7 (both feet)"
   contacts[0].half_length:
-    source: chosen
-    note: "Section 8.2: foot size 0.135 x 0.08, read as full sizes (half-sizes 0.0675 x 0.04). The URDF's foot collision box is 0.27 x 0.16, exactly twice, so the paper's numbers may be half-sizes (then half_length 0.135, half_width 0.08)"
+    source: paper
+    note: "Section 8.2: foot size 0.135 x 0.08, read as half-sizes: the URDF's foot collision box is 0.27 x 0.16, exactly twice (read as full sizes they would be 0.0675 x 0.04)"
   contacts[0].half_width:
-    source: chosen
-    note: "See half_length: 0.08 / 2"
+    source: paper
+    note: "See half_length: 0.08, half the collision box's 0.16"
   output.frame:
     source: chosen
     note: "The paper's output is the left hand's Cartesian position; leftPalm (the wrist-pitch child link's origin) is the hand frame of the URDF"
