@@ -9,8 +9,8 @@
 //! Counters: nodes, actions, waypoints, the value at the initial belief, reach tests, and two
 //! checks of the sequence: `max_waypoint_step` (the largest Chebyshev cell distance between
 //! consecutive waypoints; 1 when they are neighbours) and `obstacle_waypoints` (waypoints whose
-//! cell overlaps an obstacle). The recording holds the obstacles and the waypoint cells with the
-//! path (`/pomdp/waypoints`); `pomdp.json` beside it holds `eps_y`, every node's cell centre, the
+//! cell overlaps an obstacle). The recording holds the grid (every node's cell, `node_<k>`),
+//! the obstacles and the waypoint cells with the path (`/pomdp/waypoints`); `pomdp.json` beside it holds `eps_y`, every node's cell centre, the
 //! waypoint centres, the start and goal outputs, the plan status and the value (Fig. 5(a)).
 
 use anyhow::{bail, Context, Result};
@@ -173,6 +173,13 @@ impl Stage for PomdpStage {
                 rgba: [0.2, 0.7, 0.3, 0.5],
             })
             .collect();
+        // The grid: every node's cell, faint.
+        boxes.extend(built.nodes.iter().enumerate().map(|(k, n)| SceneBox {
+            id: format!("node_{k}"),
+            center: point3(&DVector::from_column_slice(&n.centre)),
+            size,
+            rgba: [0.4, 0.4, 0.8, 0.12],
+        }));
         for o in &ctx.experiment.obstacles {
             if let Obstacle::Box { name, min, max } = o {
                 let c = DVector::from_iterator(
