@@ -80,6 +80,7 @@ pub use parse::{parse_pomdp, write_pomdp, PomdpParseError, PARSE_ROW_TOLERANCE};
 pub use pbvi::{
     blind_lower_bound, expand_beliefs, point_backup, solve_pbvi, BeliefExpansion, PbviSettings,
 };
+pub(crate) use policy::SolveOutcome;
 pub use policy::{AlphaSet, AlphaVectorPolicy, Method, PomdpSolution, SolveStats};
 pub use qmdp::{solve_qmdp, QmdpSettings};
 pub use simulate::{

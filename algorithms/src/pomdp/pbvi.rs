@@ -42,7 +42,7 @@ use std::collections::HashSet;
 use std::time::Instant;
 
 use super::model::PomdpModel;
-use super::policy::{dot, AlphaSet, AlphaVectorPolicy, Method, PomdpSolution, SolveStats};
+use super::policy::{dot, AlphaSet, AlphaVectorPolicy, Method, PomdpSolution, SolveOutcome};
 use super::{SettingsError, SolveError};
 
 /// How the belief set grows from the initial belief.
@@ -534,24 +534,14 @@ pub fn solve_pbvi(
             )
         }
     };
-    let b0 = model.initial_belief();
-    let stats = SolveStats {
+    let outcome = SolveOutcome {
         method: Method::Pbvi,
         horizon: settings.horizon,
         iterations,
         converged,
         residual,
-        alpha_vectors: policy.alpha_set(0).len(),
-        alpha_vectors_total: policy.n_alpha_vectors(),
-        beliefs: beliefs.len(),
         expansions: rounds,
-        elapsed_seconds: start.elapsed().as_secs_f64(),
+        started: start,
     };
-    Ok(PomdpSolution {
-        initial_value: policy.value(b0),
-        initial_action: policy.best_action(b0),
-        policy,
-        stats,
-        beliefs,
-    })
+    Ok(PomdpSolution::from_solve(model, policy, beliefs, outcome))
 }

@@ -223,7 +223,48 @@ pub struct PomdpSolution {
     pub beliefs: Vec<Vec<f64>>,
 }
 
+/// How a solve ended: what [`PomdpSolution::from_solve`] needs beyond the policy.
+pub(crate) struct SolveOutcome {
+    pub method: Method,
+    pub horizon: Option<usize>,
+    pub iterations: usize,
+    pub converged: bool,
+    pub residual: f64,
+    pub expansions: usize,
+    pub started: std::time::Instant,
+}
+
 impl PomdpSolution {
+    /// The solution of `policy` at `model`'s initial belief, with the statistics of the solve
+    /// that made it (`beliefs`: PBVI's belief set, empty for QMDP).
+    pub(crate) fn from_solve(
+        model: &PomdpModel,
+        policy: AlphaVectorPolicy,
+        beliefs: Vec<Vec<f64>>,
+        outcome: SolveOutcome,
+    ) -> Self {
+        let b0 = model.initial_belief();
+        let stats = SolveStats {
+            method: outcome.method,
+            horizon: outcome.horizon,
+            iterations: outcome.iterations,
+            converged: outcome.converged,
+            residual: outcome.residual,
+            alpha_vectors: policy.alpha_set(0).len(),
+            alpha_vectors_total: policy.n_alpha_vectors(),
+            beliefs: beliefs.len(),
+            expansions: outcome.expansions,
+            elapsed_seconds: outcome.started.elapsed().as_secs_f64(),
+        };
+        Self {
+            initial_value: policy.value(b0),
+            initial_action: policy.best_action(b0),
+            policy,
+            stats,
+            beliefs,
+        }
+    }
+
     /// `V(b)` at the first decision.
     pub fn value(&self, b: &[f64]) -> f64 {
         self.policy.value(b)

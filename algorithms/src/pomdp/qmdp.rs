@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 use super::model::PomdpModel;
-use super::policy::{AlphaSet, AlphaVectorPolicy, Method, PomdpSolution, SolveStats};
+use super::policy::{AlphaSet, AlphaVectorPolicy, Method, PomdpSolution, SolveOutcome};
 use super::{SettingsError, SolveError};
 
 /// Settings of [`solve_qmdp`].
@@ -137,26 +137,21 @@ pub fn solve_qmdp(
             )
         }
     };
-    let b0 = model.initial_belief();
-    let stats = SolveStats {
+    let outcome = SolveOutcome {
         method: Method::Qmdp,
         horizon: settings.horizon,
         iterations,
         converged,
         residual,
-        alpha_vectors: policy.alpha_set(0).len(),
-        alpha_vectors_total: policy.n_alpha_vectors(),
-        beliefs: 0,
         expansions: 0,
-        elapsed_seconds: start.elapsed().as_secs_f64(),
+        started: start,
     };
-    Ok(PomdpSolution {
-        initial_value: policy.value(b0),
-        initial_action: policy.best_action(b0),
+    Ok(PomdpSolution::from_solve(
+        model,
         policy,
-        stats,
-        beliefs: Vec::new(),
-    })
+        Vec::new(),
+        outcome,
+    ))
 }
 
 fn sup_diff(a: &[f64], b: &[f64]) -> f64 {

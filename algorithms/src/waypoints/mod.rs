@@ -99,7 +99,7 @@ use thiserror::Error;
 use crate::pomdp::{
     expand_beliefs, most_likely_state, solve_qmdp, AlphaSet, AlphaVectorPolicy, BeliefError,
     Method, ModelError, PbviSettings, PomdpModel, PomdpSolution, QmdpSettings, SettingsError,
-    SolveError, SolveStats,
+    SolveError, SolveOutcome, SolveStats,
 };
 
 #[derive(Debug, Error)]
@@ -316,26 +316,16 @@ pub fn solve_pbvi_with_points(
     }
     stages.reverse();
     let policy = AlphaVectorPolicy::finite(stages);
-    let b0 = model.initial_belief();
-    let stats = SolveStats {
+    let outcome = SolveOutcome {
         method: Method::Pbvi,
         horizon: Some(horizon),
         iterations: horizon,
         converged: true,
         residual,
-        alpha_vectors: policy.alpha_set(0).len(),
-        alpha_vectors_total: policy.n_alpha_vectors(),
-        beliefs: beliefs.len(),
         expansions: expanded,
-        elapsed_seconds: start.elapsed().as_secs_f64(),
+        started: start,
     };
-    Ok(PomdpSolution {
-        initial_value: policy.value(b0),
-        initial_action: policy.best_action(b0),
-        policy,
-        stats,
-        beliefs,
-    })
+    Ok(PomdpSolution::from_solve(model, policy, beliefs, outcome))
 }
 
 /// Sparse transition rows, for the point backup of eq. 27.
