@@ -124,6 +124,11 @@ fn draw_obstacles(chart: &mut Chart, obstacles: &[Obstacle], (a, b): (usize, usi
     Ok(())
 }
 
+/// The grid cell of half-size `e` centred at `c`, in the plane `(a, b)`.
+fn cell(c: &[f64], e: f64, (a, b): (usize, usize), style: ShapeStyle) -> Rectangle<(f64, f64)> {
+    Rectangle::new([(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)], style)
+}
+
 fn marker(chart: &mut Chart, p: (f64, f64), label: &str, color: RGBColor) -> Result<()> {
     chart
         .draw_series(std::iter::once(Cross::new(p, 8, color.stroke_width(3))))
@@ -343,8 +348,10 @@ fn fig5a(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
     )?;
     chart
         .draw_series(ctx.pomdp_nodes.iter().map(|c| {
-            Rectangle::new(
-                [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)],
+            cell(
+                c,
+                e,
+                (a, b),
                 RGBColor(120, 120, 200).mix(0.5).stroke_width(1),
             )
         }))
@@ -353,12 +360,11 @@ fn fig5a(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
         .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], RGBColor(120, 120, 200)));
     draw_obstacles(&mut chart, &ctx.experiment.obstacles, (a, b))?;
     chart
-        .draw_series(ctx.waypoints.iter().map(|c| {
-            Rectangle::new(
-                [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)],
-                PATH.mix(0.35).filled(),
-            )
-        }))
+        .draw_series(
+            ctx.waypoints
+                .iter()
+                .map(|c| cell(c, e, (a, b), PATH.mix(0.35).filled())),
+        )
         .map_err(err)?;
     chart
         .draw_series(std::iter::once(PathElement::new(
@@ -418,12 +424,11 @@ fn fig5cd(ctx: &RunContext, path: &Path) -> Result<()> {
     if ctx.cell_half_size > 0.0 {
         let e = ctx.cell_half_size;
         chart
-            .draw_series(ctx.waypoints.iter().map(|c| {
-                Rectangle::new(
-                    [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)],
-                    PATH.mix(0.2).filled(),
-                )
-            }))
+            .draw_series(
+                ctx.waypoints
+                    .iter()
+                    .map(|c| cell(c, e, (a, b), PATH.mix(0.2).filled())),
+            )
             .map_err(err)?;
     }
     chart
