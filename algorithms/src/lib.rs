@@ -5,6 +5,8 @@
 //! - [`srs`]: the samplewise reachable set (Section 4.1: projection, eq. 14 feasibility).
 //! - [`ellipsoid`]: the second-order output ellipsoid and chi-square quantiles (Section 4.2).
 //! - [`nlp`]: the NLP solver trait and its backends.
+//! - [`reachability`]: forward reachable sets (Section 6): full-state and boundary-state
+//!   propagation (Algorithm 1), epsilon-RandUP, and the sequential analysis between waypoints.
 //! - [`waypoints`]: the paper's waypoint POMDP (Section 5) on a grid of output cells, and its planner.
 //! - [`trajopt`]: direct transcription of eq. 36, staged (Algorithm 2) and single solves.
 
@@ -12,6 +14,7 @@ pub mod ellipsoid;
 pub mod nlp;
 pub mod pomdp;
 pub mod qp;
+pub mod reachability;
 pub mod srs;
 pub mod trajopt;
 pub mod waypoints;

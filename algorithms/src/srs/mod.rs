@@ -241,17 +241,17 @@ pub struct SrsResult {
 
 /// Per-coordinate bounds of the state.
 #[derive(Debug, Clone)]
-struct Limits {
-    lo: DVector<f64>,
-    hi: DVector<f64>,
+pub(crate) struct Limits {
+    pub(crate) lo: DVector<f64>,
+    pub(crate) hi: DVector<f64>,
     /// The shrunk box `[lo + |alpha|, hi - |alpha|]` (its midpoint if it is empty).
     lo_s: DVector<f64>,
     hi_s: DVector<f64>,
-    effort: DVector<f64>,
+    pub(crate) effort: DVector<f64>,
 }
 
 impl Limits {
-    fn new(model: &Model, alpha: f64) -> Self {
+    pub(crate) fn new(model: &Model, alpha: f64) -> Self {
         let nq = model.nq();
         let nx = nq + model.nv();
         let (mut lo, mut hi) = (DVector::zeros(nx), DVector::zeros(nx));
@@ -285,7 +285,7 @@ impl Limits {
     }
 
     /// `max_r h_i(z)_r` (the largest limit violation; `<= 0` when all limits hold).
-    fn max_violation(&self, z: &DVector<f64>) -> f64 {
+    pub(crate) fn max_violation(&self, z: &DVector<f64>) -> f64 {
         let mut m = f64::NEG_INFINITY;
         for j in 0..z.len() {
             m = m.max(z[j] - self.hi[j]).max(self.lo[j] - z[j]);
@@ -312,7 +312,11 @@ pub fn feasibility_qp(
 }
 
 /// The eq. 14 QP of one worker and the buffers that build it in place.
-struct Feasibility {
+///
+/// Also the per-state kernel of the reachability propagation (`crate::reachability`), which
+/// reads the matrices that [`Feasibility::fill`] writes (in `y = [u; F_c]`: `qdd = P y + c`,
+/// the contact rows `A_eq y = b_eq`, and the inequality rows `A_in y <= b_in`).
+pub(crate) struct Feasibility {
     /// The QP (`H` is constant; the constraint data are overwritten per state).
     qp: QpProblem,
     terms: ContactTerms<f64>,
@@ -320,21 +324,26 @@ struct Feasibility {
     qd: DVector<f64>,
     zero: DVector<f64>,
     /// `b(q, qd)`, then `c = -M^-1 b`.
-    c: DVector<f64>,
+    pub(crate) c: DVector<f64>,
     /// `M(q)`, factorised in place.
     mass: DMatrix<f64>,
     /// `[S^T J_c^T]`, then `P = M^-1 [S^T J_c^T]`.
-    p: DMatrix<f64>,
+    pub(crate) p: DMatrix<f64>,
     jqd: DVector<f64>,
     jc: DVector<f64>,
-    a_eq: DMatrix<f64>,
-    b_eq: DVector<f64>,
-    a_in: DMatrix<f64>,
-    b_in: DVector<f64>,
+    pub(crate) a_eq: DMatrix<f64>,
+    pub(crate) b_eq: DVector<f64>,
+    pub(crate) a_in: DMatrix<f64>,
+    pub(crate) b_in: DVector<f64>,
 }
 
 impl Feasibility {
-    fn new(model: &Model, contacts: &[Contact], limits: &Limits, s: &SrsSettings) -> Self {
+    pub(crate) fn new(
+        model: &Model,
+        contacts: &[Contact],
+        limits: &Limits,
+        s: &SrsSettings,
+    ) -> Self {
         let (nv, nu) = (model.nv(), model.nu());
         let nc = contact_dim(contacts);
         let terms = ContactTerms::zeros(model, contacts);
@@ -394,6 +403,28 @@ impl Feasibility {
         x: &DVector<f64>,
         s: &SrsSettings,
     ) -> Result<bool, QpError> {
+        if !self.fill(model, contacts, data, limits, x, s) {
+            return Ok(false);
+        }
+        self.qp.set_a_eq(&self.a_eq)?;
+        self.qp.set_b_eq(self.b_eq.as_slice())?;
+        self.qp.set_a_in(&self.a_in)?;
+        self.qp.set_b_in(self.b_in.as_slice())?;
+        Ok(true)
+    }
+
+    /// Writes the eq. 14 data of state `x` (`P`, `c`, `A_eq`, `b_eq`, `A_in`, `b_in`) into the
+    /// buffers, not into the QP. `false` when `M(q)` is not positive definite. Infinite joint
+    /// limits give infinite `b_in` rows (the QP itself rejects those; comparisons do not).
+    pub(crate) fn fill(
+        &mut self,
+        model: &Model,
+        contacts: &[Contact],
+        data: &mut Data<f64>,
+        limits: &Limits,
+        x: &DVector<f64>,
+        s: &SrsSettings,
+    ) -> bool {
         let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
         let nc = contact_dim(contacts);
         self.q.copy_from(&x.rows(0, nq));
@@ -404,7 +435,7 @@ impl Feasibility {
         self.mass.copy_from(crba(model, data, q));
         let Some(chol) = std::mem::replace(&mut self.mass, DMatrix::zeros(0, 0)).cholesky() else {
             self.mass = DMatrix::zeros(nv, nv);
-            return Ok(false);
+            return false;
         };
         let n = nu + nc;
         // [S^T  J_c^T] and P = M^-1 [S^T J_c^T]; c = -M^-1 b, so qdd = P y + c.
@@ -462,11 +493,7 @@ impl Feasibility {
             b_in[r + 3] = -(plo - q_pred) / (dt * dt) + c[i];
             r += 4;
         }
-        self.qp.set_a_eq(&self.a_eq)?;
-        self.qp.set_b_eq(self.b_eq.as_slice())?;
-        self.qp.set_a_in(&self.a_in)?;
-        self.qp.set_b_in(self.b_in.as_slice())?;
-        Ok(true)
+        true
     }
 }
 

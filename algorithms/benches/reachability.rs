@@ -1,0 +1,79 @@
+//! Reachability benchmarks (Section 6): one Draco segment of 50 steps at dt = 0.001 in
+//! boundary mode with at most 1e5 propagations per step (issue 10's goal: <= 1 s on 2 cores;
+//! the paper's average was 21.1 s), the same segment in RandUP mode with 1e5 particles, and
+//! the per-step cost at the paper's N_u = 1e5 inputs per boundary state (a few steps only).
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use algorithms::reachability::{propagate, Mode, ReachProblem, ReachabilitySettings};
+use algorithms::srs::OutputMap;
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use nalgebra::DVector;
+use robots::{load_robot, Contact, RobotRequest, WrenchCone};
+
+/// The statically balanced configuration of experiments/draco_table1.yaml.
+fn q_balanced() -> DVector<f64> {
+    DVector::from_vec(vec![
+        0.282198, 0.343114, -0.087599, -1.007134, 2.22004, -1.125306,
+    ])
+}
+
+fn bench_segment(c: &mut Criterion) {
+    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
+    let cone = WrenchCone::Planar {
+        friction: 0.4,
+        half_length: 0.1,
+    };
+    let contacts =
+        vec![Contact::at_configuration(&model, "foot_sole", cone, &q_balanced()).unwrap()];
+    let p = ReachProblem {
+        model: &model,
+        contacts: &contacts,
+        output: OutputMap::FramePosition {
+            frame: model.frame_id("body").unwrap(),
+            axes: vec![0, 2],
+        },
+    };
+    let mut x0 = DVector::zeros(12);
+    x0.rows_mut(0, 6).copy_from(&q_balanced());
+    let base = ReachabilitySettings {
+        steps: 50,
+        dt: 1e-3,
+        inputs_per_state: 100_000,
+        max_propagations_per_step: 100_000,
+        keep_outputs_per_step: 2000,
+        audit_per_step: 0,
+        ..ReachabilitySettings::default()
+    };
+    let mut g = c.benchmark_group("reachability_draco_segment");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(20));
+    for mode in [Mode::Boundary, Mode::Randup] {
+        let s = ReachabilitySettings {
+            mode,
+            ..base.clone()
+        };
+        g.throughput(Throughput::Elements(50 * 100_000));
+        g.bench_with_input(BenchmarkId::from_parameter(mode.name()), &s, |b, s| {
+            b.iter(|| black_box(propagate(&p, &[x0.clone()], s, 1, None).unwrap().stats))
+        });
+    }
+    g.finish();
+    // The paper's N_u = 1e5 inputs for every boundary state, no cap: 3 steps.
+    let mut g = c.benchmark_group("reachability_draco_paper_nu");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(30));
+    let s = ReachabilitySettings {
+        steps: 3,
+        max_propagations_per_step: 0,
+        ..base
+    };
+    g.bench_function("boundary_3_steps_nu_1e5", |b| {
+        b.iter(|| black_box(propagate(&p, &[x0.clone()], &s, 1, None).unwrap().stats))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_segment);
+criterion_main!(benches);

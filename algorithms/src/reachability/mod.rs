@@ -1,0 +1,878 @@
+//! Reachability analysis (the paper's Section 6: eqs. 28-33, Algorithm 1, Corollaries 1-2,
+//! Theorem 1), with epsilon-RandUP as a modern baseline.
+//!
+//! # One propagation step: what "QP 30" reduces to
+//!
+//! Eq. 30 minimises `F_c^T Q_c F_c + (x_{k+1} - x_k)^T Q_x (x_{k+1} - x_k)` over `(F_c, x_{k+1})`
+//! for a *given* input `u`, subject to `x_{k+1} = f_D(x_k, u, F_c)`, `h_e(x_{k+1}) = 0`,
+//! `h_i(x_{k+1}) <= 0`, `h_c(x_k, F_c) <= 0`. Under the project's contact-consistency rule
+//! (`robots::discrete`), `h_e` is imposed at acceleration level,
+//! `J_c qdd + Jdot_c qd = -(2 zeta omega J_c qd + omega^2 phi)` (Baumgarte, off by default).
+//! With `qdd = M^-1 (S^T u + J_c^T F_c - b)` this is `A F_c = r - J_c M^-1 (S^T u - b)` with
+//! `A = J_c M^-1 J_c^T`, positive definite when `J_c` has full row rank. So once `u` is fixed,
+//! `F_c` is **unique**, the feasible set of QP 30 is a single point or empty, and its cost does
+//! nothing (DESIGN.md 2.8). What is left is, per state `x_k`:
+//!
+//! ```text
+//!   F_c(u)     = G u + f0                    G = -A^-1 J_c M^-1 S^T,  f0 = A^-1 (r + J_c M^-1 b)
+//!   qdd(u)     = Q u + qdd0                  (M^-1 [S^T J_c^T] [I; G], ...)
+//!   qd_{k+1}   = qd_k + dt qdd(u),   q_{k+1} = q_k + dt qd_{k+1}       (semi-implicit Euler)
+//!   feasible  <=>  K u <= k0                 torque limits, the CWC W_c F_c(u) <= 0, and the
+//!                                            next-state joint position and velocity limits
+//! ```
+//!
+//! The matrices come from the SRS's eq. 14 kernel (`crate::srs`, the same `P = M^-1 [S^T
+//! J_c^T]`, contact rows and inequality rows, with the position rows scaled by `1/dt^2` and the
+//! velocity rows by `1/dt`), factorised once per state ([`step::MapBuilder`]). Each input then
+//! costs one `m x n_u` product for the checks, one `n_v x n_u` product for the next state, and the
+//! forward kinematics of `f_y(q_{k+1})`. Robots without contacts (`n_c = 0`: no `F_c`, no CWC) and
+//! fixed bases work the same way. "`h_e(x_{k+1}) = 0`" holds to `O(dt^2)` per step (the
+//! acceleration-level rule); it is not re-projected.
+//!
+//! # Inputs
+//!
+//! `u ~ N(mu_u, Sigma_u)`, clipped to the torque limits `|u| <= effort` (so the torque rows
+//! always hold; clipping puts probability mass on the faces and corners of the input box, which
+//! is where the extremes of the reachable set come from). The paper gives neither moment:
+//! `mu_u` defaults to the torques that hold the start state ([`InputMean::Hold`]: the static
+//! wrench split, `crate::trajopt::wrench_split`, at the segment's first start state) and
+//! `Sigma_u = diag((input_std_fraction * effort)^2)`, fraction 0.5 (a choice). Every input has its
+//! own random stream: `ChaCha8` seeded with a hash of `(seed, step, state index)`, stream = the
+//! input chunk's index, so the result does not depend on the number of threads (work units are
+//! `(state, input chunk)` pairs, collected in order).
+//!
+//! # Modes
+//!
+//! - **Full** (eq. 31): every state reached at step `k` is propagated with `N_u` inputs. The
+//!   count grows as `N_u^k`. Before each step, the worst-case memory of the step (every
+//!   propagation feasible; a new state is held twice while the parallel work is gathered, and
+//!   its output is recorded: `2 (8 (n_x + n_y) + 12) + 8 n_y + 5` bytes, plus what is stored) is
+//!   estimated; over `memory_budget_mib`, the run stops with [`ReachStatus::MemoryBudget`],
+//!   recording the last step completed and the bytes the next one would need. Nothing is
+//!   allocated past the budget.
+//! - **Boundary** (Algorithm 1, eq. 32): only the states whose outputs lie on the boundary of
+//!   the output set are propagated. Both rules start from an occupancy grid of
+//!   `boundary_grid` cells across the set, and take in each boundary cell (an occupied cell
+//!   with an empty neighbour) the state whose output is farthest from the set's centroid. In
+//!   2-D the boundary states are the vertices of the concave hull (`geo`'s `ConcaveHull`, with
+//!   `concavity` a setting) of those representatives; in 3-D (or any `n_y != 2`) the
+//!   representatives themselves (a voxel-boundary rule; [`hull::boundary`]). The grid bounds
+//!   `N_b` by its boundary cells (about `4 boundary_grid` in 2-D) whatever the number of
+//!   states: without it, a concave hull of a dense set has most of the boundary layer as
+//!   vertices, and both `N_b` and the hull's cost grow with `N_u`. [`BoundarySet::Cumulative`] (default) takes the boundary of the
+//!   cumulative set as Algorithm 1 does: the candidates are the previous cumulative boundary
+//!   states plus the new ones (for a convex hull this is exactly the hull of the union; for a
+//!   concave hull it is an approximation that keeps the cost linear in the steps). A state
+//!   keeps the time step it was reached at, so a boundary state of an earlier step that is
+//!   propagated again lands at *its* next step (Algorithm 1 mixes them; the union of eq. 29 is
+//!   the same either way). [`BoundarySet::Step`] uses each step's set alone.
+//! - **RandUP** (epsilon-RandUP, Lew, Janson, Bonalli and Pavone, L4DC 2022): `N` particles
+//!   (`inputs_per_state`), each propagated with its own random input sequence (an infeasible
+//!   input is redrawn up to `randup_retries` times, then the particle dies); the estimate of
+//!   each step's output set is the convex hull of the particles' outputs padded by
+//!   `randup_epsilon`. With the same propagation budget per step it needs no boundary
+//!   extraction, and it carries finite-sample outer-approximation guarantees, **but** it is a
+//!   convex over-approximation: a non-convex reachable set (a reachable annulus, a set cut by
+//!   a joint limit or the CWC) is filled in, so a waypoint cell inside the hull but outside the
+//!   true set counts as "reachable" (false positives in the waypoint queries). The sequential
+//!   analysis therefore hands over only real reached states (see below), never hull points.
+//!
+//! # Queries
+//!
+//! `R_y` over `[t_0, t_f]` is the union of its steps (eq. 29; compact and connected by
+//! Corollaries 1-2). A target output is reached at step `k` when it lies inside the hull of the
+//! step's outputs, or within `tolerance` of one of them ([`ReachResult::reached_at`]; the
+//! cumulative version takes the hull of every output). **Sequential reachability**
+//! (Section 6.5, [`sequential`]): for each pair of consecutive waypoint cells, propagate from the
+//! states whose outputs reached the previous cell (at most `max_start_states`, those nearest its
+//! centre), and report whether and at which step a reached output enters the next cell (half
+//! size `eps_y`, inflated by `tolerance`). A hull point alone gives no state to continue from, so
+//! the hand-over uses reached outputs.
+
+pub mod hull;
+mod settings;
+pub mod step;
+
+pub use hull::OutputHull;
+pub use settings::{BoundarySet, InputMean, Mode, ReachabilitySettings, SettingsError};
+
+use std::time::Instant;
+
+use nalgebra::DVector;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use robots::{Contact, Data, Model};
+
+use crate::srs::OutputMap;
+use step::{MapBuilder, StateMap};
+
+/// The system: model, planned contacts (possibly none) and output map `f_y`.
+#[derive(Debug, Clone)]
+pub struct ReachProblem<'a> {
+    pub model: &'a Model,
+    pub contacts: &'a [Contact],
+    pub output: OutputMap,
+}
+
+/// Misuse (never an infeasible propagation: that is a status or a count).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReachError {
+    #[error(transparent)]
+    Settings(#[from] SettingsError),
+    #[error("invalid problem: {0}")]
+    Problem(String),
+}
+
+/// How a propagation ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReachStatus {
+    /// Every step was computed (or the target was reached, see [`ReachResult::target_step`]).
+    Completed,
+    /// The next step would exceed the memory budget: `step` is the last step completed and
+    /// `bytes_needed` the worst-case memory (stored plus the next step) it would have needed.
+    MemoryBudget { step: usize, bytes_needed: u64 },
+    /// No propagation of step `step` was feasible (no state to continue from).
+    Exhausted { step: usize },
+}
+
+impl ReachStatus {
+    pub fn name(&self) -> &'static str {
+        match self {
+            ReachStatus::Completed => "completed",
+            ReachStatus::MemoryBudget { .. } => "memory_budget",
+            ReachStatus::Exhausted { .. } => "exhausted",
+        }
+    }
+}
+
+/// Counters of one step (`iteration` = the step computed, 1-based).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepStats {
+    pub iteration: usize,
+    /// States propagated (the boundary states of the previous step in boundary mode).
+    pub propagated_from: usize,
+    pub inputs_per_state: usize,
+    pub propagations: u64,
+    /// Infeasible propagations (the checks failed, or no state map).
+    pub infeasible: u64,
+    /// New states reached.
+    pub reached: usize,
+    /// Boundary states selected for the next step (0 in full mode, the hull's vertices in
+    /// RandUP mode).
+    pub boundary_states: usize,
+    pub seconds: f64,
+    /// Bytes of stored states and outputs after the step.
+    pub bytes: u64,
+}
+
+/// One recorded transition, for independent checks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transition {
+    pub x: DVector<f64>,
+    pub u: DVector<f64>,
+    pub wrench: DVector<f64>,
+    pub next: DVector<f64>,
+}
+
+/// The reached outputs (all steps, the start states as step 0), flat.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Reached {
+    pub ny: usize,
+    pub outputs: Vec<f64>,
+    /// The time step of each output.
+    pub step: Vec<u32>,
+    /// Whether the state was selected as a boundary state (boundary mode) or is a vertex of
+    /// the step's hull (RandUP).
+    pub boundary: Vec<bool>,
+}
+
+impl Reached {
+    pub fn len(&self) -> usize {
+        self.step.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.step.is_empty()
+    }
+    pub fn output(&self, i: usize) -> &[f64] {
+        &self.outputs[i * self.ny..(i + 1) * self.ny]
+    }
+    /// The outputs of time step `k`.
+    pub fn of_step(&self, k: usize) -> Vec<&[f64]> {
+        (0..self.len())
+            .filter(|&i| self.step[i] as usize == k)
+            .map(|i| self.output(i))
+            .collect()
+    }
+}
+
+/// States with their outputs and time steps, flat.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StateSet {
+    pub nx: usize,
+    pub ny: usize,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub step: Vec<u32>,
+    /// Lineage identities (a hash of the parent's identity, the step and the input index):
+    /// the random inputs of a state are drawn from a stream keyed by its identity, so the same
+    /// state gets the same inputs in every mode and on any number of threads.
+    pub id: Vec<u64>,
+}
+
+impl StateSet {
+    pub fn new(nx: usize, ny: usize) -> Self {
+        Self {
+            nx,
+            ny,
+            ..Self::default()
+        }
+    }
+    pub fn len(&self) -> usize {
+        self.step.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.step.is_empty()
+    }
+    pub fn state(&self, i: usize) -> &[f64] {
+        &self.x[i * self.nx..(i + 1) * self.nx]
+    }
+    pub fn output(&self, i: usize) -> &[f64] {
+        &self.y[i * self.ny..(i + 1) * self.ny]
+    }
+    pub fn push(&mut self, x: &[f64], y: &[f64], step: u32, id: u64) {
+        self.x.extend_from_slice(x);
+        self.y.extend_from_slice(y);
+        self.step.push(step);
+        self.id.push(id);
+    }
+    fn extend(&mut self, o: &StateSet) {
+        self.x.extend_from_slice(&o.x);
+        self.y.extend_from_slice(&o.y);
+        self.step.extend_from_slice(&o.step);
+        self.id.extend_from_slice(&o.id);
+    }
+    fn select(&self, idx: &[usize]) -> StateSet {
+        let mut s = StateSet::new(self.nx, self.ny);
+        for &i in idx {
+            s.push(self.state(i), self.output(i), self.step[i], self.id[i]);
+        }
+        s
+    }
+    fn bytes(&self) -> u64 {
+        (8 * (self.x.len() + self.y.len()) + 12 * self.step.len()) as u64
+    }
+}
+
+/// A waypoint cell: centre and half size (per axis), for [`propagate`]'s early stop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetCell {
+    pub centre: Vec<f64>,
+    pub half_size: f64,
+}
+
+impl TargetCell {
+    pub fn contains(&self, y: &[f64], tol: f64) -> bool {
+        y.iter()
+            .zip(&self.centre)
+            .all(|(a, c)| (a - c).abs() <= self.half_size + tol)
+    }
+}
+
+/// The result of one propagation.
+#[derive(Debug, Clone)]
+pub struct ReachResult {
+    pub status: ReachStatus,
+    pub mode: Mode,
+    pub dt: f64,
+    pub stats: Vec<StepStats>,
+    pub reached: Reached,
+    pub audit: Vec<Transition>,
+    pub input_mean: DVector<f64>,
+    pub input_std: DVector<f64>,
+    /// With a target: the first step at which a reached output entered the cell.
+    pub target_step: Option<usize>,
+    /// With a target: the states whose outputs are in the cell at `target_step`.
+    pub target_states: StateSet,
+    /// The largest stored memory, bytes.
+    pub peak_bytes: u64,
+    hull_settings: (f64, usize, f64),
+}
+
+impl ReachResult {
+    /// The last time step with reached states.
+    pub fn last_step(&self) -> usize {
+        self.reached.step.iter().copied().max().unwrap_or(0) as usize
+    }
+
+    /// The hull of step `k`'s outputs (`None`: of every output, the cumulative set): the
+    /// concave hull / voxel boundary in full and boundary modes, the padded convex hull in
+    /// RandUP mode.
+    pub fn hull(&self, k: Option<usize>) -> OutputHull {
+        let pts: Vec<&[f64]> = match k {
+            Some(k) => self.reached.of_step(k),
+            None => (0..self.reached.len())
+                .map(|i| self.reached.output(i))
+                .collect(),
+        };
+        let (concavity, grid, eps) = self.hull_settings;
+        match self.mode {
+            Mode::Randup => hull::padded_convex_hull(&pts, eps).1,
+            _ => hull::boundary(&pts, concavity, grid).1,
+        }
+    }
+
+    /// The first step at which `y` is inside the step's hull or within `tol` of one of its
+    /// outputs.
+    pub fn reached_at(&self, y: &[f64], tol: f64) -> Option<usize> {
+        (0..=self.last_step()).find(|&k| {
+            let pts = self.reached.of_step(k);
+            pts.iter().any(|p| dist(p, y) <= tol) || self.hull(Some(k)).contains(y, tol)
+        })
+    }
+}
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, z)| (x - z).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// splitmix64 finaliser.
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The seed of the random inputs of the state `id` at step `step`.
+fn stream_seed(seed: u64, step: usize, id: u64) -> u64 {
+    mix(mix(mix(seed ^ 0x5eed_0f4e_ac4e) ^ step as u64) ^ id)
+}
+
+/// The identity of the child of `parent` by input `input` at step `step`.
+fn child_id(parent: u64, step: usize, input: usize) -> u64 {
+    mix(parent ^ mix(((step as u64) << 40) ^ (input as u64 + 1)))
+}
+
+fn check_problem(p: &ReachProblem, settings: &ReachabilitySettings) -> Result<(), ReachError> {
+    let m = p.model;
+    let bad = |s: String| Err(ReachError::Problem(s));
+    if m.nq() != m.nv() {
+        return bad(format!("nq = {} differs from nv = {}", m.nq(), m.nv()));
+    }
+    if m.nu() == 0 {
+        return bad("the robot has no actuated joint".into());
+    }
+    let nu = m.nu();
+    if let InputMean::Values(v) = &settings.input_mean {
+        if v.len() != nu {
+            return bad(format!(
+                "input_mean has {} values, expected n_u = {nu}",
+                v.len()
+            ));
+        }
+    }
+    if let Some(s) = &settings.input_std {
+        if s.len() != nu {
+            return bad(format!(
+                "input_std has {} values, expected n_u = {nu}",
+                s.len()
+            ));
+        }
+    }
+    if p.output.dim() == 0 {
+        return bad("the output map has no axes".into());
+    }
+    Ok(())
+}
+
+/// `(mu_u, std_u)` of the inputs for a segment starting at `x0`.
+pub fn input_moments(
+    problem: &ReachProblem,
+    settings: &ReachabilitySettings,
+    x0: &DVector<f64>,
+) -> (DVector<f64>, DVector<f64>) {
+    let m = problem.model;
+    let nu = m.nu();
+    let effort = DVector::from_iterator(nu, m.actuated.iter().map(|&j| m.joints[j].effort_limit));
+    let mean = match &settings.input_mean {
+        InputMean::Zero => DVector::zeros(nu),
+        InputMean::Values(v) => DVector::from_column_slice(v),
+        InputMean::Hold => {
+            let nq = m.nq();
+            let q = x0.rows(0, nq).into_owned();
+            let qd = x0.rows(nq, m.nv()).into_owned();
+            crate::trajopt::wrench_split(m, problem.contacts, &q, &qd, false).u
+        }
+    };
+    let std = match &settings.input_std {
+        Some(s) => DVector::from_column_slice(s),
+        None => effort.map(|e| settings.input_std_fraction * e),
+    };
+    (mean, std)
+}
+
+/// One unit of work: inputs `[a, b)` of frontier state `j`.
+struct UnitOut {
+    states: StateSet,
+    infeasible: u64,
+    audit: Option<Transition>,
+}
+
+/// Per-worker scratch of the propagation.
+struct Scratch {
+    data: Data<f64>,
+    u: Vec<f64>,
+    q: DVector<f64>,
+    qd: Vec<f64>,
+    x: Vec<f64>,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_unit(
+    problem: &ReachProblem,
+    map: &StateMap,
+    sc: &mut Scratch,
+    rng_seed: u64,
+    parent: (u64, usize),
+    chunk: (usize, usize, usize),
+    retries: usize,
+    mean: &DVector<f64>,
+    std: &DVector<f64>,
+    effort: &DVector<f64>,
+    dt: f64,
+    next_step: u32,
+    want_audit: bool,
+) -> UnitOut {
+    let m = problem.model;
+    let (nv, nu) = (m.nv(), m.nu());
+    let ny = problem.output.dim();
+    let mut out = UnitOut {
+        states: StateSet::new(2 * nv, ny),
+        infeasible: 0,
+        audit: None,
+    };
+    let (parent_id, step) = parent;
+    // (chunk index, index of its first input, inputs in it)
+    let (chunk, first_input, count) = chunk;
+    let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
+    rng.set_stream(chunk as u64);
+    for i in 0..count {
+        let input = first_input + i;
+        for _attempt in 0..=retries {
+            for k in 0..nu {
+                let n: f64 = rng.sample(StandardNormal);
+                sc.u[k] = (mean[k] + std[k] * n).clamp(-effort[k], effort[k]);
+            }
+            if !map.admissible(&sc.u) {
+                out.infeasible += 1;
+                continue;
+            }
+            map.next_state(&sc.u, dt, &mut sc.q, &mut sc.qd);
+            sc.x[..nv].copy_from_slice(sc.q.as_slice());
+            sc.x[nv..].copy_from_slice(&sc.qd);
+            let y = problem.output.eval(m, &mut sc.data, &sc.q);
+            out.states.push(
+                &sc.x,
+                y.as_slice(),
+                next_step,
+                child_id(parent_id, step, input),
+            );
+            if want_audit && out.audit.is_none() {
+                let mut x = DVector::zeros(2 * nv);
+                x.rows_mut(0, nv).copy_from(&map.q);
+                x.rows_mut(nv, nv).copy_from(&map.qd);
+                out.audit = Some(Transition {
+                    x,
+                    u: DVector::from_column_slice(&sc.u),
+                    wrench: map.wrench(&sc.u),
+                    next: DVector::from_column_slice(&sc.x),
+                });
+            }
+            break;
+        }
+    }
+    out
+}
+
+/// Propagates the reachable set from `starts` (eqs. 30-31, Algorithm 1, or RandUP: see the
+/// module docs) on the current rayon pool. With a `target`, stops at the first step whose
+/// reached outputs enter the cell when `stop_at_target` is set.
+pub fn propagate(
+    problem: &ReachProblem,
+    starts: &[DVector<f64>],
+    settings: &ReachabilitySettings,
+    seed: u64,
+    target: Option<&TargetCell>,
+) -> Result<ReachResult, ReachError> {
+    settings.validate()?;
+    check_problem(problem, settings)?;
+    let m = problem.model;
+    let (nv, nu) = (m.nv(), m.nu());
+    let nx = 2 * nv;
+    let ny = problem.output.dim();
+    if starts.is_empty() || starts.iter().any(|x| x.len() != nx) {
+        return Err(ReachError::Problem(format!(
+            "need at least one start state of length {nx}"
+        )));
+    }
+    let (mean, std) = input_moments(problem, settings, &starts[0]);
+    let effort = DVector::from_iterator(nu, m.actuated.iter().map(|&j| m.joints[j].effort_limit));
+    let budget = (settings.memory_budget_mib * 1024.0 * 1024.0) as u64;
+    let s = settings;
+    let baumgarte = (s.baumgarte_omega, s.baumgarte_zeta);
+
+    let mut data = Data::<f64>::new(m);
+    let mut current = StateSet::new(nx, ny);
+    for x0 in starts {
+        let q = x0.rows(0, m.nq()).into_owned();
+        let y = problem.output.eval(m, &mut data, &q);
+        let id = mix(current.len() as u64 + 1);
+        current.push(x0.as_slice(), y.as_slice(), 0, id);
+    }
+    let mut reached = Reached {
+        ny,
+        ..Reached::default()
+    };
+    // Records the outputs of `set` (all the boundary ones, and at most `keep_outputs_per_step`
+    // in all when that is set, evenly strided).
+    let cap = s.keep_outputs_per_step;
+    let record = |set: &StateSet, mask: &[bool], reached: &mut Reached| {
+        let n = set.len();
+        let stride = if cap > 0 && n > cap {
+            n.div_ceil(cap)
+        } else {
+            1
+        };
+        for i in 0..n {
+            if mask[i] || i % stride == 0 {
+                reached.outputs.extend_from_slice(set.output(i));
+                reached.step.push(set.step[i]);
+                reached.boundary.push(mask[i]);
+            }
+        }
+    };
+    let reached_bytes = |r: &Reached| (8 * r.outputs.len() + 5 * r.step.len()) as u64;
+
+    // Candidates of the cumulative boundary (with their indices in `reached`).
+    let mut cumulative = StateSet::new(nx, ny);
+    let mut stats = Vec::new();
+    let mut audit = Vec::new();
+    let mut status = ReachStatus::Completed;
+    let mut target_step = None;
+    let mut target_states = StateSet::new(nx, ny);
+    let mut peak_bytes = 0;
+    if let Some(t) = target {
+        let idx: Vec<usize> = (0..current.len())
+            .filter(|&i| t.contains(current.output(i), s.tolerance))
+            .collect();
+        if !idx.is_empty() {
+            target_step = Some(0);
+            target_states = current.select(&idx);
+        }
+    }
+
+    // The states to propagate at the first step.
+    let t_sel = Instant::now();
+    let (mut frontier, mask, _) = select(s, &current, &mut cumulative);
+    let mut select_seconds = t_sel.elapsed().as_secs_f64();
+    record(&current, &mask, &mut reached);
+    if s.mode == Mode::Randup {
+        // N particles, particle i starting at start state i mod (number of starts).
+        let mut particles = StateSet::new(nx, ny);
+        for i in 0..s.inputs_per_state {
+            let j = i % current.len();
+            particles.push(
+                current.state(j),
+                current.output(j),
+                0,
+                mix(current.id[j] ^ mix(i as u64 + 1)),
+            );
+        }
+        frontier = particles;
+    }
+    peak_bytes = peak_bytes.max(reached_bytes(&reached) + current.bytes());
+
+    for it in 1..=s.steps {
+        if target_step.is_some() && s.stop_at_target {
+            break;
+        }
+        let t0 = Instant::now();
+        let n = frontier.len();
+        let per_state = match s.mode {
+            Mode::Randup => 1,
+            Mode::Boundary if s.max_propagations_per_step > 0 => s
+                .inputs_per_state
+                .min((s.max_propagations_per_step / n.max(1)).max(1)),
+            _ => s.inputs_per_state,
+        };
+        // Worst case of the step: every propagation feasible. A new state is held twice while
+        // the work units are gathered (`8 (n_x + n_y) + 12` bytes each time), and its output
+        // is recorded (`8 n_y + 5`).
+        let per_new = 2 * (8 * (nx + ny) as u64 + 12) + 8 * ny as u64 + 5;
+        let new_bytes = (n as u64) * (per_state as u64) * per_new;
+        let stored = reached_bytes(&reached) + frontier.bytes() + cumulative.bytes();
+        if stored + new_bytes > budget {
+            status = ReachStatus::MemoryBudget {
+                step: it - 1,
+                bytes_needed: stored + new_bytes,
+            };
+            break;
+        }
+        // One map per frontier state (factorised once).
+        let maps: Vec<Option<StateMap>> = (0..n)
+            .into_par_iter()
+            .map_init(
+                || MapBuilder::new(m, problem.contacts, s.dt, baumgarte, s.constraint_tolerance),
+                |b, j| b.build(&DVector::from_column_slice(frontier.state(j))).ok(),
+            )
+            .collect();
+        let chunks = per_state.div_ceil(s.chunk_size);
+        let units: Vec<(usize, usize)> = (0..n)
+            .flat_map(|j| (0..chunks).map(move |c| (j, c)))
+            .collect();
+        let retries = if s.mode == Mode::Randup {
+            s.randup_retries
+        } else {
+            0
+        };
+        let outs: Vec<UnitOut> = units
+            .par_iter()
+            .map_init(
+                || Scratch {
+                    data: Data::new(m),
+                    u: vec![0.0; nu],
+                    q: DVector::zeros(nv),
+                    qd: vec![0.0; nv],
+                    x: vec![0.0; nx],
+                },
+                |sc, &(j, c)| {
+                    let count = (per_state - c * s.chunk_size).min(s.chunk_size);
+                    let Some(map) = &maps[j] else {
+                        return UnitOut {
+                            states: StateSet::new(nx, ny),
+                            infeasible: count as u64,
+                            audit: None,
+                        };
+                    };
+                    run_unit(
+                        problem,
+                        map,
+                        sc,
+                        stream_seed(seed, it, frontier.id[j]),
+                        (frontier.id[j], it),
+                        (c, c * s.chunk_size, count),
+                        retries,
+                        &mean,
+                        &std,
+                        &effort,
+                        s.dt,
+                        frontier.step[j] + 1,
+                        s.audit_per_step > 0,
+                    )
+                },
+            )
+            .collect();
+        let total: usize = outs.iter().map(|o| o.states.len()).sum();
+        let mut next = StateSet::new(nx, ny);
+        next.x.reserve_exact(total * nx);
+        next.y.reserve_exact(total * ny);
+        next.step.reserve_exact(total);
+        next.id.reserve_exact(total);
+        let mut infeasible = 0;
+        for o in outs {
+            next.extend(&o.states);
+            infeasible += o.infeasible;
+            if let Some(a) = o.audit {
+                if audit.len() < s.audit_per_step * it {
+                    audit.push(a);
+                }
+            }
+        }
+        // RandUP counts its redrawn inputs too.
+        let propagations = if s.mode == Mode::Randup {
+            next.len() as u64 + infeasible
+        } else {
+            (n * per_state) as u64
+        };
+        if next.is_empty() {
+            stats.push(StepStats {
+                iteration: it,
+                propagated_from: n,
+                inputs_per_state: per_state,
+                propagations,
+                infeasible,
+                reached: 0,
+                boundary_states: 0,
+                seconds: t0.elapsed().as_secs_f64() + select_seconds,
+                bytes: stored,
+            });
+            status = ReachStatus::Exhausted { step: it };
+            break;
+        }
+        if let (Some(t), None) = (target, target_step) {
+            let idx: Vec<usize> = (0..next.len())
+                .filter(|&i| t.contains(next.output(i), s.tolerance))
+                .collect();
+            if !idx.is_empty() {
+                target_states = next.select(&idx);
+                target_step = Some(it);
+            }
+        }
+        let t_sel = Instant::now();
+        let (f, mask, boundary_states) = select(s, &next, &mut cumulative);
+        frontier = f;
+        select_seconds = t_sel.elapsed().as_secs_f64();
+        record(&next, &mask, &mut reached);
+        let bytes = reached_bytes(&reached) + frontier.bytes() + cumulative.bytes();
+        peak_bytes = peak_bytes.max(bytes + next.bytes());
+        stats.push(StepStats {
+            iteration: it,
+            propagated_from: n,
+            inputs_per_state: per_state,
+            propagations,
+            infeasible,
+            reached: next.len(),
+            boundary_states,
+            seconds: t0.elapsed().as_secs_f64(),
+            bytes,
+        });
+    }
+    Ok(ReachResult {
+        status,
+        mode: s.mode,
+        dt: s.dt,
+        stats,
+        reached,
+        audit,
+        input_mean: mean,
+        input_std: std,
+        target_step,
+        target_states,
+        peak_bytes,
+        hull_settings: (s.concavity, s.boundary_grid, s.randup_epsilon),
+    })
+}
+
+/// The states to propagate next from the new states `next`, the boundary flags of `next`
+/// (selected as boundary states, or vertices of the RandUP hull), and the boundary count.
+fn select(
+    s: &ReachabilitySettings,
+    next: &StateSet,
+    cumulative: &mut StateSet,
+) -> (StateSet, Vec<bool>, usize) {
+    let mut mask = vec![false; next.len()];
+    match s.mode {
+        Mode::Full => (next.clone(), mask, 0),
+        Mode::Randup => {
+            let pts: Vec<&[f64]> = (0..next.len()).map(|i| next.output(i)).collect();
+            let (idx, _) = hull::padded_convex_hull(&pts, s.randup_epsilon);
+            for &i in &idx {
+                mask[i] = true;
+            }
+            (next.clone(), mask, idx.len())
+        }
+        Mode::Boundary => {
+            // Candidates: the previous cumulative boundary (first), then the new states.
+            let (cand, offset) = match s.boundary_set {
+                BoundarySet::Step => (next.clone(), 0),
+                BoundarySet::Cumulative => {
+                    let mut c = cumulative.clone();
+                    c.extend(next);
+                    (c, cumulative.len())
+                }
+            };
+            let pts: Vec<&[f64]> = (0..cand.len()).map(|i| cand.output(i)).collect();
+            let (idx, _) = hull::boundary(&pts, s.concavity, s.boundary_grid);
+            for &i in idx.iter().filter(|&&i| i >= offset) {
+                mask[i - offset] = true;
+            }
+            let frontier = cand.select(&idx);
+            if s.boundary_set == BoundarySet::Cumulative {
+                *cumulative = frontier.clone();
+            }
+            let nb = frontier.len();
+            (frontier, mask, nb)
+        }
+    }
+}
+
+/// One segment of the sequential analysis.
+#[derive(Debug, Clone)]
+pub struct SegmentReach {
+    /// Index of the segment (waypoint `segment` to `segment + 1`).
+    pub segment: usize,
+    pub result: ReachResult,
+    /// The step at which the next cell was reached (`None`: unreachable within the steps, or
+    /// the propagation stopped).
+    pub reached_step: Option<usize>,
+}
+
+/// The sequential reachability analysis (Section 6.5).
+#[derive(Debug, Clone)]
+pub struct SequentialResult {
+    pub segments: Vec<SegmentReach>,
+    /// The first segment whose next cell was not reached (`None`: every cell was reached).
+    pub unreachable: Option<usize>,
+}
+
+/// Sequential reachability between consecutive waypoint cells (`waypoints[0]` is the start
+/// cell; `half_size` is `eps_y`), starting from `x0` (see the module docs). Stops at the first
+/// segment that does not reach its cell.
+pub fn sequential(
+    problem: &ReachProblem,
+    x0: &DVector<f64>,
+    waypoints: &[Vec<f64>],
+    half_size: f64,
+    settings: &ReachabilitySettings,
+    seed: u64,
+) -> Result<SequentialResult, ReachError> {
+    let mut starts = vec![x0.clone()];
+    let mut segments = Vec::new();
+    for (k, w) in waypoints.iter().enumerate().skip(1) {
+        let target = TargetCell {
+            centre: w.clone(),
+            half_size,
+        };
+        let seg_seed = mix(seed ^ mix(k as u64));
+        let result = propagate(problem, &starts, settings, seg_seed, Some(&target))?;
+        let reached_step = result.target_step;
+        let next_starts = nearest_states(&result.target_states, w, settings.max_start_states);
+        segments.push(SegmentReach {
+            segment: k - 1,
+            result,
+            reached_step,
+        });
+        if reached_step.is_none() || next_starts.is_empty() {
+            return Ok(SequentialResult {
+                segments,
+                unreachable: Some(k - 1),
+            });
+        }
+        starts = next_starts;
+    }
+    Ok(SequentialResult {
+        segments,
+        unreachable: None,
+    })
+}
+
+/// At most `cap` states of `set`, those whose outputs are nearest `centre` (lowest index on
+/// ties), in index order.
+fn nearest_states(set: &StateSet, centre: &[f64], cap: usize) -> Vec<DVector<f64>> {
+    let mut idx: Vec<usize> = (0..set.len()).collect();
+    idx.sort_by(|&a, &b| {
+        dist(set.output(a), centre)
+            .total_cmp(&dist(set.output(b), centre))
+            .then(a.cmp(&b))
+    });
+    idx.truncate(cap);
+    idx.sort_unstable();
+    idx.iter()
+        .map(|&i| DVector::from_column_slice(set.state(i)))
+        .collect()
+}

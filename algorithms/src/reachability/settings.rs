@@ -1,0 +1,219 @@
+//! Settings of the reachability propagation (Section 6).
+
+use serde::{Deserialize, Serialize};
+
+/// Which states are propagated at each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Every reached state (eq. 31): the state count grows as `N_u^k`; runs under the memory
+    /// budget.
+    Full,
+    /// Only the states whose outputs lie on the boundary of the output set (Algorithm 1, eq. 32).
+    Boundary,
+    /// epsilon-RandUP (Lew, Janson, Bonalli and Pavone, L4DC 2022): `N` particles, each with its
+    /// own random input sequence (one propagation per particle and step); the estimate of each
+    /// step's output set is the epsilon-padded convex hull of the particles' outputs.
+    Randup,
+}
+
+impl Mode {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Mode::Full => "full",
+            Mode::Boundary => "boundary",
+            Mode::Randup => "randup",
+        }
+    }
+}
+
+/// Which output set the boundary of eq. 32 is taken from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundarySet {
+    /// The cumulative set `R_y([t_0, t_k])`, as Algorithm 1 does (and as eq. 33's `N_t^4` term
+    /// implies). A state keeps the time step at which it was reached, so a boundary state of
+    /// an earlier step, propagated again, lands at its own next step.
+    Cumulative,
+    /// The set of the current step, `R_y(t_k)`, alone.
+    Step,
+}
+
+/// The mean `mu_u` of the sampled inputs (the paper gives none).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputMean {
+    /// The torques that hold the segment's first start state: the least-squares static wrench
+    /// split `S^T u + J_c^T F_c = b(q, qd)` under the torque limits and the CWC
+    /// (`crate::trajopt::wrench_split`, the eq. 14-like QP at rest).
+    Hold,
+    /// `mu_u = 0`.
+    Zero,
+    /// Given values, one per actuated joint.
+    Values(Vec<f64>),
+}
+
+/// Settings of [`super::propagate`] and [`super::sequential`]. Unknown fields are rejected when
+/// deserialised.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReachabilitySettings {
+    pub mode: Mode,
+    /// Steps `N_t` per propagation (per segment in the sequential analysis).
+    pub steps: usize,
+    /// `Delta t` of `f_D` (the paper: 0.001 for a segment, 0.01 for Fig. 6).
+    pub dt: f64,
+    /// `N_u`: inputs sampled per propagated state (the paper: 1e5). In `randup` mode, the
+    /// number of particles.
+    pub inputs_per_state: usize,
+    /// Boundary mode: cap on the propagations of one step (0: none). When `states * N_u`
+    /// exceeds it, each boundary state gets `max(1, cap / states)` inputs. Full mode ignores
+    /// it (every state gets `N_u` inputs: that is what makes it full); RandUP propagates
+    /// `N_u` particles once per step.
+    pub max_propagations_per_step: usize,
+    pub input_mean: InputMean,
+    /// `Sigma_u = diag((input_std_fraction * effort_limit)^2)` unless `input_std` is given.
+    pub input_std_fraction: f64,
+    /// Standard deviations of the inputs, one per actuated joint (overrides the fraction).
+    pub input_std: Option<Vec<f64>>,
+    /// Memory the stored states may use (MiB). Before each step the memory of the step's
+    /// worst case (every propagation feasible) is estimated; over budget, the run stops with
+    /// [`super::ReachStatus::MemoryBudget`].
+    pub memory_budget_mib: f64,
+    pub boundary_set: BoundarySet,
+    /// Concavity of the 2-D concave hull (`geo::ConcaveHull`; larger is more convex).
+    pub concavity: f64,
+    /// Cells along the longest axis of the occupancy grid: the 3-D voxel-boundary rule, and the
+    /// 2-D pre-filter of the concave hull.
+    pub boundary_grid: usize,
+    /// epsilon of epsilon-RandUP (output units, m): the padding of the convex hull.
+    pub randup_epsilon: f64,
+    /// RandUP: new inputs tried for a particle whose propagation is infeasible before it dies.
+    pub randup_retries: usize,
+    /// Query tolerance (output units): a target counts as reached within this distance of a
+    /// reached output.
+    pub tolerance: f64,
+    /// Slack of the inequality checks, relative: `row <= bound + tol (1 + |bound|)`.
+    pub constraint_tolerance: f64,
+    /// Baumgarte gains of the contact acceleration row (robots::discrete); `omega = 0` is off.
+    pub baumgarte_omega: f64,
+    pub baumgarte_zeta: f64,
+    /// Inputs per unit of parallel work (and per random stream).
+    pub chunk_size: usize,
+    /// Sequential analysis: at most this many states (those nearest the cell centre) start the
+    /// next segment.
+    pub max_start_states: usize,
+    /// Sequential analysis: stop a segment at the first step that reaches its target cell.
+    pub stop_at_target: bool,
+    /// Transitions `(x_k, u, F_c, x_{k+1})` kept per step for independent checks.
+    pub audit_per_step: usize,
+    /// Outputs kept in the result per step (0: all): every boundary output, and the others
+    /// evenly strided. The queries and hulls of the result use what is kept; the propagation
+    /// itself uses every state.
+    pub keep_outputs_per_step: usize,
+}
+
+impl Default for ReachabilitySettings {
+    fn default() -> Self {
+        Self {
+            mode: Mode::Boundary,
+            steps: 50,
+            dt: 1e-3,
+            inputs_per_state: 1000,
+            max_propagations_per_step: 100_000,
+            input_mean: InputMean::Hold,
+            input_std_fraction: 1.0,
+            input_std: None,
+            memory_budget_mib: 1024.0,
+            boundary_set: BoundarySet::Cumulative,
+            concavity: 2.0,
+            boundary_grid: 64,
+            randup_epsilon: 1e-4,
+            randup_retries: 10,
+            tolerance: 1e-3,
+            constraint_tolerance: 1e-9,
+            baumgarte_omega: 0.0,
+            baumgarte_zeta: 0.0,
+            chunk_size: 512,
+            max_start_states: 64,
+            stop_at_target: true,
+            audit_per_step: 8,
+            keep_outputs_per_step: 0,
+        }
+    }
+}
+
+/// A setting out of range, with the field name.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid reachability setting `{field}`: {reason}")]
+pub struct SettingsError {
+    pub field: &'static str,
+    pub reason: String,
+}
+
+impl ReachabilitySettings {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let fail = |field, reason: &str| {
+            Err(SettingsError {
+                field,
+                reason: reason.to_string(),
+            })
+        };
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        if self.steps == 0 {
+            return fail("steps", "must be >= 1");
+        }
+        if !pos(self.dt) {
+            return fail("dt", "must be finite and > 0");
+        }
+        if self.inputs_per_state == 0 {
+            return fail("inputs_per_state", "must be >= 1");
+        }
+        if !nonneg(self.input_std_fraction) {
+            return fail("input_std_fraction", "must be finite and >= 0");
+        }
+        if let Some(s) = &self.input_std {
+            if s.iter().any(|v| !nonneg(*v)) {
+                return fail("input_std", "must be finite and >= 0");
+            }
+        }
+        if let InputMean::Values(v) = &self.input_mean {
+            if v.iter().any(|x| !x.is_finite()) {
+                return fail("input_mean", "values must be finite");
+            }
+        }
+        if !pos(self.memory_budget_mib) {
+            return fail("memory_budget_mib", "must be finite and > 0");
+        }
+        if !pos(self.concavity) {
+            return fail("concavity", "must be finite and > 0");
+        }
+        if self.boundary_grid < 2 {
+            return fail("boundary_grid", "must be >= 2");
+        }
+        if !nonneg(self.randup_epsilon) {
+            return fail("randup_epsilon", "must be finite and >= 0");
+        }
+        if !nonneg(self.tolerance) {
+            return fail("tolerance", "must be finite and >= 0");
+        }
+        if !nonneg(self.constraint_tolerance) {
+            return fail("constraint_tolerance", "must be finite and >= 0");
+        }
+        if !nonneg(self.baumgarte_omega) {
+            return fail("baumgarte_omega", "must be >= 0");
+        }
+        if !nonneg(self.baumgarte_zeta) {
+            return fail("baumgarte_zeta", "must be >= 0");
+        }
+        if self.chunk_size == 0 {
+            return fail("chunk_size", "must be >= 1");
+        }
+        if self.max_start_states == 0 {
+            return fail("max_start_states", "must be >= 1");
+        }
+        Ok(())
+    }
+}
