@@ -18,11 +18,11 @@ output:
   kind: frame_position
   frame: body
   axes: [x, z]
+start: balanced
 stages:
   nlp:
     backend: interior_point
     plan: segment
-    start: balanced
     target_offset: [0.03, 0.0]
     trajopt:
       knots: 20
@@ -48,7 +48,7 @@ provenance:
   output.frame:
     source: chosen
     note: "The paper does not say which point its 2-D output is; the body origin is the closest match to its initial output"
-  stages.nlp.start:
+  start:
     source: chosen
     note: "The nearest statically balanced configuration at rest (algorithms::trajopt::balanced_start)"
   stages.nlp.target_offset:

@@ -27,6 +27,7 @@ obstacles:
     name: chair
     min: [0.46, 0.33]
     max: [0.52, 0.38]
+start: balanced
 sampling:
   variance_q: 3.141592653589793
   variance_qd: 6.283185307179586

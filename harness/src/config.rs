@@ -91,6 +91,9 @@ pub struct Experiment {
     pub goal: Option<Vec<f64>>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub obstacles: Vec<Obstacle>,
+    /// The start state that every planning stage uses (POMDP, reachability, NLP).
+    #[serde(default)]
+    pub start: StartKind,
     /// The sampling distribution of the SRS: `mu_x = [q_init; 0]`, `Sigma_x` diagonal.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sampling: Option<SamplingConfig>,
@@ -101,6 +104,29 @@ pub struct Experiment {
     pub vary: BTreeMap<String, Vec<Value>>,
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub provenance: BTreeMap<String, Provenance>,
+}
+
+/// The start state of the planning stages (`start:`): one state, computed once by the `start`
+/// stage, from which the waypoints are planned, reachability propagates and the NLPs start.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum StartKind {
+    /// `q_init` at rest, as given (the start check accepts or rejects it).
+    #[default]
+    QInit,
+    /// The statically balanced configuration nearest to `q_init`, at rest
+    /// (`algorithms::trajopt::balanced_start`).
+    Balanced,
+}
+
+impl StartKind {
+    /// The name as written in an experiment file.
+    pub fn name(self) -> &'static str {
+        match self {
+            StartKind::QInit => "q_init",
+            StartKind::Balanced => "balanced",
+        }
+    }
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -231,6 +257,13 @@ pub struct StagesConfig {
     /// Trajectory optimisation (Section 7).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nlp: Option<crate::stages::nlp::NlpStageConfig>,
+}
+
+impl StagesConfig {
+    /// Whether a planning stage (which starts from the `start` stage's state) is configured.
+    pub fn plans(&self) -> bool {
+        self.pomdp.is_some() || self.nlp.is_some()
+    }
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]

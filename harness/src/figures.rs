@@ -511,8 +511,17 @@ pub fn draw(ctx: &RunContext) -> Result<Vec<String>> {
         Ok(())
     };
     one("fig4.png", ctx.srs.is_some(), &|p| fig4(ctx, &start, p))?;
+    // The planning stages start at the `start` stage's state, which may differ from q_init.
+    let plan_start = match &ctx.start {
+        Some(x0) => output.eval(
+            model,
+            &mut robots::Data::new(model),
+            &x0.rows(0, model.nq()).into_owned(),
+        ),
+        None => start.clone(),
+    };
     one("fig5a.png", !ctx.pomdp_nodes.is_empty(), &|p| {
-        fig5a(ctx, &start, p)
+        fig5a(ctx, &plan_start, p)
     })?;
     one("fig5cd.png", ctx.trajectory.is_some(), &|p| fig5cd(ctx, p))?;
     Ok(written)

@@ -1,6 +1,6 @@
 //! The experiment harness behind `ctbench`: YAML experiments ([`config`]), the run matrix
 //! ([`matrix`]), stages and the runner ([`stages`], [`runner`]), measurement ([`measure`]),
-//! records ([`records`], Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`]) and regression
+//! records ([`records`], Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`], [`table1`]) and regression
 //! tracking ([`bench`]). It drives the algorithms through their public APIs only.
 
 pub mod bench;
@@ -13,3 +13,4 @@ pub mod records;
 pub mod report;
 pub mod runner;
 pub mod stages;
+pub mod table1;

@@ -4,7 +4,8 @@
 //! outputs of several shards (or machines) merge by listing their directories. Per
 //! configuration and stage it gives the median, min and max over seeds of CPU time, wall time,
 //! iterations (the `iterations` counter, where a stage reports one) and peak heap, and per
-//! configuration the totals over stages.
+//! configuration the totals over stages. Where the runs compared a staged and a single plan, the
+//! Markdown report adds the paper's Table 1 beside ours ([`crate::table1`]).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -218,6 +219,9 @@ pub fn render(records: &[(PathBuf, RunRecord)], format: Format) -> Result<String
                     cell(r.iterations, 1.0, 0),
                     cell(r.heap, 1.0 / 1048576.0, 2)
                 );
+            }
+            if let Some(table) = crate::table1::render(records) {
+                out.push_str(&table);
             }
             out.push_str(&provenance_ledger(records)?);
         }

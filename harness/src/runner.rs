@@ -192,6 +192,7 @@ fn execute_run(
             contacts: Vec::new(),
             q_init: nalgebra::DVector::zeros(0),
             output: None,
+            start: None,
             srs: None,
             ellipsoid: None,
             waypoints: Vec::new(),

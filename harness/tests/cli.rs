@@ -746,3 +746,72 @@ fn bad_nlp_settings_name_the_field() {
         );
     }
 }
+
+/// The pipeline is one whole: the waypoints are planned from the `start` stage's state (here the
+/// balanced start, not `q_init`), and a start that cannot be held ends the run before the SRS.
+#[test]
+fn the_planning_stages_share_the_checked_start_state() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/ci/pomdp_draco.yaml"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = run(&["run", file, "--out", out.to_str().unwrap(), "--no-progress"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let recs = records(&out);
+    let rec = recs.values().next().unwrap();
+    let start = rec.stages.iter().find(|s| s.stage == "start").unwrap();
+    assert_eq!(start.status.as_str(), "ok", "{:?}", start.message);
+    // The balanced start moved away from q_init.
+    assert!(start.counters["start_q_offset"] > 1e-3);
+    let pomdp: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            out.join("pomdp_draco_ci/runs")
+                .join(&rec.run_id)
+                .join("pomdp.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    for i in 0..2 {
+        let planned = pomdp["start"][i].as_f64().unwrap();
+        assert_eq!(planned, start.counters[&format!("start_y.{i}")], "axis {i}");
+    }
+
+    // `start: q_init` at the paper's q_init: the COM is 0.14 m ahead of the sole centre.
+    let body = std::fs::read_to_string(file)
+        .unwrap()
+        .replace("start: balanced", "start: q_init");
+    let at_q_init = write(dir.path(), "q_init.yaml", &body);
+    let out2 = dir.path().join("out2");
+    let o = run(&[
+        "run",
+        at_q_init.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+        "--no-progress",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let rec = records(&out2).into_values().next().unwrap();
+    let status: Vec<(&str, &str)> = rec
+        .stages
+        .iter()
+        .map(|s| (s.stage.as_str(), s.status.as_str()))
+        .collect();
+    assert_eq!(
+        status,
+        [
+            ("model", "ok"),
+            ("start", "infeasible"),
+            ("srs", "skipped"),
+            ("ellipsoid", "skipped"),
+            ("pomdp", "skipped")
+        ]
+    );
+    let message = rec.stages[1].message.as_deref().unwrap();
+    assert!(
+        message.contains("q_init") && message.contains("at rest"),
+        "{message}"
+    );
+}

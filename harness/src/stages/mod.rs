@@ -17,6 +17,7 @@ pub mod model;
 pub mod nlp;
 pub mod pomdp;
 pub mod srs;
+pub mod start;
 
 /// What a stage says about itself.
 #[derive(Clone, Debug)]
@@ -67,6 +68,8 @@ pub struct RunContext<'a> {
     pub contacts: Vec<Contact>,
     pub q_init: nalgebra::DVector<f64>,
     pub output: Option<algorithms::srs::OutputMap>,
+    /// Set by the `start` stage: the start state `x_0 = [q_0; qd_0]` of every planning stage.
+    pub start: Option<nalgebra::DVector<f64>>,
     /// Set by the `srs` stage.
     pub srs: Option<algorithms::srs::SrsResult>,
     /// Set by the `ellipsoid` stage.
@@ -80,6 +83,15 @@ pub struct RunContext<'a> {
     pub trajectory: Option<nlp::Trajectory>,
 }
 
+impl RunContext<'_> {
+    /// The start state of the planning stages (set by the `start` stage).
+    pub fn start_state(&self) -> Result<&nalgebra::DVector<f64>> {
+        self.start
+            .as_ref()
+            .ok_or_else(|| anyhow::anyhow!("no start state: the start stage did not run"))
+    }
+}
+
 pub trait Stage {
     fn name(&self) -> &'static str;
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport>;
@@ -89,6 +101,9 @@ pub trait Stage {
 pub fn pipeline(experiment: &Experiment) -> Vec<Box<dyn Stage>> {
     let mut stages: Vec<Box<dyn Stage>> = vec![Box::new(model::ModelStage)];
     let s = &experiment.stages;
+    if s.plans() {
+        stages.push(Box::new(start::StartStage));
+    }
     if let Some(settings) = &s.dynamics_benchmark {
         stages.push(Box::new(dynamics_benchmark::DynamicsBenchmark::new(
             settings.clone(),

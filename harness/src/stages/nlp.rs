@@ -9,10 +9,9 @@
 //! - `single`: the paper's baseline, one NLP of `knots x segments` intervals to the goal;
 //! - `compare`: `staged`, then `single` over the same horizon: the two rows of Table 1.
 //!
-//! The start is the statically balanced configuration nearest to `robot.q_init` at rest
-//! (`start: balanced`, the default: at the paper's `q_init` Draco's COM is 0.14 m ahead of its
-//! sole centre, so a start at rest there is infeasible, DESIGN.md 4), or `q_init` at rest
-//! (`start: q_init`), which the start check then accepts or rejects with status `infeasible`.
+//! Every plan starts at the run's start state (the `start` stage: the experiment's `start:`,
+//! `q_init` at rest or the statically balanced configuration nearest to it), the state the
+//! waypoints were planned from.
 //!
 //! Counters: status per plan (`*_converged`), segments, iterations, costs, constraint
 //! violations, the velocity-level contact residual, the final output error against the last
@@ -36,8 +35,8 @@ use crate::records::{write_columns, StageStatus};
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::srs;
 use algorithms::trajopt::{
-    balanced_start, solve_segment, solve_single, solve_staged, BalanceSettings, MultiResult,
-    OutputMap, SegmentResult, TrajoptError, TrajoptSettings,
+    solve_segment, solve_single, solve_staged, MultiResult, OutputMap, SegmentResult, TrajoptError,
+    TrajoptSettings,
 };
 
 /// The NLP backend.
@@ -69,17 +68,6 @@ impl Plan {
     }
 }
 
-/// The start state of the optimisation.
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum StartKind {
-    /// The statically balanced configuration nearest to `q_init`, at rest.
-    #[default]
-    Balanced,
-    /// `q_init` at rest, as given.
-    QInit,
-}
-
 #[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct NlpStageConfig {
@@ -87,8 +75,6 @@ pub struct NlpStageConfig {
     pub backend: Backend,
     #[serde(default)]
     pub plan: Plan,
-    #[serde(default)]
-    pub start: StartKind,
     /// `segment` plan: the target output.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target: Option<Vec<f64>>,
@@ -245,27 +231,8 @@ impl Stage for NlpStage {
         };
         let cfg = &self.settings;
         let nv = model.nv();
-        let q0 = match cfg.start {
-            StartKind::QInit => ctx.q_init.clone(),
-            StartKind::Balanced => {
-                match balanced_start(
-                    model,
-                    &ctx.contacts,
-                    &ctx.q_init,
-                    &BalanceSettings::default(),
-                ) {
-                    Ok(b) => b.q,
-                    Err(status) => {
-                        return Ok(StageReport::failed(
-                            StageStatus::Infeasible,
-                            format!("no statically balanced start near q_init ({status:?})"),
-                        ))
-                    }
-                }
-            }
-        };
-        let mut x0 = DVector::zeros(2 * nv);
-        x0.rows_mut(0, nv).copy_from(&q0);
+        let x0 = ctx.start_state()?.clone();
+        let q0 = x0.rows(0, nv).into_owned();
         let y0 = output.value(model, &q0);
         let goal = ctx
             .experiment

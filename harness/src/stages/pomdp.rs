@@ -79,7 +79,12 @@ impl Stage for PomdpStage {
         };
         let mut data = Data::new(model);
         let dim = output.dim();
-        let start = output.eval(model, &mut data, &ctx.q_init);
+        // The waypoints are planned from the state the reachability and NLP stages start at.
+        let start = output.eval(
+            model,
+            &mut data,
+            &ctx.start_state()?.rows(0, model.nq()).into_owned(),
+        );
         let obstacles = ctx
             .experiment
             .obstacles

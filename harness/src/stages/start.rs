@@ -1,0 +1,78 @@
+//! The `start` stage: the one start state of the planning stages.
+//!
+//! The pipeline is one whole: the waypoints of the `pomdp` stage are planned from this state's
+//! output, the `reachability` stage propagates from it, and the `nlp` stage optimises from it.
+//! The experiment's `start:` chooses it:
+//!
+//! - `q_init`: `[q_init; 0]`, as given;
+//! - `balanced`: the statically balanced configuration nearest to `q_init`, at rest
+//!   (`algorithms::trajopt::balanced_start`). At the paper's `q_init` Draco's COM is 0.14 m
+//!   ahead of its sole centre, beyond `d_x = 0.1` (DESIGN.md 4), so `[q_init; 0]` cannot be held.
+//!
+//! The state is checked once, before anything expensive runs (`check_start`: limits, contact
+//! pose and velocity, an admissible torque and wrench that hold it): a start that fails is the
+//! run's `infeasible` status, and every later stage is skipped. The SRS still samples around
+//! `[q_init; 0]` (Section 4.1's `mu_x`).
+//!
+//! The stage runs when a planning stage (`pomdp`, `reachability`, `nlp`) is configured.
+//! Counters: `start_q_offset` (`|q_0 - q_init|_inf`) and the start output `start_y.<i>`.
+
+use anyhow::{Context, Result};
+use nalgebra::DVector;
+
+use super::{RunContext, Stage, StageReport};
+use crate::config::StartKind;
+use crate::records::StageStatus;
+use algorithms::trajopt::{balanced_start, check_start, BalanceSettings, StartTolerances};
+
+pub struct StartStage;
+
+impl Stage for StartStage {
+    fn name(&self) -> &'static str {
+        "start"
+    }
+
+    fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
+        let model = ctx
+            .model
+            .as_ref()
+            .context("no model: the model stage did not run")?;
+        let nv = model.nv();
+        let q0 = match ctx.experiment.start {
+            StartKind::QInit => ctx.q_init.clone(),
+            StartKind::Balanced => {
+                match balanced_start(
+                    model,
+                    &ctx.contacts,
+                    &ctx.q_init,
+                    &BalanceSettings::default(),
+                ) {
+                    Ok(b) => b.q,
+                    Err(status) => return Ok(StageReport::failed(
+                        StageStatus::Infeasible,
+                        format!(
+                            "start: no statically balanced configuration near q_init ({status:?})"
+                        ),
+                    )),
+                }
+            }
+        };
+        let mut x0 = DVector::zeros(2 * nv);
+        x0.rows_mut(0, nv).copy_from(&q0);
+        if let Err(why) = check_start(model, &ctx.contacts, &x0, &StartTolerances::default()) {
+            return Ok(StageReport::failed(
+                StageStatus::Infeasible,
+                format!("start ({}): {why}", ctx.experiment.start.name()),
+            ));
+        }
+        let mut report = StageReport::ok().counter("start_q_offset", (&q0 - &ctx.q_init).amax());
+        if let Some(output) = &ctx.output {
+            let y0 = output.eval(model, &mut robots::Data::new(model), &q0);
+            for (i, y) in y0.iter().enumerate() {
+                report = report.counter(&format!("start_y.{i}"), *y);
+            }
+        }
+        ctx.start = Some(x0);
+        Ok(report)
+    }
+}

@@ -1,0 +1,217 @@
+//! The paper's Table 1 beside ours: the stage times of the staged pipeline (SRS, POMDP,
+//! reachability, one optimal control problem per waypoint segment) against one single NLP over
+//! the whole horizon.
+//!
+//! The paper's numbers are quoted as printed (CPU seconds on its machine). Its own totals do not
+//! add up: the single NLP's total, 7887.154 s, exceeds the single NLP's 7867.151 s by 20.003 s,
+//! while SRS + POMDP alone take 44.351 s; the staged total, 839.024 s, is exactly SRS + POMDP +
+//! 11 reachability segments + 11 optimal control segments (44.351 + 232.001 + 562.672). Ours: wall seconds of each stage (2 threads), median [min, max]
+//! over the seeds of one configuration; the staged total is SRS + POMDP + reachability + the
+//! staged NLPs, the single NLP's total is its own solve. Each NLP row carries its plan's cost and
+//! whether it converged *and* passed the independent feasibility check.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use crate::records::{RunRecord, StageRecord};
+
+/// One of the paper's rows: label, CPU seconds, iterations, total.
+const PAPER: [(&str, &str, &str, &str); 5] = [
+    ("Obtaining SRS", "14.133", "1", ""),
+    ("POMDP", "30.218", "1", ""),
+    ("Reachability", "21.091 (average)", "11", "839.024"),
+    ("Optimal Control", "51.152 (average)", "11", ""),
+    ("Single NLP", "7867.151", "1", "7887.154"),
+];
+
+fn stage<'a>(run: &'a RunRecord, name: &str) -> Option<&'a StageRecord> {
+    run.stages.iter().find(|s| s.stage == name)
+}
+
+fn counter(run: &RunRecord, stage_name: &str, key: &str) -> Option<f64> {
+    stage(run, stage_name).and_then(|s| s.counters.get(key).copied())
+}
+
+fn metric(run: &RunRecord, stage_name: &str, key: &str) -> Option<f64> {
+    stage(run, stage_name).and_then(|s| s.metrics.get(key).copied())
+}
+
+/// `median [min, max]` of the values that exist, or `-`.
+fn spread(values: impl IntoIterator<Item = Option<f64>>, digits: usize) -> String {
+    let mut v: Vec<f64> = values.into_iter().flatten().collect();
+    if v.is_empty() {
+        return "-".into();
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    let median = if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    };
+    if n == 1 {
+        format!("{median:.digits$}")
+    } else {
+        format!(
+            "{median:.digits$} [{:.digits$}, {:.digits$}]",
+            v[0],
+            v[n - 1]
+        )
+    }
+}
+
+/// Per run, the values of the Table 1 rows.
+struct Table1Run {
+    srs: Option<f64>,
+    pomdp: Option<f64>,
+    reach_total: Option<f64>,
+    reach_segments: Option<f64>,
+    staged_total: Option<f64>,
+    staged_segments: Option<f64>,
+    staged_cost: Option<f64>,
+    staged_ok: Option<f64>,
+    single: Option<f64>,
+    single_cost: Option<f64>,
+    single_ok: Option<f64>,
+}
+
+impl Table1Run {
+    fn of(run: &RunRecord) -> Self {
+        let wall = |name: &str| stage(run, name).map(|s| s.wall_s);
+        Self {
+            srs: wall("srs"),
+            pomdp: wall("pomdp"),
+            reach_total: wall("reachability"),
+            reach_segments: stage(run, "reachability")
+                .map(|_| counter(run, "reachability", "segments").unwrap_or(1.0)),
+            staged_total: metric(run, "nlp", "staged_seconds"),
+            staged_segments: counter(run, "nlp", "staged_segments"),
+            staged_cost: counter(run, "nlp", "staged_cost"),
+            staged_ok: counter(run, "nlp", "staged_converged"),
+            single: metric(run, "nlp", "single_seconds"),
+            single_cost: counter(run, "nlp", "single_cost"),
+            single_ok: counter(run, "nlp", "single_converged"),
+        }
+    }
+
+    fn per_segment(total: Option<f64>, segments: Option<f64>) -> Option<f64> {
+        Some(total? / segments?.max(1.0))
+    }
+
+    /// SRS + POMDP + reachability + the staged NLPs (the stages that ran).
+    fn pipeline(&self) -> Option<f64> {
+        let nlp = self.staged_total?;
+        Some(
+            nlp + self.srs.unwrap_or(0.0)
+                + self.pomdp.unwrap_or(0.0)
+                + self.reach_total.unwrap_or(0.0),
+        )
+    }
+}
+
+/// The Table 1 view of every configuration whose runs compared a staged and a single plan
+/// (`stages.nlp.plan: compare`); `None` when there is none.
+pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
+    let mut groups: BTreeMap<(String, String), Vec<&RunRecord>> = BTreeMap::new();
+    for (_, r) in records {
+        if counter(r, "nlp", "staged_segments").is_some()
+            && counter(r, "nlp", "single_segments").is_some()
+        {
+            groups
+                .entry((r.experiment.clone(), r.config_id.clone()))
+                .or_default()
+                .push(r);
+        }
+    }
+    if groups.is_empty() {
+        return None;
+    }
+    let mut out = String::new();
+    for ((experiment, config), runs) in groups {
+        let rows: Vec<Table1Run> = runs.iter().map(|r| Table1Run::of(r)).collect();
+        let col =
+            |f: &dyn Fn(&Table1Run) -> Option<f64>, digits| spread(rows.iter().map(f), digits);
+        let ok = |f: &dyn Fn(&Table1Run) -> Option<f64>| {
+            let n = rows.iter().filter(|r| f(r) == Some(1.0)).count();
+            format!("{n}/{}", rows.len())
+        };
+        let _ = writeln!(
+            out,
+            "\n## Table 1: {experiment} (config {config}, {} seed{})\n",
+            rows.len(),
+            if rows.len() == 1 { "" } else { "s" }
+        );
+        out.push_str("| row | paper: CPU s | paper: iter. | paper: total s | ours: wall s | ours: iter. | ours: total s | cost | converged and verified |\n");
+        out.push_str("|---|---|---|---|---|---|---|---|---|\n");
+        let ours: [(String, String, String, String, String); 5] = [
+            (
+                col(&|r| r.srs, 3),
+                "1".into(),
+                String::new(),
+                "-".into(),
+                "-".into(),
+            ),
+            (
+                col(&|r| r.pomdp, 3),
+                "1".into(),
+                String::new(),
+                "-".into(),
+                "-".into(),
+            ),
+            (
+                format!(
+                    "{} (average)",
+                    col(
+                        &|r| Table1Run::per_segment(r.reach_total, r.reach_segments),
+                        3
+                    )
+                ),
+                col(&|r| r.reach_segments, 0),
+                col(&|r| r.pipeline(), 3),
+                "-".into(),
+                "-".into(),
+            ),
+            (
+                format!(
+                    "{} (average)",
+                    col(
+                        &|r| Table1Run::per_segment(r.staged_total, r.staged_segments),
+                        3
+                    )
+                ),
+                col(&|r| r.staged_segments, 0),
+                String::new(),
+                col(&|r| r.staged_cost, 4),
+                ok(&|r| r.staged_ok),
+            ),
+            (
+                col(&|r| r.single, 3),
+                "1".into(),
+                col(&|r| r.single, 3),
+                col(&|r| r.single_cost, 4),
+                ok(&|r| r.single_ok),
+            ),
+        ];
+        for ((label, cpu, iter, total), (wall, n, our_total, cost, conv)) in PAPER.iter().zip(&ours)
+        {
+            let _ = writeln!(
+                out,
+                "| {label} | {cpu} | {iter} | {total} | {wall} | {n} | {our_total} | {cost} | {conv} |"
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\nSingle over staged: paper 7887.154 / 839.024 = 9.40 (its caption: 10.66 %); ours: whole \
+             pipeline {}, NLPs alone {}.",
+            col(&|r| Some(r.single? / r.pipeline()?), 3),
+            col(&|r| Some(r.single? / r.staged_total?), 3)
+        );
+        out.push_str(
+            "The paper's totals do not add up: 7887.154 - 7867.151 = 20.0 s for the single NLP's \
+             other stages, while SRS + POMDP = 44.35 s. Paper: CPU seconds on its machine; ours: \
+             wall seconds on this one.\n",
+        );
+    }
+    Some(out)
+}
