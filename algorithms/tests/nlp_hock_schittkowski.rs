@@ -1045,3 +1045,72 @@ fn ipopt_solves_from_several_threads_at_once() {
         assert!((f - 17.0140173).abs() < 1e-6, "{f}");
     }
 }
+
+/// The finite-difference wrapper on HS71 (a dense 2 x 4 Jacobian): its gradient and Jacobian
+/// against the hand-written ones, then solves with central-differenced first derivatives (exact
+/// and L-BFGS Hessians, every backend) against the published optimum.
+#[test]
+fn hs071_with_finite_differences() {
+    use algorithms::nlp::{
+        solve_with, Colouring, DerivativeStrategy, Derivatives, FdScheme, FiniteDifferenceSettings,
+        FiniteDifferences,
+    };
+    let x = [1.3, 4.2, 3.7, 1.9];
+    let mut exact = problem_hs071();
+    let (mut grad, mut jac) = (vec![0.0; 4], vec![0.0; 8]);
+    exact.gradient(&x, &mut grad);
+    exact.jacobian_values(&x, &mut jac);
+    for (scheme, tol) in [(FdScheme::Forward, 1e-6), (FdScheme::Central, 1e-9)] {
+        for colouring in [Colouring::CurtisPowellReid, Colouring::PerColumn] {
+            let fd_settings = FiniteDifferenceSettings {
+                scheme,
+                colouring,
+                ..FiniteDifferenceSettings::default()
+            };
+            let mut inner = problem_hs071();
+            let mut fd = FiniteDifferences::new(&mut inner, fd_settings.clone());
+            // A dense Jacobian: every column shares a row with every other.
+            assert_eq!(fd.groups().groups.len(), 4);
+            let (mut g_fd, mut j_fd) = (vec![0.0; 4], vec![0.0; 8]);
+            fd.gradient(&x, &mut g_fd);
+            fd.jacobian_values(&x, &mut j_fd);
+            for (a, b) in g_fd.iter().zip(&grad).chain(j_fd.iter().zip(&jac)) {
+                assert!(
+                    (a - b).abs() <= tol * b.abs().max(1.0),
+                    "{scheme:?} {colouring:?}: {a} vs {b}"
+                );
+            }
+            let counts = fd.counts();
+            let per_group = if scheme == FdScheme::Central { 2 } else { 1 };
+            assert_eq!(counts.constraints, 4 * per_group);
+            assert_eq!(counts.objective, 4 * per_group);
+            // Solves with central differences only: with forward ones (error ~1e-7 here) the
+            // pure-Rust interior point stalls short of the 1e-8 tolerance.
+            if scheme == FdScheme::Forward {
+                continue;
+            }
+            for mode in [HessianMode::Exact, HessianMode::LimitedMemory] {
+                for mut solver in backends(mode) {
+                    let mut p = problem_hs071();
+                    let strategy = DerivativeStrategy {
+                        derivatives: Derivatives::FiniteDifferences,
+                        finite_differences: fd_settings.clone(),
+                        ..DerivativeStrategy::default()
+                    };
+                    let sol = solve_with(solver.as_mut(), &mut p, &strategy).unwrap();
+                    let label = format!("{} {scheme:?} {colouring:?} {mode:?}", solver.name());
+                    assert_eq!(sol.status, NlpStatus::Converged, "{label}: {}", sol.message);
+                    assert!(
+                        (sol.objective - 17.0140173).abs() <= 1e-6 * 17.0,
+                        "{label}: {}",
+                        sol.objective
+                    );
+                    let x_star = [1.0, 4.742999637, 3.821149984, 1.379408291];
+                    for (a, b) in sol.x.iter().zip(&x_star) {
+                        assert!((a - b).abs() <= 1e-5, "{label}: x {:?}", sol.x);
+                    }
+                }
+            }
+        }
+    }
+}

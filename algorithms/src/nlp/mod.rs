@@ -70,7 +70,15 @@
 //! [`HessianMode::LimitedMemory`] replaces `W` by a compact L-BFGS matrix
 //! `xi I - U M^{-1} U^T`, and the KKT system is solved through the Sherman-Morrison-Woodbury
 //! formula on top of the same sparse factorisation.
+//!
+//! # Derivative strategies
+//!
+//! [`solve_with`] applies a [`DerivativeStrategy`] between a problem and any backend: finite
+//! differences of the first derivatives ([`FiniteDifferences`], with or without a
+//! Curtis-Powell-Reid colouring) and dense patterns ([`DensePattern`]); see
+//! [`finite_difference`]. They are the settings of the solver study of issue 11.
 
+pub mod finite_difference;
 pub mod ipm;
 #[cfg(feature = "ipopt")]
 pub mod ipopt;
@@ -80,6 +88,10 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
+pub use finite_difference::{
+    Colouring, ColumnGroups, DensePattern, Derivatives, FdCounts, FdScheme,
+    FiniteDifferenceSettings, FiniteDifferences, GradientSource, PatternMode,
+};
 pub use ipm::InteriorPoint;
 #[cfg(feature = "ipopt")]
 pub use ipopt::Ipopt;
@@ -391,5 +403,38 @@ pub trait NlpSolver {
             problem,
             x: &start.x,
         })
+    }
+}
+
+/// How a solver sees a problem's derivatives (see [`finite_difference`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DerivativeStrategy {
+    /// Exact first derivatives or finite differences.
+    pub derivatives: Derivatives,
+    /// The finite differences' settings (used with [`Derivatives::FiniteDifferences`]).
+    pub finite_differences: FiniteDifferenceSettings,
+    /// Sparse or dense patterns.
+    pub pattern: PatternMode,
+}
+
+/// Solves `problem` with `solver` through the wrappers of `strategy` (finite differences
+/// innermost, then the dense patterns), from the problem's initial point.
+pub fn solve_with(
+    solver: &mut dyn NlpSolver,
+    problem: &mut dyn NlpProblem,
+    strategy: &DerivativeStrategy,
+) -> Result<NlpSolution, NlpError> {
+    strategy.finite_differences.validate()?;
+    let mut fd;
+    let inner: &mut dyn NlpProblem = match strategy.derivatives {
+        Derivatives::Exact => problem,
+        Derivatives::FiniteDifferences => {
+            fd = FiniteDifferences::new(problem, strategy.finite_differences.clone());
+            &mut fd
+        }
+    };
+    match strategy.pattern {
+        PatternMode::Sparse => solver.solve(inner),
+        PatternMode::Dense => solver.solve(&mut DensePattern::new(inner)),
     }
 }

@@ -102,6 +102,13 @@
 //! did not converge on a 30-interval Draco segment in 1000 iterations; with the exact Hessian it
 //! converges in 19.
 //!
+//! For the solver study of issue 11, [`TrajoptSettings::derivatives`],
+//! [`TrajoptSettings::finite_differences`] and [`TrajoptSettings::pattern`] replace these
+//! derivatives, where [`solve_segment`] calls the solver, by finite differences of the
+//! constraints and objective (Curtis-Powell-Reid coloured or per column) and/or declare dense
+//! patterns ([`crate::nlp::finite_difference`], `examples/solver_study.rs`). The default is the
+//! exact sparse derivatives above.
+//!
 //! # Start states
 //!
 //! [`check_start`] checks every start before optimising and returns a [`StartCheck`] error for
@@ -132,7 +139,10 @@ pub use start::{
     StartCheck, StartTolerances, WrenchSplit,
 };
 
-use crate::nlp::{HessianMode, NlpError, NlpProblem, NlpSettings, NlpSolver, NlpStatus};
+use crate::nlp::{
+    solve_with, DerivativeStrategy, Derivatives, FiniteDifferenceSettings, HessianMode, NlpError,
+    NlpProblem, NlpSettings, NlpSolver, NlpStatus, PatternMode,
+};
 
 /// A weighting matrix: a scalar times the identity, or a diagonal.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -241,6 +251,16 @@ pub struct TrajoptSettings {
     pub initial_guess: InitialGuess,
     /// Passed to the NLP solver.
     pub nlp: NlpSettings,
+    /// Where the solver's first derivatives come from (`exact`, the default, or
+    /// `finite_differences`; see [`crate::nlp::finite_difference`]). The Hessian is chosen by
+    /// `nlp.hessian`.
+    pub derivatives: Derivatives,
+    /// The finite differences' scheme, colouring, gradient and step (with
+    /// `derivatives: finite_differences`).
+    pub finite_differences: FiniteDifferenceSettings,
+    /// `sparse` (the default) or `dense`: whether the solver sees the transcription's sparse
+    /// patterns or full ones (what a solver that ignores sparsity pays).
+    pub pattern: PatternMode,
 }
 
 impl Default for TrajoptSettings {
@@ -263,6 +283,9 @@ impl Default for TrajoptSettings {
                 lbfgs_memory: 10,
                 print_level: 0,
             },
+            derivatives: Derivatives::Exact,
+            finite_differences: FiniteDifferenceSettings::default(),
+            pattern: PatternMode::Sparse,
         }
     }
 }
@@ -302,7 +325,19 @@ impl TrajoptSettings {
                 )));
             }
         }
+        self.finite_differences
+            .validate()
+            .map_err(TrajoptError::Nlp)?;
         self.nlp.validate().map_err(TrajoptError::Nlp)
+    }
+
+    /// The derivative strategy the solver is called with ([`crate::nlp::solve_with`]).
+    pub fn derivative_strategy(&self) -> DerivativeStrategy {
+        DerivativeStrategy {
+            derivatives: self.derivatives,
+            finite_differences: self.finite_differences.clone(),
+            pattern: self.pattern,
+        }
     }
 
     /// [`Self::validate`] plus the lengths of diagonal weights.
@@ -488,7 +523,7 @@ pub fn solve_segment(
     let guess = initial_guess(model, contacts, output, x0, target, settings);
     let mut problem = SegmentProblem::new(model, contacts, output, x0, target, settings, guess);
     let size = (problem.num_variables(), problem.num_constraints());
-    let sol = solver.solve(&mut problem)?;
+    let sol = solve_with(solver, &mut problem, &settings.derivative_strategy())?;
     let l = problem.layout;
     let x = &sol.x;
     let mut data = Data::<f64>::new(model);
