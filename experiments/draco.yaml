@@ -41,6 +41,14 @@ stages:
   pomdp:
     eps_y: 0.019
     max_reach_tests_per_cell: 256
+  reachability:
+    mode: boundary
+    steps: 50
+    dt: 0.001
+    inputs_per_state: 100000
+    max_propagations_per_step: 20000
+    input_std_fraction: 0.1
+    keep_outputs_per_step: 1000
   nlp:
     backend: interior_point
     plan: compare
@@ -96,6 +104,27 @@ provenance:
   stages.pomdp.max_reach_tests_per_cell:
     source: chosen
     note: "Eq. 24's reach fraction per cell and action from an evenly strided subset of 256 of the cell's ~6000 samples (all samples: 252,946 tests and 0.99 s; 256: 62,341 tests, 0.3 s, the same 42 nodes, 7 waypoints and value)"
+  stages.reachability.mode:
+    source: paper
+    note: "Algorithm 1: boundary-state propagation between consecutive waypoints (Section 6.5)"
+  stages.reachability.steps:
+    source: paper
+    note: "Section 8.1: R_y([0, 0.05], x_0) with dt = 0.001 per segment"
+  stages.reachability.dt:
+    source: paper
+    note: "Section 8.1: dt = 0.001"
+  stages.reachability.inputs_per_state:
+    source: paper
+    note: "Section 8.1: 1e5 input samples"
+  stages.reachability.max_propagations_per_step:
+    source: chosen
+    note: "At most 2e4 propagations per step (N_u / N_b inputs per boundary state), to keep the main job short"
+  stages.reachability.input_std_fraction:
+    source: chosen
+    note: "The paper gives no Sigma_u: 20 N m around the holding torques, clipped"
+  stages.reachability.keep_outputs_per_step:
+    source: chosen
+    note: "1000 outputs recorded per step (all boundary ones)"
   stages.nlp.plan:
     source: paper
     note: "Table 1: the staged pipeline (Algorithm 2, one NLP per waypoint) against one single NLP over the whole horizon (knots x waypoints intervals)"

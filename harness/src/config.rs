@@ -254,6 +254,9 @@ pub struct StagesConfig {
     /// The waypoint POMDP (Section 5).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pomdp: Option<algorithms::waypoints::WaypointSettings>,
+    /// Reachability (Section 6): full or boundary propagation, or epsilon-RandUP.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reachability: Option<algorithms::reachability::ReachabilitySettings>,
     /// Trajectory optimisation (Section 7).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nlp: Option<crate::stages::nlp::NlpStageConfig>,
@@ -262,7 +265,7 @@ pub struct StagesConfig {
 impl StagesConfig {
     /// Whether a planning stage (which starts from the `start` stage's state) is configured.
     pub fn plans(&self) -> bool {
-        self.pomdp.is_some() || self.nlp.is_some()
+        self.pomdp.is_some() || self.reachability.is_some() || self.nlp.is_some()
     }
 }
 

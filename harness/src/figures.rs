@@ -7,6 +7,11 @@
 //!   `f_y(q_init)`, the goal and the obstacles; the state histograms before and after the
 //!   projection (densities, so that the two shapes compare).
 //! - `fig5a.png` (Fig. 5(a)): the POMDP nodes (cells), the obstacles and the waypoint sequence.
+//! - `fig5b.png` (Fig. 5(b)): the reachable outputs growing over time (coloured by time), with
+//!   the hulls of every fifth step and the waypoint cells.
+//! - `fig6.png` (Fig. 6): the reachability computation time against the number of steps for
+//!   the run's mode, per segment, with the stop point of a full propagation that hit its
+//!   memory budget (`scripts/plot_fig6.py` aggregates seeds and modes).
 //! - `fig5cd.png` (Fig. 5(c)-(d)): the optimised output path through the targets, and the joint
 //!   positions over time.
 //!
@@ -492,6 +497,170 @@ fn fig5cd(ctx: &RunContext, path: &Path) -> Result<()> {
     root.present().map_err(err)
 }
 
+/// A colour from blue (`f = 0`) to red (`f = 1`).
+fn ramp(f: f64) -> RGBColor {
+    let f = f.clamp(0.0, 1.0);
+    RGBColor((40.0 + 200.0 * f) as u8, 60, (230.0 - 190.0 * f) as u8)
+}
+
+/// Fig. 6 from the `reachability` stage: the cumulative computation time against the number of
+/// steps, per segment, with the stop point of a propagation that hit its memory budget.
+fn fig6(ctx: &RunContext, path: &Path) -> Result<()> {
+    let Some(run) = &ctx.reachability else {
+        return Ok(());
+    };
+    let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let curves: Vec<Vec<(f64, f64)>> = run
+        .segments
+        .iter()
+        .map(|g| {
+            let mut t = 0.0;
+            std::iter::once((0.0, 0.0))
+                .chain(g.result.stats.iter().map(|s| {
+                    t += s.seconds;
+                    (s.iteration as f64, t)
+                }))
+                .collect()
+        })
+        .collect();
+    let all = || curves.iter().flatten();
+    let x_hi = all().map(|p| p.0).fold(1.0, f64::max);
+    let y_hi = all().map(|p| p.1).fold(1e-6, f64::max);
+    let mut chart = axes(
+        &root,
+        &format!(
+            "Fig. 6: {} propagation, dt = {} s ({} segment{})",
+            run.mode,
+            run.dt,
+            run.segments.len(),
+            if run.segments.len() == 1 { "" } else { "s" }
+        ),
+        0.0..x_hi * 1.05,
+        0.0..y_hi * 1.1,
+        ("number of steps", "computation time (s)"),
+    )?;
+    for (k, c) in curves.iter().enumerate() {
+        let color = Palette99::pick(k).to_rgba();
+        let series = chart
+            .draw_series(LineSeries::new(c.clone(), color.stroke_width(2)))
+            .map_err(err)?;
+        if k < 8 {
+            series
+                .label(format!("segment {k}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+    }
+    for (g, c) in run.segments.iter().zip(&curves) {
+        if let algorithms::reachability::ReachStatus::MemoryBudget { step, bytes_needed } =
+            g.result.status
+        {
+            let p = c.last().copied().unwrap_or((0.0, 0.0));
+            marker(
+                &mut chart,
+                p,
+                &format!(
+                    "memory budget: stopped after step {step} (next: {:.0} MiB)",
+                    bytes_needed as f64 / 1048576.0
+                ),
+                OBSTACLE,
+            )?;
+        }
+    }
+    legend(&mut chart)?;
+    root.present().map_err(err)
+}
+
+/// Fig. 5(b) from the `reachability` stage: the reached outputs coloured by time (blue to
+/// red), with the hull of every fifth step and the waypoint cells.
+fn fig5b(ctx: &RunContext, path: &Path) -> Result<()> {
+    let Some(run) = &ctx.reachability else {
+        return Ok(());
+    };
+    let Some(first) = run.segments.first() else {
+        return Ok(());
+    };
+    let (a, b) = plane(first.result.reached.ny);
+    let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let total: usize = run.segments.iter().map(|g| g.result.reached.len()).sum();
+    let stride = total.div_ceil(MAX_POINTS).max(1);
+    let t_end: f64 = run
+        .segments
+        .iter()
+        .map(|g| g.result.last_step() as f64 * run.dt)
+        .sum::<f64>()
+        .max(run.dt);
+    let mut shown: Vec<((f64, f64), f64)> = Vec::new();
+    let mut offset = 0.0;
+    for g in &run.segments {
+        let r = &g.result.reached;
+        for i in (0..r.len()).step_by(stride) {
+            let y = r.output(i);
+            shown.push(((y[a], y[b]), offset + r.step[i] as f64 * run.dt));
+        }
+        offset += g.result.last_step() as f64 * run.dt;
+    }
+    let e = ctx.cell_half_size;
+    let cells = ctx
+        .waypoints
+        .iter()
+        .flat_map(|c| [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)]);
+    let pts: Vec<(f64, f64)> = shown.iter().map(|p| p.0).chain(cells).collect();
+    let mut chart = axes(
+        &root,
+        &format!(
+            "Fig. 5(b): reachable outputs over {:.3} s ({} mode, {} drawn)",
+            t_end,
+            run.mode,
+            shown.len()
+        ),
+        range(pts.iter().map(|p| p.0)),
+        range(pts.iter().map(|p| p.1)),
+        (&output_label(ctx, a), &output_label(ctx, b)),
+    )?;
+    draw_obstacles(&mut chart, &ctx.experiment.obstacles, (a, b))?;
+    if e > 0.0 {
+        chart
+            .draw_series(
+                ctx.waypoints
+                    .iter()
+                    .map(|c| cell(c, e, (a, b), PATH.mix(0.25).filled())),
+            )
+            .map_err(err)?;
+    }
+    chart
+        .draw_series(
+            shown
+                .iter()
+                .map(|&(p, t)| Circle::new(p, 1, ramp(t / t_end).mix(0.5).filled())),
+        )
+        .map_err(err)?
+        .label("reached outputs (blue: early, red: late)")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, ramp(0.5).filled()));
+    if first.result.reached.ny == 2 {
+        let mut offset = 0.0;
+        for g in &run.segments {
+            let last = g.result.last_step();
+            for k in (5..=last).step_by(5) {
+                let t = offset + k as f64 * run.dt;
+                for ring in g.result.hull(Some(k)).rings() {
+                    let line: Vec<(f64, f64)> = ring.iter().map(|p| (p[a], p[b])).collect();
+                    chart
+                        .draw_series(std::iter::once(PathElement::new(
+                            line,
+                            ramp(t / t_end).stroke_width(1),
+                        )))
+                        .map_err(err)?;
+                }
+            }
+            offset += last as f64 * run.dt;
+        }
+    }
+    legend(&mut chart)?;
+    root.present().map_err(err)
+}
+
 /// Draws every figure that the run's stages produced data for; returns the files written.
 pub fn draw(ctx: &RunContext) -> Result<Vec<String>> {
     register_font();
@@ -523,6 +692,8 @@ pub fn draw(ctx: &RunContext) -> Result<Vec<String>> {
     one("fig5a.png", !ctx.pomdp_nodes.is_empty(), &|p| {
         fig5a(ctx, &plan_start, p)
     })?;
+    one("fig5b.png", ctx.reachability.is_some(), &|p| fig5b(ctx, p))?;
+    one("fig6.png", ctx.reachability.is_some(), &|p| fig6(ctx, p))?;
     one("fig5cd.png", ctx.trajectory.is_some(), &|p| fig5cd(ctx, p))?;
     Ok(written)
 }

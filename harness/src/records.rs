@@ -13,7 +13,7 @@
 //! | `seed` | uint64 | the run's seed |
 //! | `stage` | string | stage name, in pipeline order |
 //! | `stage_index` | uint32 | position of the stage in the run |
-//! | `status` | string | `ok`, `infeasible`, `unreachable`, `solver_failure`, `out_of_budget`, `error`, `skipped` |
+//! | `status` | string | `ok`, `infeasible`, `unreachable`, `solver_failure`, `out_of_budget`, `memory_budget`, `error`, `skipped` |
 //! | `message` | string (null) | why a stage did not succeed |
 //! | `wall_s`, `cpu_s` | float64 | wall-clock and process CPU seconds |
 //! | `peak_heap_bytes` | uint64 (null) | heap high-water mark above the stage's start (null with `--jobs > 1`) |
@@ -39,7 +39,10 @@ pub enum StageStatus {
     Infeasible,
     Unreachable,
     SolverFailure,
+    /// A time or iteration budget ran out.
     OutOfBudget,
+    /// A memory budget stopped the stage cleanly (full reachability propagation, Fig. 6).
+    MemoryBudget,
     /// The stage returned an error or panicked.
     Error,
     /// A previous stage did not succeed.
@@ -54,6 +57,7 @@ impl StageStatus {
             StageStatus::Unreachable => "unreachable",
             StageStatus::SolverFailure => "solver_failure",
             StageStatus::OutOfBudget => "out_of_budget",
+            StageStatus::MemoryBudget => "memory_budget",
             StageStatus::Error => "error",
             StageStatus::Skipped => "skipped",
         }

@@ -198,6 +198,7 @@ fn execute_run(
             waypoints: Vec::new(),
             pomdp_nodes: Vec::new(),
             cell_half_size: 0.0,
+            reachability: None,
             trajectory: None,
         };
         let stages = run_stages(&mut ctx, exclusive);

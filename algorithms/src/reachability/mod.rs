@@ -36,7 +36,11 @@
 //! is where the extremes of the reachable set come from). The paper gives neither moment:
 //! `mu_u` defaults to the torques that hold the start state ([`InputMean::Hold`]: the static
 //! wrench split, `crate::trajopt::wrench_split`, at the segment's first start state) and
-//! `Sigma_u = diag((input_std_fraction * effort)^2)`, fraction 0.5 (a choice). Every input has its
+//! `Sigma_u = diag((input_std_fraction * effort)^2)`. The default fraction 1 (a choice) puts
+//! about 16 % of each coordinate on each face of the input box, which the point mass needs to
+//! reach its corners (coverage 0.87 at fraction 0.5 with N_u = 1000, 0.998 at 1); on Draco a
+//! spread of the whole 200 N m limit puts ~96 % of the inputs outside the CWC, and its
+//! experiments use 0.1 (20 N m, ~50 % feasible). Every input has its
 //! own random stream: `ChaCha8` seeded with a hash of `(seed, step, state index)`, stream = the
 //! input chunk's index, so the result does not depend on the number of threads (work units are
 //! `(state, input chunk)` pairs, collected in order).

@@ -16,6 +16,7 @@ pub mod ellipsoid;
 pub mod model;
 pub mod nlp;
 pub mod pomdp;
+pub mod reachability;
 pub mod srs;
 pub mod start;
 
@@ -79,6 +80,8 @@ pub struct RunContext<'a> {
     /// Set by the `pomdp` stage: every node's cell centre, and the cell half-size `eps_y`.
     pub pomdp_nodes: Vec<Vec<f64>>,
     pub cell_half_size: f64,
+    /// Set by the `reachability` stage.
+    pub reachability: Option<reachability::ReachabilityRun>,
     /// Set by the `nlp` stage.
     pub trajectory: Option<nlp::Trajectory>,
 }
@@ -117,6 +120,11 @@ pub fn pipeline(experiment: &Experiment) -> Vec<Box<dyn Stage>> {
     }
     if let Some(settings) = &s.pomdp {
         stages.push(Box::new(pomdp::PomdpStage::new(settings.clone())));
+    }
+    if let Some(settings) = &s.reachability {
+        stages.push(Box::new(reachability::ReachabilityStage::new(
+            settings.clone(),
+        )));
     }
     if let Some(settings) = &s.nlp {
         stages.push(Box::new(nlp::NlpStage::new(settings.clone())));

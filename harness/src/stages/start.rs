@@ -48,12 +48,14 @@ impl Stage for StartStage {
                     &BalanceSettings::default(),
                 ) {
                     Ok(b) => b.q,
-                    Err(status) => return Ok(StageReport::failed(
-                        StageStatus::Infeasible,
-                        format!(
+                    Err(status) => {
+                        return Ok(StageReport::failed(
+                            StageStatus::Infeasible,
+                            format!(
                             "start: no statically balanced configuration near q_init ({status:?})"
                         ),
-                    )),
+                        ))
+                    }
                 }
             }
         };
