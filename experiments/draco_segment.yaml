@@ -1,10 +1,10 @@
 # One trajectory segment of the one-leg Draco (paper Section 7, eq. 36): 50 intervals of
-# 10 ms from the statically balanced start toward a target 3 cm ahead of the start's output.
+# 10 ms from the statically balanced start toward a target 3 cm above the start's output.
 # Every value is tagged in `provenance:` as the paper's or as chosen here.
 experiment: draco_segment
 description: >
   One-leg Draco (Lee, Bakolas, Sentis, Section 8.1): one contact-constrained segment by direct
-  transcription, from the balanced start near q_init toward an output 3 cm ahead.
+  transcription, from the balanced start near q_init toward an output 3 cm above.
 robot:
   name: draco_one_leg
   q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
@@ -22,7 +22,7 @@ stages:
     backend: interior_point
     plan: segment
     start: balanced
-    target_offset: [0.03, 0.0]
+    target_offset: [0.0, 0.03]
     trajopt:
       knots: 50
       dt: 0.01
@@ -52,7 +52,7 @@ provenance:
     note: "The nearest statically balanced configuration at rest (algorithms::trajopt::balanced_start)"
   stages.nlp.target_offset:
     source: chosen
-    note: "Issue 6: targets 2-5 cm away; the paper's segments end at POMDP waypoint cells"
+    note: "Issue 6: targets 2-5 cm away; the paper's segments end at POMDP waypoint cells. Upward (issue 11): the balanced start has its COM 1 cm behind the toe, so an output 3 cm ahead cannot be held and a segment that ends at rest there is infeasible"
   stages.nlp.trajopt.knots:
     source: chosen
     note: "50 intervals (0.5 s); the paper does not give its segment length"

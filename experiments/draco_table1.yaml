@@ -46,6 +46,7 @@ stages:
     trajopt:
       knots: 30
       dt: 0.01
+      end: rest
       contact:
         chained_velocity_tolerance: 0.2
 seeds: [0]
@@ -70,7 +71,7 @@ provenance:
     note: "10 cm above and 3 cm behind the start's output, inside the balanced Draco's reach; the paper's [0.51, 0.52] is not (see experiments/draco.yaml)"
   obstacles:
     source: chosen
-    note: "One shelf between start and goal, so that the waypoints detour"
+    note: "One shelf between start and goal, so that the waypoints detour; both NLPs keep every knot outside it (algorithms::trajopt obstacle rows: a super-ellipse of exponent 8 through the corners of the shelf grown by 2 mm) and verify checks the chords between knots against the exact box"
   sampling.variance_q:
     source: paper
     note: "Section 8.1: Sigma_x = diag(pi 1_6, 2 pi 1_6)"
@@ -107,6 +108,9 @@ provenance:
   stages.nlp.trajopt.knots:
     source: chosen
     note: "30 intervals (0.3 s) per segment for 2 cm waypoint steps; the paper gives no segment length"
+  stages.nlp.trajopt.end:
+    source: chosen
+    note: "Every segment ends at rest and holdable (qd_N = 0, a final torque and wrench in static equilibrium inside the CWC and torque limits; issue 11): the paper leaves the final state free, and a staged segment then hands momentum to the next. Each staged segment starts at rest"
   stages.nlp.trajopt.dt:
     source: paper
     note: "Fig. 6: discretisation step 0.01 s"

@@ -52,6 +52,7 @@ fn bench(c: &mut Criterion) {
                     &model,
                     &contacts,
                     &output,
+                    &[],
                     &x0,
                     &target,
                     &settings,

@@ -7,10 +7,12 @@
 
 use algorithms::nlp::{InteriorPoint, NlpProblem, NlpStatus};
 use algorithms::trajopt::{
-    balanced_start, check_start, initial_guess, solve_segment, solve_single, solve_staged,
-    BalanceSettings, ContactRule, OutputMap, SegmentProblem, SegmentResult, StartCheck,
-    StartTolerances, TrajoptError, TrajoptSettings,
+    balanced_start, check_start, initial_guess, solve_segment, solve_single, solve_staged, verify,
+    BalanceSettings, ContactRule, EndCondition, InitialGuess, ObstacleRule, OutputMap,
+    SegmentProblem, SegmentResult, StartCheck, StartTolerances, TrajoptError, TrajoptSettings,
+    VerifyTolerances,
 };
+use algorithms::waypoints::Obstacle;
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -85,6 +87,7 @@ fn q_init_at_rest_is_an_infeasible_start_not_a_solver_failure() {
         &d.model,
         &d.contacts,
         &d.output,
+        &[],
         &x0,
         &target,
         &TrajoptSettings::default(),
@@ -145,36 +148,61 @@ fn balanced_start_is_in_static_equilibrium_inside_the_cwc() {
 
 #[test]
 fn transcription_jacobian_matches_central_differences() {
-    for terminal_velocity in [false, true] {
-        derivatives_match_central_differences(terminal_velocity);
+    for (end, terminal_velocity) in [
+        (EndCondition::Free, false),
+        (EndCondition::Free, true),
+        (EndCondition::Rest, false),
+    ] {
+        derivatives_match_central_differences(end, terminal_velocity);
     }
 }
 
-fn derivatives_match_central_differences(terminal_velocity: bool) {
+/// A box and a ball a few centimetres from the start's output, so that the obstacle rows of
+/// the perturbed knots have nonzero curvature.
+fn nearby_obstacles(y0: &DVector<f64>) -> Vec<Obstacle> {
+    vec![
+        Obstacle::Box {
+            name: "box".into(),
+            min: vec![y0[0] + 0.01, y0[1] - 0.02],
+            max: vec![y0[0] + 0.03, y0[1] + 0.005],
+        },
+        Obstacle::Ball {
+            name: "ball".into(),
+            centre: vec![y0[0] - 0.02, y0[1] + 0.03],
+            radius: 0.015,
+        },
+    ]
+}
+
+fn derivatives_match_central_differences(end: EndCondition, terminal_velocity: bool) {
     let d = draco();
     let x0 = balanced(&d);
     let settings = TrajoptSettings {
         knots: 4,
         terminal_tolerance: Some(1e-3),
         q_v: algorithms::trajopt::Weight::Scalar(3.0),
+        end,
         contact: ContactRule {
             terminal_velocity,
             ..ContactRule::default()
         },
         ..TrajoptSettings::default()
     };
-    let target =
-        d.output.value(&d.model, &x0.rows(0, 6).into_owned()) + DVector::from_vec(vec![0.02, 0.01]);
+    let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
+    let target = &y0 + DVector::from_vec(vec![0.02, 0.01]);
     let guess = initial_guess(&d.model, &d.contacts, &d.output, &x0, &target, &settings);
-    let mut p = SegmentProblem::new(
+    let obstacles = nearby_obstacles(&y0);
+    let mut p = SegmentProblem::with_obstacles(
         &d.model,
         &d.contacts,
         &d.output,
+        &obstacles,
         &x0,
         &target,
         &settings,
         guess.clone(),
-    );
+    )
+    .unwrap();
     let (n, m) = (p.num_variables(), p.num_constraints());
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let x: Vec<f64> = guess
@@ -256,8 +284,8 @@ fn derivatives_match_central_differences(terminal_velocity: bool) {
     }
     assert!(herr < 1e-5, "hessian error {herr}");
     eprintln!(
-        "terminal velocity {terminal_velocity}: derivative errors: jacobian {max_err:.2e}, \
-         gradient {gerr:.2e}, hessian {herr:.2e}"
+        "end {end:?}, terminal velocity {terminal_velocity}: derivative errors: jacobian \
+         {max_err:.2e}, gradient {gerr:.2e}, hessian {herr:.2e}"
     );
 }
 
@@ -266,7 +294,7 @@ fn derivatives_match_central_differences(terminal_velocity: bool) {
 fn check_feasible(d: &Draco, r: &SegmentResult, tol: f64) -> (f64, f64) {
     let mut data = Data::new(&d.model);
     let (mut defect, mut phi): (f64, f64) = (0.0, 0.0);
-    let n = r.u.len();
+    let n = r.intervals();
     for k in 0..n {
         let (q1, qd1) = step_with_wrench(
             &d.model,
@@ -282,6 +310,9 @@ fn check_feasible(d: &Draco, r: &SegmentResult, tol: f64) -> (f64, f64) {
         defect = defect
             .max((&q1 - &r.q[k + 1]).amax())
             .max((&qd1 - &r.qd[k + 1]).amax() * r.dt);
+    }
+    // Every wrench and torque, the final knot's (rest end) included.
+    for k in 0..r.u.len() {
         assert!(in_cone(&r.f[k], tol), "knot {k}: wrench {}", r.f[k]);
         for a in 0..3 {
             assert!(
@@ -322,12 +353,17 @@ fn draco_segment_converges_feasibly_to_the_target() {
     let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
     let off: Vec<f64> = std::env::var("TRAJOPT_OFF")
         .map(|s| s.split(',').map(|v| v.parse().unwrap()).collect())
-        .unwrap_or(vec![0.02, 0.0]);
+        .unwrap_or(vec![0.0, 0.02]);
     let target = &y0 + DVector::from_vec(off);
     let settings = TrajoptSettings {
         knots: 30,
         dt: 0.01,
         terminal_tolerance: Some(1e-3),
+        end: if std::env::var("TRAJOPT_FREE").is_ok() {
+            EndCondition::Free
+        } else {
+            EndCondition::Rest
+        },
         ..TrajoptSettings::default()
     };
     let mut nlp = settings.nlp.clone();
@@ -339,6 +375,7 @@ fn draco_segment_converges_feasibly_to_the_target() {
         &d.model,
         &d.contacts,
         &d.output,
+        &[],
         &x0,
         &target,
         &settings,
@@ -364,9 +401,11 @@ fn staged_and_single_both_converge_on_a_short_problem() {
     let d = draco();
     let x0 = balanced(&d);
     let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
+    // Upward: a target 1-2 cm ahead of the balanced start puts the COM at the toe, where the
+    // robot cannot stop (the segments end at rest).
     let waypoints = vec![
-        &y0 + DVector::from_vec(vec![0.01, 0.0]),
-        &y0 + DVector::from_vec(vec![0.02, 0.0]),
+        &y0 + DVector::from_vec(vec![0.0, 0.01]),
+        &y0 + DVector::from_vec(vec![0.0, 0.02]),
     ];
     let settings = TrajoptSettings {
         knots: 15,
@@ -379,6 +418,7 @@ fn staged_and_single_both_converge_on_a_short_problem() {
         &d.model,
         &d.contacts,
         &d.output,
+        &[],
         &x0,
         &waypoints,
         &settings,
@@ -399,14 +439,28 @@ fn staged_and_single_both_converge_on_a_short_problem() {
         staged.segments[1].qd[0],
         *staged.segments[0].qd.last().unwrap()
     );
+    // The hand-over is at rest (the default end).
+    assert_eq!(staged.segments[1].qd[0].amax(), 0.0);
     for s in &staged.segments {
         let (defect, phi) = check_feasible(&d, s, 1e-7);
         assert!(defect < 1e-7 && phi < 1e-7, "defect {defect} phi {phi}");
     }
+    let goal = waypoints.last().unwrap();
+    let v = verify(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        &staged.segments,
+        &[],
+        Some(goal),
+        &VerifyTolerances::default(),
+    );
+    assert!(v.passed(), "staged: {:?}", v.failures);
     let single = solve_single(
         &d.model,
         &d.contacts,
         &d.output,
+        &[],
         &x0,
         waypoints.last().unwrap(),
         30,
@@ -418,6 +472,16 @@ fn staged_and_single_both_converge_on_a_short_problem() {
     assert!(single.converged);
     let (defect, phi) = check_feasible(&d, &single.segments[0], 1e-7);
     assert!(defect < 1e-7 && phi < 1e-7, "defect {defect} phi {phi}");
+    let v = verify(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        &single.segments,
+        &[],
+        Some(goal),
+        &VerifyTolerances::default(),
+    );
+    assert!(v.passed(), "single: {:?}", v.failures);
     eprintln!(
         "staged: {} iterations, {:.3} s; single: {} iterations, {:.3} s",
         staged.total_iterations,
@@ -426,7 +490,6 @@ fn staged_and_single_both_converge_on_a_short_problem() {
         single.total_time.as_secs_f64()
     );
     // Both move the output toward the final target.
-    let goal = waypoints.last().unwrap();
     let e0 = (&y0 - goal).norm();
     let es = (staged.segments[1].outputs.last().unwrap() - goal).norm();
     let e1 = (single.segments[0].outputs.last().unwrap() - goal).norm();
@@ -453,6 +516,28 @@ fn settings_round_trip_and_validation() {
         ..TrajoptSettings::default()
     };
     assert!(diag.validate_for(12, 3, 2).is_err());
+    // J_c qd_N = 0 is implied by the rest end (a repeated row would break LICQ).
+    let implied = TrajoptSettings {
+        contact: ContactRule {
+            terminal_velocity: true,
+            ..ContactRule::default()
+        },
+        ..TrajoptSettings::default()
+    };
+    assert!(implied.validate().is_err());
+    let free = TrajoptSettings {
+        end: EndCondition::Free,
+        ..implied
+    };
+    free.validate().unwrap();
+    let odd = TrajoptSettings {
+        obstacles: ObstacleRule {
+            exponent: 7,
+            ..ObstacleRule::default()
+        },
+        ..TrajoptSettings::default()
+    };
+    assert!(odd.validate().is_err());
 }
 
 #[test]
@@ -469,4 +554,277 @@ fn eq38_torques_agree_with_the_static_split_at_the_balanced_start() {
         "eq. 38 {u38} vs split {}",
         split.u
     );
+}
+
+/// The verify tolerances of these tests (the goal is checked separately where it matters).
+fn tolerances() -> VerifyTolerances {
+    VerifyTolerances::default()
+}
+
+fn rest_settings(knots: usize) -> TrajoptSettings {
+    TrajoptSettings {
+        knots,
+        dt: 0.01,
+        terminal_tolerance: Some(1e-3),
+        ..TrajoptSettings::default()
+    }
+}
+
+fn solve(
+    d: &Draco,
+    obstacles: &[Obstacle],
+    x0: &DVector<f64>,
+    target: &DVector<f64>,
+    settings: &TrajoptSettings,
+) -> SegmentResult {
+    let mut solver = InteriorPoint::new(settings.nlp.clone()).unwrap();
+    solve_segment(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        obstacles,
+        x0,
+        target,
+        settings,
+        &mut solver,
+    )
+    .unwrap()
+}
+
+#[test]
+fn verify_passes_an_optimised_segment_and_fails_one_that_crosses_a_box() {
+    let d = draco();
+    let x0 = balanced(&d);
+    let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
+    let target = &y0 + DVector::from_vec(vec![0.0, 0.03]);
+    let r = solve(&d, &[], &x0, &target, &rest_settings(30));
+    report("free of obstacles", &r);
+    assert_eq!(r.status, NlpStatus::Converged);
+    let segs = std::slice::from_ref(&r);
+    let ok = verify(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        segs,
+        &[],
+        Some(&target),
+        &tolerances(),
+    );
+    assert!(ok.passed(), "{:?}", ok.failures);
+    assert_eq!(ok.end_speed, 0.0);
+    assert!(ok.hold_residual < 1e-6 && ok.goal_error.unwrap() <= 1e-3 + 1e-8);
+    // A ceiling across the straight path: knots inside it.
+    let wall = Obstacle::Box {
+        name: "ceiling".into(),
+        min: vec![y0[0] - 0.05, y0[1] + 0.01],
+        max: vec![y0[0] + 0.05, y0[1] + 0.015],
+    };
+    let bad = verify(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        segs,
+        std::slice::from_ref(&wall),
+        Some(&target),
+        &tolerances(),
+    );
+    assert!(!bad.passed());
+    assert!(bad.knots_in_obstacles > 0 && bad.obstacle_penetration > 1e-3);
+    // A sheet between two knots: no knot inside, one chord through it.
+    let k = (0..r.intervals())
+        .max_by(|&a, &b| {
+            let step = |k: usize| (r.outputs[k + 1][1] - r.outputs[k][1]).abs();
+            step(a).total_cmp(&step(b))
+        })
+        .unwrap();
+    let (a, b) = (&r.outputs[k], &r.outputs[k + 1]);
+    let mid = 0.5 * (a[1] + b[1]);
+    let half = 0.1 * (b[1] - a[1]).abs();
+    let sheet = Obstacle::Box {
+        name: "sheet".into(),
+        min: vec![y0[0] - 0.05, mid - half],
+        max: vec![y0[0] + 0.05, mid + half],
+    };
+    let bad = verify(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        segs,
+        std::slice::from_ref(&sheet),
+        Some(&target),
+        &tolerances(),
+    );
+    eprintln!("sheet between knots {k} and {}: {:?}", k + 1, bad.failures);
+    assert!(!bad.passed());
+    assert_eq!(bad.knots_in_obstacles, 0);
+    assert!(bad.chords_in_obstacles >= 1);
+    // And a goal it did not reach fails too.
+    let far = &target + DVector::from_vec(vec![0.0, 0.01]);
+    let bad = verify(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        segs,
+        &[],
+        Some(&far),
+        &tolerances(),
+    );
+    assert!(!bad.passed() && bad.goal_error.unwrap() > 5e-3);
+}
+
+#[test]
+fn a_segment_with_a_box_on_its_path_goes_around_it_and_verifies() {
+    let d = draco();
+    let x0 = balanced(&d);
+    let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
+    let target = &y0 + DVector::from_vec(vec![0.0, 0.03]);
+    // The straight path rises with x within 1.1 mm of the start's; the block (grown by the
+    // 2 mm margin) covers it, and the way around is behind it (ahead, the COM would pass the
+    // toe, where the robot cannot stop).
+    let block = Obstacle::Box {
+        name: "block".into(),
+        min: vec![y0[0] + 0.001, y0[1] + 0.01],
+        max: vec![y0[0] + 0.02, y0[1] + 0.02],
+    };
+    let obstacles = std::slice::from_ref(&block);
+    let r = solve(&d, obstacles, &x0, &target, &rest_settings(30));
+    report("around a block", &r);
+    assert_eq!(r.status, NlpStatus::Converged);
+    let v = verify(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        std::slice::from_ref(&r),
+        obstacles,
+        Some(&target),
+        &tolerances(),
+    );
+    eprintln!("verify: {v:?}");
+    assert!(v.passed(), "{:?}", v.failures);
+    // The independent checks of this file agree.
+    let (defect, phi) = check_feasible(&d, &r, 1e-7);
+    assert!(defect < 1e-7 && phi < 1e-7);
+    // It went around: some knot beside the block's x range at the block's height.
+    let around = r
+        .outputs
+        .iter()
+        .any(|y| y[1] > y0[1] + 0.01 && y[1] < y0[1] + 0.02 && y[0] <= y0[0] + 0.001);
+    assert!(around);
+    // Without the rows the same problem goes through the block.
+    let off = TrajoptSettings {
+        obstacles: ObstacleRule {
+            enabled: false,
+            ..ObstacleRule::default()
+        },
+        ..rest_settings(30)
+    };
+    let through = solve(&d, obstacles, &x0, &target, &off);
+    let v = verify(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        std::slice::from_ref(&through),
+        obstacles,
+        Some(&target),
+        &tolerances(),
+    );
+    assert!(!v.passed() && v.obstacle_penetration > 0.0);
+}
+
+#[test]
+fn a_segment_that_starts_moving_brakes_to_rest_and_verifies() {
+    let d = draco();
+    let x0 = balanced(&d);
+    let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
+    // A free-end segment leaves the robot moving.
+    let free = TrajoptSettings {
+        end: EndCondition::Free,
+        ..rest_settings(15)
+    };
+    let first = solve(
+        &d,
+        &[],
+        &x0,
+        &(&y0 + DVector::from_vec(vec![0.0, 0.02])),
+        &free,
+    );
+    assert_eq!(first.status, NlpStatus::Converged);
+    let moving = first.final_state();
+    let speed = moving.rows(6, 6).amax();
+    eprintln!("moving start: |qd| = {speed:.3}");
+    assert!(speed > 0.05, "the start is not moving: {speed}");
+    // The next segment ends at rest: it must brake.
+    let mut s = rest_settings(30);
+    s.contact.velocity_tolerance = s.contact.chained_velocity_tolerance;
+    for guess in [InitialGuess::Hold, InitialGuess::Interpolate] {
+        s.initial_guess = guess;
+        let y1 = first.outputs.last().unwrap();
+        let target = y1 + DVector::from_vec(vec![0.0, 0.005]);
+        let r = solve(&d, &[], &moving, &target, &s);
+        report(&format!("braking ({guess:?} guess)"), &r);
+        assert_eq!(r.status, NlpStatus::Converged);
+        let v = verify(
+            &d.model,
+            &d.contacts,
+            &d.output,
+            std::slice::from_ref(&r),
+            &[],
+            Some(&target),
+            &tolerances(),
+        );
+        assert!(v.passed(), "{:?}", v.failures);
+        assert_eq!(v.end_speed, 0.0);
+        // The chain of both: the first one ends moving, which verify flags at rest.
+        let chain = [first.clone(), r.clone()];
+        let v = verify(
+            &d.model,
+            &d.contacts,
+            &d.output,
+            &chain,
+            &[],
+            Some(&target),
+            &tolerances(),
+        );
+        assert!(!v.passed() && v.hand_over_speed > 0.05 && v.chain_gap == 0.0);
+        let lenient = VerifyTolerances {
+            require_rest: false,
+            ..tolerances()
+        };
+        let v = verify(
+            &d.model,
+            &d.contacts,
+            &d.output,
+            &chain,
+            &[],
+            Some(&target),
+            &lenient,
+        );
+        assert!(v.passed(), "{:?}", v.failures);
+    }
+}
+
+#[test]
+fn the_hold_guess_is_consistent_with_a_moving_start() {
+    let d = draco();
+    let mut x0 = balanced(&d);
+    // Any velocity: the guess must start with it and brake to rest.
+    for j in 0..6 {
+        x0[6 + j] = 0.1 * (j as f64 - 2.5);
+    }
+    let s = rest_settings(10);
+    let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
+    let g = initial_guess(&d.model, &d.contacts, &d.output, &x0, &y0, &s);
+    let stride = 12 + 3 + 3;
+    let qd = |k: usize| DVector::from_column_slice(&g[k * stride + 6..k * stride + 12]);
+    let q = |k: usize| DVector::from_column_slice(&g[k * stride..k * stride + 6]);
+    assert_eq!(qd(0), x0.rows(6, 6).into_owned());
+    // Uniform braking: qd_1 = (1 - 1/N) qd_0, and qd_N = 0.
+    assert!((qd(1) - x0.rows(6, 6) * 0.9).amax() < 1e-12);
+    assert!(qd(10).amax() < 1e-12);
+    // Every position defect holds on the guess.
+    for k in 0..10 {
+        assert!((q(k + 1) - q(k) - qd(k + 1) * 0.01).amax() < 1e-12);
+    }
+    // The final knot has a wrench: the guess has N + 1 of them.
+    assert_eq!(g.len(), 10 * stride + 12 + 6);
 }

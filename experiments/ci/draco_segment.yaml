@@ -1,11 +1,11 @@
 # CI-sized variant of experiments/draco_segment.yaml (20 intervals).
 # One trajectory segment of the one-leg Draco (paper Section 7, eq. 36): 50 intervals of
-# 10 ms from the statically balanced start toward a target 3 cm ahead of the start's output.
+# 10 ms from the statically balanced start toward a target 3 cm above the start's output.
 # Every value is tagged in `provenance:` as the paper's or as chosen here.
 experiment: draco_segment_ci
 description: >
   One-leg Draco (Lee, Bakolas, Sentis, Section 8.1): one contact-constrained segment by direct
-  transcription, from the balanced start near q_init toward an output 3 cm ahead.
+  transcription, from the balanced start near q_init toward an output 3 cm above.
 robot:
   name: draco_one_leg
   q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
@@ -23,10 +23,11 @@ stages:
     backend: interior_point
     plan: segment
     start: balanced
-    target_offset: [0.03, 0.0]
+    target_offset: [0.0, 0.03]
     trajopt:
       knots: 20
       dt: 0.01
+      end: rest
       q_y: 1000.0
       q_c: 1.0e-6
       q_x: 1.0
@@ -53,10 +54,13 @@ provenance:
     note: "The nearest statically balanced configuration at rest (algorithms::trajopt::balanced_start)"
   stages.nlp.target_offset:
     source: chosen
-    note: "Issue 6: targets 2-5 cm away; the paper's segments end at POMDP waypoint cells"
+    note: "Issue 6: targets 2-5 cm away; the paper's segments end at POMDP waypoint cells. Upward (issue 11): the balanced start has its COM 1 cm behind the toe, so an output 3 cm ahead cannot be held and a segment that ends at rest there is infeasible"
   stages.nlp.trajopt.knots:
     source: chosen
     note: "CI-sized: 20 intervals (0.2 s); the main variant has 50"
+  stages.nlp.trajopt.end:
+    source: chosen
+    note: "Every segment ends at rest and holdable (qd_N = 0, a final torque and wrench in static equilibrium inside the CWC and torque limits; issue 11): the paper leaves the final state free, and a staged segment then hands momentum to the next. Each staged segment starts at rest"
   stages.nlp.trajopt.dt:
     source: paper
     note: "Fig. 6: discretisation step 0.01 s"

@@ -185,6 +185,29 @@ pub enum Obstacle {
     },
 }
 
+impl Obstacle {
+    /// The obstacle as the algorithms take it (`algorithms::waypoints::Obstacle`, used by the
+    /// waypoint POMDP and by the trajectory optimiser's rows and checks).
+    pub fn to_algorithms(&self) -> algorithms::waypoints::Obstacle {
+        match self {
+            Obstacle::Box { name, min, max } => algorithms::waypoints::Obstacle::Box {
+                name: name.clone(),
+                min: min.clone(),
+                max: max.clone(),
+            },
+            Obstacle::Ball {
+                name,
+                center,
+                radius,
+            } => algorithms::waypoints::Obstacle::Ball {
+                name: name.clone(),
+                centre: center.clone(),
+                radius: *radius,
+            },
+        }
+    }
+}
+
 /// `Sigma_x = diag(variance_q 1, variance_qd 1)` (the paper: `pi` and `2 pi`).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]

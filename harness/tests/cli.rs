@@ -669,8 +669,14 @@ fn the_ci_segment_is_optimised_recorded_and_drawn() {
     assert_eq!(nlp.status.as_str(), "ok", "{:?}", nlp.message);
     let c = |k: &str| nlp.counters[k];
     assert_eq!(c("segment_converged"), 1.0);
+    assert_eq!(c("segment_verified"), 1.0);
+    // It ends at rest (the default end), held by its final wrench.
+    assert_eq!(c("segment_end_speed"), 0.0);
+    assert!(c("segment_hold_residual") <= 1e-6);
+    assert!(c("segment_defect_max") <= 1e-6 && c("segment_cone_max") <= 1e-6);
     assert_eq!(c("segment_knots"), 20.0);
-    assert!(c("segment_violation_max") <= 1e-8);
+    // The solver's tolerance is on its scaled rows; unscaled, a little above it.
+    assert!(c("segment_violation_max") <= 1e-7);
     // The terminal box of 1 mm, up to the solver's constraint tolerance.
     assert!(c("segment_final_output_error") <= 1e-3 + 1e-8);
     assert!(c("iterations") > 0.0);
@@ -687,6 +693,10 @@ fn the_ci_segment_is_optimised_recorded_and_drawn() {
     ] {
         assert!(table.column(column).is_ok(), "column {column}");
     }
+    // The final knot has its holding torque and wrench.
+    for column in ["u.kneePitch", "f.1"] {
+        assert_eq!(table.column(column).unwrap().null_count(), 0, "{column}");
+    }
     let png = std::fs::read(run_dir.join("fig5cd.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let mcap = std::fs::read(run_dir.join("recording.mcap")).unwrap();
@@ -698,7 +708,7 @@ fn the_ci_segment_is_optimised_recorded_and_drawn() {
         topics.iter().filter(|t| *t == "/nlp/joint_states").count(),
         21
     );
-    assert_eq!(topics.iter().filter(|t| *t == "/nlp/wrenches").count(), 20);
+    assert_eq!(topics.iter().filter(|t| *t == "/nlp/wrenches").count(), 21);
     assert!(topics.iter().any(|t| t == "/nlp/output_path"));
 }
 

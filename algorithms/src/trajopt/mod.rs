@@ -5,8 +5,8 @@
 //!
 //! A segment has `N` intervals of length `dt` and `N + 1` knots. The decision variables are
 //! `x_k = [q_k; qd_k]` (`k = 0..=N`), the torques `u_k` and the contact wrenches `F_k`
-//! (`k = 0..N-1`); the accelerations are eliminated. The constraints are (see
-//! [`SegmentProblem`]):
+//! (`k = 0..N-1`, and `k = N` when the segment ends at rest); the accelerations are eliminated.
+//! The constraints are (see [`SegmentProblem`]):
 //!
 //! - `f_D` (eq. 3, semi-implicit Euler) as defects: `q_{k+1} = q_k + dt qd_{k+1}` and
 //!   `M(q_k) (qd_{k+1} - qd_k) = dt (S^T u_k + J_c(q_k)^T F_k - b(q_k, qd_k))`;
@@ -14,8 +14,39 @@
 //! - the joint position and velocity limits (`h_i`) and the torque limits (`h_u`) as variable
 //!   bounds;
 //! - the CWC `W_c(q_k) F_k <= 0` (`h_c`, eq. 6, eq. 37 for the planar foot) as inequality rows;
-//! - the start state fixed (equal bounds), and optionally a terminal output box
-//!   `|f_y(q_N) - y^f|_inf <= tol` beside the quadratic final cost.
+//! - the obstacles (output space, every knot `k >= 1`, on by default: [`ObstacleRule`]) as one
+//!   smooth inequality row per obstacle and knot, `g_o(f_y(q_k)) >= 0`: a ball exactly, a box
+//!   through a super-ellipse that contains it (conservative; see `obstacles.rs`). The chords
+//!   between knots are checked afterwards by [`verify`];
+//! - the start state fixed (equal bounds), the segment's end ([`EndCondition`], below), and
+//!   optionally a terminal output box `|f_y(q_N) - y^f|_inf <= tol` beside the quadratic final
+//!   cost ([`TrajoptSettings::terminal_tolerance`] for a segment that aims at the goal,
+//!   [`TrajoptSettings::waypoint_tolerance`] for the intermediate segments of a staged plan).
+//!
+//! # How a segment ends, and the velocity hand-over
+//!
+//! eq. 36 leaves the final state free, and a staged plan (Algorithm 2) hands each segment's
+//! final state, velocity included, to the next. On Draco such a hand-over can carry momentum that
+//! no admissible input stops (issue 11: every segment ended in a near free fall). So a segment
+//! ends where the next can go on ([`EndCondition::Rest`], the default; chosen, not the paper's):
+//!
+//! - `qd_N = 0` (equal bounds) and a final torque and wrench `(u_N, F_N)` with the static
+//!   equilibrium `S^T u_N + J_c(q_N)^T F_N = g(q_N)`, the CWC `W_c(q_N) F_N <= 0` and the
+//!   torque limits: the final state is at rest and **holdable**. eq. 35's final wrench `F_f` is
+//!   this `F_N`, a variable of its own;
+//! - LICQ: with `qd_N = 0` the last position defect reads `q_N = q_{N-1}`, so `phi(q_N) = 0`
+//!   (and the obstacle rows of `q_N`) would repeat the rows of `q_{N-1}` with the same
+//!   gradients. They are dropped: `phi(q_N) = phi(q_{N-1})` holds exactly through the defect.
+//!   (`contact.terminal_velocity` is then implied and rejected as a setting.)
+//! - The hand-over: each staged segment starts at rest (`qd_0 = 0` exactly), at the previous
+//!   segment's held configuration. The running `Q_x` term `e_x = x_0 - x_k` of eq. 35 then pulls
+//!   every knot toward that configuration **at rest**: its velocity part penalises speed (it
+//!   helps braking), its position part the distance travelled. With [`EndCondition::Free`] the
+//!   start velocity is the previous segment's final one, and the `Q_x` term pulls toward that
+//!   inherited velocity, which discourages braking (issue 11, item 5).
+//!
+//! [`EndCondition::Free`] is the paper's free end: no wrench at the last knot, `F_f` identified
+//! with `F_{N-1}` (below).
 //!
 //! # Counting degrees of freedom: the contact rule
 //!
@@ -29,8 +60,8 @@
 //!   fixed start by [`check_start`]),
 //! - `J_c qd_0 = 0` at the first knot only (also checked on the fixed start),
 //! - `F_k` is a free variable of the dynamics defect: the contact multiplier,
-//! - optionally (`contact.terminal_velocity`, **off** by default) `J_c(q_N) qd_N = 0` at the
-//!   last knot too. Measured: with `phi(q_{N-1}) = phi(q_N) = 0` this forces `qd_N` to an
+//! - optionally (`contact.terminal_velocity`, **off** by default, free end only)
+//!   `J_c(q_N) qd_N = 0` at the last knot too. Measured: with `phi(q_{N-1}) = phi(q_N) = 0` this forces `qd_N` to an
 //!   isolated solution (`qd_N = 0` for the flat foot), where the constraint gradients are
 //!   dependent (LICQ fails) and the interior point stalls at a primal infeasibility ~5e-7. So
 //!   the chained starts of [`solve_staged`] are checked with the looser
@@ -47,16 +78,14 @@
 //! `e_x = x_0 - x_k`) and `l_f = e_y(x_N)^T Q_y e_y(x_N) + F_f^T Q_c F_f`. Read carefully, eq.
 //! 35 puts the `Q_x` term on the line of the **running** cost `l` (after its equation number),
 //! not in `l_f`; so the final cost has no state term, and that is what is implemented. The paper
-//! has `N + 1` wrenches `F_{c,0..N}` but `f_D` uses only `N` of them; the final wrench `F_f` is
-//! identified with `F_{N-1}` (it is counted twice), since a free `F_N` would only be driven to
+//! has `N + 1` wrenches `F_{c,0..N}` but `f_D` uses only `N` of them. With the rest end the
+//! final wrench `F_f` is the holding wrench `F_N`; with the free end it is identified with
+//! `F_{N-1}` (it is counted twice), since a free, unconstrained `F_N` would only be driven to
 //! zero. The paper puts no cost on `u`; neither does this code.
 //!
 //! Beside eq. 35, the final cost may hold `qd_N^T Q_v qd_N` (`q_v`, default 0: the paper's
-//! cost). A staged solve (Algorithm 2) chains segments whose final velocity eq. 35 leaves
-//! free; on Draco, whose waypoints put the COM near or beyond the toe, such a chained start can
-//! carry momentum that no admissible input stops, and the next segment is infeasible. A
-//! positive `Q_v` asks each segment to arrive slowly (the "stabilizable end points" of the
-//! paper's Fig. 4(f)).
+//! cost; it is zero with the rest end). With the free end, a positive `Q_v` asks each segment
+//! to arrive slowly (the "stabilizable end points" of the paper's Fig. 4(f)).
 //!
 //! # Derivatives
 //!
@@ -92,7 +121,9 @@
 //!   lambda_d) - rnea(q, 0, 0)`;
 //!
 //! plus the constant diagonals of the `Q_x` and `Q_c` terms and one `[q_N, qd_N] x [q_N, qd_N]`
-//! block (scalar hyper-duals) for the last knot. The per-interval Jacobian and Hessian blocks are
+//! block (scalar hyper-duals) for the last knot, with the rest end also `F_N x q_N` (the
+//! `q`-Jacobian of `J_c(q) lambda_e + W_c(q)^T lambda_w`). The obstacle rows of knot `k` join
+//! the kinematic part of `q_k x q_k`. The per-interval Jacobian and Hessian blocks are
 //! independent and are evaluated in parallel on the current rayon pool (at least 8 intervals
 //! per task, one scratch workspace per task); both backends call the same callbacks. Measured (callgrind, 20 intervals, 16
 //! iterations): 6.4e9 instructions per solve with one hyper-dual pass per entry of the full
@@ -110,11 +141,20 @@
 //! infeasible; [`balanced_start`] finds the nearest statically balanced configuration. Initial
 //! guesses ([`InitialGuess`]): hold the start with the static torque/wrench split (a
 //! least-squares QP split of gravity over the contacts under the torque limits and the CWC; eq.
-//! 38 is [`whole_body_torques`]), or interpolate toward an output-shifted configuration.
+//! 38 is [`whole_body_torques`]), or interpolate toward an output-shifted configuration; a
+//! moving start is braked to rest in the guess (see [`initial_guess`]).
+//!
+//! # Verification
+//!
+//! [`verify`] re-checks a recorded plan with independent code (dynamics, contact, limits, CWC,
+//! exact obstacles at and between knots, goal, end at rest and holdable). A plan counts as
+//! converged only when the solver converged **and** [`verify`] passed (the harness does both).
 
 mod ad;
+mod obstacles;
 mod problem;
 mod start;
+mod verify;
 
 use std::time::{Duration, Instant};
 
@@ -126,13 +166,16 @@ use robots::dynamics::Data;
 use robots::{FrameId, Model};
 use serde::{Deserialize, Serialize};
 
+pub use obstacles::ObstacleRule;
 pub use problem::SegmentProblem;
 pub use start::{
     balanced_start, check_start, whole_body_torques, wrench_split, BalanceSettings, BalancedStart,
     StartCheck, StartTolerances, WrenchSplit,
 };
+pub use verify::{verify, Verification, VerifyTolerances};
 
 use crate::nlp::{HessianMode, NlpError, NlpProblem, NlpSettings, NlpSolver, NlpStatus};
+use crate::waypoints::Obstacle;
 
 /// A weighting matrix: a scalar times the identity, or a diagonal.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -216,6 +259,19 @@ pub enum InitialGuess {
     Interpolate,
 }
 
+/// How a segment ends (see the module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndCondition {
+    /// At rest and holdable: `qd_N = 0` and a final torque and wrench `(u_N, F_N)` in static
+    /// equilibrium, inside the CWC and the torque limits.
+    #[default]
+    Rest,
+    /// The paper's free final state (eq. 36 constrains nothing at the last knot); the final
+    /// wrench `F_f` of eq. 35 is identified with `F_{N-1}`.
+    Free,
+}
+
 /// Settings of a segment (and of staged / single solves).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -233,8 +289,17 @@ pub struct TrajoptSettings {
     /// `Q_v`: weight of the final velocity, `qd_N^T Q_v qd_N` in the final cost (not the
     /// paper's; default 0, see the module docs).
     pub q_v: Weight,
-    /// If set, the terminal constraint `|f_y(q_N) - y^f|_inf <= tolerance` (m).
+    /// If set, the terminal constraint `|f_y(q_N) - y^f|_inf <= tolerance` (m) of a segment
+    /// that aims at the goal: [`solve_segment`], [`solve_single`] and the last segment of
+    /// [`solve_staged`].
     pub terminal_tolerance: Option<f64>,
+    /// If set, the terminal box of the intermediate segments of [`solve_staged`] (m; the
+    /// harness uses the waypoint cell's half-size `eps_y`).
+    pub waypoint_tolerance: Option<f64>,
+    /// How each segment ends (default: at rest).
+    pub end: EndCondition,
+    /// The obstacle rows (on by default).
+    pub obstacles: ObstacleRule,
     /// The contact rule and start-check tolerances.
     pub contact: ContactRule,
     /// The initial guess.
@@ -253,6 +318,9 @@ impl Default for TrajoptSettings {
             q_x: Weight::Scalar(1.0),
             q_v: Weight::Scalar(0.0),
             terminal_tolerance: None,
+            waypoint_tolerance: None,
+            end: EndCondition::Rest,
+            obstacles: ObstacleRule::default(),
             contact: ContactRule::default(),
             initial_guess: InitialGuess::Hold,
             nlp: NlpSettings {
@@ -281,11 +349,22 @@ impl TrajoptSettings {
         self.q_c.check("q_c", None)?;
         self.q_x.check("q_x", None)?;
         self.q_v.check("q_v", None)?;
-        if let Some(t) = self.terminal_tolerance {
-            if !(t.is_finite() && t >= 0.0) {
-                return bad("terminal_tolerance: must be finite and >= 0");
+        for (name, t) in [
+            ("terminal_tolerance", self.terminal_tolerance),
+            ("waypoint_tolerance", self.waypoint_tolerance),
+        ] {
+            if let Some(t) = t {
+                if !(t.is_finite() && t >= 0.0) {
+                    return Err(TrajoptError::Settings(format!(
+                        "{name}: must be finite and >= 0"
+                    )));
+                }
             }
         }
+        if self.end == EndCondition::Rest && self.contact.terminal_velocity {
+            return bad("contact.terminal_velocity: implied by `end: rest` (qd_N = 0); it needs `end: free`");
+        }
+        self.obstacles.check().map_err(TrajoptError::Settings)?;
         let c = &self.contact;
         for (name, v) in [
             ("contact.pose_tolerance", c.pose_tolerance),
@@ -385,9 +464,9 @@ pub struct SegmentResult {
     pub q: Vec<DVector<f64>>,
     /// `qd_k`, `k = 0..=N`.
     pub qd: Vec<DVector<f64>>,
-    /// `u_k`, `k = 0..N-1`.
+    /// `u_k`, `k = 0..N-1`, and `u_N` when the segment ends at rest (`N + 1` entries then).
     pub u: Vec<DVector<f64>>,
-    /// `F_k`, `k = 0..N-1`.
+    /// `F_k`, `k = 0..N-1`, and `F_N` when the segment ends at rest.
     pub f: Vec<DVector<f64>>,
     /// `f_y(q_k)`, `k = 0..=N`.
     pub outputs: Vec<DVector<f64>>,
@@ -398,6 +477,11 @@ pub struct SegmentResult {
 }
 
 impl SegmentResult {
+    /// The number of intervals `N`.
+    pub fn intervals(&self) -> usize {
+        self.q.len() - 1
+    }
+
     /// The last state `[q_N; qd_N]`.
     pub fn final_state(&self) -> DVector<f64> {
         let q = self.q.last().expect("at least one knot");
@@ -407,6 +491,18 @@ impl SegmentResult {
 }
 
 /// The initial guess vector of a segment (see [`InitialGuess`]).
+///
+/// The configurations are `q_k = q_0 + s_k dq + b_k`, clamped to the joint limits, and the
+/// velocities their backward differences `qd_k = (q_k - q_{k-1}) / dt` (`k >= 1`), so that
+/// every position defect holds on the guess:
+///
+/// - `dq = 0` for [`InitialGuess::Hold`], the output-shifted step for
+///   [`InitialGuess::Interpolate`]; `s_k = k / N`, or the smooth step `3 s^2 - 2 s^3` when the
+///   segment ends at rest (zero velocity at both ends);
+/// - `b_k = dt sum_{j=1..k} (1 - j / N) qd_0` brakes a moving start uniformly to rest over the
+///   segment (the guess never contradicts the start's velocity: `qd_1 = (1 - 1/N) qd_0`);
+/// - with the rest end the last interval is held still (`q_N = q_{N-1}`, `qd_N = 0`);
+/// - the torques and wrenches are the static splits of `q_k` (and of `q_N` with the rest end).
 pub fn initial_guess(
     model: &Model,
     contacts: &[Contact],
@@ -418,8 +514,9 @@ pub fn initial_guess(
     let nv = model.nv();
     let (nu, nc) = (model.nu(), contact_dim(contacts));
     let n = settings.knots;
+    let rest = settings.end == EndCondition::Rest;
     let stride = 2 * nv + nu + nc;
-    let mut x = vec![0.0; n * stride + 2 * nv];
+    let mut x = vec![0.0; n * stride + 2 * nv + if rest { nu + nc } else { 0 }];
     let q0 = x0.rows(0, nv).into_owned();
     let qd0 = x0.rows(nv, nv).into_owned();
     let dq = match settings.initial_guess {
@@ -441,34 +538,56 @@ pub fn initial_guess(
                 .unwrap_or_else(|_| DVector::zeros(nv))
         }
     };
-    let t_total = n as f64 * settings.dt;
+    let dt = settings.dt;
+    let mut brake = DVector::zeros(nv);
+    let mut prev = q0.clone();
     for k in 0..=n {
-        let s = k as f64 / n as f64;
-        let mut q = &q0 + &dq * s;
+        let lin = k as f64 / n as f64;
+        let s = if rest {
+            lin * lin * (3.0 - 2.0 * lin)
+        } else {
+            lin
+        };
+        if k > 0 {
+            brake += &qd0 * (dt * (1.0 - lin));
+        }
+        let mut q = &q0 + &dq * s + &brake;
         // Keep the guess inside the joint limits.
         for (j, joint) in model.joints.iter().enumerate() {
             q[j] = q[j].clamp(joint.lower, joint.upper);
         }
-        let qd = if k == 0 { qd0.clone() } else { &dq / t_total };
+        if rest && k == n {
+            q = prev.clone();
+        }
+        let qd = if k == 0 {
+            qd0.clone()
+        } else {
+            (&q - &prev) / dt
+        };
         x[k * stride..k * stride + nv].copy_from_slice(q.as_slice());
         x[k * stride + nv..k * stride + 2 * nv].copy_from_slice(qd.as_slice());
-        if k < n {
+        if k < n || rest {
             let split = wrench_split(model, contacts, &q, &DVector::zeros(nv), false);
             x[k * stride + 2 * nv..k * stride + 2 * nv + nu].copy_from_slice(split.u.as_slice());
-            x[k * stride + 2 * nv + nu..(k + 1) * stride].copy_from_slice(split.f.as_slice());
+            x[k * stride + 2 * nv + nu..k * stride + stride].copy_from_slice(split.f.as_slice());
         }
+        prev = q;
     }
     x
 }
 
-/// Optimises one segment from `x0` toward `target` (`y^f`) with `solver`.
+/// Optimises one segment from `x0` toward `target` (`y^f`) with `solver`, outside
+/// `obstacles` (output space; rows per [`TrajoptSettings::obstacles`]).
 ///
-/// The start is checked first ([`check_start`]); an infeasible start is
-/// `Err(TrajoptError::Start)`. A solver that fails returns `Ok` with its status.
+/// The start is checked first ([`check_start`], and that its output is outside every
+/// obstacle's region); an infeasible start is `Err(TrajoptError::Start)`. A solver that fails
+/// returns `Ok` with its status.
+#[allow(clippy::too_many_arguments)]
 pub fn solve_segment(
     model: &Model,
     contacts: &[Contact],
     output: &OutputMap,
+    obstacles: &[Obstacle],
     x0: &DVector<f64>,
     target: &DVector<f64>,
     settings: &TrajoptSettings,
@@ -484,9 +603,22 @@ pub fn solve_segment(
             got: target.len(),
         });
     }
+    let rows = obstacles::smooth_obstacles(obstacles, &settings.obstacles, output.axes.len())
+        .map_err(TrajoptError::Settings)?;
     check_start(model, contacts, x0, &settings.start_tolerances())?;
+    let y0 = output.value(model, &x0.rows(0, nv).into_owned());
+    for o in &rows {
+        let value = o.value(&y0);
+        if value < -OBSTACLE_START_TOLERANCE {
+            return Err(TrajoptError::Start(StartCheck::InObstacle {
+                name: o.name.clone(),
+                value,
+            }));
+        }
+    }
     let guess = initial_guess(model, contacts, output, x0, target, settings);
-    let mut problem = SegmentProblem::new(model, contacts, output, x0, target, settings, guess);
+    let mut problem =
+        SegmentProblem::from_rows(model, contacts, output, rows, x0, target, settings, guess);
     let size = (problem.num_variables(), problem.num_constraints());
     let sol = solver.solve(&mut problem)?;
     let l = problem.layout;
@@ -517,7 +649,7 @@ pub fn solve_segment(
             .push(problem::output_value(model, &mut data, output, &q));
         res.q.push(q);
         res.qd.push(qd);
-        if k < l.n {
+        if k < l.n || l.rest {
             res.u
                 .push(DVector::from_column_slice(&x[l.u(k)..l.u(k) + l.nu]));
             res.f
@@ -527,6 +659,10 @@ pub fn solve_segment(
     res.wall_time = t0.elapsed();
     Ok(res)
 }
+
+/// A chained start may sit this far inside an obstacle row (its previous segment met the row
+/// to the solver's constraint tolerance).
+const OBSTACLE_START_TOLERANCE: f64 = 1e-6;
 
 /// Per-segment results and totals of a staged or single solve.
 #[derive(Clone, Debug, PartialEq)]
@@ -559,11 +695,15 @@ impl MultiResult {
 }
 
 /// Algorithm 2 (staged): one NLP of `settings.knots` intervals per waypoint, each starting from
-/// the last state of the previous segment.
+/// the last state of the previous segment (at rest with [`EndCondition::Rest`]). The last
+/// segment has the terminal box [`TrajoptSettings::terminal_tolerance`], the others
+/// [`TrajoptSettings::waypoint_tolerance`].
+#[allow(clippy::too_many_arguments)]
 pub fn solve_staged(
     model: &Model,
     contacts: &[Contact],
     output: &OutputMap,
+    obstacles: &[Obstacle],
     start: &DVector<f64>,
     waypoints: &[DVector<f64>],
     settings: &TrajoptSettings,
@@ -571,11 +711,15 @@ pub fn solve_staged(
 ) -> Result<MultiResult, TrajoptError> {
     let mut segments = Vec::with_capacity(waypoints.len());
     let mut x0 = start.clone();
-    let mut chained = settings.clone();
-    chained.contact.velocity_tolerance = settings.contact.chained_velocity_tolerance;
     for (i, wp) in waypoints.iter().enumerate() {
-        let s = if i == 0 { settings } else { &chained };
-        let seg = solve_segment(model, contacts, output, &x0, wp, s, solver)?;
+        let mut s = settings.clone();
+        if i > 0 {
+            s.contact.velocity_tolerance = settings.contact.chained_velocity_tolerance;
+        }
+        if i + 1 < waypoints.len() {
+            s.terminal_tolerance = settings.waypoint_tolerance;
+        }
+        let seg = solve_segment(model, contacts, output, obstacles, &x0, wp, &s, solver)?;
         let ok = seg.status == NlpStatus::Converged;
         x0 = seg.final_state();
         segments.push(seg);
@@ -592,6 +736,7 @@ pub fn solve_single(
     model: &Model,
     contacts: &[Contact],
     output: &OutputMap,
+    obstacles: &[Obstacle],
     start: &DVector<f64>,
     target: &DVector<f64>,
     n_total: usize,
@@ -602,6 +747,8 @@ pub fn solve_single(
         knots: n_total,
         ..settings.clone()
     };
-    let seg = solve_segment(model, contacts, output, start, target, &s, solver)?;
+    let seg = solve_segment(
+        model, contacts, output, obstacles, start, target, &s, solver,
+    )?;
     Ok(MultiResult::from_segments(vec![seg], 1))
 }

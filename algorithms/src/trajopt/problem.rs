@@ -13,8 +13,10 @@ use num_dual::HyperDual64;
 use rayon::prelude::*;
 
 use super::ad::{hessian_pairs, jacobian_columns, DualJ};
-use super::{OutputMap, TrajoptSettings};
+use super::obstacles::{smooth_obstacles, SmoothObstacle};
+use super::{EndCondition, OutputMap, TrajoptError, TrajoptSettings};
 use crate::nlp::{NlpProblem, SparsityPattern};
+use crate::waypoints::Obstacle;
 
 /// Kinematic contact terms without the acceleration pass: `phi(q)`, `J_c(q)`, `W_c(q)`.
 pub(crate) fn contact_kinematics<T: Real>(
@@ -78,10 +80,15 @@ fn dot<T: Real>(lambda: &[f64], v: &DVector<T>) -> T {
     s
 }
 
-/// Index layout of the decision vector.
+/// Index layout of the decision vector and of the rows.
 ///
 /// Knot `k < N` holds `[q_k, qd_k, u_k, F_k]` (stride `2 nv + nu + nc`), the last knot holds
-/// `[q_N, qd_N]`.
+/// `[q_N, qd_N]`, and `[u_N, F_N]` too when the segment ends at rest (`rest`).
+///
+/// Rows: interval `k` holds its interval rows (position defects, dynamics defects, cone rows)
+/// and then the knot rows of knot `k + 1` (`phi(q_{k+1})`, the `no` obstacle rows), except that
+/// with `rest` the last interval has no knot rows (see [`SegmentProblem`]); the terminal rows
+/// follow.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Layout {
     pub n: usize,
@@ -90,6 +97,10 @@ pub(crate) struct Layout {
     pub nc: usize,
     pub nw: usize,
     pub ny: usize,
+    /// Obstacle rows per knot.
+    pub no: usize,
+    /// The segment ends at rest with a final wrench.
+    pub rest: bool,
 }
 
 impl Layout {
@@ -109,33 +120,64 @@ impl Layout {
         k * self.stride() + 2 * self.nv + self.nu
     }
     pub fn num_variables(&self) -> usize {
-        self.n * self.stride() + 2 * self.nv
+        self.n * self.stride() + 2 * self.nv + if self.rest { self.nu + self.nc } else { 0 }
     }
-    /// Rows per interval: position defects, dynamics defects, cone rows, `phi(q_{k+1})`.
+    /// Rows per interval: position defects, dynamics defects, cone rows, then the knot rows
+    /// `phi(q_{k+1})` and the obstacle rows of `f_y(q_{k+1})`.
     pub fn rows_per_step(&self) -> usize {
-        2 * self.nv + self.nw + self.nc
+        self.interval_rows() + self.knot_rows()
+    }
+    /// Position defects, dynamics defects, cone rows.
+    pub fn interval_rows(&self) -> usize {
+        2 * self.nv + self.nw
+    }
+    /// `phi(q_k)` and the obstacle rows of one knot.
+    pub fn knot_rows(&self) -> usize {
+        self.nc + self.no
+    }
+    /// Whether interval `k` holds the knot rows of knot `k + 1` (all but the last interval of
+    /// a segment that ends at rest).
+    pub fn has_knot_rows(&self, k: usize) -> bool {
+        !(self.rest && k + 1 == self.n)
+    }
+    /// The first knot row of knot `k` (`1 <= k`, and `k < N` or not `rest`).
+    pub fn knot_row(&self, k: usize) -> usize {
+        (k - 1) * self.rows_per_step() + self.interval_rows()
+    }
+    /// The first terminal row.
+    pub fn tail(&self) -> usize {
+        self.n * self.rows_per_step() - if self.rest { self.knot_rows() } else { 0 }
     }
 }
 
 /// One segment of eq. 36: from the fixed start `x_0` toward the output target `y^f`.
 ///
-/// Decision variables: `x_k = [q_k; qd_k]` for `k = 0..=N`, `u_k` and `F_k` for `k < N`
-/// (accelerations are eliminated: `qdd_k = (qd_{k+1} - qd_k) / dt`). Constraints, per interval
-/// `k = 0..N-1`, in this order:
+/// Decision variables: `x_k = [q_k; qd_k]` for `k = 0..=N`, `u_k` and `F_k` for `k < N`, and
+/// `u_N`, `F_N` when the segment ends at rest (accelerations are eliminated: `qdd_k =
+/// (qd_{k+1} - qd_k) / dt`). Constraints, per interval `k = 0..N-1`, in this order:
 ///
 /// - position defect `q_{k+1} - q_k - dt qd_{k+1} = 0` (`nv` rows);
 /// - dynamics defect, in impulse form,
 ///   `M(q_k) (qd_{k+1} - qd_k) + dt (b(q_k, qd_k) - S^T u_k - J_c(q_k)^T F_k) = 0` (`nv` rows,
 ///   evaluated as `dt (rnea(q_k, qd_k, (qd_{k+1} - qd_k) / dt) - S^T u_k - J_c^T F_k)`);
 /// - the CWC `W_c(q_k) F_k <= 0` (eq. 6);
-/// - the contact pose `phi(q_{k+1}) = 0` (`n_c` rows; `phi(q_0) = 0` is checked on the start).
+/// - the knot rows of knot `k + 1`: the contact pose `phi(q_{k+1}) = 0` (`n_c` rows;
+///   `phi(q_0) = 0` is checked on the start) and one obstacle row `g_o(f_y(q_{k+1})) >= 0` per
+///   obstacle (see `obstacles.rs`);
 ///
-/// then, optionally, `J_c(q_N) qd_N = 0` (`n_c` rows) and the terminal output box
-/// `|f_y(q_N) - y^f| <= tol` (`n_y` rows).
+/// then the terminal rows: optionally `J_c(q_N) qd_N = 0` (`n_c` rows, free end only); with
+/// the rest end the static equilibrium `S^T u_N + J_c(q_N)^T F_N - g(q_N) = 0` (`nv` rows) and
+/// the CWC `W_c(q_N) F_N <= 0`; optionally the terminal output box `|f_y(q_N) - y^f| <= tol`
+/// (`n_y` rows).
+///
+/// With the rest end `qd_N = 0` is a pair of equal bounds, so the last position defect reads
+/// `q_N = q_{N-1}`: the knot rows of `q_N` would repeat those of `q_{N-1}` (dependent
+/// gradients, LICQ fails), so the last interval has none.
 pub struct SegmentProblem<'a> {
     model: &'a Model,
     contacts: &'a [Contact],
     output: &'a OutputMap,
+    obstacles: Vec<SmoothObstacle>,
     pub(crate) layout: Layout,
     dt: f64,
     x0: DVector<f64>,
@@ -153,8 +195,10 @@ pub struct SegmentProblem<'a> {
     /// interval: `[q_k, qd_k, F_k, qd_{k+1}]` against `q_k`, and `qd_k` against itself.
     hess_rows: Vec<usize>,
     q_local: Vec<usize>,
-    /// The number of Jacobian and Hessian entries of one interval.
+    /// The number of Jacobian entries of an interval without and with knot rows, and the
+    /// number of Hessian entries of an interval.
     jac_per_interval: usize,
+    jac_per_knot: usize,
     hess_per_interval: usize,
     /// Scratch of the serial evaluations (the parallel ones have a [`Workspace`] per task).
     jac_buf: DMatrix<f64>,
@@ -185,32 +229,50 @@ impl Workspace {
 }
 
 impl<'a> SegmentProblem<'a> {
-    /// Fills the first `N * per` entries of `values`, `per` per interval, with `fill(ws, k,
+    /// Fills the first entries of `values`, `len(k)` for interval `k`, with `fill(ws, k,
     /// entries)` in parallel (at least [`MIN_KNOTS_PER_TASK`] intervals and one workspace per
     /// task); returns the entries after them (the last knot's).
     fn per_interval<'v>(
         &self,
         values: &'v mut [f64],
-        per: usize,
+        len: impl Fn(usize) -> usize,
         fill: impl Fn(&mut Workspace, usize, &mut [f64]) + Sync + Send,
     ) -> &'v mut [f64] {
-        let (intervals, last) = values.split_at_mut(self.layout.n * per);
+        let mut chunks = Vec::with_capacity(self.layout.n);
+        let mut rest = values;
+        for k in 0..self.layout.n {
+            let (a, b) = std::mem::take(&mut rest).split_at_mut(len(k));
+            chunks.push(a);
+            rest = b;
+        }
         let model = self.model;
-        intervals
-            .par_chunks_mut(per)
+        chunks
+            .into_par_iter()
             .enumerate()
             .with_min_len(MIN_KNOTS_PER_TASK)
             .for_each_init(|| Workspace::new(model), |ws, (k, out)| fill(ws, k, out));
-        last
+        rest
+    }
+
+    /// The Jacobian entries of interval `k`.
+    fn jac_len(&self, k: usize) -> usize {
+        self.jac_per_interval
+            + if self.layout.has_knot_rows(k) {
+                self.jac_per_knot
+            } else {
+                0
+            }
     }
 
     /// Builds the transcription. `x0 = [q_0; qd_0]`, `target = y^f`; `guess` is a full decision
-    /// vector (see [`super::initial_guess`]). Dimensions are checked by the caller
-    /// ([`super::solve_segment`]).
-    pub fn new(
+    /// vector (see [`super::initial_guess`]), `obstacles` the rows of `obstacles.rs`. Dimensions
+    /// are checked by the caller ([`super::solve_segment`]).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn from_rows(
         model: &'a Model,
         contacts: &'a [Contact],
         output: &'a OutputMap,
+        obstacles: Vec<SmoothObstacle>,
         x0: &DVector<f64>,
         target: &DVector<f64>,
         settings: &TrajoptSettings,
@@ -226,11 +288,14 @@ impl<'a> SegmentProblem<'a> {
             nc,
             nw,
             ny: output.axes.len(),
+            no: obstacles.len(),
+            rest: settings.end == EndCondition::Rest,
         };
         let mut p = Self {
             model,
             contacts,
             output,
+            obstacles,
             layout,
             dt: settings.dt,
             x0: x0.clone(),
@@ -239,7 +304,7 @@ impl<'a> SegmentProblem<'a> {
             qc: settings.q_c.diagonal(nc),
             qx: settings.q_x.diagonal(2 * nv),
             qv: settings.q_v.diagonal(nv),
-            terminal_velocity: settings.contact.terminal_velocity,
+            terminal_velocity: settings.contact.terminal_velocity && !layout.rest,
             terminal_tolerance: settings.terminal_tolerance,
             guess,
             pattern: SparsityPattern::new(),
@@ -249,6 +314,7 @@ impl<'a> SegmentProblem<'a> {
                 .collect(),
             q_local: (0..nv).collect(),
             jac_per_interval: 0,
+            jac_per_knot: layout.knot_rows() * nv,
             hess_per_interval: 0,
             jac_buf: DMatrix::zeros(0, 0),
             data: Data::new(model),
@@ -257,16 +323,63 @@ impl<'a> SegmentProblem<'a> {
         p.pattern = p.build_pattern();
         p.hess_pattern = p.build_hessian_pattern();
         let (j_last, h_last) = p.last_knot_entries();
-        p.jac_per_interval = (p.pattern.nnz() - j_last) / layout.n;
+        let knot_entries =
+            (0..layout.n).filter(|&k| layout.has_knot_rows(k)).count() * p.jac_per_knot;
+        p.jac_per_interval = (p.pattern.nnz() - j_last - knot_entries) / layout.n;
         p.hess_per_interval = (p.hess_pattern.nnz() - h_last) / layout.n;
         p
     }
 
+    /// The transcription with the rows of `obstacles` under `settings.obstacles`; `Err` for an
+    /// obstacle whose dimension is not the output's.
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_obstacles(
+        model: &'a Model,
+        contacts: &'a [Contact],
+        output: &'a OutputMap,
+        obstacles: &[Obstacle],
+        x0: &DVector<f64>,
+        target: &DVector<f64>,
+        settings: &TrajoptSettings,
+        guess: Vec<f64>,
+    ) -> Result<Self, TrajoptError> {
+        let rows = smooth_obstacles(obstacles, &settings.obstacles, output.axes.len())
+            .map_err(TrajoptError::Settings)?;
+        Ok(Self::from_rows(
+            model, contacts, output, rows, x0, target, settings, guess,
+        ))
+    }
+
+    /// The transcription without obstacles.
+    pub fn new(
+        model: &'a Model,
+        contacts: &'a [Contact],
+        output: &'a OutputMap,
+        x0: &DVector<f64>,
+        target: &DVector<f64>,
+        settings: &TrajoptSettings,
+        guess: Vec<f64>,
+    ) -> Self {
+        Self::from_rows(
+            model,
+            contacts,
+            output,
+            Vec::new(),
+            x0,
+            target,
+            settings,
+            guess,
+        )
+    }
+
     fn num_rows(&self) -> usize {
         let l = &self.layout;
-        let mut m = l.n * l.rows_per_step();
+        let mut m = l.tail();
         if self.terminal_velocity {
             m += l.nc;
+        }
+        if l.rest {
+            m += l.nv + l.nw;
         }
         if self.terminal_tolerance.is_some() {
             m += l.ny;
@@ -277,7 +390,7 @@ impl<'a> SegmentProblem<'a> {
     /// The pattern, in the order in which [`Self::jacobian_values`] writes the entries.
     fn build_pattern(&self) -> SparsityPattern {
         let l = self.layout;
-        let (nv, nu, nc, nw) = (l.nv, l.nu, l.nc, l.nw);
+        let (nv, nc, nw) = (l.nv, l.nc, l.nw);
         let mut p = SparsityPattern::new();
         for k in 0..l.n {
             let r0 = k * l.rows_per_step();
@@ -302,15 +415,16 @@ impl<'a> SegmentProblem<'a> {
                     p.push(r0 + 2 * nv + i, l.f(k) + j);
                 }
             }
-            // phi(q_{k+1}).
-            for i in 0..nc {
-                for j in 0..nv {
-                    p.push(r0 + 2 * nv + nw + i, l.q(k + 1) + j);
+            // phi(q_{k+1}) and the obstacle rows.
+            if l.has_knot_rows(k) {
+                for i in 0..l.knot_rows() {
+                    for j in 0..nv {
+                        p.push(r0 + l.interval_rows() + i, l.q(k + 1) + j);
+                    }
                 }
             }
-            let _ = nu;
         }
-        let mut r = l.n * l.rows_per_step();
+        let mut r = l.tail();
         if self.terminal_velocity {
             for i in 0..nc {
                 for j in 0..2 * nv {
@@ -318,6 +432,23 @@ impl<'a> SegmentProblem<'a> {
                 }
             }
             r += nc;
+        }
+        if l.rest {
+            // Static equilibrium over [q_N, u_N, F_N], then the cone over [q_N, F_N].
+            for i in 0..nv {
+                for j in 0..nv + l.nu + nc {
+                    p.push(r + i, l.q(l.n) + if j < nv { j } else { nv + j });
+                }
+            }
+            for i in 0..nw {
+                for j in 0..nv {
+                    p.push(r + nv + i, l.q(l.n) + j);
+                }
+                for j in 0..nc {
+                    p.push(r + nv + i, l.f(l.n) + j);
+                }
+            }
+            r += nv + nw;
         }
         if self.terminal_tolerance.is_some() {
             for i in 0..l.ny {
@@ -332,9 +463,10 @@ impl<'a> SegmentProblem<'a> {
     /// The Hessian pattern, in the order in which [`Self::hessian_values`] writes the entries:
     /// per interval `k` the block `[q_k, qd_k, F_k, qd_{k+1}] x q_k` (lower triangle in
     /// `q_k x q_k`), the block `qd_k x qd_k` (lower triangle), the constant diagonals of the
-    /// `Q_x` and `Q_c` terms; then the block `[q_N, qd_N] x q_N` of the last knot. `u` enters
-    /// linearly, and `F_k`, `qd_{k+1}` only through products with functions of `q_k`, so every
-    /// other block is zero.
+    /// `Q_x` and `Q_c` terms; then the block `[q_N, qd_N] x q_N` of the last knot, the `Q_v`
+    /// diagonal and, with the rest end, the block `F_N x q_N` and the `Q_c` diagonal of `F_N`.
+    /// `u` enters linearly, and `F_k`, `qd_{k+1}` only through products with functions of
+    /// `q_k`, so every other block is zero.
     fn build_hessian_pattern(&self) -> SparsityPattern {
         let l = self.layout;
         let nv = l.nv;
@@ -366,6 +498,16 @@ impl<'a> SegmentProblem<'a> {
         for i in 0..nv {
             p.push(l.qd(l.n) + i, l.qd(l.n) + i);
         }
+        if l.rest {
+            for i in 0..l.nc {
+                for j in 0..nv {
+                    p.push(l.f(l.n) + i, l.q(l.n) + j);
+                }
+            }
+            for i in 0..l.nc {
+                p.push(l.f(l.n) + i, l.f(l.n) + i);
+            }
+        }
         p
     }
 
@@ -374,16 +516,19 @@ impl<'a> SegmentProblem<'a> {
     fn last_knot_entries(&self) -> (usize, usize) {
         let l = self.layout;
         let mut jac = 0;
+        let mut hess = (0..2 * l.nv).map(|i| l.nv.min(i + 1)).sum::<usize>() + l.nv;
         if self.terminal_velocity {
             jac += l.nc * 2 * l.nv;
+        }
+        if l.rest {
+            jac += l.nv * (l.nv + l.nu + l.nc) + l.nw * (l.nv + l.nc);
+            hess += l.nc * l.nv + l.nc;
         }
         if self.terminal_tolerance.is_some() {
             jac += l.ny * l.nv;
         }
-        let hess = (0..2 * l.nv).map(|i| l.nv.min(i + 1)).sum::<usize>() + l.nv;
         (jac, hess)
     }
-
     /// The columns of the dynamics rows of interval `k`: `q_k, qd_k, u_k, F_k, qd_{k+1}`.
     fn dyn_cols(&self, k: usize) -> Vec<usize> {
         let l = self.layout;
@@ -534,6 +679,89 @@ impl<'a> SegmentProblem<'a> {
         DVector::from_column_slice(&x[self.layout.q(k)..self.layout.q(k) + self.layout.nv])
     }
 
+    /// The knot rows of a knot: `[phi(q); g_o(f_y(q))]`.
+    fn knot_values<T: Real>(
+        model: &Model,
+        contacts: &[Contact],
+        output: &OutputMap,
+        obstacles: &[SmoothObstacle],
+        data: &mut Data<T>,
+        q: &DVector<T>,
+    ) -> DVector<T> {
+        let (phi, _, _) = contact_kinematics(model, data, contacts, q);
+        let y = placed_output(model, data, output);
+        let nc = phi.len();
+        let mut out = DVector::zeros(nc + obstacles.len());
+        out.rows_mut(0, nc).copy_from(&phi);
+        for (i, o) in obstacles.iter().enumerate() {
+            out[nc + i] = o.value(&y);
+        }
+        out
+    }
+
+    /// `lambda_phi^T phi(q) + lambda_o^T g_o(f_y(q))`: the knot rows' part of the Lagrangian,
+    /// after the forward kinematics of `q` (in `data`); `lambda` holds the knot rows'
+    /// multipliers (empty for the start knot, which has none).
+    fn knot_lagrangian<T: Real>(
+        model: &Model,
+        contacts: &[Contact],
+        output: &OutputMap,
+        obstacles: &[SmoothObstacle],
+        data: &Data<T>,
+        lambda: &[f64],
+        phi: &DVector<T>,
+    ) -> T {
+        if lambda.is_empty() {
+            return T::zero();
+        }
+        let nc = contact_dim(contacts);
+        let y = placed_output(model, data, output);
+        let mut s = dot(&lambda[..nc], phi);
+        for (i, o) in obstacles.iter().enumerate() {
+            s += o.value(&y) * T::from_f64(lambda[nc + i]).unwrap();
+        }
+        s
+    }
+
+    /// The rest-end rows at `q_N`: `[S^T u_N + J_c(q)^T F_N - g(q); W_c(q) F_N]`.
+    fn rest_rows<T: Real>(
+        model: &Model,
+        contacts: &[Contact],
+        data: &mut Data<T>,
+        q: &DVector<T>,
+        u: &[f64],
+        f: &[f64],
+    ) -> DVector<T> {
+        let lift =
+            |v: &[f64]| DVector::from_iterator(v.len(), v.iter().map(|&x| T::from_f64(x).unwrap()));
+        let (_, jc, w) = contact_kinematics(model, data, contacts, q);
+        let zero = DVector::zeros(q.len());
+        let g = rnea(model, data, q, &zero, &zero).clone();
+        let fl = lift(f);
+        let eq = robots::discrete::actuation(model, &lift(u)) + jc.transpose() * &fl - g;
+        let cone = w * fl;
+        let mut out = DVector::zeros(eq.len() + cone.len());
+        out.rows_mut(0, eq.len()).copy_from(&eq);
+        out.rows_mut(eq.len(), cone.len()).copy_from(&cone);
+        out
+    }
+
+    /// The gradient of `lambda_e^T (equilibrium rows) + lambda_w^T (cone rows)` with respect
+    /// to `F_N`: `J_c(q) lambda_e + W_c(q)^T lambda_w`, a function of `q_N` alone.
+    fn rest_wrench_gradient<T: Real>(
+        model: &Model,
+        contacts: &[Contact],
+        data: &mut Data<T>,
+        lam_e: &[f64],
+        lam_w: &[f64],
+        q: &DVector<T>,
+    ) -> DVector<T> {
+        let lift =
+            |v: &[f64]| DVector::from_iterator(v.len(), v.iter().map(|&x| T::from_f64(x).unwrap()));
+        let (_, jc, w) = contact_kinematics(model, data, contacts, q);
+        jc * lift(lam_e) + w.transpose() * lift(lam_w)
+    }
+
     fn terminal_velocity_rows<T: Real>(
         model: &Model,
         contacts: &[Contact],
@@ -584,8 +812,9 @@ impl<'a> SegmentProblem<'a> {
                     g[l.q(k) + j] += s;
                 }
             }
-            // Wrench term: F_k for k < N; the final term uses F_{N-1} (see module docs).
-            let fk = if k < l.n { k } else { l.n - 1 };
+            // Wrench term: F_k for k < N; the final term uses F_N with the rest end and
+            // F_{N-1} with the free end (see the module docs).
+            let fk = if k < l.n || l.rest { k } else { l.n - 1 };
             for i in 0..l.nc {
                 let f = x[l.f(fk) + i];
                 total += self.qc[i] * f * f;
@@ -631,6 +860,7 @@ impl<'a> SegmentProblem<'a> {
         let l = self.layout;
         let (nv, nc, nw) = (l.nv, l.nc, l.nw);
         let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
+        let obstacles = &self.obstacles;
         let (target, qy) = (&self.target, &self.qy);
         let Workspace {
             data,
@@ -644,8 +874,13 @@ impl<'a> SegmentProblem<'a> {
         let z = Self::dyn_local(&l, x, k);
         let lam_d = &lambda[r0 + nv..r0 + 2 * nv];
         let lam_w = &lambda[r0 + 2 * nv..r0 + 2 * nv + nw];
-        // The contact row of interval k - 1 is phi(q_k).
-        let lam_phi = &lambda[r0.saturating_sub(nc)..r0];
+        // The knot rows of q_k (phi, obstacles) are rows of interval k - 1; knot 0 has none.
+        let lam_knot: &[f64] = if k == 0 {
+            &[]
+        } else {
+            let r = l.knot_row(k);
+            &lambda[r..r + l.knot_rows()]
+        };
         let f = &x[l.f(k)..l.f(k) + nc];
         let qs = &x[l.q(k)..l.q(k) + nv];
         let v = z.rows(nv, nv).into_owned();
@@ -689,7 +924,7 @@ impl<'a> SegmentProblem<'a> {
                 let fh = DVector::from_iterator(nc, f.iter().map(|&v| HyperDual64::from(v)));
                 let wrench = dot(lam_w, &(w * &fh)) - dot(lam_d, &(jc.transpose() * &fh)) * dt;
                 wrench
-                    + dot(lam_phi, &phi)
+                    + Self::knot_lagrangian(model, contacts, output, obstacles, hd, lam_knot, &phi)
                     + Self::output_cost(target, qy, &placed_output(model, hd, output)) * sigma
             },
             &mut hc.view_mut((0, 0), (nv, nv)),
@@ -722,8 +957,8 @@ impl<'a> SegmentProblem<'a> {
             values[e] = 2.0 * sigma * self.qx[i];
             e += 1;
         }
-        // F_k; the final wrench term F_f = F_{N-1} doubles the last one.
-        let w = if k + 1 == l.n { 4.0 } else { 2.0 };
+        // F_k; with the free end the final wrench term F_f = F_{N-1} doubles the last one.
+        let w = if k + 1 == l.n && !l.rest { 4.0 } else { 2.0 };
         for i in 0..nc {
             values[e] = w * sigma * self.qc[i];
             e += 1;
@@ -731,8 +966,8 @@ impl<'a> SegmentProblem<'a> {
         debug_assert_eq!(e, values.len());
     }
 
-    /// The Hessian entries of the last knot: `sigma (e_y^T Q_y e_y + qd_N^T Q_v qd_N) + lambda_phi^T phi(q_N)` and
-    /// the terminal rows.
+    /// The Hessian entries of the last knot: `sigma (e_y^T Q_y e_y + qd_N^T Q_v qd_N +
+    /// F_N^T Q_c F_N)`, the knot rows of `q_N` (free end) and the terminal rows.
     fn last_knot_hessian(
         &self,
         ws: &mut Workspace,
@@ -744,15 +979,37 @@ impl<'a> SegmentProblem<'a> {
         let l = self.layout;
         let (nv, nc) = (l.nv, l.nc);
         let (model, contacts, output) = (self.model, self.contacts, self.output);
+        let obstacles = &self.obstacles;
         let (target, qy) = (&self.target, &self.qy);
         let Workspace {
             hdata: hd,
-            buf: [ha, ..],
+            jdata: jd,
+            buf: [ha, jb, ..],
             ..
         } = ws;
         let mut e = 0;
-        let rn = l.n * l.rows_per_step();
+        let rn = l.tail();
         let (tv, tt) = (self.terminal_velocity, self.terminal_tolerance.is_some());
+        let lam_knot: &[f64] = if l.rest {
+            &[]
+        } else {
+            let r = l.knot_row(l.n);
+            &lambda[r..r + l.knot_rows()]
+        };
+        let r_rest = rn + if tv { nc } else { 0 };
+        let (lam_e, lam_rw): (&[f64], &[f64]) = if l.rest {
+            (
+                &lambda[r_rest..r_rest + nv],
+                &lambda[r_rest + nv..r_rest + nv + l.nw],
+            )
+        } else {
+            (&[], &[])
+        };
+        let (un, fn_) = if l.rest {
+            (&x[l.u(l.n)..l.u(l.n) + l.nu], &x[l.f(l.n)..l.f(l.n) + nc])
+        } else {
+            (&x[0..0], &x[0..0])
+        };
         let zn = &x[l.q(l.n)..l.q(l.n) + 2 * nv];
         ha.resize_mut(2 * nv, 2 * nv, 0.0);
         hessian_pairs(
@@ -760,12 +1017,21 @@ impl<'a> SegmentProblem<'a> {
             |zh| {
                 let q = zh.rows(0, nv).into_owned();
                 let qd = zh.rows(nv, nv).into_owned();
-                let (phi, jc, _) = contact_kinematics(model, hd, contacts, &q);
-                let mut s = dot(&lambda[rn - nc..rn], &phi);
+                let mut s = HyperDual64::from(0.0);
                 let mut r = rn;
+                if l.rest {
+                    let rows = Self::rest_rows(model, contacts, hd, &q, un, fn_);
+                    s += dot(lam_e, &rows.rows(0, nv).into_owned())
+                        + dot(lam_rw, &rows.rows(nv, l.nw).into_owned());
+                }
+                let (phi, jc, _) = contact_kinematics(model, hd, contacts, &q);
+                s += Self::knot_lagrangian(model, contacts, output, obstacles, hd, lam_knot, &phi);
                 if tv {
                     s += dot(&lambda[r..r + nc], &(jc * qd));
                     r += nc;
+                }
+                if l.rest {
+                    r += nv + l.nw;
                 }
                 let y = placed_output(model, hd, output);
                 if tt {
@@ -784,6 +1050,24 @@ impl<'a> SegmentProblem<'a> {
         for i in 0..nv {
             values[e] = 2.0 * sigma * self.qv[i];
             e += 1;
+        }
+        if l.rest {
+            jacobian_columns(
+                &zn[..nv],
+                &self.q_local,
+                |qj| Self::rest_wrench_gradient(model, contacts, jd, lam_e, lam_rw, qj),
+                jb,
+            );
+            for i in 0..nc {
+                for j in 0..nv {
+                    values[e] = jb[(i, j)];
+                    e += 1;
+                }
+            }
+            for i in 0..nc {
+                values[e] = 2.0 * sigma * self.qc[i];
+                e += 1;
+            }
         }
         debug_assert_eq!(e, values.len());
     }
@@ -847,16 +1131,19 @@ impl<'a> SegmentProblem<'a> {
                 e += 1;
             }
         }
-        jacobian_columns(
-            &x[l.q(k + 1)..l.q(k + 1) + nv],
-            &self.q_local,
-            |qd| contact_kinematics(model, dd, contacts, qd).0,
-            jz,
-        );
-        for i in 0..nc {
-            for j in 0..nv {
-                values[e] = jz[(i, j)];
-                e += 1;
+        if l.has_knot_rows(k) {
+            let (output, obstacles) = (self.output, &self.obstacles);
+            jacobian_columns(
+                &x[l.q(k + 1)..l.q(k + 1) + nv],
+                &self.q_local,
+                |qd| Self::knot_values(model, contacts, output, obstacles, dd, qd),
+                jz,
+            );
+            for i in 0..l.knot_rows() {
+                for j in 0..nv {
+                    values[e] = jz[(i, j)];
+                    e += 1;
+                }
             }
         }
         debug_assert_eq!(e, values.len());
@@ -883,7 +1170,7 @@ impl NlpProblem for SegmentProblem<'_> {
                 x_l[l.qd(k) + j] = -joint.velocity_limit;
                 x_u[l.qd(k) + j] = joint.velocity_limit;
             }
-            if k < l.n {
+            if k < l.n || l.rest {
                 for (a, &j) in self.model.actuated.iter().enumerate() {
                     let e = self.model.joints[j].effort_limit;
                     x_l[l.u(k) + a] = -e;
@@ -900,6 +1187,13 @@ impl NlpProblem for SegmentProblem<'_> {
             x_l[i] = self.x0[i];
             x_u[i] = self.x0[i];
         }
+        // The rest end: qd_N = 0.
+        if l.rest {
+            for j in 0..nv {
+                x_l[l.qd(l.n) + j] = 0.0;
+                x_u[l.qd(l.n) + j] = 0.0;
+            }
+        }
     }
 
     fn constraint_bounds(&self, g_l: &mut [f64], g_u: &mut [f64]) {
@@ -910,6 +1204,18 @@ impl NlpProblem for SegmentProblem<'_> {
             let r0 = k * l.rows_per_step() + 2 * l.nv;
             for i in 0..l.nw {
                 g_l[r0 + i] = f64::NEG_INFINITY;
+            }
+            if l.has_knot_rows(k) {
+                let r = l.knot_row(k + 1) + l.nc;
+                for i in 0..l.no {
+                    g_u[r + i] = f64::INFINITY;
+                }
+            }
+        }
+        if l.rest {
+            let r = l.tail() + l.nv;
+            for i in 0..l.nw {
+                g_l[r + i] = f64::NEG_INFINITY;
             }
         }
         if let Some(tol) = self.terminal_tolerance {
@@ -945,16 +1251,39 @@ impl NlpProblem for SegmentProblem<'_> {
             let (rows, _) =
                 Self::interval_rows(self.model, self.contacts, &mut self.data, &l, self.dt, &z);
             g[r0 + nv..r0 + 2 * nv + l.nw].copy_from_slice(rows.as_slice());
-            let q1 = self.q_at(x, k + 1);
-            let (phi, _, _) = contact_kinematics(self.model, &mut self.data, self.contacts, &q1);
-            g[r0 + 2 * nv + l.nw..r0 + l.rows_per_step()].copy_from_slice(phi.as_slice());
+            if l.has_knot_rows(k) {
+                let q1 = self.q_at(x, k + 1);
+                let v = Self::knot_values(
+                    self.model,
+                    self.contacts,
+                    self.output,
+                    &self.obstacles,
+                    &mut self.data,
+                    &q1,
+                );
+                let r = l.knot_row(k + 1);
+                g[r..r + l.knot_rows()].copy_from_slice(v.as_slice());
+            }
         }
-        let mut r = l.n * l.rows_per_step();
+        let mut r = l.tail();
         if self.terminal_velocity {
             let z = DVector::from_column_slice(&x[l.q(l.n)..l.q(l.n) + 2 * nv]);
             let v = Self::terminal_velocity_rows(self.model, self.contacts, &mut self.data, nv, &z);
             g[r..r + l.nc].copy_from_slice(v.as_slice());
             r += l.nc;
+        }
+        if l.rest {
+            let q = self.q_at(x, l.n);
+            let v = Self::rest_rows(
+                self.model,
+                self.contacts,
+                &mut self.data,
+                &q,
+                &x[l.u(l.n)..l.u(l.n) + l.nu],
+                &x[l.f(l.n)..l.f(l.n) + l.nc],
+            );
+            g[r..r + nv + l.nw].copy_from_slice(v.as_slice());
+            r += nv + l.nw;
         }
         if self.terminal_tolerance.is_some() {
             let q = self.q_at(x, l.n);
@@ -974,16 +1303,21 @@ impl NlpProblem for SegmentProblem<'_> {
     }
 
     fn hessian_values(&mut self, x: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
-        let last = self.per_interval(values, self.hess_per_interval, |ws, k, out| {
-            self.interval_hessian(ws, x, sigma, lambda, k, out)
-        });
+        let per = self.hess_per_interval;
+        let last = self.per_interval(
+            values,
+            |_| per,
+            |ws, k, out| self.interval_hessian(ws, x, sigma, lambda, k, out),
+        );
         self.last_knot_hessian(&mut Workspace::new(self.model), x, sigma, lambda, last);
     }
 
     fn jacobian_values(&mut self, x: &[f64], values: &mut [f64]) {
-        let last = self.per_interval(values, self.jac_per_interval, |ws, k, out| {
-            self.interval_jacobian(ws, x, k, out)
-        });
+        let last = self.per_interval(
+            values,
+            |k| self.jac_len(k),
+            |ws, k, out| self.interval_jacobian(ws, x, k, out),
+        );
         let (l, model) = (self.layout, self.model);
         let (nv, nc) = (l.nv, l.nc);
         let (contacts, output) = (self.contacts, self.output);
@@ -1002,6 +1336,42 @@ impl NlpProblem for SegmentProblem<'_> {
             for i in 0..nc {
                 for j in 0..2 * nv {
                     values[e] = jz[(i, j)];
+                    e += 1;
+                }
+            }
+        }
+        if l.rest {
+            // Equilibrium: q_N by autodiff, u_N: S^T, F_N: J_c^T; cone: q_N by autodiff, F_N: W_c.
+            let (un, fv) = (&x[l.u(l.n)..l.u(l.n) + l.nu], &x[l.f(l.n)..l.f(l.n) + nc]);
+            jacobian_columns(
+                &zn[..nv],
+                &self.q_local,
+                |qd| Self::rest_rows(model, contacts, dd, qd, un, fv),
+                jz,
+            );
+            let q = DVector::from_column_slice(&zn[..nv]);
+            let (_, jc, w) = contact_kinematics(model, &mut self.data, contacts, &q);
+            for i in 0..nv {
+                for j in 0..nv {
+                    values[e] = jz[(i, j)];
+                    e += 1;
+                }
+                for a in 0..l.nu {
+                    values[e] = if model.actuated[a] == i { 1.0 } else { 0.0 };
+                    e += 1;
+                }
+                for j in 0..nc {
+                    values[e] = jc[(j, i)];
+                    e += 1;
+                }
+            }
+            for i in 0..l.nw {
+                for j in 0..nv {
+                    values[e] = jz[(nv + i, j)];
+                    e += 1;
+                }
+                for j in 0..nc {
+                    values[e] = w[(i, j)];
                     e += 1;
                 }
             }

@@ -57,6 +57,14 @@ pub enum StartCheck {
         /// The tolerance.
         tolerance: f64,
     },
+    /// The start's output lies inside an obstacle's NLP region (see `obstacles.rs`).
+    #[error("start output inside obstacle `{name}` (row value {value:.3e} < 0)")]
+    InObstacle {
+        /// The obstacle's name.
+        name: String,
+        /// The obstacle row `g_o(f_y(q_0))`.
+        value: f64,
+    },
     /// No torques within their limits and wrench inside the CWC hold the state (at rest:
     /// `S^T u + J_c^T F = g(q)`; moving: some contact-consistent `qdd` exists).
     #[error(

@@ -14,15 +14,30 @@
 //! sole centre, so a start at rest there is infeasible, DESIGN.md 4), or `q_init` at rest
 //! (`start: q_init`), which the start check then accepts or rejects with status `infeasible`.
 //!
-//! Counters: status per plan (`*_converged`), segments, iterations, costs, constraint
+//! Every NLP avoids the experiment's `obstacles:` (output-space rows at every knot, on by
+//! default: `trajopt.obstacles`) and, with `trajopt.end: rest` (the default), every segment
+//! ends at rest and holdable, so each staged segment starts at rest. Terminal boxes: the plans
+//! that aim at the goal (the single NLP, the staged plan's last segment, the segment plan's
+//! target) get `trajopt.terminal_tolerance`, 1 mm unless the experiment sets it; the staged
+//! plan's intermediate segments get `trajopt.waypoint_tolerance`, by default the waypoint
+//! cell's half-size `eps_y` of the pomdp stage (their end must lie in the waypoint's cell).
+//!
+//! Each plan's trajectory is re-checked by `algorithms::trajopt::verify` (dynamics, contact,
+//! limits, CWC, the exact obstacles at and between knots, the goal within the terminal
+//! tolerance, and with `end: rest` every segment at rest and holdable). A plan is converged
+//! (`*_converged`) only when its solver converged **and** it verified (`*_verified`).
+//!
+//! Counters: per plan `*_converged`, `*_verified`, segments, iterations, costs, constraint
 //! violations, the velocity-level contact residual, the final output error against the last
-//! segment's target (`*_final_output_error`) and against the goal (`*_goal_error`); metrics: solve
-//! seconds per plan and `single_over_staged`. Outputs beside the recording:
-//! `trajectory.parquet` (one row per knot of every plan that ran: `plan`, `segment`, `knot`, `t`,
-//! `q.<joint>`, `qd.<joint>`, `u.<joint>`, `f.<i>`, `y.<i>`; `u` and `f` are null at a
-//! segment's last knot). The recording holds the first plan's joint states
-//! (`/nlp/joint_states`), contact wrenches (`/nlp/wrenches`) and output path with its targets
-//! (`/nlp/output_path`).
+//! segment's target (`*_final_output_error`) and against the goal (`*_goal_error`), and the
+//! verify maxima `*_defect_max`, `*_phi_max`, `*_cone_max`, `*_limits_max`,
+//! `*_obstacle_penetration`, `*_end_speed`, `*_hold_residual`; metrics: solve seconds per plan
+//! and `single_over_staged`. Outputs beside the recording: `trajectory.parquet` (one row per
+//! knot of every plan that ran: `plan`, `segment`, `knot`, `t`, `q.<joint>`, `qd.<joint>`,
+//! `u.<joint>`, `f.<i>`, `y.<i>`; `u` and `f` at a segment's last knot are its holding torque
+//! and wrench with `end: rest`, null with `end: free`). The recording holds the first plan's
+//! joint states (`/nlp/joint_states`), contact wrenches (`/nlp/wrenches`) and output path with
+//! its targets (`/nlp/output_path`).
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
@@ -36,9 +51,14 @@ use crate::records::{write_columns, StageStatus};
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::srs;
 use algorithms::trajopt::{
-    balanced_start, solve_segment, solve_single, solve_staged, BalanceSettings, MultiResult,
-    OutputMap, SegmentResult, TrajoptError, TrajoptSettings,
+    balanced_start, solve_segment, solve_single, solve_staged, verify, BalanceSettings,
+    EndCondition, MultiResult, OutputMap, SegmentResult, TrajoptError, TrajoptSettings,
+    Verification, VerifyTolerances,
 };
+use algorithms::waypoints;
+
+/// The terminal box of the plans that aim at the goal when the experiment sets none (m).
+pub const GOAL_TOLERANCE: f64 = 1e-3;
 
 /// The NLP backend.
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
@@ -178,14 +198,33 @@ fn solver(backend: Backend, settings: &TrajoptSettings) -> Result<Box<dyn NlpSol
     })
 }
 
-/// Adds the counters and metric of one plan's result under `prefix`.
-fn summarise(mut report: StageReport, prefix: &str, r: &MultiResult) -> StageReport {
+/// Adds the counters and metric of one plan's result and verification under `prefix`.
+fn summarise(
+    mut report: StageReport,
+    prefix: &str,
+    r: &MultiResult,
+    v: &Verification,
+) -> StageReport {
     let max = |f: &dyn Fn(&SegmentResult) -> f64| r.segments.iter().map(f).fold(0.0, f64::max);
     report = report
         .counter(
             &format!("{prefix}_converged"),
-            f64::from(u8::from(r.converged)),
+            f64::from(u8::from(r.converged && v.passed())),
         )
+        .counter(
+            &format!("{prefix}_verified"),
+            f64::from(u8::from(v.passed())),
+        )
+        .counter(&format!("{prefix}_defect_max"), v.dynamics_defect)
+        .counter(&format!("{prefix}_phi_max"), v.contact_error)
+        .counter(&format!("{prefix}_cone_max"), v.cone_violation)
+        .counter(&format!("{prefix}_limits_max"), v.limit_violation)
+        .counter(
+            &format!("{prefix}_obstacle_penetration"),
+            v.obstacle_penetration,
+        )
+        .counter(&format!("{prefix}_end_speed"), v.end_speed)
+        .counter(&format!("{prefix}_hold_residual"), v.hold_residual)
         .counter(&format!("{prefix}_segments"), r.segments.len() as f64)
         .counter(&format!("{prefix}_iterations"), r.total_iterations as f64)
         .counter(&format!("{prefix}_cost"), r.total_cost)
@@ -199,7 +238,7 @@ fn summarise(mut report: StageReport, prefix: &str, r: &MultiResult) -> StageRep
         )
         .counter(
             &format!("{prefix}_knots"),
-            r.segments.iter().map(|s| s.u.len()).sum::<usize>() as f64,
+            r.segments.iter().map(|s| s.intervals()).sum::<usize>() as f64,
         );
     report
         .metrics
@@ -273,6 +312,18 @@ impl Stage for NlpStage {
             .as_deref()
             .map(DVector::from_column_slice);
         let mut solver = solver(cfg.backend, &cfg.trajopt)?;
+        let obstacles: Vec<waypoints::Obstacle> = ctx
+            .experiment
+            .obstacles
+            .iter()
+            .map(|o| o.to_algorithms())
+            .collect();
+        let mut settings = cfg.trajopt.clone();
+        settings.terminal_tolerance.get_or_insert(GOAL_TOLERANCE);
+        if settings.waypoint_tolerance.is_none() && ctx.cell_half_size > 0.0 {
+            settings.waypoint_tolerance = Some(ctx.cell_half_size);
+        }
+        let s = &settings;
         let waypoint_targets = || -> Result<Vec<DVector<f64>>> {
             let goal = goal.clone().context("stages.nlp needs a `goal:`")?;
             if ctx.waypoints.len() < 2 {
@@ -288,8 +339,8 @@ impl Stage for NlpStage {
             *targets.last_mut().expect("at least one target") = goal;
             Ok(targets)
         };
-        let s = &cfg.trajopt;
         let m = solver.as_mut();
+        let obs = obstacles.as_slice();
         let (c, ctc) = (model, &ctx.contacts);
         // A rejected start is the stage's `infeasible` status, not an error.
         let mut runs: Vec<(&'static str, MultiResult)> = Vec::new();
@@ -314,12 +365,14 @@ impl Stage for NlpStage {
                         bail!("stages.nlp: give a target, a target_offset or a goal")
                     }
                 };
-                let r = solve_segment(c, ctc, &output, &x0, &target, s, m).map(|seg| MultiResult {
-                    converged: seg.status == NlpStatus::Converged,
-                    total_time: seg.wall_time,
-                    total_iterations: seg.iterations,
-                    total_cost: seg.cost,
-                    segments: vec![seg],
+                let r = solve_segment(c, ctc, &output, obs, &x0, &target, s, m).map(|seg| {
+                    MultiResult {
+                        converged: seg.status == NlpStatus::Converged,
+                        total_time: seg.wall_time,
+                        total_iterations: seg.iterations,
+                        total_cost: seg.cost,
+                        segments: vec![seg],
+                    }
                 });
                 if let Some(rejected) = push("segment", r)? {
                     return Ok(rejected);
@@ -329,7 +382,7 @@ impl Stage for NlpStage {
             plan => {
                 let targets = waypoint_targets()?;
                 if matches!(plan, Plan::Staged | Plan::Compare) {
-                    let r = solve_staged(c, ctc, &output, &x0, &targets, s, m);
+                    let r = solve_staged(c, ctc, &output, obs, &x0, &targets, s, m);
                     if let Some(rejected) = push("staged", r)? {
                         return Ok(rejected);
                     }
@@ -337,7 +390,7 @@ impl Stage for NlpStage {
                 if matches!(plan, Plan::Single | Plan::Compare) {
                     let goal = targets.last().expect("a target").clone();
                     let n_total = s.knots * targets.len();
-                    let r = solve_single(c, ctc, &output, &x0, &goal, n_total, s, m);
+                    let r = solve_single(c, ctc, &output, obs, &x0, &goal, n_total, s, m);
                     if let Some(rejected) = push("single", r)? {
                         return Ok(rejected);
                     }
@@ -345,14 +398,41 @@ impl Stage for NlpStage {
                 targets
             }
         };
-        let failures: Vec<String> = runs.iter().filter_map(|(p, r)| failure(p, r)).collect();
+        // The independent check of every plan, against the final target of the plan.
+        let tolerances = VerifyTolerances {
+            goal: s.terminal_tolerance.unwrap_or(GOAL_TOLERANCE) + 1e-8,
+            require_rest: s.end == EndCondition::Rest,
+            ..VerifyTolerances::default()
+        };
+        let goal_of = targets.last().cloned();
+        let checks: Vec<Verification> = runs
+            .iter()
+            .map(|(_, r)| {
+                verify(
+                    model,
+                    &ctx.contacts,
+                    &output,
+                    &r.segments,
+                    &obstacles,
+                    goal_of.as_ref(),
+                    &tolerances,
+                )
+            })
+            .collect();
+        let mut failures: Vec<String> = runs.iter().filter_map(|(p, r)| failure(p, r)).collect();
+        for ((p, r), v) in runs.iter().zip(&checks) {
+            // A plan that stopped early fails verify on its goal; that is said by `failure`.
+            if r.converged && !v.passed() {
+                failures.push(format!("{p}: verify failed: {}", v.failures.join(", ")));
+            }
+        }
         let mut report = if failures.is_empty() {
             StageReport::ok()
         } else {
             StageReport::failed(StageStatus::SolverFailure, failures.join("; "))
         };
-        for (prefix, r) in &runs {
-            report = summarise(report, prefix, r);
+        for ((prefix, r), v) in runs.iter().zip(&checks) {
+            report = summarise(report, prefix, r, v);
         }
         report = report.counter("iterations", runs[0].1.total_iterations as f64);
         if let [(_, staged), (_, single)] = runs.as_slice() {

@@ -84,22 +84,7 @@ impl Stage for PomdpStage {
             .experiment
             .obstacles
             .iter()
-            .map(|o| match o {
-                Obstacle::Box { name, min, max } => waypoints::Obstacle::Box {
-                    name: name.clone(),
-                    min: min.clone(),
-                    max: max.clone(),
-                },
-                Obstacle::Ball {
-                    name,
-                    center,
-                    radius,
-                } => waypoints::Obstacle::Ball {
-                    name: name.clone(),
-                    centre: center.clone(),
-                    radius: *radius,
-                },
-            })
+            .map(Obstacle::to_algorithms)
             .collect();
         let scene = WaypointScene {
             start: start.iter().copied().collect(),

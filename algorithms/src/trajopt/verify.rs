@@ -1,0 +1,423 @@
+//! An independent feasibility check of optimised trajectories (issue 11, item 4).
+//!
+//! [`verify`] recomputes, from the recorded knots of a chain of [`SegmentResult`]s and with
+//! code that does not share the transcription's residual functions:
+//!
+//! - the **dynamics** (eq. 3): one step of `f_D(x_k, u_k, F_k)` by
+//!   `robots::discrete::step_with_wrench` (`M` by CRBA, `b` by RNEA, a Cholesky solve, then
+//!   semi-implicit Euler), against the next knot: the defect is
+//!   `max(|q+ - q_{k+1}|_inf, dt |qd+ - qd_{k+1}|_inf)` (position units, rad or m);
+//! - the **chain**: each segment starts at the previous one's last state;
+//! - the **contact** (eq. 4): `|phi(q_k)|_inf` at every knot (`robots::contact::contact_terms`);
+//! - the **limits** (`h_i`, `h_u`): joint positions and velocities at every knot, torques of every
+//!   `u_k` (the model's joint limits);
+//! - the **CWC** (eq. 6): `max(W_c(q_k) F_k)` of every wrench, with robots' cone matrices;
+//! - the **obstacles**, exactly (not the NLP's super-ellipses): the depth of every knot's
+//!   output inside every box or ball, and of every chord between consecutive outputs (the
+//!   linear interpolation of the recorded path): for a box the depth `min_i min(y_i - lo_i,
+//!   hi_i - y_i)` is concave and piecewise linear along a chord, so its maximum is at an end or
+//!   where two of its pieces cross; for a ball it is `r - dist(c, chord)`;
+//! - the **outputs**: the recorded `f_y(q_k)` against forward kinematics;
+//! - the **goal**: `|f_y(q_N) - y_goal|_inf` of the last segment;
+//! - the **end**: `|qd_N|_inf` and holdability. With a final wrench (the rest end) the static
+//!   equilibrium residual `|S^T u_N + J_c^T F_N - g(q_N)|_inf` (its cone and torques are in the
+//!   maxima above); without one, the least-squares statics QP of the start check
+//!   ([`super::wrench_split`] at rest).
+//!
+//! With [`VerifyTolerances::require_rest`] every segment must end at rest and holdable (the
+//! velocity hand-over of the staged plan is then zero); otherwise the end is reported only.
+
+#![allow(clippy::needless_range_loop)]
+
+use nalgebra::DVector;
+use robots::contact::{contact_terms, Contact};
+use robots::discrete::{actuation, step_with_wrench};
+use robots::dynamics::{forward_kinematics, frame_placement, gravity, Data};
+use robots::Model;
+
+use super::{wrench_split, OutputMap, SegmentResult};
+use crate::waypoints::Obstacle;
+
+/// The tolerances of [`verify`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct VerifyTolerances {
+    /// On the one-step defect (rad or m).
+    pub dynamics: f64,
+    /// On the gap between a segment's start and the previous one's end.
+    pub chain: f64,
+    /// On `|phi(q_k)|_inf`.
+    pub contact: f64,
+    /// On the CWC rows `W_c F` (N, N m).
+    pub cone: f64,
+    /// On joint position, velocity and torque limit excesses.
+    pub limits: f64,
+    /// On the depth inside an obstacle (m).
+    pub obstacle: f64,
+    /// On the recorded outputs against forward kinematics (m).
+    pub output: f64,
+    /// On the goal error (m), when a goal is given.
+    pub goal: f64,
+    /// On `|qd_N|_inf` (required at rest).
+    pub rest_speed: f64,
+    /// On the static-equilibrium residual at a segment's end (N, N m).
+    pub hold: f64,
+    /// Every segment must end at rest and holdable.
+    pub require_rest: bool,
+}
+
+impl Default for VerifyTolerances {
+    fn default() -> Self {
+        Self {
+            dynamics: 1e-6,
+            chain: 1e-12,
+            contact: 1e-6,
+            cone: 1e-6,
+            limits: 1e-6,
+            obstacle: 1e-9,
+            output: 1e-9,
+            goal: 1e-3 + 1e-8,
+            rest_speed: 1e-8,
+            hold: 1e-6,
+            require_rest: true,
+        }
+    }
+}
+
+/// The maxima found by [`verify`] and the failed checks.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Verification {
+    /// The largest one-step defect.
+    pub dynamics_defect: f64,
+    /// The largest gap between consecutive segments.
+    pub chain_gap: f64,
+    /// The largest `|phi(q_k)|_inf`.
+    pub contact_error: f64,
+    /// The largest CWC row (positive: outside the cone).
+    pub cone_violation: f64,
+    /// The largest limit excess (positions, velocities, torques).
+    pub limit_violation: f64,
+    /// The deepest point of the recorded path (knots and chords) inside an obstacle (0 when
+    /// clear).
+    pub obstacle_penetration: f64,
+    /// Knots whose output is inside an obstacle.
+    pub knots_in_obstacles: usize,
+    /// Chords between consecutive knots that enter an obstacle.
+    pub chords_in_obstacles: usize,
+    /// The largest difference between recorded and recomputed outputs.
+    pub output_mismatch: f64,
+    /// `|f_y(q_N) - y_goal|_inf` of the last segment (when a goal is given).
+    pub goal_error: Option<f64>,
+    /// `|qd_N|_inf` of the last segment.
+    pub end_speed: f64,
+    /// The largest `|qd_N|_inf` of the other segments (the staged plan's hand-over speeds).
+    pub hand_over_speed: f64,
+    /// The largest static-equilibrium residual of the checked ends (every segment's with
+    /// `require_rest`, else the last one's).
+    pub hold_residual: f64,
+    /// One line per failed check.
+    pub failures: Vec<String>,
+}
+
+impl Verification {
+    /// Whether every check passed.
+    pub fn passed(&self) -> bool {
+        self.failures.is_empty()
+    }
+}
+
+/// The depth of `y` inside `o` (positive inside).
+fn depth_at(o: &Obstacle, y: &[f64]) -> f64 {
+    match o {
+        Obstacle::Box { min, max, .. } => (0..y.len())
+            .map(|i| (y[i] - min[i]).min(max[i] - y[i]))
+            .fold(f64::INFINITY, f64::min),
+        Obstacle::Ball { centre, radius, .. } => {
+            let d2: f64 = (0..y.len()).map(|i| (y[i] - centre[i]).powi(2)).sum();
+            radius - d2.sqrt()
+        }
+    }
+}
+
+/// The largest depth of the chord `a + t (b - a)`, `t in [0, 1]`, inside `o`.
+pub(crate) fn chord_depth(o: &Obstacle, a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len();
+    let point = |t: f64| -> Vec<f64> { (0..n).map(|i| a[i] + t * (b[i] - a[i])).collect() };
+    match o {
+        Obstacle::Box { min, max, .. } => {
+            // The pieces d_j(t) = s_j + r_j t of the depth: y_i - lo_i and hi_i - y_i.
+            let mut lines = Vec::with_capacity(2 * n);
+            for i in 0..n {
+                lines.push((a[i] - min[i], b[i] - a[i]));
+                lines.push((max[i] - a[i], a[i] - b[i]));
+            }
+            let mut ts = vec![0.0, 1.0];
+            for j in 0..lines.len() {
+                for l in 0..j {
+                    let dr = lines[j].1 - lines[l].1;
+                    if dr != 0.0 {
+                        let t = (lines[l].0 - lines[j].0) / dr;
+                        if t > 0.0 && t < 1.0 {
+                            ts.push(t);
+                        }
+                    }
+                }
+            }
+            ts.into_iter()
+                .map(|t| depth_at(o, &point(t)))
+                .fold(f64::NEG_INFINITY, f64::max)
+        }
+        Obstacle::Ball { centre, .. } => {
+            let d2: f64 = (0..n).map(|i| (b[i] - a[i]).powi(2)).sum();
+            let t = if d2 > 0.0 {
+                ((0..n)
+                    .map(|i| (centre[i] - a[i]) * (b[i] - a[i]))
+                    .sum::<f64>()
+                    / d2)
+                    .clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            depth_at(o, &point(t))
+        }
+    }
+}
+
+/// Checks a chain of segments (a staged plan, or the single NLP's one segment) against the
+/// model, the contacts, the obstacles and the goal; see the module docs.
+pub fn verify(
+    model: &Model,
+    contacts: &[Contact],
+    output: &OutputMap,
+    segments: &[SegmentResult],
+    obstacles: &[Obstacle],
+    goal: Option<&DVector<f64>>,
+    tol: &VerifyTolerances,
+) -> Verification {
+    let mut v = Verification {
+        dynamics_defect: 0.0,
+        chain_gap: 0.0,
+        contact_error: 0.0,
+        cone_violation: f64::NEG_INFINITY,
+        limit_violation: 0.0,
+        obstacle_penetration: 0.0,
+        knots_in_obstacles: 0,
+        chords_in_obstacles: 0,
+        output_mismatch: 0.0,
+        goal_error: None,
+        end_speed: 0.0,
+        hand_over_speed: 0.0,
+        hold_residual: 0.0,
+        failures: Vec::new(),
+    };
+    if segments.is_empty() {
+        v.failures.push("no segments".into());
+        return v;
+    }
+    let mut data = Data::<f64>::new(model);
+    let nv = model.nv();
+    let zero = DVector::zeros(nv);
+    let fail = |v: &mut Verification, s: String| v.failures.push(s);
+    let mut previous: Option<&SegmentResult> = None;
+    for (si, seg) in segments.iter().enumerate() {
+        let n = seg.intervals();
+        if let Some(p) = previous {
+            let gap = (&seg.q[0] - p.q.last().expect("knots"))
+                .amax()
+                .max((&seg.qd[0] - p.qd.last().expect("knots")).amax());
+            v.chain_gap = v.chain_gap.max(gap);
+        }
+        previous = Some(seg);
+        // Dynamics, one step per interval.
+        for k in 0..n {
+            match step_with_wrench(
+                model, &mut data, contacts, &seg.q[k], &seg.qd[k], &seg.u[k], &seg.f[k], seg.dt,
+            ) {
+                Ok((q1, qd1)) => {
+                    let d = (&q1 - &seg.q[k + 1])
+                        .amax()
+                        .max((&qd1 - &seg.qd[k + 1]).amax() * seg.dt);
+                    v.dynamics_defect = v.dynamics_defect.max(d);
+                }
+                Err(e) => fail(&mut v, format!("segment {si}, interval {k}: {e}")),
+            }
+        }
+        // Knots: contact, limits, outputs; wrenches: cone, torques.
+        let mut ys: Vec<Vec<f64>> = Vec::with_capacity(n + 1);
+        for k in 0..=n {
+            let terms = contact_terms(model, &mut data, contacts, &seg.q[k], &zero);
+            v.contact_error = v.contact_error.max(terms.pose_error.amax());
+            for (j, joint) in model.joints.iter().enumerate() {
+                let (q, qd) = (seg.q[k][j], seg.qd[k][j]);
+                let excess = (joint.lower - q)
+                    .max(q - joint.upper)
+                    .max(qd.abs() - joint.velocity_limit);
+                v.limit_violation = v.limit_violation.max(excess);
+            }
+            if let Some(f) = seg.f.get(k) {
+                v.cone_violation = v.cone_violation.max((&terms.cone * f).max());
+            }
+            if let Some(u) = seg.u.get(k) {
+                for (a, &j) in model.actuated.iter().enumerate() {
+                    let excess = u[a].abs() - model.joints[j].effort_limit;
+                    v.limit_violation = v.limit_violation.max(excess);
+                }
+            }
+            forward_kinematics(model, &mut data, &seg.q[k]);
+            let p = frame_placement(model, &data, output.frame).translation;
+            let y: Vec<f64> = output.axes.iter().map(|&a| p[a]).collect();
+            let recorded = seg.outputs.get(k);
+            let mismatch = recorded.map_or(f64::INFINITY, |r| {
+                (0..y.len())
+                    .map(|i| (r[i] - y[i]).abs())
+                    .fold(0.0, f64::max)
+            });
+            v.output_mismatch = v.output_mismatch.max(mismatch);
+            ys.push(y);
+        }
+        // Obstacles at the knots and on the chords between them.
+        for o in obstacles {
+            for k in 0..=n {
+                let d = depth_at(o, &ys[k]);
+                if d > tol.obstacle {
+                    v.knots_in_obstacles += 1;
+                }
+                v.obstacle_penetration = v.obstacle_penetration.max(d);
+            }
+            for k in 0..n {
+                let d = chord_depth(o, &ys[k], &ys[k + 1]);
+                if d > tol.obstacle {
+                    v.chords_in_obstacles += 1;
+                }
+                v.obstacle_penetration = v.obstacle_penetration.max(d);
+            }
+        }
+        // The end.
+        let last = si + 1 == segments.len();
+        let speed = seg.qd[n].amax();
+        if last {
+            v.end_speed = speed;
+        } else {
+            v.hand_over_speed = v.hand_over_speed.max(speed);
+        }
+        if tol.require_rest || last {
+            let hold = if seg.u.len() > n {
+                let terms = contact_terms(model, &mut data, contacts, &seg.q[n], &zero);
+                let g = gravity(model, &mut data, &seg.q[n]).clone();
+                (actuation(model, &seg.u[n]) + terms.jacobian.transpose() * &seg.f[n] - g).amax()
+            } else {
+                wrench_split(model, contacts, &seg.q[n], &zero, false).residual
+            };
+            v.hold_residual = v.hold_residual.max(hold);
+            if tol.require_rest {
+                if speed > tol.rest_speed {
+                    fail(
+                        &mut v,
+                        format!(
+                            "segment {si} ends moving: |qd_N| = {speed:.3e} > {:.1e}",
+                            tol.rest_speed
+                        ),
+                    );
+                }
+                if hold > tol.hold {
+                    fail(
+                        &mut v,
+                        format!(
+                            "segment {si} ends unholdable: statics residual {hold:.3e} > {:.1e}",
+                            tol.hold
+                        ),
+                    );
+                }
+            }
+        }
+    }
+    if v.cone_violation == f64::NEG_INFINITY {
+        v.cone_violation = 0.0;
+    }
+    if let Some(goal) = goal {
+        let y = &segments.last().expect("segments").q;
+        let q = y.last().expect("knots");
+        forward_kinematics(model, &mut data, q);
+        let p = frame_placement(model, &data, output.frame).translation;
+        let e = output
+            .axes
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| (p[a] - goal[i]).abs())
+            .fold(0.0, f64::max);
+        v.goal_error = Some(e);
+    }
+    let checks = [
+        ("dynamics defect", v.dynamics_defect, tol.dynamics),
+        ("chain gap", v.chain_gap, tol.chain),
+        ("contact pose error", v.contact_error, tol.contact),
+        ("CWC violation", v.cone_violation, tol.cone),
+        ("limit violation", v.limit_violation, tol.limits),
+        ("obstacle penetration", v.obstacle_penetration, tol.obstacle),
+        ("output mismatch", v.output_mismatch, tol.output),
+        ("goal error", v.goal_error.unwrap_or(0.0), tol.goal),
+    ];
+    for (what, value, bound) in checks {
+        // NaN fails too.
+        if value.is_nan() || value > bound {
+            fail(&mut v, format!("{what} {value:.3e} > {bound:.1e}"));
+        }
+    }
+    let (knots, chords) = (v.knots_in_obstacles, v.chords_in_obstacles);
+    if knots + chords > 0 {
+        fail(
+            &mut v,
+            format!("{knots} knots and {chords} chords inside obstacles"),
+        );
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The chord depth against dense sampling of the depth along the chord.
+    #[test]
+    fn chord_depth_matches_dense_sampling() {
+        let obstacles = [
+            Obstacle::Box {
+                name: "b".into(),
+                min: vec![0.0, 0.0],
+                max: vec![0.3, 0.1],
+            },
+            Obstacle::Ball {
+                name: "c".into(),
+                centre: vec![0.1, 0.2],
+                radius: 0.05,
+            },
+        ];
+        let chords = [
+            ([-0.1, 0.05], [0.4, 0.05]),
+            ([-0.1, -0.1], [0.4, 0.3]),
+            ([0.29, 0.12], [0.32, 0.09]),
+            ([0.0, 0.25], [0.2, 0.18]),
+            ([0.5, 0.5], [0.6, 0.5]),
+            ([0.2, 0.05], [0.2, 0.05]),
+        ];
+        for o in &obstacles {
+            for (a, b) in &chords {
+                let exact = chord_depth(o, a, b);
+                let sampled = (0..=20000)
+                    .map(|s| {
+                        let t = s as f64 / 20000.0;
+                        depth_at(o, &[a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])])
+                    })
+                    .fold(f64::NEG_INFINITY, f64::max);
+                assert!(
+                    exact >= sampled - 1e-12 && exact - sampled < 1e-4,
+                    "{o:?} {a:?} {b:?}: exact {exact} sampled {sampled}"
+                );
+            }
+        }
+        // A chord whose ends are outside the box but which cuts its corner.
+        let b = &obstacles[0];
+        let (a, c) = ([0.28, 0.11], [0.32, 0.07]);
+        assert!(depth_at(b, &a) < 0.0 && depth_at(b, &c) < 0.0);
+        assert!(chord_depth(b, &a, &c) > 0.0);
+    }
+}
