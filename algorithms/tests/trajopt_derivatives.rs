@@ -184,6 +184,7 @@ fn solve(d: &Draco, s: &TrajoptSettings) -> SegmentResult {
         &d.model,
         &d.contacts,
         &d.output,
+        &[],
         &d.x0,
         &d.target,
         s,
