@@ -166,6 +166,21 @@ fn draco_srs_keeps_feasible_states_spread_over_the_joint_ranges() {
     );
     assert_eq!(r.states.len(), c.kept);
     assert_eq!(r.outputs.len(), c.kept);
+    // Holdability of the kept states: one verdict each, the count, and the COM's ground
+    // projection within the sole for exactly the holdable ones (Draco's equilibrium is unique,
+    // and 200 N m never binds at rest).
+    assert_eq!(r.holdable.len(), c.kept);
+    assert_eq!(r.holdable.iter().filter(|&&h| h).count(), c.holdable);
+    println!("holdable: {} of {} kept", c.holdable, c.kept);
+    assert!(c.holdable > 0 && c.holdable < c.kept);
+    for (x, &h) in r.states.iter().zip(&r.holdable) {
+        let q = x.rows(0, 6).into_owned();
+        let com = robots::dynamics::center_of_mass(&model, &mut Data::new(&model), &q);
+        let offset = (com.x - contacts[0].target.translation.x).abs();
+        if (offset - 0.1).abs() > 1e-9 {
+            assert_eq!(h, offset < 0.1, "COM offset {offset}");
+        }
+    }
     for x in &r.states {
         check_state(&model, &contacts, x, s.eps);
     }

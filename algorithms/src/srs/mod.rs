@@ -22,6 +22,10 @@
 //!    `max_iterations`.
 //! 3. Check `h_i(z) <= 0` (eq. 13).
 //! 4. Keep `z` when the feasibility QP of eq. 14 has a solution ([`feasibility_qp`]).
+//! 5. (Not in the paper; [`SrsSettings::holdability`], on by default.) Record whether the kept
+//!    state's configuration can be held at rest ([`crate::holdability`]): eq. 14 asks for one
+//!    admissible step from `z`, which a falling robot also has; holdability asks for
+//!    `qd = qdd = 0`. A second parallel pass over the kept states, in fixed chunks.
 //!
 //! # Departures from the letter of the paper (DESIGN.md 2.5)
 //!
@@ -111,6 +115,7 @@ use robots::dynamics::{
 use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
 
+use crate::holdability::{holdable_states, HoldSettings};
 use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpError, QpProblem, QpSolution, QpStatus};
 
 /// The output map `f_y` (a function of `q` only).
@@ -195,6 +200,8 @@ pub struct SrsCounts {
     pub projection_qps: u64,
     /// Eq. 14 QPs solved.
     pub feasibility_qps: u64,
+    /// Kept states whose configuration is holdable at rest (with `holdability` on).
+    pub holdable: usize,
 }
 
 /// Projection iterations per sample, over all samples.
@@ -237,6 +244,10 @@ pub struct SrsResult {
     pub mean: DVector<f64>,
     /// Sample covariance of the kept states (`Sigma_x^*`, divided by `kept - 1`).
     pub covariance: DMatrix<f64>,
+    /// Per kept state, whether its configuration can be held at rest ([`crate::holdability`]:
+    /// static equilibrium under the CWC and the torque limits, `qd = qdd = 0`); empty when
+    /// [`SrsSettings::holdability`] is off.
+    pub holdable: Vec<bool>,
 }
 
 /// Per-coordinate bounds of the state.
@@ -1199,7 +1210,21 @@ pub fn run_srs(
         }
     }
     let (mean, covariance) = chunked_mean_covariance(&states, nx, chunk);
+    let holdable: Vec<bool> = if settings.holdability {
+        let hold = HoldSettings {
+            q_u: settings.q_u,
+            q_c: settings.q_c,
+        };
+        holdable_states(model, problem.contacts, &states, hold, chunk)
+            .iter()
+            .map(|v| v.holdable())
+            .collect()
+    } else {
+        Vec::new()
+    };
+    counts.holdable = holdable.iter().filter(|&&h| h).count();
     Ok(SrsResult {
+        holdable,
         states,
         outputs,
         sample_indices,

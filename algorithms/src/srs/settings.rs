@@ -81,6 +81,9 @@ pub struct SrsSettings {
     pub baumgarte_zeta: f64,
     /// Bins of the per-coordinate histograms (before and after projection).
     pub histogram_bins: usize,
+    /// Also decide, for every kept state, whether its configuration can be held at rest
+    /// (`crate::holdability`, with `q_u` and `q_c` above): [`super::SrsResult::holdable`].
+    pub holdability: bool,
 }
 
 impl Default for SrsSettings {
@@ -102,6 +105,7 @@ impl Default for SrsSettings {
             baumgarte_omega: 0.0,
             baumgarte_zeta: 0.0,
             histogram_bins: 40,
+            holdability: true,
         }
     }
 }

@@ -87,7 +87,7 @@ pub use model::{
 };
 pub use reach::ShortHorizonOracle;
 pub use settings::{
-    GridWindow, Obstacle, ReachTest, WaypointScene, WaypointSettings, WaypointSolver,
+    GridWindow, NodeSamples, Obstacle, ReachTest, WaypointScene, WaypointSettings, WaypointSolver,
 };
 
 use serde::Serialize;

@@ -37,6 +37,19 @@ pub enum WaypointSolver {
     Qmdp,
 }
 
+/// Which samples the nodes are built from. The model takes whatever samples its caller gives
+/// it; this setting tells the caller (the harness's `pomdp` stage) which to give.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeSamples {
+    /// Every kept SRS sample (the paper).
+    #[default]
+    All,
+    /// Only the samples whose configuration can be held at rest (`crate::holdability`; not in
+    /// the paper): every node, hence every waypoint, is a cell where the robot can stop.
+    Holdable,
+}
+
 /// Settings of the waypoint model (eqs. 18-26) and planner (eq. 27). See the module docs
 /// for the meaning of every term.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -82,6 +95,8 @@ pub struct WaypointSettings {
     pub max_extraction_steps: usize,
     /// Seed of the PBVI belief expansion.
     pub seed: u64,
+    /// The samples that build the nodes.
+    pub nodes: NodeSamples,
 }
 
 impl Default for WaypointSettings {
@@ -109,6 +124,7 @@ impl Default for WaypointSettings {
             },
             max_extraction_steps: 0,
             seed: 0,
+            nodes: NodeSamples::All,
         }
     }
 }
