@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Fig. 4 of the paper from one run of the `srs` and `ellipsoid` stages.
 
-Panel (a): the SRS outputs (from the run's MCAP, topic /srs/outputs) with the ellipsoid
+Panel (a): the SRS outputs (from the run's MCAP, topic /srs/outputs; those that can be held at
+rest, /srs/holdable_outputs, in dark grey when the srs stage recorded them) with the ellipsoid
 E_kappa and the goal output; panels (b): histograms of each state
 coordinate before (drawn) and after projection (kept), from srs_histograms.json.
 
@@ -20,13 +21,15 @@ import numpy as np  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 
 
-def srs_outputs(run_dir):
+def srs_outputs(run_dir, topic="/srs/outputs", required=True):
     with open(run_dir / "recording.mcap", "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages(topics=["/srs/outputs"]):
+        for schema, channel, message in make_reader(f).iter_messages(topics=[topic]):
             data = json.loads(message.data)
             raw = np.frombuffer(base64.b64decode(data["data"]), dtype="<f8")
             return raw.reshape(-1, 3)
-    raise SystemExit(f"{run_dir}: no /srs/outputs in the recording")
+    if required:
+        raise SystemExit(f"{run_dir}: no {topic} in the recording")
+    return None
 
 
 def main():
@@ -42,6 +45,10 @@ def main():
     fig = plt.figure(figsize=(4 * ncols, 3.2 * nrows))
     ax = fig.add_subplot(nrows, 2, 1)
     ax.scatter(points[:, 0], points[:, 1], s=1, c="tab:red", alpha=0.3, label="SRS outputs")
+    held = srs_outputs(args.run_dir, "/srs/holdable_outputs", required=False)
+    if held is not None and len(held):
+        ax.scatter(held[:, 0], held[:, 1], s=1, c="0.15", alpha=0.5,
+                   label=f"holdable at rest ({len(held)})")
     mean, cov, kappa = np.array(ell["mean"]), np.array(ell["covariance"]), ell["kappa"]
     w, v = np.linalg.eigh(cov)
     t = np.linspace(0, 2 * np.pi, 200)

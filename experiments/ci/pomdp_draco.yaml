@@ -31,6 +31,8 @@ sampling:
   variance_q: 3.141592653589793
   variance_qd: 6.283185307179586
 stages:
+  balance:
+    unholdable_goal: warn
   srs:
     samples: 4000
     eps: 1.0e-7
@@ -41,6 +43,9 @@ stages:
     eps_y: 0.019
 seeds: [0]
 provenance:
+  stages.balance.unholdable_goal:
+    source: chosen
+    note: "The paper's goal (0.51, 0.52) cannot be held at rest with this model (algorithms::balance: COM 0.23 m ahead of the sole centre); recorded as a warning so that these stages still run (experiments/draco_paper_scene.yaml stops there)"
   robot.name:
     source: paper
     note: "Section 8.1: the one-sided leg Draco; URDF written here from the lab's RBDL model parameters"

@@ -217,6 +217,10 @@ pub struct Provenance {
 #[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StagesConfig {
+    /// The static-balance check of the goal and the start (runs after `model` whenever the
+    /// experiment has contacts and a goal; this section only changes its settings).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub balance: Option<crate::stages::balance::BalanceCheckConfig>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dynamics_benchmark: Option<DynamicsBenchmarkConfig>,
     /// The samplewise reachable set (Section 4.1).
@@ -378,6 +382,18 @@ impl Experiment {
         if let Some(p) = &self.stages.pomdp {
             if let Err(e) = p.validate() {
                 return err("stages.pomdp", &e.to_string());
+            }
+            let holdability = self.stages.srs.as_ref().is_none_or(|s| s.holdability);
+            if p.nodes == algorithms::waypoints::NodeSamples::Holdable && !holdability {
+                return err(
+                    "stages.pomdp.nodes",
+                    "holdable nodes need stages.srs.holdability: true",
+                );
+            }
+        }
+        if let Some(b) = &self.stages.balance {
+            if let Err((field, reason)) = b.validate() {
+                return Err((format!("stages.balance.{field}"), reason));
             }
         }
         if let Some(nlp) = &self.stages.nlp {

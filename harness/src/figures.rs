@@ -3,7 +3,8 @@
 //! Sans embedded by the `dejavu` crate: no system font is looked up). The Python scripts in
 //! `scripts/` draw the same figures from the Parquet and JSON outputs, for papers.
 //!
-//! - `fig4.png` (Fig. 4): the SRS outputs, the ellipsoid `E_kappa`, the start output
+//! - `fig4.png` (Fig. 4): the SRS outputs (those whose configuration can be held at rest in dark
+//!   grey over the others, when the srs stage computed holdability), the ellipsoid `E_kappa`, the start output
 //!   `f_y(q_init)`, the goal and the obstacles; the state histograms before and after the
 //!   projection (densities, so that the two shapes compare).
 //! - `fig5a.png` (Fig. 5(a)): the POMDP nodes (cells), the obstacles and the waypoint sequence.
@@ -30,6 +31,7 @@ pub const MAX_POINTS: usize = 20_000;
 const FONT: &str = "sans-serif";
 const OBSTACLE: RGBColor = RGBColor(200, 50, 50);
 const SAMPLE: RGBColor = RGBColor(220, 60, 60);
+const HOLDABLE: RGBColor = RGBColor(40, 40, 40);
 const ELLIPSE: RGBColor = RGBColor(30, 80, 200);
 const PATH: RGBColor = RGBColor(20, 140, 60);
 
@@ -239,6 +241,28 @@ fn fig4(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
         .map_err(err)?
         .label("kept outputs")
         .legend(|(x, y)| Circle::new((x + 10, y), 3, SAMPLE.filled()));
+    if !srs.holdable.is_empty() {
+        // The same strided subset, the holdable ones drawn over it.
+        let held: Vec<(f64, f64)> = srs
+            .outputs
+            .iter()
+            .zip(&srs.holdable)
+            .step_by(stride)
+            .filter(|(_, &h)| h)
+            .map(|(y, _)| (y[a], y[b]))
+            .collect();
+        chart
+            .draw_series(
+                held.iter()
+                    .map(|&p| Circle::new(p, 1, HOLDABLE.mix(0.5).filled())),
+            )
+            .map_err(err)?
+            .label(format!(
+                "holdable at rest ({} of {} kept)",
+                srs.counts.holdable, srs.counts.kept
+            ))
+            .legend(|(x, y)| Circle::new((x + 10, y), 3, HOLDABLE.filled()));
+    }
     draw_obstacles(&mut chart, &ctx.experiment.obstacles, (a, b))?;
     if let (Some(ell), Some(e)) = (ell, &ctx.ellipsoid) {
         chart

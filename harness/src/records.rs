@@ -13,7 +13,7 @@
 //! | `seed` | uint64 | the run's seed |
 //! | `stage` | string | stage name, in pipeline order |
 //! | `stage_index` | uint32 | position of the stage in the run |
-//! | `status` | string | `ok`, `infeasible`, `unreachable`, `solver_failure`, `out_of_budget`, `error`, `skipped` |
+//! | `status` | string | `ok`, `infeasible`, `unreachable`, `unholdable`, `solver_failure`, `out_of_budget`, `error`, `skipped` |
 //! | `message` | string (null) | why a stage did not succeed |
 //! | `wall_s`, `cpu_s` | float64 | wall-clock and process CPU seconds |
 //! | `peak_heap_bytes` | uint64 (null) | heap high-water mark above the stage's start (null with `--jobs > 1`) |
@@ -38,6 +38,9 @@ pub enum StageStatus {
     Ok,
     Infeasible,
     Unreachable,
+    /// The goal (or the start) cannot be held at rest with this model: the static-balance check
+    /// ended the run before the expensive stages (`algorithms::balance`).
+    Unholdable,
     SolverFailure,
     OutOfBudget,
     /// The stage returned an error or panicked.
@@ -52,6 +55,7 @@ impl StageStatus {
             StageStatus::Ok => "ok",
             StageStatus::Infeasible => "infeasible",
             StageStatus::Unreachable => "unreachable",
+            StageStatus::Unholdable => "unholdable",
             StageStatus::SolverFailure => "solver_failure",
             StageStatus::OutOfBudget => "out_of_budget",
             StageStatus::Error => "error",

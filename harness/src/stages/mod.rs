@@ -1,4 +1,5 @@
-//! Pipeline stages. A run is a sequence of [`Stage`]s: `model` (load the robot), then every
+//! Pipeline stages. A run is a sequence of [`Stage`]s: `model` (load the robot), `balance` (can
+//! the goal be held at rest? whenever the experiment has contacts and a goal), then every
 //! stage whose section is present under `stages:`, in pipeline order. A stage reports a status
 //! and its counters; the runner measures it.
 
@@ -11,6 +12,7 @@ use crate::config::Experiment;
 use crate::recorder::Recorder;
 use crate::records::StageStatus;
 
+pub mod balance;
 pub mod dynamics_benchmark;
 pub mod ellipsoid;
 pub mod model;
@@ -89,6 +91,12 @@ pub trait Stage {
 pub fn pipeline(experiment: &Experiment) -> Vec<Box<dyn Stage>> {
     let mut stages: Vec<Box<dyn Stage>> = vec![Box::new(model::ModelStage)];
     let s = &experiment.stages;
+    // The goal's static balance, before anything expensive.
+    if !experiment.contacts.is_empty() && experiment.goal.is_some() {
+        stages.push(Box::new(balance::BalanceStage::new(
+            s.balance.clone().unwrap_or_default(),
+        )));
+    }
     if let Some(settings) = &s.dynamics_benchmark {
         stages.push(Box::new(dynamics_benchmark::DynamicsBenchmark::new(
             settings.clone(),

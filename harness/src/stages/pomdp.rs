@@ -6,7 +6,12 @@
 //! toward the neighbour after `horizon` seconds), or `velocity`, the sign of the sampled output
 //! velocity `J_y(q) qd` alone (which DESIGN.md 2.7 warns says little).
 //!
-//! Counters: nodes, actions, waypoints, the value at the initial belief, reach tests, and two
+//! `stages.pomdp.nodes: holdable` builds the nodes from the SRS samples that can be held at
+//! rest only (`algorithms::holdability`, recorded by the srs stage), so that every waypoint is a
+//! cell where the robot can stop; the default `all` uses every kept sample, as the paper does.
+//!
+//! Counters: nodes, actions, waypoints, the value at the initial belief, reach tests, the samples that built the nodes
+//! (`node_samples`), and two
 //! checks of the sequence: `max_waypoint_step` (the largest Chebyshev cell distance between
 //! consecutive waypoints; 1 when they are neighbours) and `obstacle_waypoints` (waypoints whose
 //! cell overlaps an obstacle). The recording holds the grid (every node's cell, `node_<k>`),
@@ -24,8 +29,8 @@ use crate::recorder::SceneBox;
 use crate::records::StageStatus;
 use algorithms::srs::OutputMap;
 use algorithms::waypoints::{
-    self, PlanStatus, ReachTest, ShortHorizonOracle, VelocityOracle, WaypointModel, WaypointScene,
-    WaypointSettings,
+    self, NodeSamples, PlanStatus, ReachTest, ShortHorizonOracle, VelocityOracle, WaypointModel,
+    WaypointScene, WaypointSettings,
 };
 
 /// Output velocities `J_y(q) qd` of the states, by forward-mode autodiff along `qd`.
@@ -107,18 +112,41 @@ impl Stage for PomdpStage {
             obstacles,
         };
         let (scene_start, scene_goal) = (scene.start.clone(), scene.goal.clone());
-        let flat: Vec<f64> = srs.outputs.iter().flat_map(|y| y.iter().copied()).collect();
+        // `nodes: holdable`: only the samples that can be held at rest build the nodes.
+        let keep: Vec<usize> = match self.settings.nodes {
+            NodeSamples::All => (0..srs.outputs.len()).collect(),
+            NodeSamples::Holdable => {
+                if srs.holdable.len() != srs.outputs.len() {
+                    bail!("stages.pomdp.nodes: holdable needs stages.srs.holdability: true");
+                }
+                (0..srs.outputs.len())
+                    .filter(|&i| srs.holdable[i])
+                    .collect()
+            }
+        };
+        let filtered: Vec<DVector<f64>>;
+        let states: &[DVector<f64>] = match self.settings.nodes {
+            NodeSamples::All => &srs.states,
+            NodeSamples::Holdable => {
+                filtered = keep.iter().map(|&i| srs.states[i].clone()).collect();
+                &filtered
+            }
+        };
+        let flat: Vec<f64> = keep
+            .iter()
+            .flat_map(|&i| srs.outputs[i].iter().copied())
+            .collect();
         let built = match self.settings.reach {
             ReachTest::Velocity => {
                 let oracle = VelocityOracle {
-                    velocities: output_velocities(model, &output, &srs.states),
+                    velocities: output_velocities(model, &output, states),
                     min_cos: 0.0,
                 };
                 WaypointModel::build_flat(dim, &flat, &oracle, &scene, &self.settings)?
             }
             ReachTest::ShortHorizon { horizon } => {
                 let oracle =
-                    ShortHorizonOracle::new(model, &ctx.contacts, &output, &srs.states, horizon);
+                    ShortHorizonOracle::new(model, &ctx.contacts, &output, states, horizon);
                 WaypointModel::build_flat(dim, &flat, &oracle, &scene, &self.settings)?
             }
         };
@@ -135,7 +163,8 @@ impl Stage for PomdpStage {
             .counter("actions", plan.n_actions as f64)
             .counter("waypoints", plan.waypoints.len() as f64)
             .counter("value", plan.initial_value)
-            .counter("reach_tests", built.timings.reach_tests as f64);
+            .counter("reach_tests", built.timings.reach_tests as f64)
+            .counter("node_samples", keep.len() as f64);
         let max_step = plan
             .waypoints
             .windows(2)

@@ -2,8 +2,11 @@
 //! (`mu_x = [q_init; 0]`, `Sigma_x` diagonal) with the `stages.srs` solver settings.
 //!
 //! Counters: samples, kept, rejections by reason, QPs solved, projection iterations (total as
-//! `iterations`, mean, max). Metric: samples per second. The recording holds the kept outputs
-//! (`/srs/outputs`, a point cloud; 2-D outputs at z = 0); `srs_histograms.json` beside it holds
+//! `iterations`, mean, max), and with `holdability: true` (the default) the kept states whose
+//! configuration can be held at rest (`holdable`, `holdable_fraction` of the kept;
+//! `algorithms::holdability`). Metric: samples per second. The recording holds the kept outputs
+//! (`/srs/outputs`, a point cloud; 2-D outputs at z = 0) and the holdable ones
+//! (`/srs/holdable_outputs`); `srs_histograms.json` beside it holds
 //! the per-coordinate histograms before and after projection (Fig. 4).
 //!
 //! Unbounded joint limits (the virtual joints of a `spatial` or `planar` base carry none) are
@@ -138,6 +141,12 @@ impl Stage for SrsStage {
         ] {
             report = report.counter(name, value);
         }
+        if self.settings.holdability {
+            report = report.counter("holdable", c.holdable as f64).counter(
+                "holdable_fraction",
+                c.holdable as f64 / c.kept.max(1) as f64,
+            );
+        }
         if placeholders > 0 {
             report = report.counter("placeholder_limits", placeholders as f64);
         }
@@ -147,6 +156,16 @@ impl Stage for SrsStage {
         );
         let points: Vec<[f64; 3]> = result.outputs.iter().map(point3).collect();
         ctx.recorder.point_cloud("/srs/outputs", 0.0, &points)?;
+        if self.settings.holdability {
+            let held: Vec<[f64; 3]> = points
+                .iter()
+                .zip(&result.holdable)
+                .filter(|(_, &h)| h)
+                .map(|(p, _)| *p)
+                .collect();
+            ctx.recorder
+                .point_cloud("/srs/holdable_outputs", 0.0, &held)?;
+        }
         let histograms: Vec<serde_json::Value> = result
             .histograms
             .iter()
