@@ -746,3 +746,62 @@ fn bad_nlp_settings_name_the_field() {
         );
     }
 }
+
+/// The paper's literal Draco scene stops at the `balance` check, before the SRS, with status
+/// `unholdable` and the margin; no expensive stage runs.
+#[test]
+fn the_papers_literal_scene_stops_early_as_unholdable_with_its_margin() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/draco_paper_scene.yaml"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let started = Instant::now();
+    let o = run(&["run", file, "--out", out.to_str().unwrap(), "--no-progress"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("unholdable"),
+        "the summary names the status: {}",
+        text(&o)
+    );
+    assert!(started.elapsed() < Duration::from_secs(30));
+    let recs = records(&out);
+    assert_eq!(recs.len(), 1);
+    let rec = recs.values().next().unwrap();
+    let names: Vec<&str> = rec.stages.iter().map(|s| s.stage.as_str()).collect();
+    let at = names
+        .iter()
+        .position(|&n| n == "balance")
+        .expect("a balance stage");
+    let balance = &rec.stages[at];
+    assert_eq!(
+        balance.status.as_str(),
+        "unholdable",
+        "{:?}",
+        balance.message
+    );
+    let message = balance.message.as_deref().unwrap();
+    assert!(
+        message.contains("(0.51, 0.52)") && message.contains("margin -0.1"),
+        "{message}"
+    );
+    let c = &balance.counters;
+    assert_eq!(c["goal_checked"], 1.0);
+    assert_eq!(c["goal_holdable"], 0.0);
+    assert_eq!(c["goal_certified_unholdable"], 1.0);
+    assert!(c["goal_margin"] < -0.1, "{c:?}");
+    assert!(c["goal_margin_upper_bound"] < -0.1, "{c:?}");
+    // Everything expensive comes after the check, and none of it ran.
+    for name in ["srs", "ellipsoid", "pomdp", "nlp"] {
+        let i = names.iter().position(|&n| n == name).unwrap();
+        assert!(i > at, "{name} runs before the check: {names:?}");
+        let s = &rec.stages[i];
+        assert_eq!(s.status.as_str(), "skipped", "{name}");
+        assert!(s.counters.is_empty(), "{name}: {:?}", s.counters);
+    }
+    assert!(out
+        .join("draco_paper_scene")
+        .join("stages.parquet")
+        .exists());
+}
