@@ -1,4 +1,5 @@
-//! Pipeline stages. A run is a sequence of [`Stage`]s: `model` (load the robot), then every
+//! Pipeline stages. A run is a sequence of [`Stage`]s: `model` (load the robot), `balance` (can
+//! the goal be held at rest? whenever the experiment has contacts and a goal), then every
 //! stage whose section is present under `stages:`, in pipeline order. A stage reports a status
 //! and its counters; the runner measures it.
 
@@ -11,6 +12,7 @@ use crate::config::Experiment;
 use crate::recorder::Recorder;
 use crate::records::StageStatus;
 
+pub mod balance;
 pub mod dynamics_benchmark;
 pub mod ellipsoid;
 pub mod model;
@@ -106,6 +108,12 @@ pub fn pipeline(experiment: &Experiment) -> Vec<Box<dyn Stage>> {
     let s = &experiment.stages;
     if s.plans() {
         stages.push(Box::new(start::StartStage));
+    }
+    // The goal's static balance, before anything expensive.
+    if !experiment.contacts.is_empty() && experiment.goal.is_some() {
+        stages.push(Box::new(balance::BalanceStage::new(
+            s.balance.clone().unwrap_or_default(),
+        )));
     }
     if let Some(settings) = &s.dynamics_benchmark {
         stages.push(Box::new(dynamics_benchmark::DynamicsBenchmark::new(
