@@ -1,13 +1,18 @@
 # The flagship experiment: the one-leg Draco of the paper's Section 8.1 (Table 1, Figs. 4-6).
 # `ctbench run` without a file runs the copy of this file embedded in the binary.
-# Every value is tagged in `provenance:` as the paper's or as chosen here.
+# The paper's own scene cannot be held with this model (experiments/draco_paper_scene.yaml
+# stops there, with the margin and its certificate); this is the closest scene the model can
+# do: the paper's start, goal and obstacles translated together, by (-0.264, -0.002) m, so
+# that both the start and the goal lie inside the workspace where the robot can stop. Every value is tagged in `provenance:` as the paper's, derived or
+# chosen here.
 experiment: draco
 description: >
-  One-leg Draco (Lee, Bakolas, Sentis, Section 8.1): the pipeline's stages on the paper's
-  robot, with the paper's settings where it gives them.
+  One-leg Draco (Lee, Bakolas, Sentis, Section 8.1): the whole pipeline (SRS, ellipsoid, POMDP
+  waypoints over holdable cells, boundary-state reachability, staged NLPs against one single
+  NLP) on the paper's scene translated into the workspace where this model can stop.
 robot:
   name: draco_one_leg
-  q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
+  q_init: [0.12, 0.35, -0.977035, -0.200557, 2.062754, -0.885161]
 contacts:
   - frame: foot_sole
     cone: planar
@@ -17,23 +22,21 @@ output:
   kind: frame_position
   frame: body
   axes: [x, z]
-goal: [0.51, 0.52]
+goal: [0.246, 0.518]
 obstacles:
   - shape: box
     name: table
-    min: [0.40, 0.40]
-    max: [0.46, 0.46]
+    min: [0.136, 0.398]
+    max: [0.196, 0.458]
   - shape: box
     name: chair
-    min: [0.46, 0.33]
-    max: [0.52, 0.38]
-start: balanced
+    min: [0.196, 0.328]
+    max: [0.256, 0.378]
+start: q_init
 sampling:
   variance_q: 3.141592653589793
   variance_qd: 6.283185307179586
 stages:
-  balance:
-    unholdable_goal: warn
   srs:
     samples: 1000000
     eps: 1.0e-7
@@ -41,12 +44,15 @@ stages:
   ellipsoid:
     probability: 0.95
   pomdp:
-    eps_y: 0.019
+    eps_y: 0.01
+    window: !around_start_goal
+      margin: 0.02
+    nodes: holdable
     max_reach_tests_per_cell: 256
   reachability:
     mode: boundary
-    steps: 50
-    dt: 0.001
+    steps: 30
+    dt: 0.01
     inputs_per_state: 100000
     max_propagations_per_step: 20000
     input_std_fraction: 0.1
@@ -55,21 +61,22 @@ stages:
     backend: interior_point
     plan: compare
     trajopt:
-      knots: 50
+      knots: 30
       dt: 0.01
-      contact:
-        chained_velocity_tolerance: 0.2
 seeds: [0]
 provenance:
-  stages.balance.unholdable_goal:
+  stages.pomdp.nodes:
     source: chosen
-    note: "The paper's goal (0.51, 0.52) cannot be held at rest with this model (algorithms::balance: COM 0.23 m ahead of the sole centre); recorded as a warning so that these stages still run (experiments/draco_paper_scene.yaml stops there)"
+    note: "Nodes from holdable SRS samples only (issue 11): every waypoint cell holds configurations where the robot can stop"
+  stages.pomdp.window:
+    source: chosen
+    note: "The start-goal bounding box grown by 2 cm on every side"
   robot.name:
     source: paper
     note: "Section 8.1: the one-sided leg Draco; URDF written here from the lab's RBDL model parameters"
   robot.q_init:
-    source: paper
-    note: "Section 8.1: q_init = [0.352, 0.348, 0, -0.95, 2.2, -1.25]; the COM is 0.14 m ahead of the sole centre there (DESIGN 4)"
+    source: derived
+    note: "The most balanced configuration whose body origin is at (0.12, 0.35) with the sole where the paper's q_init puts it: cargo run --release -p algorithms --example draco_holdable_start -- 0.12 0.35 (centre-of-pressure margin 0.080 m). The paper's q_init [0.352, 0.348, 0, -0.95, 2.2, -1.25] cannot be held (COM 0.14 m ahead of the sole centre; margin -0.040 m); the sampling mean, the waypoints' start and the trajectories' start are this one state"
   contacts[0].friction:
     source: paper
     note: "Section 8.1: k_mu = 0.4"
@@ -80,11 +87,11 @@ provenance:
     source: chosen
     note: "The paper does not say which point its 2-D output is; the body origin (0.352, 0.348) is the closest match to its initial output [0.384, 0.352]"
   goal:
-    source: paper
-    note: "Section 8.1: goal output [0.51, 0.52]"
+    source: derived
+    note: "The paper's goal (0.51, 0.52) moved with its start by (-0.264, -0.002): the same 0.21 m step (+0.126, +0.168) from the start output (0.12, 0.35). Static-balance margin about 0.058 m (example draco_holdable_start); the paper's goal itself cannot be held (margin -0.130 m, certified; experiments/draco_paper_scene.yaml)"
   obstacles:
-    source: chosen
-    note: "The paper shows a table and a chair between start and goal (Fig. 4b) without coordinates; these boxes are placed here"
+    source: derived
+    note: "The table and chair boxes of experiments/draco_paper_scene.yaml (chosen there: the paper gives no coordinates) moved by the same (-0.264, -0.002): the table lies across the straight start-goal path, the chair beside it, as in the paper's Fig. 4(b)"
   sampling.variance_q:
     source: paper
     note: "Section 8.1: Sigma_x = diag(pi 1_6, 2 pi 1_6)"
@@ -105,19 +112,19 @@ provenance:
     note: "0.95 (kappa = 5.991 in 2-D); the paper does not state its probability"
   stages.pomdp.eps_y:
     source: chosen
-    note: "Cell half-size, chosen for about 40 nodes as in the paper (42 here; 0.0125 gives 90). The reach test of eq. 23 is the short-horizon eq. 14 test over 0.05 s (chosen; algorithms::waypoints::reach)"
+    note: "Cell half-size 1 cm (2 cm cells) for about 12 waypoints as in the paper (its sequence has 12 nodes); the window is small, so the grid has more nodes than the paper's 40. The reach test of eq. 23 is the short-horizon eq. 14 test over 0.05 s (chosen; algorithms::waypoints::reach)"
   stages.pomdp.max_reach_tests_per_cell:
     source: chosen
-    note: "Eq. 24's reach fraction per cell and action from an evenly strided subset of 256 of the cell's ~6000 samples (all samples: 252,946 tests and 0.99 s; 256: 62,341 tests, 0.3 s, the same 42 nodes, 7 waypoints and value)"
+    note: "Eq. 24's reach fraction per cell and action from an evenly strided subset of 256 of the cell's samples"
   stages.reachability.mode:
     source: paper
     note: "Algorithm 1: boundary-state propagation between consecutive waypoints (Section 6.5)"
   stages.reachability.steps:
-    source: paper
-    note: "Section 8.1: R_y([0, 0.05], x_0) with dt = 0.001 per segment"
+    source: chosen
+    note: "30 steps of 0.01 s: the horizon of one NLP segment (trajopt knots x dt), so that reachability checks each waypoint over the time the optimiser is given; the paper's 0.05 s at dt 0.001 does not leave a robot starting at rest time to cross a 2 cm cell (measured: segment 0 unreachable)"
   stages.reachability.dt:
-    source: paper
-    note: "Section 8.1: dt = 0.001"
+    source: chosen
+    note: "Fig. 6's dt = 0.01, the NLP's dt"
   stages.reachability.inputs_per_state:
     source: paper
     note: "Section 8.1: 1e5 input samples"
@@ -134,17 +141,14 @@ provenance:
     source: paper
     note: "Table 1: the staged pipeline (Algorithm 2, one NLP per waypoint) against one single NLP over the whole horizon (knots x waypoints intervals)"
   start:
-    source: chosen
-    note: "The statically balanced configuration nearest to q_init, at rest (at q_init itself the COM is 0.14 m ahead of the sole centre, DESIGN 4)"
+    source: derived
+    note: "q_init at rest: a holdable state (margin 0.080 m), so the pipeline starts where the robot can stand"
   stages.nlp.trajopt.knots:
     source: chosen
-    note: "50 intervals (0.5 s) per segment; the paper gives no segment length"
+    note: "30 intervals (0.3 s) per segment for 2 cm waypoint steps, each ending at rest (trajopt end: rest); the paper gives no segment length"
   stages.nlp.trajopt.dt:
     source: paper
     note: "Fig. 6: discretisation step 0.01 s"
-  stages.nlp.trajopt.contact.chained_velocity_tolerance:
-    source: chosen
-    note: "A chained start's contact velocity J_c qd_0 is O(dt) (phi = 0 is imposed at the position level); 0.2 m/s admits it"
   seeds:
     source: chosen
     note: "One seed for the main job; sweep with --seeds"

@@ -31,6 +31,7 @@ obstacles:
     name: chair
     min: [0.46, 0.33]
     max: [0.52, 0.38]
+start: balanced
 sampling:
   variance_q: 3.141592653589793
   variance_qd: 6.283185307179586
@@ -49,7 +50,6 @@ stages:
   nlp:
     backend: interior_point
     plan: compare
-    start: balanced
     trajopt:
       knots: 50
       dt: 0.01
@@ -108,7 +108,7 @@ provenance:
   stages.nlp.plan:
     source: paper
     note: "Table 1: the staged pipeline (Algorithm 2, one NLP per waypoint) against one single NLP over the whole horizon (knots x waypoints intervals)"
-  stages.nlp.start:
+  start:
     source: chosen
     note: "The statically balanced configuration nearest to q_init, at rest (at q_init itself the COM is 0.14 m ahead of the sole centre, DESIGN 4)"
   stages.nlp.trajopt.knots:

@@ -43,7 +43,7 @@ fn draco() -> Draco {
         .q;
     let mut x0 = DVector::zeros(12);
     x0.rows_mut(0, 6).copy_from(&q);
-    let target = output.value(&model, &q) + DVector::from_vec(vec![0.01, 0.0]);
+    let target = output.value(&model, &q) + DVector::from_vec(vec![0.0, 0.01]);
     Draco {
         model,
         contacts,

@@ -723,13 +723,13 @@ fn bad_nlp_settings_name_the_field() {
     let cases = [
         (
             "offset.yaml",
-            good.replace("target_offset: [0.03, 0.0]", "target_offset: [0.03]"),
+            good.replace("target_offset: [0.0, 0.03]", "target_offset: [0.03]"),
             "stages.nlp.target_offset",
         ),
         (
             "plan.yaml",
             good.replace("plan: segment", "plan: staged")
-                .replace("    target_offset: [0.03, 0.0]\n", ""),
+                .replace("    target_offset: [0.0, 0.03]\n", ""),
             "stages.nlp.plan",
         ),
         (
