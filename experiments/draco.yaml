@@ -53,6 +53,7 @@ stages:
     mode: boundary
     steps: 30
     dt: 0.01
+    handover: rest
     inputs_per_state: 100000
     max_propagations_per_step: 20000
     input_std_fraction: 0.1
@@ -122,6 +123,9 @@ provenance:
   stages.reachability.steps:
     source: chosen
     note: "30 steps of 0.01 s: the horizon of one NLP segment (trajopt knots x dt), so that reachability checks each waypoint over the time the optimiser is given; the paper's 0.05 s at dt 0.001 does not leave a robot starting at rest time to cross a 2 cm cell (measured: segment 0 unreachable)"
+  stages.reachability.handover:
+    source: chosen
+    note: "Each segment starts from the configurations that reached the previous waypoint cell, at rest: the NLP segments end at rest (trajopt end: rest), so both stages chain the same way. Handing over the moving states (the paper's Section 6.5 read literally) leaves segment 5 unreachable here"
   stages.reachability.dt:
     source: chosen
     note: "Fig. 6's dt = 0.01, the NLP's dt"

@@ -98,7 +98,7 @@ mod settings;
 pub mod step;
 
 pub use hull::OutputHull;
-pub use settings::{BoundarySet, InputMean, Mode, ReachabilitySettings, SettingsError};
+pub use settings::{BoundarySet, Handover, InputMean, Mode, ReachabilitySettings, SettingsError};
 
 use std::time::Instant;
 
@@ -845,7 +845,13 @@ pub fn sequential(
         let seg_seed = mix(seed ^ mix(k as u64));
         let result = propagate(problem, &starts, settings, seg_seed, Some(&target))?;
         let reached_step = result.target_step;
-        let next_starts = nearest_states(&result.target_states, w, settings.max_start_states);
+        let mut next_starts = nearest_states(&result.target_states, w, settings.max_start_states);
+        if settings.handover == Handover::Rest {
+            for x in &mut next_starts {
+                let nv = x.len() / 2;
+                x.rows_mut(nv, nv).fill(0.0);
+            }
+        }
         segments.push(SegmentReach {
             segment: k - 1,
             result,

@@ -53,6 +53,19 @@ pub enum InputMean {
     Values(Vec<f64>),
 }
 
+/// What a segment of [`super::sequential`] hands to the next.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Handover {
+    /// The reached states as they are, moving (Section 6.5 read literally).
+    #[default]
+    Reached,
+    /// The reached configurations at rest: the rule of the NLP segments that end at rest
+    /// (`trajopt` `end: rest`), so that reachability and trajectory optimisation chain the same
+    /// way.
+    Rest,
+}
+
 /// Settings of [`super::propagate`] and [`super::sequential`]. Unknown fields are rejected when
 /// deserialised.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -103,6 +116,8 @@ pub struct ReachabilitySettings {
     /// Sequential analysis: at most this many states (those nearest the cell centre) start the
     /// next segment.
     pub max_start_states: usize,
+    /// What a segment of the sequential analysis hands to the next.
+    pub handover: Handover,
     /// Sequential analysis: stop a segment at the first step that reaches its target cell.
     pub stop_at_target: bool,
     /// Transitions `(x_k, u, F_c, x_{k+1})` kept per step for independent checks.
@@ -136,6 +151,7 @@ impl Default for ReachabilitySettings {
             baumgarte_zeta: 0.0,
             chunk_size: 512,
             max_start_states: 64,
+            handover: Handover::Reached,
             stop_at_target: true,
             audit_per_step: 8,
             keep_outputs_per_step: 0,
