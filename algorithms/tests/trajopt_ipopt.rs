@@ -61,11 +61,14 @@ fn setup() -> Setup {
     }
 }
 
+/// The backends are compared on the free-end segments of issue 6 (targets ahead of the balanced
+/// start, where a segment that ends at rest is infeasible: the COM is already near the toe).
 fn settings(knots: usize) -> TrajoptSettings {
     TrajoptSettings {
         knots,
         dt: 0.01,
         terminal_tolerance: Some(1e-3),
+        end: algorithms::trajopt::EndCondition::Free,
         ..TrajoptSettings::default()
     }
 }
