@@ -1,14 +1,18 @@
-# Table 1 on a scene that a balanced Draco can reach (chosen): the staged pipeline (Algorithm 2)
-# against one single NLP. In the paper's scene (experiments/draco.yaml) every waypoint toward
-# the goal lies ahead of the COM's support, and the staged segments end falling forward.
-# Every value is tagged in `provenance:` as the paper's or as chosen here.
+# Table 1 over 10 seeds: the main job's scene (experiments/draco.yaml) with seeds 0-9;
+# `ctbench report` prints Table 1 with median [min, max] over the seeds.
+# The paper's own scene cannot be held with this model (experiments/draco_paper_scene.yaml
+# stops there, with the margin and its certificate); this is the closest scene the model can
+# do: the paper's start, goal and obstacles translated together, by (-0.264, -0.002) m, so
+# that both the start and the goal lie inside the workspace where the robot can stop. Every value is tagged in `provenance:` as the paper's, derived or
+# chosen here.
 experiment: draco_table1
 description: >
-  One-leg Draco (Lee, Bakolas, Sentis, Section 8.1): the whole pipeline from a statically
-  balanced q_init toward a goal 10 cm higher, around a shelf; Table 1's staged and single rows.
+  One-leg Draco (Lee, Bakolas, Sentis, Section 8.1): the whole pipeline (SRS, ellipsoid, POMDP
+  waypoints over holdable cells, boundary-state reachability, staged NLPs against one single
+  NLP) on the paper's scene translated into the workspace where this model can stop.
 robot:
   name: draco_one_leg
-  q_init: [0.282198, 0.343114, -0.087599, -1.007134, 2.22004, -1.125306]
+  q_init: [0.12, 0.35, -0.977035, -0.200557, 2.062754, -0.885161]
 contacts:
   - frame: foot_sole
     cone: planar
@@ -18,13 +22,17 @@ output:
   kind: frame_position
   frame: body
   axes: [x, z]
-goal: [0.25, 0.44]
+goal: [0.246, 0.518]
 obstacles:
   - shape: box
-    name: shelf
-    min: [0.258, 0.37]
-    max: [0.31, 0.40]
-start: balanced
+    name: table
+    min: [0.136, 0.398]
+    max: [0.196, 0.458]
+  - shape: box
+    name: chair
+    min: [0.196, 0.328]
+    max: [0.256, 0.378]
+start: q_init
 sampling:
   variance_q: 3.141592653589793
   variance_qd: 6.283185307179586
@@ -38,25 +46,38 @@ stages:
   pomdp:
     eps_y: 0.01
     window: !around_start_goal
-      margin: 0.04
+      margin: 0.02
+    nodes: holdable
     max_reach_tests_per_cell: 256
+  reachability:
+    mode: boundary
+    steps: 30
+    dt: 0.01
+    handover: rest
+    inputs_per_state: 100000
+    max_propagations_per_step: 20000
+    input_std_fraction: 0.1
+    keep_outputs_per_step: 1000
   nlp:
     backend: interior_point
     plan: compare
     trajopt:
       knots: 30
       dt: 0.01
-      end: rest
-      contact:
-        chained_velocity_tolerance: 0.2
-seeds: [0]
+seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 provenance:
+  stages.pomdp.nodes:
+    source: chosen
+    note: "Nodes from holdable SRS samples only (issue 11): every waypoint cell holds configurations where the robot can stop"
+  stages.pomdp.window:
+    source: chosen
+    note: "The start-goal bounding box grown by 2 cm on every side"
   robot.name:
     source: paper
     note: "Section 8.1: the one-sided leg Draco; URDF written here from the lab's RBDL model parameters"
   robot.q_init:
     source: derived
-    note: "The statically balanced configuration nearest to the paper's q_init (algorithms::trajopt::balanced_start, 10 % sole margin), rounded to 1e-6: the sampling mean, the POMDP start and the trajectories' start coincide"
+    note: "The most balanced configuration whose body origin is at (0.12, 0.35) with the sole where the paper's q_init puts it: cargo run --release -p algorithms --example draco_holdable_start -- 0.12 0.35 (centre-of-pressure margin 0.080 m). The paper's q_init [0.352, 0.348, 0, -0.95, 2.2, -1.25] cannot be held (COM 0.14 m ahead of the sole centre; margin -0.040 m); the sampling mean, the waypoints' start and the trajectories' start are this one state"
   contacts[0].friction:
     source: paper
     note: "Section 8.1: k_mu = 0.4"
@@ -67,11 +88,11 @@ provenance:
     source: chosen
     note: "The paper does not say which point its 2-D output is; the body origin (0.352, 0.348) is the closest match to its initial output [0.384, 0.352]"
   goal:
-    source: chosen
-    note: "10 cm above and 3 cm behind the start's output, inside the balanced Draco's reach; the paper's [0.51, 0.52] is not (see experiments/draco.yaml)"
+    source: derived
+    note: "The paper's goal (0.51, 0.52) moved with its start by (-0.264, -0.002): the same 0.21 m step (+0.126, +0.168) from the start output (0.12, 0.35). Static-balance margin about 0.058 m (example draco_holdable_start); the paper's goal itself cannot be held (margin -0.130 m, certified; experiments/draco_paper_scene.yaml)"
   obstacles:
-    source: chosen
-    note: "One shelf between start and goal, so that the waypoints detour; both NLPs keep every knot outside it (algorithms::trajopt obstacle rows: a super-ellipse of exponent 8 through the corners of the shelf grown by 2 mm) and verify checks the chords between knots against the exact box"
+    source: derived
+    note: "The table and chair boxes of experiments/draco_paper_scene.yaml (chosen there: the paper gives no coordinates) moved by the same (-0.264, -0.002): the table lies across the straight start-goal path, the chair beside it, as in the paper's Fig. 4(b)"
   sampling.variance_q:
     source: paper
     note: "Section 8.1: Sigma_x = diag(pi 1_6, 2 pi 1_6)"
@@ -92,31 +113,46 @@ provenance:
     note: "0.95 (kappa = 5.991 in 2-D); the paper does not state its probability"
   stages.pomdp.eps_y:
     source: chosen
-    note: "Cell half-size 1 cm over the start-goal box grown by 4 cm: 50 nodes (the paper: 40). The reach test of eq. 23 is the short-horizon eq. 14 test over 0.05 s (chosen; algorithms::waypoints::reach)"
-  stages.pomdp.window:
-    source: chosen
-    note: "The start-goal bounding box grown by 4 cm on every side"
+    note: "Cell half-size 1 cm (2 cm cells) for about 12 waypoints as in the paper (its sequence has 12 nodes); the window is small, so the grid has more nodes than the paper's 40. The reach test of eq. 23 is the short-horizon eq. 14 test over 0.05 s (chosen; algorithms::waypoints::reach)"
   stages.pomdp.max_reach_tests_per_cell:
     source: chosen
     note: "Eq. 24's reach fraction per cell and action from an evenly strided subset of 256 of the cell's samples"
+  stages.reachability.mode:
+    source: paper
+    note: "Algorithm 1: boundary-state propagation between consecutive waypoints (Section 6.5)"
+  stages.reachability.steps:
+    source: chosen
+    note: "30 steps of 0.01 s: the horizon of one NLP segment (trajopt knots x dt), so that reachability checks each waypoint over the time the optimiser is given; the paper's 0.05 s at dt 0.001 does not leave a robot starting at rest time to cross a 2 cm cell (measured: segment 0 unreachable)"
+  stages.reachability.handover:
+    source: chosen
+    note: "Each segment starts from the configurations that reached the previous waypoint cell, at rest: the NLP segments end at rest (trajopt end: rest), so both stages chain the same way. Handing over the moving states (the paper's Section 6.5 read literally) leaves segment 5 unreachable here"
+  stages.reachability.dt:
+    source: chosen
+    note: "Fig. 6's dt = 0.01, the NLP's dt"
+  stages.reachability.inputs_per_state:
+    source: paper
+    note: "Section 8.1: 1e5 input samples"
+  stages.reachability.max_propagations_per_step:
+    source: chosen
+    note: "At most 2e4 propagations per step (N_u / N_b inputs per boundary state), to keep the main job short"
+  stages.reachability.input_std_fraction:
+    source: chosen
+    note: "The paper gives no Sigma_u: 20 N m around the holding torques, clipped"
+  stages.reachability.keep_outputs_per_step:
+    source: chosen
+    note: "1000 outputs recorded per step (all boundary ones)"
   stages.nlp.plan:
     source: paper
     note: "Table 1: the staged pipeline (Algorithm 2, one NLP per waypoint) against one single NLP over the whole horizon (knots x waypoints intervals)"
   start:
-    source: chosen
-    note: "The statically balanced configuration nearest to q_init, at rest (at q_init itself the COM is 0.14 m ahead of the sole centre, DESIGN 4)"
+    source: derived
+    note: "q_init at rest: a holdable state (margin 0.080 m), so the pipeline starts where the robot can stand"
   stages.nlp.trajopt.knots:
     source: chosen
-    note: "30 intervals (0.3 s) per segment for 2 cm waypoint steps; the paper gives no segment length"
-  stages.nlp.trajopt.end:
-    source: chosen
-    note: "Every segment ends at rest and holdable (qd_N = 0, a final torque and wrench in static equilibrium inside the CWC and torque limits; issue 11): the paper leaves the final state free, and a staged segment then hands momentum to the next. Each staged segment starts at rest"
+    note: "30 intervals (0.3 s) per segment for 2 cm waypoint steps, each ending at rest (trajopt end: rest); the paper gives no segment length"
   stages.nlp.trajopt.dt:
     source: paper
     note: "Fig. 6: discretisation step 0.01 s"
-  stages.nlp.trajopt.contact.chained_velocity_tolerance:
-    source: chosen
-    note: "A chained start's contact velocity J_c qd_0 is O(dt) (phi = 0 is imposed at the position level); 0.2 m/s admits it"
   seeds:
     source: chosen
-    note: "One seed for the main job; sweep with --seeds"
+    note: "Ten seeds (issue 11): the SRS samples, the reach tests and the reachability inputs change with the seed"
