@@ -372,7 +372,7 @@ fn queries_and_sequential_reachability() {
     assert_eq!(seq.segments.len(), 2);
     for seg in &seq.segments {
         let k = seg.reached_step.unwrap();
-        assert!(k >= 1 && k <= 20);
+        assert!((1..=20).contains(&k));
     }
     // A cell 1 m away is not reachable in 0.2 s (the exact box is 0.315 m wide in x).
     let far = vec![vec![p0[0], p0[1]], vec![p0[0] + 1.0, p0[1]]];

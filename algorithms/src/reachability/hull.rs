@@ -271,9 +271,9 @@ impl VoxelGrid {
     /// The linear index of the cell holding `p` (clamped into the grid).
     pub fn cell_of(&self, p: &[f64]) -> usize {
         let mut lin = 0;
-        for i in 0..p.len() {
+        for (i, &pi) in p.iter().enumerate() {
             let t = if self.cell > 0.0 {
-                ((p[i] - self.origin[i]) / self.cell).floor()
+                ((pi - self.origin[i]) / self.cell).floor()
             } else {
                 0.0
             };

@@ -552,11 +552,11 @@ pub fn propagate(
         } else {
             1
         };
-        for i in 0..n {
-            if mask[i] || i % stride == 0 {
+        for (i, &on_boundary) in mask.iter().enumerate().take(n) {
+            if on_boundary || i % stride == 0 {
                 reached.outputs.extend_from_slice(set.output(i));
                 reached.step.push(set.step[i]);
-                reached.boundary.push(mask[i]);
+                reached.boundary.push(on_boundary);
             }
         }
     };

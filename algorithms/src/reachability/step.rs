@@ -128,7 +128,11 @@ impl StateMap {
             for (c, uc) in u.iter().enumerate().take(nu) {
                 v += ks[c * m + r] * uc;
             }
-            if !(v <= self.k_bound[r]) {
+            // A NaN row (or bound) fails the check, as a violated one does.
+            if !matches!(
+                v.partial_cmp(&self.k_bound[r]),
+                Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+            ) {
                 return false;
             }
         }
