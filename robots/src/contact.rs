@@ -205,8 +205,8 @@ impl Contact {
         }
     }
 
-    /// The rows of a 6-D frame quantity that this contact constrains.
-    fn rows(&self) -> &'static [usize] {
+    /// The rows of a 6-D frame quantity (linear first) that this contact constrains.
+    pub fn rows(&self) -> &'static [usize] {
         match self.cone {
             WrenchCone::Planar { .. } => &PLANAR_ROWS,
             WrenchCone::Rectangle { .. } => &[0, 1, 2, 3, 4, 5],

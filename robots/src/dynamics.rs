@@ -61,7 +61,7 @@ impl<T: Real> Data<T> {
 
 /// The unit twist of a joint in its own frame (its motion subspace `S_i`).
 #[inline(always)]
-fn joint_axis<T: Real>(joint: &Joint) -> Motion<T> {
+pub(crate) fn joint_axis<T: Real>(joint: &Joint) -> Motion<T> {
     let a = lift_vec(&joint.axis);
     if joint.kind == JointKind::Prismatic {
         Motion {
@@ -91,7 +91,7 @@ fn joint_rotation<T: Real>(axis: &Vector3<f64>, q: T) -> Matrix3<T> {
 
 /// Placement of a body in its parent's frame at joint position `q`.
 #[inline(always)]
-fn parent_m_body<T: Real>(joint: &Joint, q: T) -> Se3<T> {
+pub(crate) fn parent_m_body<T: Real>(joint: &Joint, q: T) -> Se3<T> {
     let p = joint.placement.lift::<T>();
     if joint.kind == JointKind::Prismatic {
         Se3::new(

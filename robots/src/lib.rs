@@ -5,9 +5,12 @@
 //! - [`dynamics`]: forward kinematics, RNEA, CRBA, frame Jacobians, `Jdot qd`, COM, on a
 //!   [`Data`] scratch space, generic over the scalar.
 //! - [`derivatives`]: exact Jacobians of any of these by dual numbers.
+//! - [`analytic`]: analytic derivatives of RNEA and of contact wrench terms (Carpentier and
+//!   Mansard), generic over the scalar.
 //! - [`contact`]: contact pose errors, contact Jacobians and wrench cones (eqs. 4, 6, 37).
 //! - [`discrete`]: the discrete contact dynamics `f_D` (eq. 3) and the contact-consistency rule.
 
+pub mod analytic;
 pub mod catalogue;
 pub mod contact;
 pub mod derivatives;

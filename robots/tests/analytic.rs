@@ -1,0 +1,192 @@
+//! The analytic derivatives of `robots::analytic` checked against forward-mode autodiff of the
+//! dynamics they differentiate, at random states with nonzero velocities and accelerations.
+
+mod common;
+
+use common::{random_q, random_vector, rel_err, rng, robot};
+use nalgebra::{DMatrix, DVector};
+use num_dual::Dual64;
+use robots::analytic::{
+    cone_derivative, contact_wrench, frame_wrench_derivative, rnea_derivatives, DerivativeData,
+};
+use robots::derivatives::{jacobian, rnea_derivatives as autodiff_rnea_derivatives};
+use robots::dynamics::{self, frame_jacobian, frame_placement, Data};
+use robots::{load_robot, BaseKind, Contact, Model, RobotRequest, WrenchCone};
+
+/// Draco (its own prismatic and revolute virtual joints), Valkyrie on its spatial base (six
+/// chained joints) and on a planar base: every joint kind and base of the crate.
+fn models() -> Vec<Model> {
+    vec![
+        robot("draco_one_leg"),
+        robot("valkyrie"),
+        load_robot(&RobotRequest {
+            base: Some(BaseKind::Planar),
+            ..RobotRequest::named("valkyrie")
+        })
+        .unwrap(),
+    ]
+}
+
+fn flat(m: &DMatrix<f64>) -> Vec<f64> {
+    m.iter().copied().collect()
+}
+
+#[test]
+fn analytic_rnea_derivatives_equal_autodiff() {
+    let mut r = rng(12);
+    for model in models() {
+        let nv = model.nv();
+        let mut data = DerivativeData::<f64>::new(&model);
+        let mut plain = Data::<f64>::new(&model);
+        let mut worst: f64 = 0.0;
+        for _ in 0..20 {
+            let q = random_q(&model, &mut r);
+            let qd = random_vector(nv, 2.0, &mut r);
+            let qdd = random_vector(nv, 5.0, &mut r);
+            rnea_derivatives(&model, &mut data, &q, &qd, &qdd);
+            let (d_q, d_qd, m) = autodiff_rnea_derivatives(&model, &q, &qd, &qdd);
+            let tau = dynamics::rnea(&model, &mut plain, &q, &qd, &qdd).clone();
+            for (what, a, b) in [
+                ("tau", data.tau.as_slice().to_vec(), tau.as_slice().to_vec()),
+                ("dtau/dq", flat(&data.dtau_dq), flat(&d_q)),
+                ("dtau/dqd", flat(&data.dtau_dqd), flat(&d_qd)),
+                ("M", flat(&data.mass_matrix), flat(&m)),
+            ] {
+                let e = rel_err(&a, &b);
+                assert!(e < 1e-10, "{}: {what} differs by {e:.2e}", model.name);
+                worst = worst.max(e);
+            }
+        }
+        println!("{}: worst relative error {worst:.2e}", model.name);
+    }
+}
+
+#[test]
+fn analytic_derivatives_run_on_dual_numbers() {
+    // The analytic code run on dual numbers gives second derivatives: the q-Jacobian of
+    // (dtau/dq)^T lambda, the Hessian of lambda^T rnea, against central differences of the
+    // analytic first derivatives in f64.
+    let model = robot("valkyrie");
+    let nv = model.nv();
+    let mut r = rng(3);
+    let q = random_q(&model, &mut r);
+    let qd = random_vector(nv, 1.0, &mut r);
+    let qdd = random_vector(nv, 1.0, &mut r);
+    let lambda = random_vector(nv, 1.0, &mut r);
+    let mut dual = DerivativeData::<Dual64>::new(&model);
+    let lift = |v: &DVector<f64>| v.map(Dual64::from);
+    // The q-Jacobian of (dtau/dq)^T lambda by duals over the analytic code ...
+    let (_, hess) = jacobian(&q, |qx| {
+        rnea_derivatives(&model, &mut dual, qx, &lift(&qd), &lift(&qdd));
+        dual.dtau_dq.transpose() * lift(&lambda)
+    });
+    let mut plain = DerivativeData::<f64>::new(&model);
+    let grad = |qx: &DVector<f64>, d: &mut DerivativeData<f64>| {
+        rnea_derivatives(&model, d, qx, &qd, &qdd);
+        d.dtau_dq.transpose() * &lambda
+    };
+    let h = 1e-6;
+    for j in 0..nv {
+        let mut qp = q.clone();
+        qp[j] += h;
+        let mut qm = q.clone();
+        qm[j] -= h;
+        let col = (grad(&qp, &mut plain) - grad(&qm, &mut plain)) / (2.0 * h);
+        // Relative to the whole Hessian: some columns (the base translations) are zero.
+        let e = (hess.column(j) - &col).amax() / hess.amax();
+        assert!(e < 1e-6, "column {j}: {e:.2e}");
+    }
+    // The Hessian of a scalar is symmetric.
+    let asym = (&hess - hess.transpose()).amax() / hess.amax();
+    assert!(asym < 1e-9, "asymmetry {asym:.2e}");
+}
+
+/// A contact of each cone kind at a random configuration, with its rows of the frame wrench.
+fn contacts(model: &Model, q: &DVector<f64>) -> Vec<Contact> {
+    let cones = [
+        WrenchCone::Planar {
+            friction: 0.4,
+            half_length: 0.1,
+        },
+        WrenchCone::Rectangle {
+            friction: 0.7,
+            half_length: 0.135,
+            half_width: 0.08,
+        },
+    ];
+    let frame = if model.name.contains("draco") {
+        "foot_sole"
+    } else {
+        "leftSole"
+    };
+    cones
+        .iter()
+        .map(|c| Contact::at_configuration(model, frame, c.clone(), q).unwrap())
+        .collect()
+}
+
+#[test]
+fn wrench_and_cone_derivatives_equal_autodiff() {
+    let mut r = rng(5);
+    for model in models() {
+        let nv = model.nv();
+        let mut data = DerivativeData::<f64>::new(&model);
+        for _ in 0..10 {
+            let q = random_q(&model, &mut r);
+            let zero = DVector::zeros(nv);
+            rnea_derivatives(&model, &mut data, &q, &zero, &zero);
+            for contact in contacts(&model, &q) {
+                let wrench = random_vector(contact.dim(), 50.0, &mut r);
+                let (f, n) = contact_wrench(&contact, wrench.as_slice());
+                let mut analytic = DMatrix::zeros(nv, nv);
+                frame_wrench_derivative(&model, &data, contact.frame, &f, &n, 1.0, &mut analytic);
+                // Autodiff of J^T F and of W_c(q) F through the kinematics.
+                let mut dd = Data::<Dual64>::new(&model);
+                let wd = wrench.map(Dual64::from);
+                let rows = contact.rows();
+                let (_, jtf) = jacobian(&q, |qx| {
+                    dynamics::forward_kinematics(&model, &mut dd, qx);
+                    let mut jac = DMatrix::zeros(6, nv);
+                    frame_jacobian(&model, &dd, contact.frame, &mut jac);
+                    let jc = DMatrix::from_fn(rows.len(), nv, |i, j| jac[(rows[i], j)]);
+                    jc.transpose() * &wd
+                });
+                let e = rel_err(&flat(&analytic), &flat(&jtf));
+                assert!(
+                    e < 1e-10,
+                    "{} {}: d(J^T F)/dq {e:.2e}",
+                    model.name,
+                    contact.name
+                );
+                let (_, cone_ad) = jacobian(&q, |qx| {
+                    dynamics::forward_kinematics(&model, &mut dd, qx);
+                    let rot = frame_placement(&model, &dd, contact.frame).rotation;
+                    contact.cone.world_matrix(&rot) * &wd
+                });
+                let rot = frame_placement(&model, &data.kinematics, contact.frame).rotation;
+                let world_cone = contact.cone.world_matrix(&rot);
+                let mut cone = DMatrix::zeros(world_cone.nrows(), nv);
+                cone_derivative(
+                    &model,
+                    &data,
+                    &contact,
+                    &world_cone,
+                    wrench.as_slice(),
+                    &mut cone,
+                );
+                // The planar cone is meant for sagittal models: compare it where the contact
+                // frame turns about y only (Draco).
+                let sagittal = model.name.contains("draco");
+                if contact.dim() == 6 || sagittal {
+                    let e = rel_err(&flat(&cone), &flat(&cone_ad));
+                    assert!(
+                        e < 1e-10,
+                        "{} {:?}: d(W F)/dq {e:.2e}",
+                        model.name,
+                        contact.cone
+                    );
+                }
+            }
+        }
+    }
+}
