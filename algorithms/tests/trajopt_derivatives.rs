@@ -323,3 +323,121 @@ fn strategy_settings_deserialise_strictly_and_validate() {
     let d = FiniteDifferenceSettings::default();
     assert_eq!(d.step(), f64::EPSILON.sqrt());
 }
+
+/// One transcription to compare the derivative paths on.
+struct Case<'a> {
+    name: &'a str,
+    model: &'a Model,
+    contacts: &'a [Contact],
+    output: &'a OutputMap,
+    x0: &'a DVector<f64>,
+    target: &'a DVector<f64>,
+    end: algorithms::trajopt::EndCondition,
+    obstacles: Vec<algorithms::waypoints::Obstacle>,
+}
+
+/// The analytic dynamics derivatives (the default) against dual numbers through the dynamics:
+/// the transcription's Jacobian and Hessian values at an off-guess point with random
+/// multipliers, for Draco (planar contact, both end conditions, with an obstacle row) and
+/// Valkyrie (two 6-D sole contacts, a 3-D hand output).
+#[test]
+fn analytic_dynamics_derivatives_equal_autodiff() {
+    use algorithms::trajopt::{DynamicsDerivatives, EndCondition};
+    use algorithms::waypoints::Obstacle;
+    let d = draco();
+    let valkyrie = load_robot(&RobotRequest::named("valkyrie")).unwrap();
+    let q_v = valkyrie.random_configuration(|lo, hi| 0.5 * (lo + hi) + 0.1 * (hi - lo));
+    let cone = WrenchCone::Rectangle {
+        friction: 0.7,
+        half_length: 0.135,
+        half_width: 0.08,
+    };
+    let v_contacts: Vec<Contact> = ["leftSole", "rightSole"]
+        .iter()
+        .map(|f| Contact::at_configuration(&valkyrie, f, cone, &q_v).unwrap())
+        .collect();
+    let v_output = OutputMap {
+        frame: valkyrie.frame_id("leftPalm").unwrap(),
+        axes: vec![0, 1, 2],
+    };
+    let mut v_x0 = DVector::zeros(2 * valkyrie.nv());
+    v_x0.rows_mut(0, valkyrie.nv()).copy_from(&q_v);
+    let v_target = v_output.value(&valkyrie, &q_v) + DVector::from_vec(vec![0.01, 0.0, 0.0]);
+    let draco_box = Obstacle::Box {
+        name: "box".into(),
+        min: vec![d.target[0] - 0.3, d.target[1] + 0.05],
+        max: vec![d.target[0] + 0.3, d.target[1] + 0.1],
+    };
+    let cases = [
+        Case {
+            name: "draco rest",
+            model: &d.model,
+            contacts: &d.contacts,
+            output: &d.output,
+            x0: &d.x0,
+            target: &d.target,
+            end: EndCondition::Rest,
+            obstacles: vec![draco_box.clone()],
+        },
+        Case {
+            name: "draco free",
+            model: &d.model,
+            contacts: &d.contacts,
+            output: &d.output,
+            x0: &d.x0,
+            target: &d.target,
+            end: EndCondition::Free,
+            obstacles: vec![draco_box],
+        },
+        Case {
+            name: "valkyrie rest",
+            model: &valkyrie,
+            contacts: &v_contacts,
+            output: &v_output,
+            x0: &v_x0,
+            target: &v_target,
+            end: EndCondition::Rest,
+            obstacles: vec![],
+        },
+    ];
+    for c in cases {
+        let (name, model, contacts, output, x0, target, end, obstacles) = (
+            c.name,
+            c.model,
+            c.contacts,
+            c.output,
+            c.x0,
+            c.target,
+            c.end,
+            c.obstacles,
+        );
+        let values = |mode: DynamicsDerivatives| {
+            let s = TrajoptSettings {
+                knots: 4,
+                end,
+                dynamics_derivatives: mode,
+                terminal_tolerance: Some(1e-3),
+                ..TrajoptSettings::default()
+            };
+            let guess = initial_guess(model, contacts, output, x0, target, &s);
+            let mut p = SegmentProblem::with_obstacles(
+                model, contacts, output, &obstacles, x0, target, &s, guess,
+            )
+            .unwrap();
+            let x = test_point(&p);
+            let m = p.num_constraints();
+            let lambda: Vec<f64> = (0..m).map(|i| ((i as f64) * 1.3).cos()).collect();
+            let mut jac = vec![0.0; p.jacobian_structure().nnz()];
+            let mut hess = vec![0.0; p.hessian_structure().unwrap().nnz()];
+            p.jacobian_values(&x, &mut jac);
+            p.hessian_values(&x, 0.7, &lambda, &mut hess);
+            (jac, hess)
+        };
+        let (ja, ha) = values(DynamicsDerivatives::Analytic);
+        let (jd, hd) = values(DynamicsDerivatives::Autodiff);
+        let (ej, eh) = (rel_error(&ja, &jd), rel_error(&ha, &hd));
+        eprintln!("{name}: Jacobian {ej:.2e}, Hessian {eh:.2e}");
+        assert!(ej < 1e-10, "{name}: Jacobian differs by {ej:.2e}");
+        assert!(eh < 1e-9, "{name}: Hessian differs by {eh:.2e}");
+    }
+}

@@ -121,7 +121,7 @@ fn contacts(model: &Model, q: &DVector<f64>) -> Vec<Contact> {
     };
     cones
         .iter()
-        .map(|c| Contact::at_configuration(model, frame, c.clone(), q).unwrap())
+        .map(|c| Contact::at_configuration(model, frame, *c, q).unwrap())
         .collect()
 }
 

@@ -282,6 +282,19 @@ pub enum EndCondition {
     Free,
 }
 
+/// How the exact derivatives of the dynamics rows are computed (with `derivatives: exact`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DynamicsDerivatives {
+    /// The analytic RNEA derivatives of [`robots::analytic`] (Carpentier and Mansard), and
+    /// forward-mode dual numbers over them for the Hessian.
+    #[default]
+    Analytic,
+    /// Forward-mode dual numbers through the dynamics (the reference that tests the analytic
+    /// path; [`ad`]).
+    Autodiff,
+}
+
 /// Settings of a segment (and of staged / single solves).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -320,6 +333,9 @@ pub struct TrajoptSettings {
     /// `finite_differences`; see [`crate::nlp::finite_difference`]). The Hessian is chosen by
     /// `nlp.hessian`.
     pub derivatives: Derivatives,
+    /// With exact derivatives: analytic RNEA derivatives (default) or dual numbers through the
+    /// dynamics.
+    pub dynamics_derivatives: DynamicsDerivatives,
     /// The finite differences' scheme, colouring, gradient and step (with
     /// `derivatives: finite_differences`).
     pub finite_differences: FiniteDifferenceSettings,
@@ -352,6 +368,7 @@ impl Default for TrajoptSettings {
                 print_level: 0,
             },
             derivatives: Derivatives::Exact,
+            dynamics_derivatives: DynamicsDerivatives::Analytic,
             finite_differences: FiniteDifferenceSettings::default(),
             pattern: PatternMode::Sparse,
         }

@@ -4,6 +4,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use nalgebra::{DMatrix, DVector};
+use robots::analytic::{
+    cone_derivative, contact_wrench, frame_wrench_derivative, rnea_derivatives, DerivativeData,
+};
 use robots::contact::{contact_dim, Contact};
 use robots::dynamics::{crba, forward_kinematics, frame_jacobian, frame_placement, rnea, Data};
 use robots::spatial::Real;
@@ -14,7 +17,7 @@ use rayon::prelude::*;
 
 use super::ad::{hessian_pairs, jacobian_columns, DualJ};
 use super::obstacles::{smooth_obstacles, SmoothObstacle};
-use super::{EndCondition, OutputMap, TrajoptError, TrajoptSettings};
+use super::{DynamicsDerivatives, EndCondition, OutputMap, TrajoptError, TrajoptSettings};
 use crate::nlp::{NlpProblem, SparsityPattern};
 use crate::waypoints::Obstacle;
 
@@ -26,6 +29,15 @@ pub(crate) fn contact_kinematics<T: Real>(
     q: &DVector<T>,
 ) -> (DVector<T>, DMatrix<T>, DMatrix<T>) {
     forward_kinematics(model, data, q);
+    placed_contact_kinematics(model, data, contacts)
+}
+
+/// [`contact_kinematics`] from `data` that holds the forward kinematics of `q`.
+fn placed_contact_kinematics<T: Real>(
+    model: &Model,
+    data: &Data<T>,
+    contacts: &[Contact],
+) -> (DVector<T>, DMatrix<T>, DMatrix<T>) {
     let nc = contact_dim(contacts);
     let nw: usize = contacts.iter().map(|c| c.cone.local_matrix().nrows()).sum();
     let mut phi = DVector::zeros(nc);
@@ -53,6 +65,48 @@ pub(crate) fn contact_kinematics<T: Real>(
         wrow += wc.nrows();
     }
     (phi, jc, w)
+}
+
+/// `phi(q)` from `data` that holds the forward kinematics of `q`.
+fn placed_pose_errors<T: Real>(model: &Model, data: &Data<T>, contacts: &[Contact]) -> DVector<T> {
+    let mut phi = DVector::zeros(contact_dim(contacts));
+    let mut row = 0;
+    for c in contacts {
+        c.pose_error_into(model, data, &mut phi.rows_mut(row, c.dim()));
+        row += c.dim();
+    }
+    phi
+}
+
+/// `d (J_c^T F) / dq` (`nv x nv`, scaled by `scale`) added to `out`, and `d (W_c F) / dq`
+/// (`n_w x nv`) into `cone`, for the contact wrenches `f` (stacked), at the kinematics of the
+/// last [`rnea_derivatives`] in `dd`; `w` is `W_c(q)` (block diagonal over the contacts).
+#[allow(clippy::too_many_arguments)]
+fn wrench_derivatives<T: Real>(
+    model: &Model,
+    contacts: &[Contact],
+    dd: &DerivativeData<T>,
+    w: &DMatrix<T>,
+    f: &[T],
+    scale: T,
+    out: &mut DMatrix<T>,
+    cone: &mut DMatrix<T>,
+) {
+    let nv = model.nv();
+    let (mut row, mut wrow) = (0, 0);
+    let mut block = DMatrix::zeros(0, nv);
+    for c in contacts {
+        let fc = &f[row..row + c.dim()];
+        let (force, moment) = contact_wrench(c, fc);
+        frame_wrench_derivative(model, dd, c.frame, &force, &moment, scale, out);
+        let rows = c.cone.local_matrix().nrows();
+        let wc = w.view((wrow, row), (rows, c.dim())).into_owned();
+        block.resize_mut(rows, nv, T::zero());
+        cone_derivative(model, dd, c, &wc, fc, &mut block);
+        cone.view_mut((wrow, 0), (rows, nv)).copy_from(&block);
+        row += c.dim();
+        wrow += rows;
+    }
 }
 
 /// The output `f_y(q)`: selected world coordinates of a frame origin.
@@ -188,6 +242,8 @@ pub struct SegmentProblem<'a> {
     qv: DVector<f64>,
     terminal_velocity: bool,
     terminal_tolerance: Option<f64>,
+    /// Analytic dynamics derivatives (or dual numbers through the dynamics).
+    analytic: bool,
     guess: Vec<f64>,
     pattern: SparsityPattern,
     hess_pattern: SparsityPattern,
@@ -214,6 +270,9 @@ struct Workspace {
     data: Data<f64>,
     jdata: Data<DualJ>,
     hdata: Data<HyperDual64>,
+    /// The analytic derivatives, in `f64` (Jacobian) and on dual numbers (Hessian).
+    derivatives: DerivativeData<f64>,
+    dual_derivatives: DerivativeData<DualJ>,
     buf: [DMatrix<f64>; 4],
 }
 
@@ -223,6 +282,8 @@ impl Workspace {
             data: Data::new(model),
             jdata: Data::new(model),
             hdata: Data::new(model),
+            derivatives: DerivativeData::new(model),
+            dual_derivatives: DerivativeData::new(model),
             buf: std::array::from_fn(|_| DMatrix::zeros(0, 0)),
         }
     }
@@ -306,6 +367,7 @@ impl<'a> SegmentProblem<'a> {
             qv: settings.q_v.diagonal(nv),
             terminal_velocity: settings.contact.terminal_velocity && !layout.rest,
             terminal_tolerance: settings.terminal_tolerance,
+            analytic: settings.dynamics_derivatives == DynamicsDerivatives::Analytic,
             guess,
             pattern: SparsityPattern::new(),
             hess_pattern: SparsityPattern::new(),
@@ -867,6 +929,7 @@ impl<'a> SegmentProblem<'a> {
             jdata: jd,
             hdata: hd,
             buf: [ha, hb, hc, jb],
+            ..
         } = ws;
         let q_loc = &self.q_local;
         let mut e = 0;
@@ -953,16 +1016,7 @@ impl<'a> SegmentProblem<'a> {
                 e += 1;
             }
         }
-        for i in 0..2 * nv {
-            values[e] = 2.0 * sigma * self.qx[i];
-            e += 1;
-        }
-        // F_k; with the free end the final wrench term F_f = F_{N-1} doubles the last one.
-        let w = if k + 1 == l.n && !l.rest { 4.0 } else { 2.0 };
-        for i in 0..nc {
-            values[e] = w * sigma * self.qc[i];
-            e += 1;
-        }
+        e += self.constant_hessian_entries(sigma, k, &mut values[e..]);
         debug_assert_eq!(e, values.len());
     }
 
@@ -1072,6 +1126,266 @@ impl<'a> SegmentProblem<'a> {
         debug_assert_eq!(e, values.len());
     }
 
+    /// `G(q_k, qd_k)`: the gradient of the interval's dynamics and cone rows' part of the
+    /// Lagrangian, `dt lambda_d^T (rnea(q, qd, (qd_{k+1} - qd) / dt) - J_c(q)^T F) +
+    /// lambda_w^T W_c(q) F`, with respect to `[q_k, qd_k, F_k, qd_{k+1}]`, from the analytic
+    /// derivatives (on any scalar, so that its Jacobian by dual numbers is the Hessian block):
+    ///
+    /// ```text
+    /// g_q   = dt (dtau/dq - d(J_c^T F)/dq)^T lambda_d + (d(W_c F)/dq)^T lambda_w
+    /// g_qd  = dt (dtau/dqd)^T lambda_d - M lambda_d
+    /// g_F   = -dt J_c lambda_d + W_c^T lambda_w
+    /// g_qd1 = M lambda_d
+    /// ```
+    #[allow(clippy::too_many_arguments)]
+    fn interval_gradient<T: Real>(
+        model: &Model,
+        contacts: &[Contact],
+        dd: &mut DerivativeData<T>,
+        dt: f64,
+        lam_d: &[f64],
+        lam_w: &[f64],
+        z: &DVector<T>,
+        qd1: &DVector<f64>,
+        f: &[f64],
+    ) -> DVector<T> {
+        let nv = model.nv();
+        let lift =
+            |v: &[f64]| DVector::from_iterator(v.len(), v.iter().map(|&x| T::from_f64(x).unwrap()));
+        let dtt = T::from_f64(dt).unwrap();
+        let q = z.rows(0, nv).into_owned();
+        let qd = z.rows(nv, nv).into_owned();
+        let qdd = (lift(qd1.as_slice()) - &qd) / dtt;
+        rnea_derivatives(model, dd, &q, &qd, &qdd);
+        let (_, jc, w) = placed_contact_kinematics(model, &dd.kinematics, contacts);
+        let (ld, lw, fl) = (lift(lam_d), lift(lam_w), lift(f));
+        let mut d_q = dd.dtau_dq.clone();
+        let mut cone = DMatrix::zeros(w.nrows(), nv);
+        wrench_derivatives(
+            model,
+            contacts,
+            dd,
+            &w,
+            fl.as_slice(),
+            -T::one(),
+            &mut d_q,
+            &mut cone,
+        );
+        let g_q = d_q.tr_mul(&ld) * dtt + cone.tr_mul(&lw);
+        let m_ld = &dd.mass_matrix * &ld;
+        let g_qd = dd.dtau_dqd.tr_mul(&ld) * dtt - &m_ld;
+        let g_f = w.tr_mul(&lw) - jc * &ld * dtt;
+        let mut out = DVector::zeros(3 * nv + f.len());
+        out.rows_mut(0, nv).copy_from(&g_q);
+        out.rows_mut(nv, nv).copy_from(&g_qd);
+        out.rows_mut(2 * nv, f.len()).copy_from(&g_f);
+        out.rows_mut(2 * nv + f.len(), nv).copy_from(&m_ld);
+        out
+    }
+
+    /// [`Self::interval_hessian`] on the analytic derivatives: the blocks `[q_k, qd_k, F_k,
+    /// qd_{k+1}] x q_k` and `qd_k x qd_k` of the dynamics and cone rows are the Jacobian of
+    /// [`Self::interval_gradient`] by dual numbers over `[q_k, qd_k]`
+    /// (`ceil(2 nv / CHUNK)` passes); the knot rows and the output cost of `q_k` (kinematics
+    /// only) by scalar hyper-dual pairs.
+    #[allow(clippy::too_many_arguments)]
+    fn interval_hessian_analytic(
+        &self,
+        ws: &mut Workspace,
+        x: &[f64],
+        sigma: f64,
+        lambda: &[f64],
+        k: usize,
+        values: &mut [f64],
+    ) {
+        let l = self.layout;
+        let (nv, nc, nw) = (l.nv, l.nc, l.nw);
+        let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
+        let obstacles = &self.obstacles;
+        let (target, qy) = (&self.target, &self.qy);
+        let Workspace {
+            hdata: hd,
+            dual_derivatives: ddj,
+            buf: [hc, jb, ..],
+            ..
+        } = ws;
+        let r0 = k * l.rows_per_step();
+        let lam_d = &lambda[r0 + nv..r0 + 2 * nv];
+        let lam_w = &lambda[r0 + 2 * nv..r0 + 2 * nv + nw];
+        let lam_knot: &[f64] = if k == 0 {
+            &[]
+        } else {
+            let r = l.knot_row(k);
+            &lambda[r..r + l.knot_rows()]
+        };
+        let f = &x[l.f(k)..l.f(k) + nc];
+        let zs = &x[l.q(k)..l.q(k) + 2 * nv];
+        let qd1 = DVector::from_column_slice(&x[l.qd(k + 1)..l.qd(k + 1) + nv]);
+        let all: Vec<usize> = (0..2 * nv).collect();
+        jacobian_columns(
+            zs,
+            &all,
+            |zd| Self::interval_gradient(model, contacts, ddj, dt, lam_d, lam_w, zd, &qd1, f),
+            jb,
+        );
+        hc.resize_mut(nv, nv, 0.0);
+        hessian_pairs(
+            &zs[..nv],
+            |qh| {
+                forward_kinematics(model, hd, qh);
+                let phi = placed_pose_errors(model, hd, contacts);
+                Self::knot_lagrangian(model, contacts, output, obstacles, hd, lam_knot, &phi)
+                    + Self::output_cost(target, qy, &placed_output(model, hd, output)) * sigma
+            },
+            &mut hc.view_mut((0, 0), (nv, nv)),
+        );
+        let mut e = 0;
+        // Rows [q, qd, F, qd1] of G against q (G's row order is the Hessian row order).
+        for i in 0..self.hess_rows.len() {
+            for j in 0..nv.min(i + 1) {
+                values[e] = jb[(i, j)] + if i < nv { hc[(i, j)] } else { 0.0 };
+                e += 1;
+            }
+        }
+        for i in 0..nv {
+            for j in 0..=i {
+                values[e] = jb[(nv + i, nv + j)];
+                e += 1;
+            }
+        }
+        e += self.constant_hessian_entries(sigma, k, &mut values[e..]);
+        debug_assert_eq!(e, values.len());
+    }
+
+    /// The constant diagonals of an interval's Hessian entries (`Q_x`, `Q_c`) into `values`;
+    /// returns their number.
+    fn constant_hessian_entries(&self, sigma: f64, k: usize, values: &mut [f64]) -> usize {
+        let l = self.layout;
+        let mut e = 0;
+        for i in 0..2 * l.nv {
+            values[e] = 2.0 * sigma * self.qx[i];
+            e += 1;
+        }
+        // F_k; with the free end the final wrench term F_f = F_{N-1} doubles the last one.
+        let w = if k + 1 == l.n && !l.rest { 4.0 } else { 2.0 };
+        for i in 0..l.nc {
+            values[e] = w * sigma * self.qc[i];
+            e += 1;
+        }
+        e
+    }
+
+    /// [`Self::interval_jacobian`] on the analytic derivatives (the knot rows, kinematics
+    /// only, stay on dual numbers).
+    fn interval_jacobian_analytic(
+        &self,
+        ws: &mut Workspace,
+        x: &[f64],
+        k: usize,
+        values: &mut [f64],
+    ) {
+        let l = self.layout;
+        let (nv, nc, nw) = (l.nv, l.nc, l.nw);
+        let (model, contacts, dt) = (self.model, self.contacts, self.dt);
+        let Workspace {
+            derivatives: dd,
+            buf: [d_q, cone, ..],
+            ..
+        } = ws;
+        let mut e = Self::position_defect_entries(nv, dt, values);
+        let q = DVector::from_column_slice(&x[l.q(k)..l.q(k) + nv]);
+        let qd = DVector::from_column_slice(&x[l.qd(k)..l.qd(k) + nv]);
+        let qd1 = DVector::from_column_slice(&x[l.qd(k + 1)..l.qd(k + 1) + nv]);
+        let f = &x[l.f(k)..l.f(k) + nc];
+        let qdd = (&qd1 - &qd) / dt;
+        rnea_derivatives(model, dd, &q, &qd, &qdd);
+        let (_, jc, w) = placed_contact_kinematics(model, &dd.kinematics, contacts);
+        d_q.clone_from(&dd.dtau_dq);
+        cone.resize_mut(nw, nv, 0.0);
+        wrench_derivatives(model, contacts, dd, &w, f, -1.0, d_q, cone);
+        for i in 0..nv {
+            for c in 0..nv {
+                values[e] = dt * d_q[(i, c)];
+                e += 1;
+            }
+            for c in 0..nv {
+                values[e] = dt * dd.dtau_dqd[(i, c)] - dd.mass_matrix[(i, c)];
+                e += 1;
+            }
+            for a in 0..l.nu {
+                values[e] = if model.actuated[a] == i { -dt } else { 0.0 };
+                e += 1;
+            }
+            for j in 0..nc {
+                values[e] = -dt * jc[(j, i)];
+                e += 1;
+            }
+            for j in 0..nv {
+                values[e] = dd.mass_matrix[(i, j)];
+                e += 1;
+            }
+        }
+        for i in 0..nw {
+            for j in 0..nv {
+                values[e] = cone[(i, j)];
+                e += 1;
+            }
+            for j in 0..nc {
+                values[e] = w[(i, j)];
+                e += 1;
+            }
+        }
+        e += self.knot_jacobian_entries(ws, x, k, &mut values[e..]);
+        debug_assert_eq!(e, values.len());
+    }
+
+    /// The position-defect entries of an interval (`-1`, `1`, `-dt` per row); returns their
+    /// number.
+    fn position_defect_entries(nv: usize, dt: f64, values: &mut [f64]) -> usize {
+        for i in 0..nv {
+            values[3 * i] = -1.0;
+            values[3 * i + 1] = 1.0;
+            values[3 * i + 2] = -dt;
+        }
+        3 * nv
+    }
+
+    /// The Jacobian entries of the knot rows of knot `k + 1` (none when interval `k` has no
+    /// knot rows) by dual numbers; returns their number.
+    fn knot_jacobian_entries(
+        &self,
+        ws: &mut Workspace,
+        x: &[f64],
+        k: usize,
+        values: &mut [f64],
+    ) -> usize {
+        let l = self.layout;
+        if !l.has_knot_rows(k) {
+            return 0;
+        }
+        let (model, contacts, output, obstacles) =
+            (self.model, self.contacts, self.output, &self.obstacles);
+        let Workspace {
+            jdata: dd,
+            buf: [jz, ..],
+            ..
+        } = ws;
+        jacobian_columns(
+            &x[l.q(k + 1)..l.q(k + 1) + l.nv],
+            &self.q_local,
+            |qd| Self::knot_values(model, contacts, output, obstacles, dd, qd),
+            jz,
+        );
+        let mut e = 0;
+        for i in 0..l.knot_rows() {
+            for j in 0..l.nv {
+                values[e] = jz[(i, j)];
+                e += 1;
+            }
+        }
+        e
+    }
+
     /// The Jacobian entries of interval `k` (see [`Self::build_pattern`]).
     fn interval_jacobian(&self, ws: &mut Workspace, x: &[f64], k: usize, values: &mut [f64]) {
         let l = self.layout;
@@ -1083,14 +1397,8 @@ impl<'a> SegmentProblem<'a> {
             buf: [jz, ..],
             ..
         } = ws;
-        let mut e = 0;
+        let mut e = Self::position_defect_entries(nv, dt, values);
         let all: Vec<usize> = (0..2 * nv).collect();
-        for _ in 0..nv {
-            values[e] = -1.0;
-            values[e + 1] = 1.0;
-            values[e + 2] = -dt;
-            e += 3;
-        }
         // Autodiff over [q_k, qd_k]; the rows are affine in [u_k, F_k, qd_{k+1}] with the
         // coefficients -dt S^T, -dt J_c^T (cone: W_c) and M.
         let z = Self::dyn_local(&l, x, k);
@@ -1131,21 +1439,7 @@ impl<'a> SegmentProblem<'a> {
                 e += 1;
             }
         }
-        if l.has_knot_rows(k) {
-            let (output, obstacles) = (self.output, &self.obstacles);
-            jacobian_columns(
-                &x[l.q(k + 1)..l.q(k + 1) + nv],
-                &self.q_local,
-                |qd| Self::knot_values(model, contacts, output, obstacles, dd, qd),
-                jz,
-            );
-            for i in 0..l.knot_rows() {
-                for j in 0..nv {
-                    values[e] = jz[(i, j)];
-                    e += 1;
-                }
-            }
-        }
+        e += self.knot_jacobian_entries(ws, x, k, &mut values[e..]);
         debug_assert_eq!(e, values.len());
     }
 }
@@ -1307,7 +1601,13 @@ impl NlpProblem for SegmentProblem<'_> {
         let last = self.per_interval(
             values,
             |_| per,
-            |ws, k, out| self.interval_hessian(ws, x, sigma, lambda, k, out),
+            |ws, k, out| {
+                if self.analytic {
+                    self.interval_hessian_analytic(ws, x, sigma, lambda, k, out)
+                } else {
+                    self.interval_hessian(ws, x, sigma, lambda, k, out)
+                }
+            },
         );
         self.last_knot_hessian(&mut Workspace::new(self.model), x, sigma, lambda, last);
     }
@@ -1316,7 +1616,13 @@ impl NlpProblem for SegmentProblem<'_> {
         let last = self.per_interval(
             values,
             |k| self.jac_len(k),
-            |ws, k, out| self.interval_jacobian(ws, x, k, out),
+            |ws, k, out| {
+                if self.analytic {
+                    self.interval_jacobian_analytic(ws, x, k, out)
+                } else {
+                    self.interval_jacobian(ws, x, k, out)
+                }
+            },
         );
         let (l, model) = (self.layout, self.model);
         let (nv, nc) = (l.nv, l.nc);

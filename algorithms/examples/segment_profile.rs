@@ -1,0 +1,210 @@
+//! Where one segment solve spends its time (issue 12): the Draco 50-knot segment of
+//! `benches/trajopt.rs` (balanced start, body origin 2 cm forward, terminal box 1 mm, rest end),
+//! solved with the pure-Rust interior point through a wrapper that times every callback. The
+//! solver's own time (KKT assembly and factorisation, line search) is the rest.
+//!
+//! ```text
+//! cargo run --release -p algorithms --example segment_profile -- \
+//!     [--knots 50] [--derivatives analytic|autodiff] [--repeats 5] [--threads 2]
+//! ```
+//!
+//! Prints one line per repeat and the median of each column, in seconds.
+
+use std::time::{Duration, Instant};
+
+use algorithms::nlp::{InteriorPoint, NlpProblem, NlpSolver, NlpStatus, SparsityPattern};
+use algorithms::trajopt::{
+    balanced_start, initial_guess, BalanceSettings, DynamicsDerivatives, OutputMap, SegmentProblem,
+    TrajoptSettings,
+};
+use nalgebra::DVector;
+use robots::{load_robot, Contact, RobotRequest, WrenchCone};
+
+/// Accumulated wall time per callback.
+#[derive(Default, Clone, Copy)]
+struct Times {
+    objective: Duration,
+    gradient: Duration,
+    constraints: Duration,
+    jacobian: Duration,
+    hessian: Duration,
+    hessian_calls: usize,
+}
+
+struct Timed<'a, P: NlpProblem> {
+    inner: &'a mut P,
+    times: Times,
+}
+
+fn timed<R>(slot: &mut Duration, f: impl FnOnce() -> R) -> R {
+    let t = Instant::now();
+    let r = f();
+    *slot += t.elapsed();
+    r
+}
+
+impl<P: NlpProblem> NlpProblem for Timed<'_, P> {
+    fn num_variables(&self) -> usize {
+        self.inner.num_variables()
+    }
+    fn num_constraints(&self) -> usize {
+        self.inner.num_constraints()
+    }
+    fn variable_bounds(&self, x_l: &mut [f64], x_u: &mut [f64]) {
+        self.inner.variable_bounds(x_l, x_u)
+    }
+    fn constraint_bounds(&self, g_l: &mut [f64], g_u: &mut [f64]) {
+        self.inner.constraint_bounds(g_l, g_u)
+    }
+    fn initial_point(&self, x: &mut [f64]) {
+        self.inner.initial_point(x)
+    }
+    fn objective(&mut self, x: &[f64]) -> f64 {
+        let inner = &mut *self.inner;
+        timed(&mut self.times.objective, || inner.objective(x))
+    }
+    fn gradient(&mut self, x: &[f64], grad: &mut [f64]) {
+        let inner = &mut *self.inner;
+        timed(&mut self.times.gradient, || inner.gradient(x, grad))
+    }
+    fn constraints(&mut self, x: &[f64], g: &mut [f64]) {
+        let inner = &mut *self.inner;
+        timed(&mut self.times.constraints, || inner.constraints(x, g))
+    }
+    fn jacobian_structure(&self) -> SparsityPattern {
+        self.inner.jacobian_structure()
+    }
+    fn jacobian_values(&mut self, x: &[f64], values: &mut [f64]) {
+        let inner = &mut *self.inner;
+        timed(&mut self.times.jacobian, || {
+            inner.jacobian_values(x, values)
+        })
+    }
+    fn hessian_structure(&self) -> Option<SparsityPattern> {
+        self.inner.hessian_structure()
+    }
+    fn hessian_values(&mut self, x: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
+        let inner = &mut *self.inner;
+        self.times.hessian_calls += 1;
+        timed(&mut self.times.hessian, || {
+            inner.hessian_values(x, sigma, lambda, values)
+        })
+    }
+}
+
+fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .map(|v| {
+            v.parse()
+                .unwrap_or_else(|_| panic!("{name}: cannot parse {v}"))
+        })
+        .unwrap_or(default)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let knots: usize = arg(&args, "--knots", 50);
+    let repeats: usize = arg(&args, "--repeats", 5);
+    let threads: usize = arg(&args, "--threads", 2);
+    let derivatives = match arg(&args, "--derivatives", "analytic".to_string()).as_str() {
+        "analytic" => DynamicsDerivatives::Analytic,
+        "autodiff" => DynamicsDerivatives::Autodiff,
+        other => panic!("--derivatives: unknown {other} (analytic | autodiff)"),
+    };
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()
+        .unwrap();
+
+    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
+    let q_init = DVector::from_row_slice(&[0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
+    let cone = WrenchCone::Planar {
+        friction: 0.4,
+        half_length: 0.1,
+    };
+    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q_init).unwrap()];
+    let output = OutputMap {
+        frame: model.frame_id("body").unwrap(),
+        axes: vec![0, 2],
+    };
+    let q = balanced_start(&model, &contacts, &q_init, &BalanceSettings::default())
+        .unwrap()
+        .q;
+    let mut x0 = DVector::zeros(12);
+    x0.rows_mut(0, 6).copy_from(&q);
+    let target = output.value(&model, &q) + DVector::from_vec(vec![0.02, 0.0]);
+    let settings = TrajoptSettings {
+        knots,
+        terminal_tolerance: Some(1e-3),
+        dynamics_derivatives: derivatives,
+        ..TrajoptSettings::default()
+    };
+    println!(
+        "knots {knots}, derivatives {derivatives:?}, {threads} threads; seconds: \
+         solve objective gradient constraints jacobian hessian solver_own iterations cost"
+    );
+    let mut rows: Vec<[f64; 7]> = Vec::new();
+    for _ in 0..repeats {
+        let guess = initial_guess(&model, &contacts, &output, &x0, &target, &settings);
+        let mut problem = SegmentProblem::with_obstacles(
+            &model,
+            &contacts,
+            &output,
+            &[],
+            &x0,
+            &target,
+            &settings,
+            guess,
+        )
+        .unwrap();
+        let mut wrapped = Timed {
+            inner: &mut problem,
+            times: Times::default(),
+        };
+        let mut solver = InteriorPoint::new(settings.nlp.clone()).unwrap();
+        let t = Instant::now();
+        let sol = solver.solve(&mut wrapped).unwrap();
+        let total = t.elapsed().as_secs_f64();
+        assert_eq!(sol.status, NlpStatus::Converged, "{}", sol.message);
+        let tm = wrapped.times;
+        let callbacks = [
+            tm.objective,
+            tm.gradient,
+            tm.constraints,
+            tm.jacobian,
+            tm.hessian,
+        ]
+        .map(|d| d.as_secs_f64());
+        let own = total - callbacks.iter().sum::<f64>();
+        let row = [
+            total,
+            callbacks[0],
+            callbacks[1],
+            callbacks[2],
+            callbacks[3],
+            callbacks[4],
+            own,
+        ];
+        println!(
+            "{}  {} {:.10e}",
+            row.map(|v| format!("{v:.4}")).join(" "),
+            sol.iterations,
+            sol.objective
+        );
+        rows.push(row);
+    }
+    let median = |c: usize| {
+        let mut v: Vec<f64> = rows.iter().map(|r| r[c]).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    println!(
+        "median: {}",
+        (0..7)
+            .map(|c| format!("{:.4}", median(c)))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+}
