@@ -4,8 +4,9 @@
 Runs Pinocchio's C++ kernels (scripts/pinocchio_bench), then our criterion benchmarks
 (robots/benches/dynamics.rs), then Pinocchio again, so that a drift of the machine's speed
 during the run shows up. The ratio is ours / Pinocchio (below 1: we are faster), with
-Pinocchio's time taken as the mean of its two passes. Goal of the foundation issue: RNEA and
-CRBA on Valkyrie within 1.5x of Pinocchio.
+Pinocchio's time taken as the mean of its two passes. Goals: RNEA and CRBA on Valkyrie within
+1.5x of Pinocchio (the foundation issue), and the analytic RNEA derivatives
+(`robots::analytic::rnea_derivatives` against `computeRNEADerivatives`) within 1.5x (issue 12).
 
 Usage: python scripts/bench_vs_pinocchio.py [--measurement-time S] [--json FILE]
 """
@@ -17,7 +18,7 @@ import subprocess
 import sys
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
-KERNELS = ("rnea", "crba", "frame_jacobian")
+KERNELS = ("rnea", "crba", "frame_jacobian", "rnea_derivatives")
 ROBOTS = ("draco_one_leg", "valkyrie")
 
 
@@ -40,7 +41,7 @@ def pinocchio_pass():
 def ours(measurement_time):
     subprocess.run(["cargo", "bench", "-p", "robots", "--bench", "dynamics", "--",
                     "--warm-up-time", "1", "--measurement-time", str(measurement_time),
-                    "rnea|crba|frame_jacobian"], cwd=REPO, check=True,
+                    "rnea|crba|frame_jacobian|rnea_derivatives"], cwd=REPO, check=True,
                    stdout=subprocess.DEVNULL)
     times = {}
     for robot in ROBOTS:

@@ -13,7 +13,8 @@ the mass matrix M, the bias b = RNEA(q, qd, 0), the gravity vector RNEA(q, 0, 0)
 and its Jacobian, and per checked frame the world position, the world rotation, the 6 x nv
 world-aligned Jacobian (linear rows first) and jdot_qd (classical acceleration of the frame
 origin at qdd = 0, linear first) with Pinocchio and MuJoCo, which are also compared with
-each other (third column). Without --ctbench only the Pinocchio-vs-MuJoCo self-check runs.
+each other (third column); and the analytic RNEA derivatives dtau/dq and dtau/dqd at a random
+qdd (robots::analytic) with Pinocchio's computeRNEADerivatives. Without --ctbench only the Pinocchio-vs-MuJoCo self-check runs.
 
 The error of a quantity at one state is the norm-wise relative error
 max|a - b| / max(max|b|, 1e-12) (b = the reference tool); the table shows the maximum over
@@ -80,6 +81,9 @@ PAIR_LABEL = {("ours", "pin"): "ours-pin", ("ours", "mj"): "ours-mj", ("pin", "m
 
 WHOLE_BODY = ("mass_matrix", "bias", "gravity", "com", "com_jacobian")
 PER_FRAME = ("position", "rotation", "jacobian", "jdot_qd")
+# The analytic RNEA derivatives (robots::analytic, at a random qdd too) against Pinocchio's
+# computeRNEADerivatives; MuJoCo has no analytic counterpart, so only ours-pin is compared.
+DERIVATIVES = ("dtau_dq", "dtau_dqd")
 
 BASE_CHAINS = {
     "spatial": [
@@ -278,7 +282,8 @@ def sample_state(rng, joints):
             lo, hi = j.get("lower"), j.get("upper")
         q[i] = rng.uniform(lo, hi)
     qd = rng.uniform(-2.0, 2.0, len(joints))
-    return q, qd
+    qdd = rng.uniform(-5.0, 5.0, len(joints))
+    return q, qd, qdd
 
 
 # --------------------------------------------------------------------------------------
@@ -371,13 +376,18 @@ class PinocchioSide:
         p = d.oMf[self.frame_ids[name]]
         return p.translation.copy(), p.rotation.copy()
 
-    def evaluate(self, q, qd):
+    def evaluate(self, q, qd, qdd):
         m = self.model
         dk, dj, dd = self.data
         qp, vp = self.config(q, qd)
+        ap = np.zeros(m.nv)
+        ap[self.vidx] = qdd
         zero = np.zeros(m.nv)
         ix = np.ix_(self.vidx, self.vidx)
         out = {}
+        dtau_dq, dtau_dv, _ = pin.computeRNEADerivatives(m, dd, qp, vp, ap)
+        out["dtau_dq"] = np.array(dtau_dq)[ix]
+        out["dtau_dqd"] = np.array(dtau_dv)[ix]
         mm = pin.crba(m, dd, qp)
         mm = np.triu(mm) + np.triu(mm, 1).T
         out["mass_matrix"] = mm[ix]
@@ -494,7 +504,7 @@ class MujocoSide:
             notes.append(b.name)
         return notes
 
-    def evaluate(self, q, qd):
+    def evaluate(self, q, qd, qdd=None):
         m, d = self.model, self.data
         nv = m.nv
         d.qpos[:] = 0.0
@@ -565,14 +575,15 @@ class CtbenchSide:
     def describe(self):
         return self.run([])
 
-    def evaluate(self, q, qd):
-        args = [f"--q={fmt_vec(q)}", f"--qd={fmt_vec(qd)}"]
+    def evaluate(self, q, qd, qdd):
+        args = [f"--q={fmt_vec(q)}", f"--qd={fmt_vec(qd)}", f"--qdd={fmt_vec(qdd)}"]
         for f in self.frames:
             args += ["--frame", f]
         js = self.run(args)
         arr = lambda key, obj=js: np.array(obj[key], dtype=float)  # noqa: E731 (null -> nan)
         try:
             out = {k: arr(k) for k in WHOLE_BODY}
+            out.update({k: arr(k, js["rnea_derivatives"]) for k in DERIVATIVES})
             by_name = {f["name"]: f for f in js["frames"]}
             out["frames"] = {}
             for name in self.frames:
@@ -595,7 +606,7 @@ TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
 
 
 def index_label(quantity, idx, joint_names):
-    if quantity == "mass_matrix":
+    if quantity in ("mass_matrix",) + DERIVATIVES:
         return f"({joint_names[idx[0]]}, {joint_names[idx[1]]})"
     if quantity in ("bias", "gravity"):
         return joint_names[idx[0]]
@@ -676,6 +687,9 @@ def compare_state(stats, results, state, joint_names, frames):
         a, b = results[a_name], results[b_name]
         for qty in WHOLE_BODY:
             stats[(qty, None, pair)].add(a[qty], b[qty], qty, state, None, joint_names)
+        for qty in DERIVATIVES:
+            if qty in a and qty in b:
+                stats[(qty, None, pair)].add(a[qty], b[qty], qty, state, None, joint_names)
         # A frame quantity is normalised by its largest magnitude over all checked frames, i.e.
         # the norm-wise error of the stacked quantity of every frame, reported per frame. A
         # frame whose own value is identically zero (Draco's `body` has jdot_qd = 0: its origin
@@ -911,7 +925,8 @@ def check_robot(robot, args, cat, env):
 
     rng = np.random.default_rng([args.seed, zlib.crc32(robot.encode())])
     states = [sample_state(rng, joints) for _ in range(args.states)]
-    report["states"] = {"q": [q.tolist() for q, _ in states], "qd": [qd.tolist() for _, qd in states]}
+    report["states"] = {"q": [q.tolist() for q, _, _ in states], "qd": [qd.tolist() for _, qd, _ in states],
+                        "qdd": [qdd.tolist() for _, _, qdd in states]}
 
     if desc is not None:
         checks = static_checks(desc, urdf, base, tools["pin"], extras, states[0][0] if states else
@@ -932,15 +947,18 @@ def check_robot(robot, args, cat, env):
         if all(t in tools for t in pair):
             for qty in WHOLE_BODY:
                 stats[(qty, None, pair)] = Stat(PAIR_TOL[pair])
+            if "mj" not in pair:
+                for qty in DERIVATIVES:
+                    stats[(qty, None, pair)] = Stat(PAIR_TOL[pair])
             for f in check_frames:
                 for qty in PER_FRAME:
                     stats[(qty, f, pair)] = Stat(PAIR_TOL[pair])
     ours_failures = 0
-    for i, (q, qd) in enumerate(states):
+    for i, (q, qd, qdd) in enumerate(states):
         results = {}
         for name, tool in tools.items():
             try:
-                results[name] = tool.evaluate(q, qd)
+                results[name] = tool.evaluate(q, qd, qdd)
             except CtbenchError as exc:
                 ours_failures += 1
                 if ours_failures <= 3:
@@ -954,11 +972,14 @@ def check_robot(robot, args, cat, env):
     header = f"  {'quantity':<14}" + "".join(f"{PAIR_LABEL[p]:>12}" for p in pairs) + "   worst frame"
     print(header)
     table = {}
-    for qty in WHOLE_BODY + PER_FRAME:
-        frames_q = [None] if qty in WHOLE_BODY else check_frames
+    for qty in WHOLE_BODY + DERIVATIVES + PER_FRAME:
+        frames_q = [None] if qty not in PER_FRAME else check_frames
         row, worst_frame, worst_val = [], "", -1.0
         table[qty] = {}
         for p in pairs:
+            if stats[(qty, frames_q[0], p)] is None:  # a quantity this pair does not compare
+                row.append(None)
+                continue
             best = None
             per_frame = {}
             for f in frames_q:
@@ -975,12 +996,12 @@ def check_robot(robot, args, cat, env):
         print(f"  {qty:<14}" + "".join(f"{fmt_err(s):>12}" for s in row) + f"   {worst_frame}")
     report["errors_table"] = table
     # details of failures
-    for qty in WHOLE_BODY + PER_FRAME:
-        frames_q = [None] if qty in WHOLE_BODY else check_frames
+    for qty in WHOLE_BODY + DERIVATIVES + PER_FRAME:
+        frames_q = [None] if qty not in PER_FRAME else check_frames
         for p in pairs:
             for f in frames_q:
                 s = stats[(qty, f, p)]
-                if s.ok():
+                if s is None or s.ok():
                     continue
                 w = s.worst
                 where = f"{qty}" + (f"[{f}]" if f else "")

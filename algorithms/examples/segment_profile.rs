@@ -5,10 +5,12 @@
 //!
 //! ```text
 //! cargo run --release -p algorithms --example segment_profile -- \
-//!     [--knots 50] [--derivatives analytic|autodiff] [--repeats 5] [--threads 2]
+//!     [--knots 50] [--derivatives analytic|autodiff] [--repeats 5] [--threads 2] [--evaluate N]
 //! ```
 //!
-//! Prints one line per repeat and the median of each column, in seconds.
+//! Prints one line per repeat and the median of each column, in seconds. With `--evaluate N`
+//! it only times `N` Jacobian and Hessian evaluations at the initial guess (run it under
+//! `valgrind --tool=callgrind` for counts that the machine's load does not change).
 
 use std::time::{Duration, Instant};
 
@@ -141,6 +143,40 @@ fn main() {
         dynamics_derivatives: derivatives,
         ..TrajoptSettings::default()
     };
+    let evaluations: usize = arg(&args, "--evaluate", 0);
+    if evaluations > 0 {
+        // Only the derivative callbacks, `evaluations` times each at the initial guess with
+        // unit multipliers: a load-independent count under `valgrind --tool=callgrind`.
+        let guess = initial_guess(&model, &contacts, &output, &x0, &target, &settings);
+        let mut p = SegmentProblem::with_obstacles(
+            &model,
+            &contacts,
+            &output,
+            &[],
+            &x0,
+            &target,
+            &settings,
+            guess,
+        )
+        .unwrap();
+        let mut x = vec![0.0; p.num_variables()];
+        p.initial_point(&mut x);
+        let lambda = vec![1.0; p.num_constraints()];
+        let mut jac = vec![0.0; p.jacobian_structure().nnz()];
+        let mut hess = vec![0.0; p.hessian_structure().unwrap().nnz()];
+        let (mut tj, mut th) = (Duration::ZERO, Duration::ZERO);
+        for _ in 0..evaluations {
+            timed(&mut tj, || p.jacobian_values(&x, &mut jac));
+            timed(&mut th, || p.hessian_values(&x, 1.0, &lambda, &mut hess));
+        }
+        let per = |d: Duration| d.as_secs_f64() / evaluations as f64 * 1e3;
+        println!(
+            "{derivatives:?}: jacobian {:.3} ms, hessian {:.3} ms per evaluation ({knots} knots)",
+            per(tj),
+            per(th)
+        );
+        return;
+    }
     println!(
         "knots {knots}, derivatives {derivatives:?}, {threads} threads; seconds: \
          solve objective gradient constraints jacobian hessian solver_own iterations cost"

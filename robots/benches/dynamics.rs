@@ -1,5 +1,6 @@
-//! Dynamics kernels on draco_one_leg and valkyrie: RNEA, CRBA, a frame Jacobian, and the exact
-//! (autodiff) Jacobian of one step of `f_D`. `scripts/bench_vs_pinocchio.sh` runs these beside
+//! Dynamics kernels on draco_one_leg and valkyrie: RNEA, CRBA, a frame Jacobian, the RNEA
+//! derivatives (analytic, and by autodiff for the ratio), and the exact (autodiff) Jacobian of
+//! one step of `f_D`. `scripts/bench_vs_pinocchio.py` runs these beside
 //! Pinocchio's C++ kernels on the same robots and reports the time ratios.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
@@ -7,6 +8,7 @@ use nalgebra::DVector;
 use num_dual::Dual64;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use robots::analytic::{self, DerivativeData};
 use robots::discrete::{step, Baumgarte};
 use robots::dynamics::{self, Data};
 use robots::{load_robot, Contact, Model, RobotRequest, WrenchCone};
@@ -60,6 +62,22 @@ fn kernels(c: &mut Criterion) {
                 let (q, v, a) = &states[k % states.len()];
                 k += 1;
                 black_box(dynamics::rnea(&model, &mut data, q, v, a)[0])
+            })
+        });
+        let mut derivatives = DerivativeData::new(&model);
+        group.bench_function("rnea_derivatives", |b| {
+            b.iter(|| {
+                let (q, v, a) = &states[k % states.len()];
+                k += 1;
+                analytic::rnea_derivatives(&model, &mut derivatives, q, v, a);
+                black_box(derivatives.dtau_dq[(0, 0)])
+            })
+        });
+        group.bench_function("rnea_derivatives_autodiff", |b| {
+            b.iter(|| {
+                let (q, v, a) = &states[k % states.len()];
+                k += 1;
+                black_box(robots::derivatives::rnea_derivatives(&model, q, v, a).0[(0, 0)])
             })
         });
         group.bench_function("crba", |b| {

@@ -16,6 +16,7 @@
 // timed over all states R times (default 5); ns_per_call is the median over the R passes of
 // the pass's mean time per call (ns_per_call_min: the fastest pass). Kernels:
 //   rnea                   rnea(model, data, q, v, a)
+//   rnea_derivatives       computeRNEADerivatives(model, data, q, v, a, dtau_dq, dtau_dv, dtau_da)
 //   crba                   crba(model, data, q) with the default convention; Pinocchio fills
 //                          the upper triangle only, and it is timed as is
 //   frame_jacobian         computeFrameJacobian(model, data, q, frame, LOCAL_WORLD_ALIGNED, J):
@@ -45,6 +46,7 @@
 #include "pinocchio/algorithm/joint-configuration.hpp"
 #include "pinocchio/algorithm/kinematics.hpp"
 #include "pinocchio/algorithm/rnea.hpp"
+#include "pinocchio/algorithm/rnea-derivatives.hpp"
 #include "pinocchio/multibody.hpp"
 
 namespace
@@ -287,6 +289,15 @@ int main(int argc, char ** argv)
   emit(args, model, "rnea", time_kernel(n, args.warmup, args.reps, [&](int k) {
          pinocchio::rnea(model, data, s.q[k], s.v[k], s.a[k]);
          g_sink = g_sink + data.tau[0];
+       }));
+
+  Eigen::MatrixXd dtau_dq = Eigen::MatrixXd::Zero(model.nv, model.nv);
+  Eigen::MatrixXd dtau_dv = Eigen::MatrixXd::Zero(model.nv, model.nv);
+  Eigen::MatrixXd dtau_da = Eigen::MatrixXd::Zero(model.nv, model.nv);
+  emit(args, model, "rnea_derivatives", time_kernel(n, args.warmup, args.reps, [&](int k) {
+         pinocchio::computeRNEADerivatives(model, data, s.q[k], s.v[k], s.a[k], dtau_dq, dtau_dv,
+                                           dtau_da);
+         g_sink = g_sink + dtau_dq(0, model.nv - 1) + dtau_dv(0, 0) + dtau_da(0, 0);
        }));
 
   emit(args, model, "crba", time_kernel(n, args.warmup, args.reps, [&](int k) {

@@ -125,6 +125,25 @@ impl SmoothObstacle {
     }
 }
 
+impl SmoothObstacle {
+    /// `dg/dy`: `s^(1/p - 1) z_i^(p-1) / a_i` with `z_i = (y_i - c_i) / a_i` and `s` the sum of
+    /// [`Self::value`].
+    pub fn gradient<T: Real>(&self, y: &DVector<T>) -> DVector<T> {
+        let n = self.centre.len();
+        let mut z = DVector::zeros(n);
+        let mut s = T::from_f64(DELTA).unwrap();
+        for i in 0..n {
+            z[i] =
+                (y[i] - T::from_f64(self.centre[i]).unwrap()) / T::from_f64(self.axes[i]).unwrap();
+            s += z[i].powi(self.p);
+        }
+        let scale = s.powf(T::from_f64(1.0 / f64::from(self.p) - 1.0).unwrap());
+        DVector::from_fn(n, |i, _| {
+            z[i].powi(self.p - 1) * scale / T::from_f64(self.axes[i]).unwrap()
+        })
+    }
+}
+
 /// The rows of `obstacles` (empty when the rule is off); `Err` names an obstacle whose
 /// dimension is not `ny`.
 pub(crate) fn smooth_obstacles(

@@ -9,7 +9,7 @@ use robots::analytic::{
 };
 use robots::contact::{contact_dim, Contact};
 use robots::dynamics::{crba, forward_kinematics, frame_jacobian, frame_placement, rnea, Data};
-use robots::spatial::Real;
+use robots::spatial::{log3, skew, Real};
 use robots::Model;
 
 use num_dual::HyperDual64;
@@ -785,6 +785,146 @@ impl<'a> SegmentProblem<'a> {
         s
     }
 
+    /// The `q`-gradient of [`Self::knot_lagrangian`], `sigma` times the output cost and
+    /// `lambda_y^T f_y(q)` (the terminal box's rows, `output_multipliers`; empty elsewhere), at
+    /// `q` (runs the kinematics): `J_phi^T lambda_phi + J_y^T (sum_o lambda_o grad g_o(y) -
+    /// 2 sigma Q_y (y^f - y) + lambda_y)`, where `J_y` is the output frame's Jacobian (position rows) and
+    /// `J_phi` the derivative of the pose error: the frame Jacobian's rows, with the rotation
+    /// error's derivative `d atan2(E_02, E_00)` (planar) or `J_l^-1(rho)` for `rho =
+    /// log3(E)`, `E = R R_0^T`, `dE = [w] E` (6-D).
+    #[allow(clippy::too_many_arguments)]
+    fn knot_gradient<T: Real>(
+        model: &Model,
+        contacts: &[Contact],
+        output: &OutputMap,
+        obstacles: &[SmoothObstacle],
+        data: &mut Data<T>,
+        lambda: &[f64],
+        output_multipliers: &[f64],
+        sigma: f64,
+        target: &DVector<f64>,
+        qy: &DVector<f64>,
+        q: &DVector<T>,
+    ) -> DVector<T> {
+        let nv = model.nv();
+        let c = |x: f64| T::from_f64(x).unwrap();
+        forward_kinematics(model, data, q);
+        let mut grad = DVector::zeros(nv);
+        let mut jac = DMatrix::zeros(6, nv);
+        let mut row = 0;
+        for contact in contacts.iter().filter(|_| !lambda.is_empty()) {
+            frame_jacobian(model, data, contact.frame, &mut jac);
+            let r = frame_placement(model, data, contact.frame).rotation;
+            let e = r * contact.target.rotation.map(c).transpose();
+            let lam = &lambda[row..row + contact.dim()];
+            if contact.dim() == 3 {
+                // phi = (x, z, atan2(E_02, E_00)).
+                let (a, b) = (e[(0, 2)], e[(0, 0)]);
+                let den = a * a + b * b;
+                for j in 0..nv {
+                    let (wy, wz) = (jac[(4, j)], jac[(5, j)]);
+                    let da = wy * e[(2, 2)] - wz * e[(1, 2)];
+                    let db = wy * e[(2, 0)] - wz * e[(1, 0)];
+                    grad[j] += jac[(0, j)] * c(lam[0])
+                        + jac[(2, j)] * c(lam[1])
+                        + (b * da - a * db) / den * c(lam[2]);
+                }
+            } else {
+                // phi = (p - p_0, log3(E)); d log3 = J_l^-1(rho) w.
+                let rho = log3(&e);
+                let lam_rot = nalgebra::Vector3::new(c(lam[3]), c(lam[4]), c(lam[5]));
+                let theta = rho.norm();
+                let jl_inv = if theta < c(1e-6) {
+                    // The derivative of log3's first-order branch, (tr(E) I - E^T) / 2.
+                    (nalgebra::Matrix3::identity() * e.trace() - e.transpose()) * c(0.5)
+                } else {
+                    let k = skew(&rho);
+                    let beta = T::one() / (theta * theta)
+                        - (T::one() + theta.cos()) / (c(2.0) * theta * theta.sin());
+                    nalgebra::Matrix3::identity() - k * c(0.5) + k * k * beta
+                };
+                let w = jl_inv.transpose() * lam_rot;
+                for j in 0..nv {
+                    let mut s = T::zero();
+                    for i in 0..3 {
+                        s += jac[(i, j)] * c(lam[i]) + jac[(3 + i, j)] * w[i];
+                    }
+                    grad[j] += s;
+                }
+            }
+            row += contact.dim();
+        }
+        let y = placed_output(model, data, output);
+        let mut w_y = DVector::from_fn(y.len(), |i, _| {
+            (y[i] - c(target[i])) * c(2.0 * sigma * qy[i])
+                + c(output_multipliers.get(i).copied().unwrap_or(0.0))
+        });
+        if !lambda.is_empty() {
+            let nc = contact_dim(contacts);
+            for (i, o) in obstacles.iter().enumerate() {
+                w_y += o.gradient(&y) * c(lambda[nc + i]);
+            }
+        }
+        frame_jacobian(model, data, output.frame, &mut jac);
+        for j in 0..nv {
+            for (i, &axis) in output.axes.iter().enumerate() {
+                grad[j] += jac[(axis, j)] * w_y[i];
+            }
+        }
+        grad
+    }
+
+    /// The `q_N`-gradient of the rest end's rows in the Lagrangian, `lambda_e^T (S^T u_N +
+    /// J_c^T F_N - g(q)) + lambda_w^T W_c(q) F_N`, from the analytic derivatives (`dg/dq` is
+    /// `dtau/dq` at rest), plus [`Self::knot_gradient`] of the output cost and the terminal box.
+    #[allow(clippy::too_many_arguments)]
+    fn rest_gradient<T: Real>(
+        &self,
+        dd: &mut DerivativeData<T>,
+        data: &mut Data<T>,
+        lam_e: &[f64],
+        lam_w: &[f64],
+        lam_y: &[f64],
+        sigma: f64,
+        f: &[f64],
+        q: &DVector<T>,
+    ) -> DVector<T> {
+        let (model, contacts) = (self.model, self.contacts);
+        let lift =
+            |v: &[f64]| DVector::from_iterator(v.len(), v.iter().map(|&x| T::from_f64(x).unwrap()));
+        let zero = DVector::zeros(model.nv());
+        rnea_derivatives(model, dd, q, &zero, &zero);
+        let (_, _, w) = placed_contact_kinematics(model, &dd.kinematics, contacts);
+        let mut d_q = -dd.dtau_dq.clone();
+        let mut cone = DMatrix::zeros(w.nrows(), model.nv());
+        let fl = lift(f);
+        wrench_derivatives(
+            model,
+            contacts,
+            dd,
+            &w,
+            fl.as_slice(),
+            T::one(),
+            &mut d_q,
+            &mut cone,
+        );
+        d_q.tr_mul(&lift(lam_e))
+            + cone.tr_mul(&lift(lam_w))
+            + Self::knot_gradient(
+                model,
+                contacts,
+                self.output,
+                &self.obstacles,
+                data,
+                &[],
+                lam_y,
+                sigma,
+                &self.target,
+                &self.qy,
+                q,
+            )
+    }
+
     /// The rest-end rows at `q_N`: `[S^T u_N + J_c(q)^T F_N - g(q); W_c(q) F_N]`.
     fn rest_rows<T: Real>(
         model: &Model,
@@ -1038,7 +1178,8 @@ impl<'a> SegmentProblem<'a> {
         let Workspace {
             hdata: hd,
             jdata: jd,
-            buf: [ha, jb, ..],
+            dual_derivatives: ddj,
+            buf: [ha, jb, hq, ..],
             ..
         } = ws;
         let mut e = 0;
@@ -1066,35 +1207,52 @@ impl<'a> SegmentProblem<'a> {
         };
         let zn = &x[l.q(l.n)..l.q(l.n) + 2 * nv];
         ha.resize_mut(2 * nv, 2 * nv, 0.0);
-        hessian_pairs(
-            zn,
-            |zh| {
-                let q = zh.rows(0, nv).into_owned();
-                let qd = zh.rows(nv, nv).into_owned();
-                let mut s = HyperDual64::from(0.0);
-                let mut r = rn;
-                if l.rest {
-                    let rows = Self::rest_rows(model, contacts, hd, &q, un, fn_);
-                    s += dot(lam_e, &rows.rows(0, nv).into_owned())
-                        + dot(lam_rw, &rows.rows(nv, l.nw).into_owned());
-                }
-                let (phi, jc, _) = contact_kinematics(model, hd, contacts, &q);
-                s += Self::knot_lagrangian(model, contacts, output, obstacles, hd, lam_knot, &phi);
-                if tv {
-                    s += dot(&lambda[r..r + nc], &(jc * qd));
-                    r += nc;
-                }
-                if l.rest {
-                    r += nv + l.nw;
-                }
-                let y = placed_output(model, hd, output);
-                if tt {
-                    s += dot(&lambda[r..r + l.ny], &y);
-                }
-                s + Self::output_cost(target, qy, &y) * sigma
-            },
-            &mut ha.view_mut((0, 0), (2 * nv, 2 * nv)),
-        );
+        if self.analytic && l.rest {
+            // Only q_N enters nonlinearly (qd_N = 0 is fixed, the free end's terminal rows are
+            // absent): the q_N x q_N block is the Jacobian of the analytic gradient.
+            let r_y = self.num_rows() - l.ny;
+            let lam_y: &[f64] = if tt { &lambda[r_y..r_y + l.ny] } else { &[] };
+            jacobian_columns(
+                &zn[..nv],
+                &self.q_local,
+                |qj| self.rest_gradient(ddj, jd, lam_e, lam_rw, lam_y, sigma, fn_, qj),
+                hq,
+            );
+            ha.fill(0.0);
+            ha.view_mut((0, 0), (nv, nv)).copy_from(hq);
+        } else {
+            hessian_pairs(
+                zn,
+                |zh| {
+                    let q = zh.rows(0, nv).into_owned();
+                    let qd = zh.rows(nv, nv).into_owned();
+                    let mut s = HyperDual64::from(0.0);
+                    let mut r = rn;
+                    if l.rest {
+                        let rows = Self::rest_rows(model, contacts, hd, &q, un, fn_);
+                        s += dot(lam_e, &rows.rows(0, nv).into_owned())
+                            + dot(lam_rw, &rows.rows(nv, l.nw).into_owned());
+                    }
+                    let (phi, jc, _) = contact_kinematics(model, hd, contacts, &q);
+                    s += Self::knot_lagrangian(
+                        model, contacts, output, obstacles, hd, lam_knot, &phi,
+                    );
+                    if tv {
+                        s += dot(&lambda[r..r + nc], &(jc * qd));
+                        r += nc;
+                    }
+                    if l.rest {
+                        r += nv + l.nw;
+                    }
+                    let y = placed_output(model, hd, output);
+                    if tt {
+                        s += dot(&lambda[r..r + l.ny], &y);
+                    }
+                    s + Self::output_cost(target, qy, &y) * sigma
+                },
+                &mut ha.view_mut((0, 0), (2 * nv, 2 * nv)),
+            );
+        }
         for i in 0..2 * nv {
             for j in 0..nv.min(i + 1) {
                 values[e] = ha[(i, j)];
@@ -1183,11 +1341,13 @@ impl<'a> SegmentProblem<'a> {
         out
     }
 
-    /// [`Self::interval_hessian`] on the analytic derivatives: the blocks `[q_k, qd_k, F_k,
-    /// qd_{k+1}] x q_k` and `qd_k x qd_k` of the dynamics and cone rows are the Jacobian of
-    /// [`Self::interval_gradient`] by dual numbers over `[q_k, qd_k]`
-    /// (`ceil(2 nv / CHUNK)` passes); the knot rows and the output cost of `q_k` (kinematics
-    /// only) by scalar hyper-dual pairs.
+    /// [`Self::interval_hessian`] on the analytic derivatives: the block `[q_k, qd_k, F_k,
+    /// qd_{k+1}] x q_k` of the dynamics and cone rows is the `q_k`-Jacobian of
+    /// [`Self::interval_gradient`] by dual numbers (`ceil(nv / CHUNK)` passes); the block
+    /// `qd_k x qd_k` comes from exact second differences in `f64` (RNEA is quadratic in the
+    /// velocity: [`Self::velocity_hessian`], cheaper than a second set of dual passes on
+    /// Draco); the knot rows and the output cost of `q_k` (kinematics only) as the
+    /// `q_k`-Jacobian of their analytic gradient ([`Self::knot_gradient`]) by dual numbers.
     #[allow(clippy::too_many_arguments)]
     fn interval_hessian_analytic(
         &self,
@@ -1204,9 +1364,10 @@ impl<'a> SegmentProblem<'a> {
         let obstacles = &self.obstacles;
         let (target, qy) = (&self.target, &self.qy);
         let Workspace {
-            hdata: hd,
+            data,
+            jdata: jd,
             dual_derivatives: ddj,
-            buf: [hc, jb, ..],
+            buf: [hb, hc, jb, ..],
             ..
         } = ws;
         let r0 = k * l.rows_per_step();
@@ -1221,23 +1382,32 @@ impl<'a> SegmentProblem<'a> {
         let f = &x[l.f(k)..l.f(k) + nc];
         let zs = &x[l.q(k)..l.q(k) + 2 * nv];
         let qd1 = DVector::from_column_slice(&x[l.qd(k + 1)..l.qd(k + 1) + nv]);
-        let all: Vec<usize> = (0..2 * nv).collect();
         jacobian_columns(
             zs,
-            &all,
+            &self.q_local,
             |zd| Self::interval_gradient(model, contacts, ddj, dt, lam_d, lam_w, zd, &qd1, f),
             jb,
         );
-        hc.resize_mut(nv, nv, 0.0);
-        hessian_pairs(
+        Self::velocity_hessian(model, data, &l, dt, lam_d, &Self::dyn_local(&l, x, k), hb);
+        jacobian_columns(
             &zs[..nv],
-            |qh| {
-                forward_kinematics(model, hd, qh);
-                let phi = placed_pose_errors(model, hd, contacts);
-                Self::knot_lagrangian(model, contacts, output, obstacles, hd, lam_knot, &phi)
-                    + Self::output_cost(target, qy, &placed_output(model, hd, output)) * sigma
+            &self.q_local,
+            |qj| {
+                Self::knot_gradient(
+                    model,
+                    contacts,
+                    output,
+                    obstacles,
+                    jd,
+                    lam_knot,
+                    &[],
+                    sigma,
+                    target,
+                    qy,
+                    qj,
+                )
             },
-            &mut hc.view_mut((0, 0), (nv, nv)),
+            hc,
         );
         let mut e = 0;
         // Rows [q, qd, F, qd1] of G against q (G's row order is the Hessian row order).
@@ -1249,7 +1419,7 @@ impl<'a> SegmentProblem<'a> {
         }
         for i in 0..nv {
             for j in 0..=i {
-                values[e] = jb[(nv + i, nv + j)];
+                values[e] = hb[(i, j)];
                 e += 1;
             }
         }

@@ -3,6 +3,7 @@
 use anyhow::{bail, Result};
 use clap::Args;
 use nalgebra::{DMatrix, DVector};
+use robots::analytic::{rnea_derivatives, DerivativeData};
 use robots::dynamics::{self, Data};
 use robots::spatial::Se3;
 use robots::{load_robot, BaseKind, Model, RobotRequest};
@@ -22,6 +23,9 @@ pub struct InspectArgs {
     /// Joint velocities, comma-separated (default zero).
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vector)]
     qd: Option<Numbers>,
+    /// Joint accelerations, comma-separated (default zero), for the RNEA derivatives.
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vector)]
+    qdd: Option<Numbers>,
     /// A frame to evaluate at q (repeatable).
     #[arg(long = "frame")]
     frames: Vec<String>,
@@ -84,21 +88,25 @@ pub fn run(args: &InspectArgs) -> Result<()> {
         .iter()
         .map(|f| model.frame_id(f))
         .collect::<Result<_, _>>()?;
-    if args.q.is_none() && (args.qd.is_some() || !args.frames.is_empty()) {
-        bail!("--qd and --frame need --q");
+    if args.q.is_none() && (args.qd.is_some() || args.qdd.is_some() || !args.frames.is_empty()) {
+        bail!("--qd, --qdd and --frame need --q");
     }
     let mut report = describe(&model);
     if let Some(Numbers(q)) = &args.q {
         model.check_len("--q", q.len())?;
         let q = DVector::from_column_slice(q);
-        let qd = match &args.qd {
-            Some(Numbers(v)) => {
-                model.check_len("--qd", v.len())?;
-                DVector::from_column_slice(v)
-            }
-            None => DVector::zeros(model.nv()),
+        let velocity_like = |flag: &str, v: &Option<Numbers>| -> Result<DVector<f64>> {
+            Ok(match v {
+                Some(Numbers(v)) => {
+                    model.check_len(flag, v.len())?;
+                    DVector::from_column_slice(v)
+                }
+                None => DVector::zeros(model.nv()),
+            })
         };
-        evaluate(&model, &q, &qd, &frame_ids, &mut report);
+        let qd = velocity_like("--qd", &args.qd)?;
+        let qdd = velocity_like("--qdd", &args.qdd)?;
+        evaluate(&model, &q, &qd, &qdd, &frame_ids, &mut report);
     }
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -150,10 +158,18 @@ fn evaluate(
     model: &Model,
     q: &DVector<f64>,
     qd: &DVector<f64>,
+    qdd: &DVector<f64>,
     frame_ids: &[usize],
     report: &mut Value,
 ) {
     let mut data = Data::<f64>::new(model);
+    let mut derivatives = DerivativeData::<f64>::new(model);
+    rnea_derivatives(model, &mut derivatives, q, qd, qdd);
+    report["rnea_derivatives"] = json!({
+        "tau": derivatives.tau.as_slice(),
+        "dtau_dq": matrix_rows(&derivatives.dtau_dq),
+        "dtau_dqd": matrix_rows(&derivatives.dtau_dqd),
+    });
     let mass_matrix = dynamics::crba(model, &mut data, q).clone();
     let bias = dynamics::bias(model, &mut data, q, qd).clone();
     let gravity = dynamics::gravity(model, &mut data, q).clone();
