@@ -61,6 +61,8 @@ enum Command {
     },
     /// Print a robot model, and its dynamics at a state (machine-readable with --json).
     Inspect(commands::inspect::InspectArgs),
+    /// Replay run directories' optimised trajectories in MuJoCo with real contact.
+    Verify(commands::verify::VerifyArgs),
     /// POMDP tools: solve a Cassandra `.pomdp` file.
     #[command(subcommand)]
     Pomdp(commands::pomdp::PomdpCommand),
@@ -248,6 +250,13 @@ fn main() -> ExitCode {
             })
         }
         Command::Inspect(args) => commands::inspect::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Verify(args) => commands::verify::run(&args).map(|ok| {
+            if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            }
+        }),
         Command::Pomdp(command) => commands::pomdp::run(&command).map(|()| ExitCode::SUCCESS),
     };
     match result {

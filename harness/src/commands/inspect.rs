@@ -1,11 +1,23 @@
 //! `ctbench inspect`: a machine-readable window on a model (schema in the README).
+//!
+//! With `--contact FRAME[:planar|rectangle]` (and `--q`) it also gives what the Python checks
+//! need of the contact dynamics (`scripts/cross_check_dynamics.py`, `scripts/replay_mujoco.py`):
+//! each contact's world pose, the holding torques of the paper's eq. 38
+//! (`algorithms::trajopt::whole_body_torques`, at rest) and the constrained accelerations and
+//! contact wrenches of `robots::discrete::constrained_forward_dynamics` (the KKT solve of
+//! `M qdd + b = S^T u + J_c^T F`, `J_c qdd + Jdot_c qd = 0`, no Baumgarte term) at the torques
+//! `--tau` (default: the eq. 38 torques). Each contact's planned pose is its pose at `--q`, so
+//! `phi(q) = 0`; only the wrench dimension of the cone matters here (3 for `planar`, 6 for
+//! `rectangle`, the default), not its friction or sizes.
 
+use algorithms::trajopt::whole_body_torques;
 use anyhow::{bail, Result};
 use clap::Args;
 use nalgebra::{DMatrix, DVector};
+use robots::discrete::{constrained_forward_dynamics, Baumgarte};
 use robots::dynamics::{self, Data};
 use robots::spatial::Se3;
-use robots::{load_robot, BaseKind, Model, RobotRequest};
+use robots::{load_robot, BaseKind, Contact, Model, RobotRequest, WrenchCone};
 use serde_json::{json, Value};
 
 #[derive(Args, Debug)]
@@ -28,6 +40,45 @@ pub struct InspectArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+    /// Lock a joint at a value, as an experiment's `robot.locked` (repeatable).
+    #[arg(long = "locked", value_name = "JOINT=VALUE", allow_hyphen_values = true, value_parser = parse_locked)]
+    locked: Vec<(String, f64)>,
+    /// A contact frame at q, with its cone kind (repeatable; needs --q).
+    #[arg(long = "contact", value_name = "FRAME[:planar|rectangle]")]
+    contacts: Vec<String>,
+    /// Actuated torques (n_u values, actuated joints in q order) for the constrained dynamics
+    /// (needs --contact; default: the eq. 38 holding torques).
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vector)]
+    tau: Option<Numbers>,
+}
+
+fn parse_locked(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("'{s}': expected JOINT=VALUE"))?;
+    match value.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok((name.trim().to_string(), v)),
+        _ => Err(format!("'{s}': '{value}' is not a finite number")),
+    }
+}
+
+/// A `--contact` argument: the frame and a cone of the right dimension (the friction and sizes
+/// are placeholders: nothing here evaluates the cone).
+fn contact_cone(arg: &str) -> Result<(&str, WrenchCone)> {
+    let (frame, kind) = arg.split_once(':').unwrap_or((arg, "rectangle"));
+    let cone = match kind {
+        "planar" => WrenchCone::Planar {
+            friction: 1.0,
+            half_length: 0.1,
+        },
+        "rectangle" => WrenchCone::Rectangle {
+            friction: 1.0,
+            half_length: 0.1,
+            half_width: 0.1,
+        },
+        other => bail!("--contact {arg}: '{other}' is not a cone: expected planar or rectangle"),
+    };
+    Ok((frame, cone))
 }
 
 fn parse_base(s: &str) -> Result<BaseKind, String> {
@@ -76,7 +127,7 @@ pub fn run(args: &InspectArgs) -> Result<()> {
     let request = RobotRequest {
         name_or_path: args.robot.clone(),
         base: args.base,
-        locked: Vec::new(),
+        locked: args.locked.clone(),
     };
     let model = load_robot(&request)?;
     let frame_ids: Vec<usize> = args
@@ -84,8 +135,13 @@ pub fn run(args: &InspectArgs) -> Result<()> {
         .iter()
         .map(|f| model.frame_id(f))
         .collect::<Result<_, _>>()?;
-    if args.q.is_none() && (args.qd.is_some() || !args.frames.is_empty()) {
-        bail!("--qd and --frame need --q");
+    if args.q.is_none()
+        && (args.qd.is_some() || !args.frames.is_empty() || !args.contacts.is_empty())
+    {
+        bail!("--qd, --frame and --contact need --q");
+    }
+    if args.tau.is_some() && args.contacts.is_empty() {
+        bail!("--tau needs --contact");
     }
     let mut report = describe(&model);
     if let Some(Numbers(q)) = &args.q {
@@ -99,6 +155,18 @@ pub fn run(args: &InspectArgs) -> Result<()> {
             None => DVector::zeros(model.nv()),
         };
         evaluate(&model, &q, &qd, &frame_ids, &mut report);
+        if !args.contacts.is_empty() {
+            let contacts = args
+                .contacts
+                .iter()
+                .map(|arg| {
+                    let (frame, cone) = contact_cone(arg)?;
+                    Ok(Contact::at_configuration(&model, frame, cone, &q)?)
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let tau = args.tau.as_ref().map(|t| DVector::from_column_slice(&t.0));
+            contact_dynamics(&model, &contacts, &q, &qd, tau, &mut report)?;
+        }
     }
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -181,6 +249,50 @@ fn evaluate(
     }
 }
 
+/// `contacts`, `actuated`, `hold_torques` (eq. 38) and `constrained` {`tau`, `qdd`, `wrench`}.
+fn contact_dynamics(
+    model: &Model,
+    contacts: &[Contact],
+    q: &DVector<f64>,
+    qd: &DVector<f64>,
+    tau: Option<DVector<f64>>,
+    report: &mut Value,
+) -> Result<()> {
+    let hold = whole_body_torques(model, contacts, q);
+    let u = match tau {
+        Some(u) if u.len() != model.nu() => {
+            bail!(
+                "--tau has {} values, expected n_u = {}",
+                u.len(),
+                model.nu()
+            )
+        }
+        Some(u) => u,
+        None => hold.clone(),
+    };
+    let mut data = Data::<f64>::new(model);
+    let acc = constrained_forward_dynamics(model, &mut data, contacts, q, qd, &u, Baumgarte::OFF)?;
+    dynamics::forward_kinematics(model, &mut data, q);
+    report["contacts"] = json!(contacts
+        .iter()
+        .map(|c| {
+            let pose = dynamics::frame_placement(model, &data, c.frame);
+            let t = &pose.translation;
+            json!({"frame": c.name, "dim": c.dim(), "position": [t.x, t.y, t.z],
+                   "rotation": rotation_rows(&pose)})
+        })
+        .collect::<Vec<_>>());
+    report["actuated"] = json!(model
+        .actuated
+        .iter()
+        .map(|&j| model.joints[j].name.clone())
+        .collect::<Vec<_>>());
+    report["hold_torques"] = json!(hold.as_slice());
+    report["constrained"] = json!({"tau": u.as_slice(), "qdd": acc.qdd.as_slice(),
+                                    "wrench": acc.wrench.as_slice()});
+    Ok(())
+}
+
 fn print_text(report: &Value) {
     let f = |v: &Value| match v.as_f64() {
         Some(x) => format!("{x:.6}"),
@@ -222,7 +334,7 @@ fn print_text(report: &Value) {
     let frames = report["frames"].as_array().cloned().unwrap_or_default();
     let names: Vec<&str> = frames.iter().filter_map(|f| f["name"].as_str()).collect();
     println!("\nframes ({}): {}", names.len(), names.join(" "));
-    for key in ["com", "gravity", "bias"] {
+    for key in ["com", "gravity", "bias", "hold_torques", "constrained"] {
         if !report[key].is_null() {
             println!("\n{key}: {}", report[key]);
         }

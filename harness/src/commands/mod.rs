@@ -1,2 +1,3 @@
 pub mod inspect;
 pub mod pomdp;
+pub mod verify;

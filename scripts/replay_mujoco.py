@@ -1,0 +1,806 @@
+#!/usr/bin/env python3
+"""Replays a run's optimised trajectory in MuJoCo with real contact (`ctbench verify`).
+
+    PY=$(scripts/setup_venv.sh | tail -n1)
+    $PY scripts/replay_mujoco.py RUN_DIR --ctbench target/release/ctbench [--json FILE]
+        [--timestep 0.001] [--integrator implicitfast] [--cone elliptic] [--geometry box]
+        [--solref 0.005,1] [--solimp 0.9,0.95,0.001] [--hold 0.5] [--pd-hz 10] [--study]
+
+An optimised trajectory is a claim about the model `f_D` (semi-implicit Euler of
+`M qdd + b = S^T u + J_c^T F`, the contact imposed as an equality, `robots::discrete`). This
+script runs it in a physics engine whose contact is unilateral, soft and frictional.
+
+**The model.** From the run's `resolved.yaml`: the robot (catalogue name or URDF, base,
+locked joints), its contacts (frame, cone, friction, half-sizes) and output. MuJoCo's model is
+the one of `scripts/ctbench_models.py` (the same URDF and joint chain as the Rust model, joint
+damping zeroed; the cross-check of the dynamics shows M, b and the Jacobians agree to 1e-15),
+plus
+- a floor: a plane through the first contact's planned pose (its sole plane at the first knot;
+  every other contact must lie on it);
+- the soles: per contact a box of the cone's half-sizes (`half_length` x `half_width`; a planar
+  contact gets `--planar-half-width`, 0.05 m, chosen: the sagittal model has no width) and
+  `--sole-thickness` (1 cm) whose bottom face is the contact frame (`--geometry box`), or four
+  spheres of radius `--corner-radius` touching the sole plane at its corners
+  (`--geometry corners`). Only sole-floor pairs collide (contype/conaffinity); the URDF's own
+  collision geometry is dropped;
+- the run's friction coefficient on the soles and the floor (condim 3, `--cone` elliptic or
+  pyramidal), `--solref`/`--solimp` on both.
+
+**The replay.** From the trajectory's first state `(q_0, qd_0)`, each interval's torque `u_k`
+is held (zero-order hold) over `[t_k, t_k + dt)` with MuJoCo steps of `--timestep` (a divisor
+of the plan's `dt`), and afterwards the last knot's holding torque for `--hold` seconds. Torques
+are clipped to the URDF effort limits and applied as generalized forces on the actuated joints.
+Two modes:
+- `open_loop`: `tau = u_k`;
+- `tracking`: `tau = u_k + K_p (q_ref - q) + K_d (qd_ref - qd)` on the actuated joints, with
+  `q_ref`, `qd_ref` linear between the knots (the hold keeps the last knot), and per joint
+  `K_p = M_jj omega^2`, `K_d = 2 zeta omega M_jj`, `M_jj` the joint's diagonal entry of MuJoCo's
+  mass matrix at `q_0`, `omega = 2 pi --pd-hz` (5 Hz) and `zeta = --pd-zeta` (1). A
+  decentralised joint PD, chosen here (the paper's whole-body controller is not specified
+  beyond eq. 38).
+Each plan of `trajectory.parquet` (`segment`, `staged`, `single`) is replayed on its own; its
+segments are joined (a segment's last knot is the next one's first).
+
+**What is measured**, per plan and mode (the `verify` stage's counters,
+`<plan>_<mode>_<name>`):
+- `slip_m`: the largest tangential displacement of a contact frame from its planned position;
+- `lift_m`: the largest height of a sole corner above the floor (a sole that tips or leaves);
+  `sink_m`: the largest penetration of a sole corner (MuJoCo's contact is soft);
+  `tilt_rad`: the largest rotation of a contact frame from its planned orientation;
+- `output_error_m`: the largest Euclidean error of the output `f_y` at the knots (and every
+  10 ms of the hold) against the plan; `joint_error_rad`: the largest actuated-joint error;
+- the contact wrench MuJoCo computes (the sum of a sole's contact forces, as `[f; tau]` in world
+  axes about the contact frame, `[f_x, f_z, tau_y]` for a planar contact), against the planned
+  cone `W_c F <= 0` at the planned contact pose (paper eq. 6; eq. 37, and the rectangle cone of
+  `robots::contact`, written here again): `cone_max_n` the largest row value (N; > 0 is outside),
+  `friction_use` the largest `|f_t| / (mu f_n)` and `cop_use` the largest centre of pressure
+  over the half-size; `wrench_error` the largest difference, averaged over each interval,
+  between MuJoCo's wrench and the planned `F_k`, over the robot's weight;
+- `fell`: 1 when the replay diverged (output error over 0.5 m, or a MuJoCo warning) and was
+  stopped.
+Goals (issue 13), in tracking mode: slip <= 1 mm, lift <= 1 mm, output error <= 1 cm:
+`<plan>_goals_met`. With `--robustness` (on by default) the tracking and open-loop replays are
+repeated with the friction coefficient and every body's mass and inertia scaled by 0.9 and 1.1
+(`<plan>_<mode>_<mu|mass>_<m10|p10>_<name>`).
+
+Outputs: `verify.json` (with `--json`; `ctbench verify` turns it into the `verify` stage),
+`replay.parquet` (the replayed states at the knots: plan, mode, t, q.<joint>, qd.<joint>),
+`verify_paths.png` (planned against replayed output paths), `verify_contact.png` (slip, lift
+and friction use over time), `verify_robustness.png`. With `--study` it also replays the
+nominal plans over a grid of time steps, contact stiffness, integrators and sole geometries and
+prints the table (`verify_study.json`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ctbench_models import (GRAVITY, add_frame_site, ctbench_inspect, joint_addresses, mat_quat,  # noqa: E402
+                            mujoco_spec, parse_urdf)
+
+import mujoco  # noqa: E402
+
+try:
+    import pandas as pd
+    import yaml
+except ImportError as exc:  # pragma: no cover - environment problem
+    sys.exit(f"error: {exc}; run this script with the venv of scripts/setup_venv.sh")
+
+
+# --------------------------------------------------------------------------------------
+# The run
+# --------------------------------------------------------------------------------------
+
+
+class _Loader(yaml.SafeLoader):
+    """yaml's safe loader that reads the experiment files' tags (`!around_start_goal`) as
+    plain mappings."""
+
+
+_Loader.add_multi_constructor("!", lambda loader, suffix, node: loader.construct_mapping(node)
+                              if isinstance(node, yaml.MappingNode) else loader.construct_scalar(node))
+
+
+def load_yaml(path):
+    with open(path) as fh:
+        return yaml.load(fh, Loader=_Loader)
+
+
+@dataclass
+class ContactSpec:
+    frame: str
+    cone: str  # planar | rectangle
+    friction: float
+    half_length: float
+    half_width: float | None
+
+    @property
+    def dim(self):
+        return 3 if self.cone == "planar" else 6
+
+
+@dataclass
+class OutputSpec:
+    kind: str  # frame_position | com
+    frame: str | None
+    axes: list
+
+
+@dataclass
+class Plan:
+    """One plan's knots: t (N+1), q and qd (N+1 x nv, `joints` order), u (N+1 x nu, `actuated`
+    order; the last row is the holding torque, NaN when the plan has none), f (N+1 x nc)."""
+    name: str
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    u: np.ndarray
+    f: np.ndarray
+    y: np.ndarray | None = None
+
+
+@dataclass
+class RunSpec:
+    robot: str
+    base: str | None
+    locked: dict
+    contacts: list
+    output: OutputSpec | None
+    joints: list = field(default_factory=list)
+    actuated: list = field(default_factory=list)
+    plans: list = field(default_factory=list)
+
+
+def run_spec(config: dict) -> RunSpec:
+    """The robot, contacts and output of an experiment's (resolved) configuration."""
+    robot = config["robot"]
+    contacts = [ContactSpec(frame=c["frame"], cone=c.get("cone", "rectangle"), friction=float(c["friction"]),
+                            half_length=float(c["half_length"]),
+                            half_width=None if c.get("half_width") is None else float(c["half_width"]))
+                for c in config.get("contacts", [])]
+    out = config.get("output")
+    output = None if out is None else OutputSpec(kind=out.get("kind", "frame_position"), frame=out.get("frame"),
+                                                 axes=list(out["axes"]))
+    return RunSpec(robot=robot["name"], base=robot.get("base"), locked=dict(robot.get("locked") or {}),
+                   contacts=contacts, output=output)
+
+
+def load_run(run_dir: str) -> RunSpec:
+    """The run's configuration and every plan of its `trajectory.parquet`."""
+    spec = run_spec(load_yaml(os.path.join(run_dir, "resolved.yaml")))
+    table = pd.read_parquet(os.path.join(run_dir, "trajectory.parquet"))
+    spec.joints = [c[2:] for c in table.columns if c.startswith("q.")]
+    spec.actuated = [c[2:] for c in table.columns if c.startswith("u.")]
+    fcols = sorted((c for c in table.columns if c.startswith("f.")), key=lambda c: int(c[2:]))
+    ycols = sorted((c for c in table.columns if c.startswith("y.")), key=lambda c: int(c[2:]))
+    for name in dict.fromkeys(table["plan"]):
+        rows = table[table["plan"] == name].sort_values(["segment", "knot"])
+        parts = []
+        segments = list(dict.fromkeys(rows["segment"]))
+        for i, seg in enumerate(segments):
+            r = rows[rows["segment"] == seg]
+            parts.append(r if i + 1 == len(segments) else r.iloc[:-1])
+        r = pd.concat(parts)
+        col = lambda names: r[[*names]].to_numpy(float) if names else np.zeros((len(r), 0))  # noqa: E731
+        spec.plans.append(Plan(name=str(name), t=r["t"].to_numpy(float),
+                               q=col([f"q.{j}" for j in spec.joints]), qd=col([f"qd.{j}" for j in spec.joints]),
+                               u=col([f"u.{j}" for j in spec.actuated]), f=col(fcols),
+                               y=col(ycols) if ycols else None))
+    return spec
+
+
+def static_plan(q0, u, f, dt, duration, name="hold"):
+    """A plan that holds `q0` at rest with torque `u` (and planned wrench `f`) for `duration`."""
+    n = int(round(duration / dt))
+    t = np.arange(n + 1) * dt
+    rep = lambda v: np.tile(np.asarray(v, float), (n + 1, 1))  # noqa: E731
+    return Plan(name=name, t=t, q=rep(q0), qd=np.zeros((n + 1, len(q0))), u=rep(u), f=rep(f))
+
+
+# --------------------------------------------------------------------------------------
+# The MuJoCo model with contact
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Settings:
+    timestep: float = 0.001
+    integrator: str = "implicitfast"
+    cone: str = "elliptic"
+    geometry: str = "box"  # box | corners
+    solref: tuple = (0.005, 1.0)
+    solimp: tuple = (0.9, 0.95, 0.001, 0.5, 2.0)
+    sole_thickness: float = 0.01
+    corner_radius: float = 0.002
+    planar_half_width: float = 0.05
+    sole_scale: float = 1.0
+    hold: float = 0.5
+    pd_hz: float = 5.0
+    pd_zeta: float = 1.0
+    friction_scale: float = 1.0
+    mass_scale: float = 1.0
+
+    def label(self):
+        return (f"dt={self.timestep:g} {self.integrator} {self.cone} {self.geometry} "
+                f"solref=({self.solref[0]:g},{self.solref[1]:g}) pd={self.pd_hz:g}Hz sole x{self.sole_scale:g}")
+
+
+INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "rk4": mujoco.mjtIntegrator.mjINT_RK4}
+CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+
+
+def cone_matrix(c: ContactSpec, half_width):
+    """The planned cone in the contact frame, `W_local F <= 0` (robots::contact::WrenchCone):
+    eq. 37 for a planar contact (`[f_x, f_z, tau_y]`), the 16-row rectangle cone of Caron, Pham
+    and Nakamura for `[f; tau]`."""
+    mu, x = c.friction, c.half_length
+    if c.cone == "planar":
+        return np.array([[1, -mu, 0], [-1, -mu, 0], [0, -x, 1], [0, -x, -1]], float)
+    y = half_width
+    rows = [[1, 0, -mu, 0, 0, 0], [-1, 0, -mu, 0, 0, 0], [0, 1, -mu, 0, 0, 0], [0, -1, -mu, 0, 0, 0],
+            [0, 0, -y, 1, 0, 0], [0, 0, -y, -1, 0, 0], [0, 0, -x, 0, 1, 0], [0, 0, -x, 0, -1, 0]]
+    g = -mu * (x + y)
+    for s1 in (1.0, -1.0):
+        for s2 in (1.0, -1.0):
+            rows.append([s1 * y, s2 * x, g, -s1 * mu, -s2 * mu, -1.0])
+            rows.append([s1 * y, s2 * x, g, s1 * mu, s2 * mu, 1.0])
+    return np.array(rows, float)
+
+
+class ReplayModel:
+    """MuJoCo's model of a run's robot standing on its floor (see the module doc)."""
+
+    def __init__(self, spec: RunSpec, ctbench: str, settings: Settings, q0, env=None):
+        self.spec, self.settings = spec, settings
+        desc = ctbench_inspect(ctbench, spec.robot, spec.base, [], env)
+        self.base = spec.base or desc["base"]
+        urdf = parse_urdf(desc["urdf"])
+        frames = {f["name"]: f for f in desc["frames"]}
+        if not spec.joints:
+            locked = set(spec.locked)
+            spec.joints = [j["name"] for j in desc["joints"] if j["name"] not in locked]
+            spec.actuated = [j["name"] for j in desc["joints"] if j["actuated"] and j["name"] not in locked]
+        self.effort = np.array([next(j["effort"] for j in desc["joints"] if j["name"] == n) or np.inf
+                                for n in spec.actuated], float)
+        site_frames = [c.frame for c in spec.contacts]
+        if spec.output and spec.output.kind == "frame_position":
+            site_frames.append(spec.output.frame)
+
+        def build(floor):
+            mspec, _ = mujoco_spec(urdf, self.base, spec.locked)
+            for name in dict.fromkeys(site_frames):
+                f = frames[name]
+                add_frame_site(mspec, name, f["link"], f["placement"]["translation"], f["placement"]["rotation"])
+            mspec.option.timestep = settings.timestep
+            mspec.option.integrator = INTEGRATORS[settings.integrator]
+            mspec.option.cone = CONES[settings.cone]
+            if floor is not None:
+                self._add_contact_geometry(mspec, frames, floor)
+            return mspec.compile()
+
+        # First without the floor: the contact frames' poses at q_0 place it.
+        m = build(None)
+        d = mujoco.MjData(m)
+        qadr, _ = joint_addresses(m, spec.joints)
+        d.qpos[qadr] = q0
+        mujoco.mj_kinematics(m, d)
+        poses = []
+        for c in spec.contacts:
+            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ctbench:" + c.frame)
+            poses.append((d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()))
+        p0, r0 = poses[0]
+        normal = r0[:, 2]
+        for c, (p, r) in zip(spec.contacts, poses):
+            if abs(normal @ (p - p0)) > 1e-6 or np.linalg.norm(r[:, 2] - normal) > 1e-6:
+                raise RuntimeError(f"contact {c.frame} is not on the plane of {spec.contacts[0].frame}: "
+                                   "one floor cannot carry both")
+        self.planned = poses
+        self.floor = (p0, r0)
+        m = build((p0, r0))
+        if not np.array_equal(m.opt.gravity, GRAVITY):
+            raise RuntimeError(f"MuJoCo gravity is {m.opt.gravity}")
+        if settings.mass_scale != 1.0:
+            m.body_mass[1:] *= settings.mass_scale
+            m.body_inertia[1:] *= settings.mass_scale
+        self.m, self.d = m, mujoco.MjData(m)
+        mujoco.mj_setConst(m, self.d)
+        self.qadr, self.dadr = joint_addresses(m, spec.joints)
+        self.act = np.array([spec.joints.index(n) for n in spec.actuated], int)
+        self.sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ctbench:" + c.frame) for c in spec.contacts]
+        self.out_site = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ctbench:" + spec.output.frame)
+                         if spec.output and spec.output.kind == "frame_position" else None)
+        self.axes = ["xyz".index(a) for a in spec.output.axes] if spec.output else []
+        self.sole_geoms = [set(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names)
+                           for names in self.geom_names]
+        self.weight = float(m.body_mass.sum() * np.linalg.norm(GRAVITY))
+        self.cones = [cone_matrix(c, self.half_width(c)) for c in spec.contacts]
+
+    def half_width(self, c: ContactSpec):
+        return self.settings.planar_half_width if c.cone == "planar" or c.half_width is None else c.half_width
+
+    def corners(self, c: ContactSpec):
+        hl, hw = c.half_length * self.settings.sole_scale, self.half_width(c) * self.settings.sole_scale
+        return np.array([[sx * hl, sy * hw, 0.0] for sx in (1, -1) for sy in (1, -1)])
+
+    def _add_contact_geometry(self, mspec, frames, floor):
+        s = self.settings
+        solref, solimp = list(s.solref), list(s.solimp)
+        p0, r0 = floor
+        mspec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.1],
+                                 pos=list(p0), quat=list(mat_quat(r0)), contype=0, conaffinity=1,
+                                 condim=3, friction=[0.0, 0.005, 0.0001], solref=solref, solimp=solimp)
+        self.geom_names = []
+        for i, c in enumerate(self.spec.contacts):
+            mu = c.friction * s.friction_scale
+            f = frames[c.frame]
+            t = np.asarray(f["placement"]["translation"], float)
+            rot = np.asarray(f["placement"]["rotation"], float)
+            body = mspec.body(f["link"])
+            names = []
+            common = dict(contype=1, conaffinity=0, condim=3, friction=[mu, 0.005, 0.0001],
+                          solref=solref, solimp=solimp)
+            if s.geometry == "box":
+                name = f"sole{i}"
+                body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX,
+                              size=[c.half_length * s.sole_scale, self.half_width(c) * s.sole_scale,
+                                    s.sole_thickness / 2],
+                              pos=list(t + rot @ np.array([0, 0, s.sole_thickness / 2])),
+                              quat=list(mat_quat(rot)), **common)
+                names.append(name)
+            elif s.geometry == "corners":
+                for k, corner in enumerate(self.corners(c)):
+                    name = f"sole{i}_{k}"
+                    body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[s.corner_radius, 0, 0],
+                                  pos=list(t + rot @ (corner + np.array([0, 0, s.corner_radius]))), **common)
+                    names.append(name)
+            else:
+                raise ValueError(f"unknown sole geometry {s.geometry}")
+            self.geom_names.append(names)
+        # The floor's friction is the soles' (MuJoCo takes the larger of the two geoms').
+        mspec.geom("floor").friction = [min(c.friction for c in self.spec.contacts) * s.friction_scale,
+                                        0.005, 0.0001]
+
+    # ---- measurements at the current state (after mj_forward)
+
+    def output(self):
+        d = self.d
+        if self.spec.output is None:
+            return np.zeros(0)
+        p = d.site_xpos[self.out_site] if self.out_site is not None else d.subtree_com[0]
+        return p[self.axes].copy()
+
+    def contact_wrenches(self):
+        """Per contact: MuJoCo's total contact wrench on the sole, in the planned wrench's
+        coordinates (world axes, moment about the contact frame)."""
+        m, d = self.m, self.d
+        out = [np.zeros(6) for _ in self.spec.contacts]
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            con = d.contact[i]
+            for ci, geoms in enumerate(self.sole_geoms):
+                if con.geom1 in geoms or con.geom2 in geoms:
+                    mujoco.mj_contactForce(m, d, i, f6)
+                    frame = con.frame.reshape(3, 3)
+                    f = frame.T @ f6[:3]
+                    # The force acts on geom2 along the normal (from geom1 to geom2): make it the
+                    # force on the sole.
+                    if con.geom1 in geoms:
+                        f = -f
+                    arm = con.pos - d.site_xpos[self.sites[ci]]
+                    out[ci][:3] += f
+                    out[ci][3:] += np.cross(arm, f)
+        wrenches = []
+        for c, w in zip(self.spec.contacts, out):
+            wrenches.append(w[[0, 2, 4]] if c.cone == "planar" else w)
+        return wrenches
+
+    def sole_state(self, ci):
+        """(slip, corner heights, tilt) of contact ci against its planned pose."""
+        d = self.d
+        p = d.site_xpos[self.sites[ci]]
+        r = d.site_xmat[self.sites[ci]].reshape(3, 3)
+        p_plan, r_plan = self.planned[ci]
+        p0, r0 = self.floor
+        n = r0[:, 2]
+        dp = p - p_plan
+        slip = float(np.linalg.norm(dp - n * (n @ dp)))
+        heights = (p + self.corners(self.spec.contacts[ci]) @ r.T - p0) @ n
+        cos = np.clip((np.trace(r @ r_plan.T) - 1) / 2, -1, 1)
+        return slip, heights, float(math.acos(cos))
+
+
+# --------------------------------------------------------------------------------------
+# The replay
+# --------------------------------------------------------------------------------------
+
+
+FALL_OUTPUT = 0.5  # m: a replay whose output is this far off has fallen; it is stopped
+
+
+def replay(rm: ReplayModel, plan: Plan, mode: str):
+    """Runs one plan in one mode; returns (metrics, series)."""
+    m, d, s = rm.m, rm.d, rm.settings
+    dt = float(plan.t[1] - plan.t[0]) if len(plan.t) > 1 else 0.01
+    sub = max(1, int(round(dt / s.timestep)))
+    if abs(sub * s.timestep - dt) > 1e-9 * dt:
+        raise ValueError(f"--timestep {s.timestep} does not divide the plan's dt {dt}")
+    mujoco.mj_resetData(m, d)
+    d.qpos[rm.qadr] = plan.q[0]
+    d.qvel[rm.dadr] = plan.qd[0]
+    mujoco.mj_forward(m, d)
+    y0 = rm.output()
+    mm = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, mm)
+    inertia = np.diag(mm)[rm.dadr[rm.act]]
+    omega = 2 * math.pi * s.pd_hz
+    kp, kd = inertia * omega ** 2, 2 * s.pd_zeta * omega * inertia
+    n_int = len(plan.t) - 1
+    hold_steps = int(round(s.hold / s.timestep))
+    u_hold = plan.u[-1] if not np.any(np.isnan(plan.u[-1])) else plan.u[-2]
+    total = n_int * sub + hold_steps
+    knot_every = sub  # samples for the tracking errors: every knot, every dt of the hold
+    ts = np.zeros(total)
+    slip = np.zeros((total, len(rm.sites)))
+    lift = np.zeros((total, len(rm.sites)))
+    sink = np.zeros((total, len(rm.sites)))
+    tilt = np.zeros((total, len(rm.sites)))
+    fric = np.zeros((total, len(rm.sites)))
+    cop = np.zeros((total, len(rm.sites)))
+    cone = np.full((total, len(rm.sites)), -np.inf)
+    wrench_sum = [np.zeros(c.dim) for c in rm.spec.contacts]
+    wrench_err = 0.0
+    y_rep, q_rep, qd_rep, t_rep, y_ref_s, q_ref_s = [], [], [], [], [], []
+    fell = False
+    steps = 0
+    for step in range(total):
+        k = step // sub
+        if k < n_int:
+            a = (step % sub) / sub
+            q_ref = plan.q[k] + a * (plan.q[k + 1] - plan.q[k])
+            qd_ref = plan.qd[k] + a * (plan.qd[k + 1] - plan.qd[k])
+            u_ff, t_now = plan.u[k], plan.t[k] + a * dt
+        else:
+            q_ref, qd_ref, u_ff = plan.q[-1], np.zeros_like(plan.qd[-1]), u_hold
+            t_now = plan.t[-1] + (step - n_int * sub) * s.timestep
+        q, qd = d.qpos[rm.qadr], d.qvel[rm.dadr]
+        tau = np.array(u_ff, float)
+        if mode == "tracking":
+            tau = tau + kp * (q_ref[rm.act] - q[rm.act]) + kd * (qd_ref[rm.act] - qd[rm.act])
+        tau = np.clip(tau, -rm.effort, rm.effort)
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[rm.dadr[rm.act]] = tau
+        mujoco.mj_forward(m, d)
+        if step % knot_every == 0:
+            y_rep.append(rm.output())
+            q_rep.append(q.copy())
+            qd_rep.append(qd.copy())
+            t_rep.append(t_now)
+            q_ref_s.append(q_ref.copy())
+            y_ref_s.append(plan.y[min(k, n_int)] if plan.y is not None else None)
+        ts[step] = t_now
+        wrenches = rm.contact_wrenches()
+        for ci, c in enumerate(rm.spec.contacts):
+            sl, heights, tl = rm.sole_state(ci)
+            slip[step, ci], tilt[step, ci] = sl, tl
+            lift[step, ci] = max(0.0, float(heights.max()))
+            sink[step, ci] = max(0.0, float(-heights.min()))
+            w = wrenches[ci]
+            r = rm.planned[ci][1]  # the cone of the planned contact pose (the floor)
+            if c.cone == "planar":
+                rot = np.array([[r[0, 0], r[2, 0]], [r[0, 2], r[2, 2]]])  # R^T on (x, z)
+                local = np.concatenate([rot @ w[:2], w[2:]])
+                fn, ft, tq = local[1], abs(local[0]), np.array([abs(local[2]) / c.half_length])
+            else:
+                local = np.concatenate([r.T @ w[:3], r.T @ w[3:]])
+                fn, ft = local[2], float(np.hypot(local[0], local[1]))
+                tq = np.array([abs(local[3]) / rm.half_width(c), abs(local[4]) / c.half_length])
+            cone[step, ci] = float((rm.cones[ci] @ local).max())
+            if fn > 1e-6 * rm.weight:
+                fric[step, ci] = ft / (c.friction * fn)
+                cop[step, ci] = float(tq.max()) / fn
+            if k < n_int:
+                wrench_sum[ci] += w
+        if k < n_int and (step + 1) % sub == 0 and plan.f.shape[1]:
+            planned = np.split(plan.f[k], np.cumsum([c.dim for c in rm.spec.contacts])[:-1])
+            for ci in range(len(rm.spec.contacts)):
+                wrench_err = max(wrench_err, float(np.abs(wrench_sum[ci] / sub - planned[ci]).max()))
+                wrench_sum[ci][:] = 0.0
+        mujoco.mj_step(m, d)
+        steps = step + 1
+        bad = any(d.warning[i].number > 0 for i in range(len(d.warning)))
+        if bad or not np.all(np.isfinite(d.qpos)) or (
+                len(y_rep) and np.linalg.norm(rm.output() - (y_ref_s[-1] if y_ref_s[-1] is not None else y0))
+                > FALL_OUTPUT):
+            fell = True
+            break
+    n = steps
+    y_rep, q_rep = np.array(y_rep), np.array(q_rep)
+    if plan.y is not None and len(y_rep):
+        out_err = np.linalg.norm(y_rep - np.array(y_ref_s), axis=1)
+    else:
+        out_err = np.zeros(len(y_rep))
+    joint_err = np.abs(q_rep[:, rm.act] - np.array(q_ref_s)[:, rm.act]).max(axis=1)
+    end = min(n_int, len(out_err) - 1)
+    metrics = {
+        "slip_m": float(slip[:n].max()), "lift_m": float(lift[:n].max()), "sink_m": float(sink[:n].max()),
+        "tilt_rad": float(tilt[:n].max()), "output_error_m": float(out_err.max()),
+        "final_output_error_m": float(out_err[end]), "joint_error_rad": float(joint_err.max()),
+        "cone_max_n": float(cone[:n].max()), "friction_use": float(fric[:n].max()),
+        "cop_use": float(cop[:n].max()), "wrench_error": wrench_err / rm.weight, "fell": float(fell),
+        "replayed_s": float(n * s.timestep),
+    }
+    series = {"t": ts[:n], "slip": slip[:n].max(axis=1), "lift": lift[:n].max(axis=1),
+              "friction_use": fric[:n].max(axis=1), "knot_t": np.array(t_rep), "y": y_rep, "q": q_rep,
+              "qd": np.array(qd_rep), "output_error": out_err}
+    return metrics, series
+
+
+GOALS = {"slip_m": 1e-3, "lift_m": 1e-3, "output_error_m": 1e-2}
+PERTURBATIONS = {"mu_m10": ("friction_scale", 0.9), "mu_p10": ("friction_scale", 1.1),
+                 "mass_m10": ("mass_scale", 0.9), "mass_p10": ("mass_scale", 1.1)}
+ROBUST_KEYS = ("slip_m", "lift_m", "output_error_m", "joint_error_rad", "friction_use", "fell")
+MODES = ("tracking", "open_loop")
+
+
+def replay_run(spec: RunSpec, ctbench, settings: Settings, robustness=True, env=None):
+    """Every plan in both modes (and perturbed); returns (counters, series, per-plan table)."""
+    counters, series, table = {}, {}, []
+    variants = [("nominal", settings)]
+    if robustness:
+        variants += [(name, dataclasses.replace(settings, **{key: val}))
+                     for name, (key, val) in PERTURBATIONS.items()]
+    for vname, vs in variants:
+        rm = None
+        for plan in spec.plans:
+            if rm is None:
+                rm = ReplayModel(spec, ctbench, vs, plan.q[0], env)
+                check_model(rm, spec.plans)
+            for mode in MODES:
+                metrics, ser = replay(rm, plan, mode)
+                table.append((plan.name, mode, vname, metrics))
+                if vname == "nominal":
+                    series[(plan.name, mode)] = ser
+                    for key, val in metrics.items():
+                        counters[f"{plan.name}_{mode}_{key}"] = val
+                else:
+                    for key in ROBUST_KEYS:
+                        counters[f"{plan.name}_{mode}_{vname}_{key}"] = metrics[key]
+        for plan in spec.plans:
+            if vname == "nominal":
+                tr = next(mt for p, mo, v, mt in table if p == plan.name and mo == "tracking" and v == vname)
+                counters[f"{plan.name}_goals_met"] = float(all(tr[k] <= g for k, g in GOALS.items())
+                                                           and not tr["fell"])
+    return counters, series, table
+
+
+def check_model(rm: ReplayModel, plans):
+    """MuJoCo's output at each plan's first knot must be the plan's (same model, same map)."""
+    for plan in plans:
+        if plan.y is None:
+            continue
+        rm.d.qpos[rm.qadr] = plan.q[0]
+        mujoco.mj_kinematics(rm.m, rm.d)
+        mujoco.mj_comPos(rm.m, rm.d)
+        err = float(np.abs(rm.output() - plan.y[0]).max())
+        if err > 1e-9:
+            raise RuntimeError(f"MuJoCo's output at the first knot of plan {plan.name} is {err:.2e} m off the "
+                               "plan's: the models differ")
+
+
+# --------------------------------------------------------------------------------------
+# Figures
+# --------------------------------------------------------------------------------------
+
+
+def figures(run_dir, spec: RunSpec, series, table):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plans = spec.plans
+    axes_names = spec.output.axes if spec.output else []
+    fig, axs = plt.subplots(1, len(plans), figsize=(5.5 * len(plans), 4.5), squeeze=False)
+    for ax, plan in zip(axs[0], plans):
+        if plan.y is None:
+            continue
+        if plan.y.shape[1] >= 2:
+            i, j = (0, 1) if plan.y.shape[1] == 2 else (0, 2)
+            ax.plot(plan.y[:, i], plan.y[:, j], "k-", lw=2, label="planned")
+            for mode, style in (("tracking", "C0-"), ("open_loop", "C3--")):
+                y = series[(plan.name, mode)]["y"]
+                ax.plot(y[:, i], y[:, j], style, label=f"replayed, {mode}")
+            ax.plot(plan.y[0, i], plan.y[0, j], "ko")
+            ax.set_xlabel(f"{axes_names[i]} (m)")
+            ax.set_ylabel(f"{axes_names[j]} (m)")
+            ax.axis("equal")
+        else:
+            ax.plot(plan.t, plan.y[:, 0], "k-", lw=2, label="planned")
+            for mode, style in (("tracking", "C0-"), ("open_loop", "C3--")):
+                ser = series[(plan.name, mode)]
+                ax.plot(ser["knot_t"], ser["y"][:, 0], style, label=f"replayed, {mode}")
+            ax.set_xlabel("t (s)")
+        ax.set_title(f"{plan.name}: output path")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(run_dir, "verify_paths.png"), dpi=110)
+    plt.close(fig)
+
+    fig, axs = plt.subplots(3, len(plans), figsize=(5.5 * len(plans), 8), squeeze=False, sharex="col")
+    for col, plan in enumerate(plans):
+        for mode, style in (("tracking", "C0-"), ("open_loop", "C3--")):
+            ser = series[(plan.name, mode)]
+            axs[0][col].plot(ser["t"], ser["slip"] * 1e3, style, label=mode)
+            axs[1][col].plot(ser["t"], ser["lift"] * 1e3, style, label=mode)
+            axs[2][col].plot(ser["t"], ser["friction_use"], style, label=mode)
+        for r in range(2):
+            axs[r][col].axhline(1.0, color="gray", lw=0.8, ls=":")
+        axs[2][col].axhline(1.0, color="gray", lw=0.8, ls=":")
+        axs[0][col].axvline(plan.t[-1], color="gray", lw=0.8)
+        axs[0][col].set_title(f"{plan.name}: contact (hold after the line)")
+        axs[0][col].set_ylabel("foot slip (mm)")
+        axs[1][col].set_ylabel("foot lift (mm)")
+        axs[2][col].set_ylabel("|f_t| / (mu f_n)")
+        axs[2][col].set_xlabel("t (s)")
+        axs[0][col].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(run_dir, "verify_contact.png"), dpi=110)
+    plt.close(fig)
+
+    variants = list(dict.fromkeys(v for _, _, v, _ in table))
+    if len(variants) > 1:
+        keys = ("slip_m", "lift_m", "output_error_m")
+        fig, axs = plt.subplots(len(plans), len(keys), figsize=(13, 3.2 * len(plans)), squeeze=False)
+        for r, plan in enumerate(plans):
+            for c, key in enumerate(keys):
+                ax = axs[r][c]
+                for mi, mode in enumerate(MODES):
+                    vals = [next(mt[key] for p, mo, v, mt in table if p == plan.name and mo == mode and v == vn)
+                            for vn in variants]
+                    x = np.arange(len(variants)) + (mi - 0.5) * 0.38
+                    ax.bar(x, np.maximum(np.array(vals) * 1e3, 1e-6), width=0.38, label=mode)
+                ax.set_yscale("log")
+                ax.axhline(GOALS[key] * 1e3, color="gray", lw=0.8, ls=":")
+                ax.set_xticks(np.arange(len(variants)), variants, fontsize=8)
+                ax.set_title(f"{plan.name}: {key[:-2]} (mm)", fontsize=9)
+                if r == 0 and c == 0:
+                    ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(os.path.join(run_dir, "verify_robustness.png"), dpi=110)
+        plt.close(fig)
+
+
+def write_replay_table(run_dir, spec: RunSpec, series):
+    rows = []
+    for (plan, mode), ser in series.items():
+        frame = {"plan": plan, "mode": mode, "t": ser["knot_t"]}
+        for j, name in enumerate(spec.joints):
+            frame[f"q.{name}"] = ser["q"][:, j]
+        for j, name in enumerate(spec.joints):
+            frame[f"qd.{name}"] = ser["qd"][:, j]
+        rows.append(pd.DataFrame(frame))
+    if rows:
+        pd.concat(rows, ignore_index=True).to_parquet(os.path.join(run_dir, "replay.parquet"), index=False)
+
+
+# --------------------------------------------------------------------------------------
+# Main
+# --------------------------------------------------------------------------------------
+
+
+def print_table(table):
+    keys = ("slip_m", "lift_m", "sink_m", "output_error_m", "joint_error_rad", "friction_use", "cop_use",
+            "cone_max_n", "wrench_error", "fell")
+    print(f"  {'plan':<8} {'mode':<10} {'variant':<9}" + "".join(f"{k:>16}" for k in keys))
+    for plan, mode, vname, mt in table:
+        print(f"  {plan:<8} {mode:<10} {vname:<9}" + "".join(f"{mt[k]:>16.4g}" for k in keys))
+
+
+def study(spec: RunSpec, ctbench, base: Settings, env=None):
+    """The nominal replay over a grid of MuJoCo settings."""
+    grid = {"timestep": (0.002, 0.001, 0.0005), "solref": ((0.02, 1.0), (0.005, 1.0), (0.002, 1.0)),
+            "integrator": ("euler", "implicitfast", "rk4"), "geometry": ("box", "corners"),
+            "cone": ("elliptic", "pyramidal"), "pd_hz": (5.0, 10.0, 20.0), "sole_scale": (1.0, 1.1)}
+    rows = []
+    # one factor at a time around the defaults, plus the solref x timestep grid
+    variants = {base}
+    for key, values in grid.items():
+        for v in values:
+            variants.add(dataclasses.replace(base, **{key: v}))
+    for ts_, sr in itertools.product(grid["timestep"], grid["solref"]):
+        if sr[0] >= 2 * ts_:  # MuJoCo: timeconst at least 2 time steps
+            variants.add(dataclasses.replace(base, timestep=ts_, solref=sr))
+    variants = sorted(variants, key=lambda s: (s.geometry, s.cone, s.integrator, s.timestep, s.solref))
+    print(f"\nstudy ({len(variants)} settings; tracking / open loop):")
+    print(f"  {'settings':<80}{'plan':<9}{'slip mm':>16}{'lift mm':>16}{'sink mm':>16}{'out err mm':>16}"
+          f"{'wrench err':>16}")
+    for vs in variants:
+        rm = None
+        for plan in spec.plans:
+            rm = rm or ReplayModel(spec, ctbench, vs, plan.q[0], env)
+            res = {mode: replay(rm, plan, mode)[0] for mode in MODES}
+            rows.append({"settings": dataclasses.asdict(vs), "plan": plan.name, **res})
+            cell = lambda k, f=1e3: f"{res['tracking'][k] * f:.3g} / {res['open_loop'][k] * f:.3g}"  # noqa: E731
+            print(f"  {vs.label():<80}{plan.name:<9}{cell('slip_m'):>16}{cell('lift_m'):>16}{cell('sink_m'):>16}"
+                  f"{cell('output_error_m'):>16}{cell('wrench_error', 1):>16}")
+    return rows
+
+
+def parse_floats(text):
+    return tuple(float(x) for x in text.split(","))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("run_dir")
+    ap.add_argument("--ctbench", required=True, help="the ctbench binary (for `inspect`)")
+    ap.add_argument("--json", help="write the verify stage's counters and metrics here")
+    d = Settings()
+    ap.add_argument("--timestep", type=float, default=d.timestep)
+    ap.add_argument("--integrator", choices=sorted(INTEGRATORS), default=d.integrator)
+    ap.add_argument("--cone", choices=sorted(CONES), default=d.cone)
+    ap.add_argument("--geometry", choices=("box", "corners"), default=d.geometry)
+    ap.add_argument("--solref", type=parse_floats, default=d.solref)
+    ap.add_argument("--solimp", type=parse_floats, default=d.solimp)
+    ap.add_argument("--sole-thickness", type=float, default=d.sole_thickness)
+    ap.add_argument("--corner-radius", type=float, default=d.corner_radius)
+    ap.add_argument("--planar-half-width", type=float, default=d.planar_half_width)
+    ap.add_argument("--sole-scale", type=float, default=d.sole_scale,
+                    help="the soles' half-sizes over the planned cone's (1: the same sole)")
+    ap.add_argument("--hold", type=float, default=d.hold)
+    ap.add_argument("--pd-hz", type=float, default=d.pd_hz)
+    ap.add_argument("--pd-zeta", type=float, default=d.pd_zeta)
+    ap.add_argument("--no-robustness", action="store_true", help="skip the +-10 %% friction and mass replays")
+    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--study", action="store_true", help="also replay over a grid of MuJoCo settings")
+    args = ap.parse_args(argv)
+    t0, c0 = time.time(), time.process_time()
+    settings = Settings(timestep=args.timestep, integrator=args.integrator, cone=args.cone, geometry=args.geometry,
+                        solref=args.solref, solimp=args.solimp, sole_thickness=args.sole_thickness,
+                        corner_radius=args.corner_radius, planar_half_width=args.planar_half_width,
+                        sole_scale=args.sole_scale,
+                        hold=args.hold, pd_hz=args.pd_hz, pd_zeta=args.pd_zeta)
+    for name in ("resolved.yaml", "trajectory.parquet"):
+        if not os.path.isfile(os.path.join(args.run_dir, name)):
+            print(f"error: {args.run_dir}: no {name}", file=sys.stderr)
+            return 1
+    spec = load_run(args.run_dir)
+    if not spec.plans:
+        print(f"error: {args.run_dir}/trajectory.parquet: no knots", file=sys.stderr)
+        return 1
+    counters, series, table = replay_run(spec, args.ctbench, settings, robustness=not args.no_robustness)
+    print(f"replay of {args.run_dir} in MuJoCo {mujoco.__version__} ({settings.label()}, "
+          f"PD {settings.pd_hz:g} Hz, hold {settings.hold:g} s):")
+    print_table(table)
+    missed = [p.name for p in spec.plans if not counters[f"{p.name}_goals_met"]]
+    print("goals (tracking: slip <= 1 mm, lift <= 1 mm, output error <= 1 cm): "
+          + ("met by every plan" if not missed else f"missed by {', '.join(missed)}"))
+    if not args.no_figures:
+        figures(args.run_dir, spec, series, table)
+    write_replay_table(args.run_dir, spec, series)
+    if args.study:
+        rows = study(spec, args.ctbench, settings)
+        with open(os.path.join(args.run_dir, "verify_study.json"), "w") as fh:
+            json.dump(rows, fh, indent=1)
+    if args.json:
+        doc = {"status": "ok", "message": None, "cpu_s": time.process_time() - c0,
+               "counters": counters, "metrics": {"replay_seconds": time.time() - t0},
+               "settings": dataclasses.asdict(settings), "mujoco": mujoco.__version__}
+        with open(args.json, "w") as fh:
+            json.dump(doc, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
