@@ -263,14 +263,14 @@ class ReplayModel:
 
     def __init__(self, spec: RunSpec, ctbench: str, settings: Settings, q0, env=None):
         self.spec, self.settings = spec, settings
-        desc = ctbench_inspect(ctbench, spec.robot, spec.base, [], env)
+        locked_args = [f"--locked={name}={float(value)!r}" for name, value in spec.locked.items()]
+        desc = ctbench_inspect(ctbench, spec.robot, spec.base, locked_args, env)
         self.base = spec.base or desc["base"]
         urdf = parse_urdf(desc["urdf"])
         frames = {f["name"]: f for f in desc["frames"]}
-        if not spec.joints:
-            locked = set(spec.locked)
-            spec.joints = [j["name"] for j in desc["joints"] if j["name"] not in locked]
-            spec.actuated = [j["name"] for j in desc["joints"] if j["actuated"] and j["name"] not in locked]
+        if not spec.joints:  # a plan made here (static_plan): the model's own joints
+            spec.joints = [j["name"] for j in desc["joints"]]
+            spec.actuated = [j["name"] for j in desc["joints"] if j["actuated"]]
         self.effort = np.array([next(j["effort"] for j in desc["joints"] if j["name"] == n) or np.inf
                                 for n in spec.actuated], float)
         site_frames = [c.frame for c in spec.contacts]

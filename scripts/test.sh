@@ -2,7 +2,7 @@
 # The project's test command (CI runs exactly this, through .ci/run):
 #   1. the Rust tests of every crate;
 #   2. the Python venv (scripts/setup_venv.sh), then the cross-check of the dynamics against
-#      Pinocchio and MuJoCo;
+#      Pinocchio and MuJoCo, and the MuJoCo replay tests (scripts/test_replay.py);
 #   3. the CI suite (experiments/ci/), its Parquet and MCAP outputs read back with pyarrow and
 #      mcap, and its comparison with the committed baselines (ctbench bench);
 #   4. IPOPT (scripts/install_ipopt.sh) and the tests of the `ipopt` feature.
@@ -22,6 +22,9 @@ export EXAMPLE_ROBOT_DATA_DIR="$site/cmeel.prefix/share/example-robot-data"
 
 echo "== cross-check of the dynamics against Pinocchio and MuJoCo"
 "$python" scripts/cross_check_dynamics.py --ctbench "$ctbench"
+
+echo "== MuJoCo replay with contact (ctbench verify)"
+"$python" scripts/test_replay.py --ctbench "$ctbench"
 
 echo "== CI suite: outputs read back with pyarrow and mcap"
 out="$(mktemp -d)"
