@@ -26,14 +26,19 @@ against the URDF: base, root link, total mass, nq/nv, joint names and order of t
 joint types/axes/limits, the frame names (every link, every fixed joint named differently
 from its child link, and the catalogue's extra frames), and the placement of every frame.
 
+With --ctbench, the contact dynamics themselves (Draco's sole, both Valkyrie soles;
+--contact-states random configurations and torques, 20 by default): our constrained
+accelerations and contact wrenches (`inspect --contact --tau`, the KKT solve of
+`robots::discrete::constrained_forward_dynamics`) against MuJoCo's `mj_forward` with the soles
+welded to the world at the sole centres, over the weld's impedance, time constant and
+regularisation (see check_contact_dynamics: the floor at MuJoCo's stiffest weld is its
+regularisation R; at R x 1e-4 the relative error is at most 1e-4 at rest, 1e-3 moving).
+
 Tolerances: 1e-9 against Pinocchio, 1e-8 against MuJoCo (and between the two tools).
 Exit status 1 if any check fails, 2 on misuse.
 
-MuJoCo gets the URDF without geometry (no meshes needed), with fusestatic="false" (every
-link stays a body; frames are sites on them), inertiafromgeom="false", no balanceinertia
-or mass/inertia bounds, and zero joint damping, friction loss and armature. Inertias whose
-eigenvalues are below MuJoCo's 1e-15 (Valkyrie's 1e-7 kg IMU frames) are passed as the same
-principal moments (diaginertia) instead of a full inertia, which MuJoCo accepts.
+MuJoCo's model is built by scripts/ctbench_models.py (shared with scripts/replay_mujoco.py):
+the URDF without geometry, every link a body, zero damping, tiny inertias as diaginertia.
 
 Both tools are given the project's joint chain: the `spatial` base is six chained virtual
 joints base_x, base_y, base_z (prismatic along world x, y, z), base_rz, base_ry, base_rx
@@ -64,7 +69,7 @@ except ImportError as exc:  # pragma: no cover - environment problem
     sys.exit(f"error: {exc}; run this script with the venv of scripts/setup_venv.sh")
 
 from ctbench_models import (BASE_CHAINS, GRAVITY, REPO, CtbenchError, Urdf, add_frame_site,  # noqa: E402
-                            ctbench_inspect, example_robot_data_dir, fmt_vec, joint_addresses,
+                            ctbench_inspect, example_robot_data_dir, fmt_vec, joint_addresses, mat_quat,
                             mujoco_spec, parse_urdf, sole_from_collision_box)
 
 
@@ -586,6 +591,160 @@ def static_checks(desc, urdf: Urdf, base, pin_side: PinocchioSide, extras, q_pro
 
 
 # --------------------------------------------------------------------------------------
+# The contact dynamics: our KKT solve against MuJoCo with the soles welded
+# --------------------------------------------------------------------------------------
+
+# The contacts of the catalogue robots (frame, cone kind), as their experiments have them.
+CONTACTS = {"draco_one_leg": [("foot_sole", "planar")],
+            "valkyrie": [("leftSole", "rectangle"), ("rightSole", "rectangle")]}
+# The weld's impedance d (solimp dmin = dmax): MuJoCo's constraint force is the KKT force with
+# the regularisation R = (1 - d) / d * diag(A) added to A = J M^-1 J^T, so the relative
+# disagreement is about (1 - d) / d; 0.9999 is MuJoCo's largest (mjMAXIMP).
+WELD_IMPEDANCES = (0.9, 0.99, 0.999, 0.9999)
+WELD_TIMECONSTS = (0.02, 0.004)  # s: the reference acceleration's stiffness (no effect at phi = 0, v = 0)
+# MuJoCo's regularisation is R = (1 - d) / d * diagApprox, diagApprox of a weld the bodies'
+# body_invweight0 (computed once at qpos0); scaling invweight0 scales R and nothing else.
+REG_SCALES = (1.0, 1e-2, 1e-4)
+WELD_SETTINGS = ([(imp, WELD_TIMECONSTS[0], 1.0) for imp in WELD_IMPEDANCES]
+                 + [(WELD_IMPEDANCES[-1], WELD_TIMECONSTS[1], 1.0)]
+                 + [(WELD_IMPEDANCES[-1], WELD_TIMECONSTS[0], reg) for reg in REG_SCALES[1:]])
+TOL_CONTACT = 1e-4  # at rest, at R x 1e-4 (see check_contact_dynamics)
+TOL_MOVING = 1e-3  # moving, at R x 1e-4: a part that does not scale with R remains
+
+
+def check_contact_dynamics(robot, args, env):
+    """At random configurations (at rest) and random torques, our constrained accelerations and
+    contact wrenches (`ctbench inspect --contact --tau`: the KKT solve of `M qdd + b = S^T u +
+    J_c^T F`, `J_c qdd + Jdot_c qd = 0`) against MuJoCo's `mj_forward` with every sole welded to
+    the world at its current pose (a site-to-site weld at the sole centre, so `phi = 0`), over
+    the weld's impedance and time constant. MuJoCo's wrench is recovered from its constraint
+    force, `J_c^T F = qfrc_constraint` (least squares, `J_c` the world-aligned site Jacobian).
+
+    MuJoCo's soft constraint force is the KKT force with `A = J M^-1 J^T` regularised by
+    `R = (1 - d) / d * diagApprox`, `diagApprox` of a weld its bodies' `body_invweight0`: the
+    disagreement is linear in `(1 - d) / d` and stops at MuJoCo's largest impedance 0.9999
+    (mjMAXIMP). Scaling `body_invweight0` (a runtime field that enters only R) by 1e-2 and 1e-4
+    shows that this floor is the regularisation and nothing else: at rest the error falls
+    with R. Moving (velocities in the null space of `J_c`, so the weld's reference acceleration
+    is 0), a small part that does not fall with R remains (reported, bounded by TOL_MOVING)."""
+    report = {"robot": robot, "ok": True, "errors": []}
+    contacts = CONTACTS.get(robot)
+    if contacts is None or not args.ctbench:
+        return None
+    desc = ctbench_inspect(args.ctbench, robot, None, [], env)
+    base = desc["base"]
+    urdf = parse_urdf(desc["urdf"])
+    frames = {f["name"]: f for f in desc["frames"]}
+    spec, _ = mujoco_spec(urdf, base)
+    for name, _ in contacts:
+        f = frames[name]
+        add_frame_site(spec, name, f["link"], f["placement"]["translation"], f["placement"]["rotation"])
+        spec.worldbody.add_site(name="weld:" + name)
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                          name1="ctbench:" + name, name2="weld:" + name)
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    joints = desc["joints"]
+    names = [j["name"] for j in joints]
+    qadr, dadr = joint_addresses(m, names)
+    act = [i for i, j in enumerate(joints) if j["actuated"]]
+    effort = np.array([joints[i]["effort"] or 100.0 for i in act])
+    sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ctbench:" + n) for n, _ in contacts]
+    wsites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "weld:" + n) for n, _ in contacts]
+    # The world sites are moved at run time: a site made at its body's frame is flagged
+    # `sameframe` and would ignore site_pos / site_quat.
+    m.site_sameframe[wsites] = 0
+    invweight0 = m.body_invweight0.copy()
+    rows = [[0, 2, 4] if kind == "planar" else list(range(6)) for _, kind in contacts]
+    rng = np.random.default_rng([args.seed, zlib.crc32(("contact:" + robot).encode())])
+    results = collections.defaultdict(lambda: {"qdd": 0.0, "wrench": 0.0})
+    t0 = time.time()
+    for i in range(args.contact_states):
+        q, qd_rand = sample_state(rng, joints)
+        u = rng.uniform(-0.2, 0.2, len(act)) * effort
+        extra = [f"--q={fmt_vec(q)}", f"--tau={fmt_vec(u)}"] + sum((["--contact", f"{n}:{k}"] for n, k in contacts), [])
+        # MuJoCo's Jacobians at q, for the wrench and for the null-space velocity.
+        d.qpos[:] = 0.0
+        d.qpos[qadr] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        jc = []
+        for sid, r in zip(sites, rows):
+            jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, jp, jr, sid)
+            jc.append(np.vstack([jp, jr])[r][:, dadr])
+        jc = np.vstack(jc)
+        null = np.eye(len(names)) - np.linalg.pinv(jc) @ jc
+        solved = {}
+        for case, qd in (("rest", np.zeros(len(names))), ("moving", null @ qd_rand)):
+            ours = ctbench_inspect(args.ctbench, robot, None, extra + [f"--qd={fmt_vec(qd)}"], env)
+            qdd_ours = np.array(ours["constrained"]["qdd"])
+            f_ours = np.array(ours["constrained"]["wrench"])
+            for imp, tc, reg in WELD_SETTINGS:
+                m.body_invweight0[:] = invweight0 * reg
+                m.eq_solimp[:] = [imp, imp, 0.001, 0.5, 2.0]
+                m.eq_solref[:] = [tc, 1.0]
+                for sid, wid in zip(sites, wsites):
+                    m.site_pos[wid] = d.site_xpos[sid]
+                    m.site_quat[wid] = mat_quat(d.site_xmat[sid].reshape(3, 3))
+                d.qpos[:] = 0.0
+                d.qpos[qadr] = q
+                d.qvel[:] = 0.0
+                d.qvel[dadr] = qd
+                d.qfrc_applied[:] = 0.0
+                d.qfrc_applied[dadr[act]] = u
+                mujoco.mj_forward(m, d)
+                qdd_mj = d.qacc[dadr].copy()
+                f_mj = np.linalg.lstsq(jc.T, d.qfrc_constraint[dadr], rcond=None)[0]
+                solved[(case, imp, tc, reg)] = (qdd_mj, f_mj)
+            # The error is linear in eps = (1 - d) / d: Richardson's extrapolation of the two
+            # stiffest welds to eps = 0 (d = 1, beyond MuJoCo's mjMAXIMP) cancels that term.
+            (e1, e2), tc = [(1 - x) / x for x in WELD_IMPEDANCES[-2:]], WELD_TIMECONSTS[0]
+            a, b = solved[(case, WELD_IMPEDANCES[-2], tc, 1.0)], solved[(case, WELD_IMPEDANCES[-1], tc, 1.0)]
+            solved[(case, 1.0, tc, 1.0)] = tuple((y2 * e1 - y1 * e2) / (e1 - e2) for y1, y2 in zip(a, b))
+            for (c, imp, tc, reg), (qdd_mj, f_mj) in solved.items():
+                if c != case:
+                    continue
+                key = (case, imp, tc, reg)
+                results[key]["qdd"] = max(results[key]["qdd"],
+                                          float(np.abs(qdd_ours - qdd_mj).max() / max(np.abs(qdd_ours).max(), TINY)))
+                results[key]["wrench"] = max(results[key]["wrench"],
+                                             float(np.abs(f_ours - f_mj).max() / max(np.abs(f_ours).max(), TINY)))
+    print(f"{robot}: contact dynamics, {args.contact_states} random configurations and torques, "
+          f"soles {', '.join(n for n, _ in contacts)} welded (site welds at the sole centres)")
+    print(f"  {'case':<8}{'impedance d':>12}{'timeconst':>11}{'R scale':>9}{'qdd rel err':>14}"
+          f"{'wrench rel err':>16}{'(1-d)/d':>10}")
+    table = []
+    for (case, imp, tc, reg), r in sorted(results.items(), key=lambda kv: (kv[0][0] != "rest", -kv[0][3], kv[0][1],
+                                                                           -kv[0][2])):
+        label = f"{imp:>12g}" if imp < 1 else f"{'-> 1':>12}"
+        print(f"  {case:<8}{label}{tc:>11g}{reg:>9g}{r['qdd']:>14.2e}{r['wrench']:>16.2e}{(1 - imp) / imp:>10.1e}")
+        table.append({"case": case, "impedance": imp, "timeconst": tc, "regularisation_scale": reg, **r})
+
+    def worst(imp, reg, case="rest"):
+        return max(max(r["qdd"], r["wrench"]) for (c, i, _, g), r in results.items()
+                   if i == imp and g == reg and c == case)
+
+    stiff = WELD_IMPEDANCES[-1]
+    floor, scaled = worst(stiff, 1.0), worst(stiff, REG_SCALES[-1])
+    moving = worst(stiff, REG_SCALES[-1], "moving")
+    # At rest the disagreement must scale with MuJoCo's regularisation R: a hundredfold per step
+    # of its scale (then nothing else is left), and be within the tolerance at the smallest.
+    # Moving, a part that does not scale with R remains (reported; bounded by TOL_MOVING).
+    ratio = worst(stiff, REG_SCALES[-2]) / max(scaled, TINY)
+    ok = scaled <= TOL_CONTACT and 50.0 <= ratio <= 200.0 and moving <= TOL_MOVING
+    report.update(ok=ok, table=table, seconds=round(time.time() - t0, 2))
+    print(f"  {'PASS' if ok else 'FAIL'}: at d = {stiff} (MuJoCo's stiffest weld) the worst relative error is "
+          f"{floor:.2e}: MuJoCo's regularisation R = (1-d)/d * invweight; it falls {ratio:.0f}x when R falls 100x, "
+          f"to {scaled:.2e} at R x {REG_SCALES[-1]:g} (tolerance {TOL_CONTACT:.0e}); moving (qd in the null space "
+          f"of J_c) {moving:.2e} there (tolerance {TOL_MOVING:.0e}); the time constant has no effect at phi = 0, "
+          "J_c qd = 0")
+    if not ok:
+        report["errors"].append(f"contact dynamics: {scaled:.2e} at R x {REG_SCALES[-1]:g}, ratio {ratio:.0f}")
+    return report
+
+
+# --------------------------------------------------------------------------------------
 # Main
 # --------------------------------------------------------------------------------------
 
@@ -799,6 +958,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--base", choices=sorted(BASE_CHAINS), help="override the catalogue's base for every robot")
     ap.add_argument("--json-report", help="write a detailed JSON report here")
+    ap.add_argument("--contact-states", type=int, default=20,
+                    help="random states of the contact-dynamics check (0: skip it)")
     args = ap.parse_args(argv)
     if args.states < 1:
         ap.error("--states must be >= 1")
@@ -814,6 +975,11 @@ def main(argv=None):
     for robot in [r.strip() for r in args.robots.split(",") if r.strip()]:
         reports.append(check_robot(robot, args, cat, env))
         print()
+        if args.contact_states > 0:
+            contact = check_contact_dynamics(robot, args, env)
+            if contact is not None:
+                reports.append(contact)
+                print()
     ok = all(r["ok"] for r in reports)
     print("ALL PASS" if ok else "SOME CHECKS FAILED: " + ", ".join(r["robot"] for r in reports if not r["ok"]))
     if args.json_report:
