@@ -5,9 +5,14 @@
   (harness/src/records.rs) are present with their types, and the rows match the run records.
 - Every `trajectory.parquet` (nlp stage) has its columns and, when the stage succeeded, even
   time steps and position defects `q_{k+1} - q_k - dt qd_{k+1}` below 1e-6, recomputed here.
-- Every `recording.mcap` opens with the `mcap` package: the JSON messages decode, the
-  Foxglove point clouds have consistent sizes, the resolved configuration is attached and the
-  git revision is in the metadata.
+- Every `recording.mcap` opens with the `mcap` package: every JSON message decodes and
+  validates against its channel's JSON Schema (types, properties, items), the Foxglove point
+  clouds have consistent sizes, the resolved configuration is attached and the git revision is
+  in the metadata. A recording with a trajectory also has the URDF attached (`robot.urdf`) and
+  on `/robot_description`, and `foxglove.FrameTransforms` on `/nlp/transforms` with a transform
+  for every URDF link (but the `world` root) at every knot of `/nlp/joint_states`, in a tree
+  rooted at `world`; `replay.mcap` (after `ctbench verify`) the same for each replayed plan and
+  mode (`/replay/<plan>/<mode>/*`, frames prefixed `<plan>/<mode>/`).
 
 Usage: check_outputs.py OUT_DIR    (exit status 1 on any failure)
 """
@@ -15,6 +20,7 @@ import base64
 import json
 import pathlib
 import sys
+import xml.etree.ElementTree as ET
 
 import pandas as pd
 import pyarrow.parquet as pq
@@ -89,13 +95,71 @@ def check_trajectory(path, failures):
     return len(frame)
 
 
+JSON_TYPES = {"object": dict, "array": list, "string": str, "boolean": bool,
+              "integer": int, "number": (int, float)}
+
+
+def schema_errors(value, schema, where="$"):
+    """The subset of JSON Schema the recorder writes: type, properties, items."""
+    kind = schema.get("type")
+    if kind is not None:
+        ok = isinstance(value, JSON_TYPES[kind]) and not (kind in ("integer", "number") and isinstance(value, bool))
+        if not ok:
+            return [f"{where}: expected {kind}, got {type(value).__name__}"]
+    errors = []
+    if isinstance(value, dict):
+        for key, sub in schema.get("properties", {}).items():
+            if key in value:
+                errors += schema_errors(value[key], sub, f"{where}.{key}")
+    if isinstance(value, list) and "items" in schema:
+        for i, item in enumerate(value):
+            errors += schema_errors(item, schema["items"], f"{where}[{i}]")
+    return errors
+
+
+def check_robot_view(path, urdf, transforms, knots, failures, prefix=""):
+    """Every URDF link but the `world` root has a transform at every knot, in a tree rooted at
+    `world` (frames named `prefix + link`)."""
+    root = ET.fromstring(urdf)
+    links = {prefix + link.get("name") for link in root.findall("link")} - {prefix + "world"}
+    if len(transforms) != knots:
+        failures.append(f"{path}: {len(transforms)} FrameTransforms messages for {knots} knots")
+    for i, msg in enumerate(transforms):
+        children = [t["child_frame_id"] for t in msg["transforms"]]
+        parents = {t["child_frame_id"]: t["parent_frame_id"] for t in msg["transforms"]}
+        if sorted(children) != sorted(links):
+            failures.append(f"{path}: transforms message {i}: links without a transform "
+                            f"{sorted(links - set(children))}, unexpected {sorted(set(children) - links)}")
+            return
+        for child in children:
+            seen, frame = set(), child
+            while frame != "world":
+                if frame in seen or frame not in parents:
+                    failures.append(f"{path}: transforms message {i}: {child} does not reach world")
+                    return
+                seen.add(frame)
+                frame = parents[frame]
+
+
 def check_mcap(path, failures):
     messages = 0
+    transforms, knots, described = {}, {}, False
     with open(path, "rb") as f:
         reader = make_reader(f)
         for schema, channel, message in reader.iter_messages():
             data = json.loads(message.data)
             messages += 1
+            bad = schema_errors(data, json.loads(schema.data)) if schema.encoding == "jsonschema" else [
+                f"schema encoding {schema.encoding}"]
+            if bad:
+                failures.append(f"{path}: {channel.topic} ({schema.name}): {'; '.join(bad[:3])}")
+            if channel.topic.endswith("/transforms"):
+                transforms.setdefault(channel.topic[:-len("/transforms")], []).append(data)
+            elif channel.topic.endswith("/joint_states"):
+                base = channel.topic[:-len("/joint_states")]
+                knots[base] = knots.get(base, 0) + 1
+            elif channel.topic == "/robot_description":
+                described = True
             if schema.name == "foxglove.PointCloud":
                 raw = base64.b64decode(data["data"])
                 if len(raw) % data["point_stride"] != 0:
@@ -106,11 +170,20 @@ def check_mcap(path, failures):
             elif schema.name == "ctbench.Wrenches":
                 if len(data["name"]) != len(data["value"]):
                     failures.append(f"{path}: {channel.topic}: wrench names and values differ in length")
-        attachments = [a.name for a in reader.iter_attachments()]
-        if "resolved.yaml" not in attachments:
+        attachments = {a.name: a.data for a in reader.iter_attachments()}
+        if "resolved.yaml" not in attachments and path.name == "recording.mcap":
             failures.append(f"{path}: resolved.yaml is not attached")
+        if knots:
+            if "robot.urdf" not in attachments or not described:
+                failures.append(f"{path}: a trajectory without the URDF (attachment and /robot_description)")
+            else:
+                # /nlp/*: the plan's frames; /replay/<plan>/<mode>/*: frames named <plan>/<mode>/<link>
+                for base, count in knots.items():
+                    prefix = base[len("/replay/"):] + "/" if base.startswith("/replay/") else ""
+                    check_robot_view(path, attachments["robot.urdf"], transforms.get(base, []), count, failures,
+                                     prefix)
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
-        if "git_rev" not in metadata.get("ctbench", {}):
+        if "git_rev" not in metadata.get("ctbench", {}) and path.name == "recording.mcap":
             failures.append(f"{path}: no git_rev in the ctbench metadata")
     if messages == 0:
         failures.append(f"{path}: no messages")
@@ -126,7 +199,7 @@ def main():
     tables = sorted(out.rglob("stages*.parquet"))
     trajectories = sorted(out.rglob("trajectory.parquet"))
     knots = sum(check_trajectory(p, failures) for p in trajectories)
-    recordings = sorted(out.rglob("recording.mcap"))
+    recordings = sorted(out.rglob("recording.mcap")) + sorted(out.rglob("replay.mcap"))
     if not tables or not recordings:
         failures.append(f"{out}: expected Parquet tables and MCAP recordings")
     rows = sum(check_parquet(p, failures) for p in tables)

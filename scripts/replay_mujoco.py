@@ -65,6 +65,7 @@ repeated with the friction coefficient and every body's mass and inertia scaled 
 
 Outputs: `verify.json` (with `--json`; `ctbench verify` turns it into the `verify` stage),
 `replay.parquet` (the replayed states at the knots: plan, mode, t, q.<joint>, qd.<joint>),
+`replay.mcap` (the replayed robot for Foxglove: see write_replay_mcap),
 `verify_paths.png` (planned against replayed output paths), `verify_contact.png` (slip, lift
 and friction use over time), `verify_robustness.png`. With `--study` it also replays the
 nominal plans over a grid of time steps, contact stiffness, integrators and sole geometries and
@@ -85,7 +86,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ctbench_models import (GRAVITY, add_frame_site, ctbench_inspect, joint_addresses, mat_quat,  # noqa: E402
+from ctbench_models import (GRAVITY, REPO, add_frame_site, ctbench_inspect, joint_addresses, mat_quat,  # noqa: E402
                             mujoco_spec, parse_urdf)
 
 import mujoco  # noqa: E402
@@ -258,6 +259,17 @@ def cone_matrix(c: ContactSpec, half_width):
     return np.array(rows, float)
 
 
+def urdf_path(desc):
+    """The URDF `inspect` names; for a catalogue robot whose binary was built elsewhere (its
+    path is the build's), the same file in this checkout."""
+    path = desc["urdf"]
+    if not os.path.isfile(path):
+        local = os.path.join(REPO, "robots", "urdf", os.path.basename(path))
+        if os.path.isfile(local):
+            return local
+    return path
+
+
 class ReplayModel:
     """MuJoCo's model of a run's robot standing on its floor (see the module doc)."""
 
@@ -266,7 +278,7 @@ class ReplayModel:
         locked_args = [f"--locked={name}={float(value)!r}" for name, value in spec.locked.items()]
         desc = ctbench_inspect(ctbench, spec.robot, spec.base, locked_args, env)
         self.base = spec.base or desc["base"]
-        urdf = parse_urdf(desc["urdf"])
+        urdf = self.urdf = parse_urdf(urdf_path(desc))
         frames = {f["name"]: f for f in desc["frames"]}
         if not spec.joints:  # a plan made here (static_plan): the model's own joints
             spec.joints = [j["name"] for j in desc["joints"]]
@@ -693,6 +705,78 @@ def write_replay_table(run_dir, spec: RunSpec, series):
         pd.concat(rows, ignore_index=True).to_parquet(os.path.join(run_dir, "replay.parquet"), index=False)
 
 
+FRAME_TRANSFORMS_SCHEMA = {"title": "foxglove.FrameTransforms", "type": "object", "properties": {
+    "transforms": {"type": "array", "items": {"type": "object", "properties": {
+        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+        "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
+        "translation": {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}},
+        "rotation": {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}}}}}}
+JOINT_STATE_SCHEMA = {"title": "ctbench.JointState", "type": "object", "properties": {
+    "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+    "name": {"type": "array", "items": {"type": "string"}},
+    "position": {"type": "array", "items": {"type": "number"}},
+    "velocity": {"type": "array", "items": {"type": "number"}},
+    "effort": {"type": "array", "items": {"type": "number"}}}}
+ROBOT_DESCRIPTION_SCHEMA = {"title": "std_msgs/String", "type": "object", "properties": {"data": {"type": "string"}}}
+
+
+def write_replay_mcap(run_dir, spec: RunSpec, series, rm: ReplayModel):
+    """`replay.mcap`: the replayed robot for Foxglove, as the run's recording has the planned
+    one (harness/src/recorder.rs): the URDF (attached, and on `/robot_description`) and per plan
+    and mode `foxglove.FrameTransforms` on `/replay/<plan>/<mode>/transforms` at every knot, one
+    per URDF joint and one from `world` to the root link, every frame but `world` prefixed with
+    `<plan>/<mode>/` (a URDF layer with that frame prefix draws it beside the plan), and the
+    joint states on `/replay/<plan>/<mode>/joint_states`."""
+    from mcap.writer import Writer
+
+    urdf = rm.urdf
+    edges = ([] if urdf.root == "world" else [("world", urdf.root)]) + [(j.parent, j.child) for j in urdf.joints]
+    m, d = rm.m, rm.d
+    body = {name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name) for edge in edges for name in edge}
+    body["world"] = 0
+    with open(os.path.join(run_dir, "replay.mcap"), "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="ctbench replay_mujoco.py")
+        ids = {title: w.register_schema(name=sch["title"], encoding="jsonschema", data=json.dumps(sch).encode())
+               for title, sch in (("ft", FRAME_TRANSFORMS_SCHEMA), ("js", JOINT_STATE_SCHEMA),
+                                  ("rd", ROBOT_DESCRIPTION_SCHEMA))}
+        text = open(urdf.path).read()
+        w.add_attachment(log_time=0, create_time=0, name="robot.urdf", media_type="application/xml",
+                         data=text.encode())
+        ch = w.register_channel(topic="/robot_description", message_encoding="json", schema_id=ids["rd"])
+        w.add_message(channel_id=ch, log_time=0, publish_time=0, data=json.dumps({"data": text}).encode())
+        for (plan, mode), ser in series.items():
+            prefix = f"{plan}/{mode}/"
+            name = lambda f: f if f == "world" else prefix + f  # noqa: E731
+            ch_t = w.register_channel(topic=f"/replay/{plan}/{mode}/transforms", message_encoding="json",
+                                      schema_id=ids["ft"])
+            ch_j = w.register_channel(topic=f"/replay/{plan}/{mode}/joint_states", message_encoding="json",
+                                      schema_id=ids["js"])
+            for seq, (t, q, qd) in enumerate(zip(ser["knot_t"], ser["q"], ser["qd"])):
+                d.qpos[rm.qadr] = q
+                mujoco.mj_kinematics(m, d)
+                sec = int(math.floor(t))
+                stamp = {"sec": sec, "nsec": int(round((t - sec) * 1e9))}
+                items = []
+                for parent, child in edges:
+                    rp_, pp = d.xmat[body[parent]].reshape(3, 3), d.xpos[body[parent]]
+                    rc, pc = d.xmat[body[child]].reshape(3, 3), d.xpos[body[child]]
+                    rel_r, rel_t = rp_.T @ rc, rp_.T @ (pc - pp)
+                    qw = mat_quat(rel_r)  # (w, x, y, z)
+                    items.append({"timestamp": stamp, "parent_frame_id": name(parent), "child_frame_id": name(child),
+                                  "translation": dict(zip("xyz", map(float, rel_t))),
+                                  "rotation": {"x": float(qw[1]), "y": float(qw[2]), "z": float(qw[3]),
+                                               "w": float(qw[0])}})
+                ns = int(round(max(t, 0.0) * 1e9))
+                w.add_message(channel_id=ch_t, log_time=ns, publish_time=ns, sequence=seq,
+                              data=json.dumps({"transforms": items}).encode())
+                js = {"timestamp": stamp, "name": spec.joints, "position": [float(x) for x in q],
+                      "velocity": [float(x) for x in qd], "effort": []}
+                w.add_message(channel_id=ch_j, log_time=ns, publish_time=ns, sequence=seq,
+                              data=json.dumps(js).encode())
+        w.finish()
+
+
 # --------------------------------------------------------------------------------------
 # Main
 # --------------------------------------------------------------------------------------
@@ -789,6 +873,7 @@ def main(argv=None):
     if not args.no_figures:
         figures(args.run_dir, spec, series, table)
     write_replay_table(args.run_dir, spec, series)
+    write_replay_mcap(args.run_dir, spec, series, ReplayModel(spec, args.ctbench, settings, spec.plans[0].q[0]))
     if args.study:
         rows = study(spec, args.ctbench, settings)
         with open(os.path.join(args.run_dir, "verify_study.json"), "w") as fh:

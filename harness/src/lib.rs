@@ -11,6 +11,7 @@ pub mod measure;
 pub mod recorder;
 pub mod records;
 pub mod report;
+pub mod robot_view;
 pub mod runner;
 pub mod stages;
 pub mod table1;

@@ -9,6 +9,12 @@
 //! resolved configuration is attached (`resolved.yaml`) and the git revision, run id and seed
 //! are written as metadata (`ctbench`).
 //!
+//! The robot, for Foxglove's 3-D panel: the URDF is attached (`robot.urdf`, and published once
+//! on `/robot_description` as `{"data": <URDF text>}`, what the URDF layer's "topic" source
+//! reads), and `foxglove.FrameTransforms` carry, at every knot of a trajectory, one transform per
+//! URDF joint (parent link to child link, fixed joints included) and one from `world` to the
+//! root link (the floating base), so that every link has a pose at every knot.
+//!
 //! Time stamps are the run's simulated time (seconds), or a sample index for unordered sets.
 
 use std::collections::BTreeMap;
@@ -28,6 +34,10 @@ const JOINT_STATE_SCHEMA: &str = r#"{"title":"ctbench.JointState","type":"object
 
 const WRENCHES_SCHEMA: &str = r#"{"title":"ctbench.Wrenches","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"name":{"type":"array","items":{"type":"string"}},"value":{"type":"array","items":{"type":"number"}}}}"#;
 
+const FRAME_TRANSFORMS_SCHEMA: &str = r#"{"title":"foxglove.FrameTransforms","type":"object","properties":{"transforms":{"type":"array","items":{"type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"parent_frame_id":{"type":"string"},"child_frame_id":{"type":"string"},"translation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"rotation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}}}}"#;
+const ROBOT_DESCRIPTION_SCHEMA: &str =
+    r#"{"title":"std_msgs/String","type":"object","properties":{"data":{"type":"string"}}}"#;
+
 /// Foxglove's `NumericType.FLOAT64`.
 const FLOAT64: u32 = 8;
 
@@ -38,6 +48,16 @@ pub struct SceneBox {
     pub center: [f64; 3],
     pub size: [f64; 3],
     pub rgba: [f64; 4],
+}
+
+/// One rigid transform of a `foxglove.FrameTransforms` message: the child frame's pose in the
+/// parent's, rotation as a unit quaternion `[x, y, z, w]`.
+#[derive(Clone, Debug)]
+pub struct Transform {
+    pub parent: String,
+    pub child: String,
+    pub translation: [f64; 3],
+    pub rotation: [f64; 4],
 }
 
 /// Writes one run's MCAP file.
@@ -215,15 +235,61 @@ impl Recorder {
         self.write(topic, "ctbench.Wrenches", WRENCHES_SCHEMA, t, &message)
     }
 
-    /// Attaches the resolved configuration and writes the run's metadata, then closes the file.
-    pub fn finish(mut self, resolved_yaml: &str, metadata: BTreeMap<String, String>) -> Result<()> {
+    /// The transforms of one instant (`foxglove.FrameTransforms`).
+    pub fn frame_transforms(
+        &mut self,
+        topic: &str,
+        t: f64,
+        transforms: &[Transform],
+    ) -> Result<()> {
+        let v = |p: &[f64]| json!({"x": p[0], "y": p[1], "z": p[2]});
+        let items: Vec<Value> = transforms
+            .iter()
+            .map(|x| {
+                json!({
+                    "timestamp": stamp(t), "parent_frame_id": x.parent, "child_frame_id": x.child,
+                    "translation": v(&x.translation),
+                    "rotation": {"x": x.rotation[0], "y": x.rotation[1], "z": x.rotation[2], "w": x.rotation[3]},
+                })
+            })
+            .collect();
+        let message = json!({ "transforms": items });
+        self.write(
+            topic,
+            "foxglove.FrameTransforms",
+            FRAME_TRANSFORMS_SCHEMA,
+            t,
+            &message,
+        )
+    }
+
+    /// Attaches a text file.
+    fn attach(&mut self, name: &str, media_type: &str, text: &str) -> Result<()> {
         self.writer.attach(&mcap::Attachment {
             log_time: 0,
             create_time: 0,
-            name: "resolved.yaml".into(),
-            media_type: "application/yaml".into(),
-            data: std::borrow::Cow::Borrowed(resolved_yaml.as_bytes()),
+            name: name.into(),
+            media_type: media_type.into(),
+            data: std::borrow::Cow::Borrowed(text.as_bytes()),
         })?;
+        Ok(())
+    }
+
+    /// The robot's URDF: attached as `robot.urdf` and published on `/robot_description`.
+    pub fn robot_description(&mut self, urdf: &str) -> Result<()> {
+        self.attach("robot.urdf", "application/xml", urdf)?;
+        self.write(
+            "/robot_description",
+            "std_msgs/String",
+            ROBOT_DESCRIPTION_SCHEMA,
+            0.0,
+            &json!({ "data": urdf }),
+        )
+    }
+
+    /// Attaches the resolved configuration and writes the run's metadata, then closes the file.
+    pub fn finish(mut self, resolved_yaml: &str, metadata: BTreeMap<String, String>) -> Result<()> {
+        self.attach("resolved.yaml", "application/yaml", resolved_yaml)?;
         self.writer.write_metadata(&mcap::records::Metadata {
             name: "ctbench".into(),
             metadata,

@@ -710,6 +710,15 @@ fn the_ci_segment_is_optimised_recorded_and_drawn() {
     );
     assert_eq!(topics.iter().filter(|t| *t == "/nlp/wrenches").count(), 21);
     assert!(topics.iter().any(|t| t == "/nlp/output_path"));
+    // Foxglove's robot: the URDF once, every link's transforms at every knot.
+    assert_eq!(
+        topics.iter().filter(|t| *t == "/nlp/transforms").count(),
+        21
+    );
+    assert_eq!(
+        topics.iter().filter(|t| *t == "/robot_description").count(),
+        1
+    );
 }
 
 #[test]

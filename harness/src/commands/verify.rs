@@ -149,7 +149,8 @@ pub fn run(args: &VerifyArgs) -> Result<bool> {
                 status: StageStatus::Error,
                 message: Some(format!("replay_mujoco.py exited with {status}")),
                 wall_s,
-                cpu_s: f64::NAN,
+                // Not measured (JSON has no NaN: the record must read back).
+                cpu_s: 0.0,
                 peak_heap_bytes: None,
                 rss_hwm_bytes: None,
                 counters: BTreeMap::new(),

@@ -35,8 +35,10 @@
 //! knot of every plan that ran: `plan`, `segment`, `knot`, `t`, `q.<joint>`, `qd.<joint>`,
 //! `u.<joint>`, `f.<i>`, `y.<i>`; `u` and `f` at a segment's last knot are its holding torque
 //! and wrench with `end: rest`, null with `end: free`). The recording holds the first plan's
-//! joint states (`/nlp/joint_states`), contact wrenches (`/nlp/wrenches`) and output path with
-//! its targets (`/nlp/output_path`).
+//! joint states (`/nlp/joint_states`), contact wrenches (`/nlp/wrenches`), output path with
+//! its targets (`/nlp/output_path`), and for Foxglove's 3-D panel the URDF (attached, and on
+//! `/robot_description`) with every link's transform at every knot (`/nlp/transforms`,
+//! `crate::robot_view`).
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
@@ -532,6 +534,11 @@ fn write_recording(
     targets: &[DVector<f64>],
 ) -> Result<()> {
     let model = ctx.model.as_ref().context("no model")?;
+    let view = crate::robot_view::RobotView::new(model)?;
+    if let Some(view) = &view {
+        ctx.recorder.robot_description(&view.urdf)?;
+    }
+    let mut data = robots::Data::new(model);
     let mut path = Vec::new();
     let mut t0 = 0.0;
     for (i, seg) in result.segments.iter().enumerate() {
@@ -541,6 +548,11 @@ fn write_recording(
                 continue;
             }
             let t = t0 + k as f64 * seg.dt;
+            if let Some(view) = &view {
+                let transforms = view.transforms(model, &mut data, &seg.q[k]);
+                ctx.recorder
+                    .frame_transforms("/nlp/transforms", t, &transforms)?;
+            }
             let effort = seg
                 .u
                 .get(k)
