@@ -33,6 +33,8 @@ for f in experiments/ci/*.yaml; do
   "$ctbench" run "$f" --out "$out" --no-progress >/dev/null
 done
 "$ctbench" validate experiments/*.yaml experiments/ci/*.yaml
+# The MuJoCo replay of the CI segment (its verify stage, figures and replay.mcap are checked below).
+"$ctbench" verify "$out"/draco_segment_ci/runs/*/ --python "$python" -- --no-robustness >/dev/null
 "$python" scripts/check_outputs.py "$out"
 "$python" scripts/plot_stage_times.py "$out" --output "$out/stage_times.png"
 "$python" scripts/plot_fig4.py "$out"/srs_draco_ci/runs/*/ --output "$out/fig4.png"
