@@ -56,8 +56,8 @@ segments are joined (a segment's last knot is the next one's first).
   `friction_use` the largest `|f_t| / (mu f_n)` and `cop_use` the largest centre of pressure
   over the half-size; `wrench_error` the largest difference, averaged over each interval,
   between MuJoCo's wrench and the planned `F_k`, over the robot's weight;
-- `fell`: 1 when the replay diverged (output error over 0.5 m, or a MuJoCo warning) and was
-  stopped.
+- `fell`: 1 when the replay diverged (output error over 0.5 m, a sole slid or lifted by 0.1 m,
+  or a MuJoCo warning) and was stopped; `replayed_s` is how long it ran.
 Goals (issue 13), in tracking mode: slip <= 1 mm, lift <= 1 mm, output error <= 1 cm:
 `<plan>_goals_met`. With `--robustness` (on by default) the tracking and open-loop replays are
 repeated with the friction coefficient and every body's mass and inertia scaled by 0.9 and 1.1
@@ -438,6 +438,7 @@ class ReplayModel:
 
 
 FALL_OUTPUT = 0.5  # m: a replay whose output is this far off has fallen; it is stopped
+FALL_FOOT = 0.1  # m: so has one whose sole slid or lifted this far
 
 
 def replay(rm: ReplayModel, plan: Plan, mode: str):
@@ -531,6 +532,7 @@ def replay(rm: ReplayModel, plan: Plan, mode: str):
         mujoco.mj_step(m, d)
         steps = step + 1
         bad = any(d.warning[i].number > 0 for i in range(len(d.warning)))
+        bad = bad or slip[step].max() > FALL_FOOT or lift[step].max() > FALL_FOOT
         if bad or not np.all(np.isfinite(d.qpos)) or (
                 len(y_rep) and np.linalg.norm(rm.output() - (y_ref_s[-1] if y_ref_s[-1] is not None else y0))
                 > FALL_OUTPUT):
