@@ -4,7 +4,7 @@
 //! outputs of several shards (or machines) merge by listing their directories. Per
 //! configuration and stage it gives the median, min and max over seeds of CPU time, wall time,
 //! iterations (the `iterations` counter, where a stage reports one) and peak heap, and per
-//! configuration the totals over stages. Where the runs compared a staged and a single plan, the
+//! configuration the totals over stages (without `verify`, the replay check of `ctbench verify`). Where the runs compared a staged and a single plan, the
 //! Markdown report adds the paper's Table 1 beside ours ([`crate::table1`]).
 
 use std::collections::BTreeMap;
@@ -110,8 +110,12 @@ pub fn render(records: &[(PathBuf, RunRecord)], format: Format) -> Result<String
                 ok += usize::from(s.status == StageStatus::Ok);
                 cpu.push(s.cpu_s);
                 wall.push(s.wall_s);
-                totals[k].0 += s.cpu_s;
-                totals[k].1 += s.wall_s;
+                // `verify` (added by `ctbench verify`) checks the pipeline: not part of its total.
+                let in_total = name != "verify";
+                if in_total {
+                    totals[k].0 += s.cpu_s;
+                    totals[k].1 += s.wall_s;
+                }
                 if let Some(it) = s.counters.get("iterations") {
                     iterations.push(*it);
                 }
@@ -120,7 +124,8 @@ pub fn render(records: &[(PathBuf, RunRecord)], format: Format) -> Result<String
                         heap.push(h as f64);
                         totals[k].2 = totals[k].2.map(|t: f64| t.max(h as f64));
                     }
-                    None => totals[k].2 = None,
+                    None if in_total => totals[k].2 = None,
+                    None => {}
                 }
             }
             rows.push(Row {
