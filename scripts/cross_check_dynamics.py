@@ -27,14 +27,19 @@ against the URDF: base, root link, total mass, nq/nv, joint names and order of t
 joint types/axes/limits, the frame names (every link, every fixed joint named differently
 from its child link, and the catalogue's extra frames), and the placement of every frame.
 
+With --ctbench, the contact dynamics themselves (Draco's sole, both Valkyrie soles;
+--contact-states random configurations and torques, 20 by default): our constrained
+accelerations and contact wrenches (`inspect --contact --tau`, the KKT solve of
+`robots::discrete::constrained_forward_dynamics`) against MuJoCo's `mj_forward` with the soles
+welded to the world at the sole centres, over the weld's impedance, time constant and
+regularisation (see check_contact_dynamics: the floor at MuJoCo's stiffest weld is its
+regularisation R; at R x 1e-4 the relative error is at most 1e-4 at rest, 1e-3 moving).
+
 Tolerances: 1e-9 against Pinocchio, 1e-8 against MuJoCo (and between the two tools).
 Exit status 1 if any check fails, 2 on misuse.
 
-MuJoCo gets the URDF without geometry (no meshes needed), with fusestatic="false" (every
-link stays a body; frames are sites on them), inertiafromgeom="false", no balanceinertia
-or mass/inertia bounds, and zero joint damping, friction loss and armature. Inertias whose
-eigenvalues are below MuJoCo's 1e-15 (Valkyrie's 1e-7 kg IMU frames) are passed as the same
-principal moments (diaginertia) instead of a full inertia, which MuJoCo accepts.
+MuJoCo's model is built by scripts/ctbench_models.py (shared with scripts/replay_mujoco.py):
+the URDF without geometry, every link a body, zero damping, tiny inertias as diaginertia.
 
 Both tools are given the project's joint chain: the `spatial` base is six chained virtual
 joints base_x, base_y, base_z (prismatic along world x, y, z), base_rz, base_ry, base_rx
@@ -51,13 +56,10 @@ import collections
 import json
 import math
 import os
-import subprocess
 import sys
-import sysconfig
 import time
-import xml.etree.ElementTree as ET
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -67,13 +69,15 @@ try:
 except ImportError as exc:  # pragma: no cover - environment problem
     sys.exit(f"error: {exc}; run this script with the venv of scripts/setup_venv.sh")
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from ctbench_models import (BASE_CHAINS, GRAVITY, REPO, CtbenchError, Urdf, add_frame_site,  # noqa: E402
+                            ctbench_inspect, example_robot_data_dir, fmt_vec, joint_addresses, mat_quat,
+                            mujoco_spec, parse_urdf, sole_from_collision_box)
+
 
 TOL_PIN = 1e-9
 TOL_MJ = 1e-8
 TOL_PIN_MJ = 1e-8
 TINY = 1e-12
-GRAVITY = np.array([0.0, 0.0, -9.81])
 
 PAIRS = (("ours", "pin"), ("ours", "mj"), ("pin", "mj"))
 PAIR_TOL = {("ours", "pin"): TOL_PIN, ("ours", "mj"): TOL_MJ, ("pin", "mj"): TOL_PIN_MJ}
@@ -85,131 +89,11 @@ PER_FRAME = ("position", "rotation", "jacobian", "jdot_qd")
 # computeRNEADerivatives; MuJoCo has no analytic counterpart, so only ours-pin is compared.
 DERIVATIVES = ("dtau_dq", "dtau_dqd")
 
-BASE_CHAINS = {
-    "spatial": [
-        ("base_x", "prismatic", (1.0, 0.0, 0.0)),
-        ("base_y", "prismatic", (0.0, 1.0, 0.0)),
-        ("base_z", "prismatic", (0.0, 0.0, 1.0)),
-        ("base_rz", "revolute", (0.0, 0.0, 1.0)),
-        ("base_ry", "revolute", (0.0, 1.0, 0.0)),
-        ("base_rx", "revolute", (1.0, 0.0, 0.0)),
-    ],
-    "planar": [
-        ("base_x", "prismatic", (1.0, 0.0, 0.0)),
-        ("base_z", "prismatic", (0.0, 0.0, 1.0)),
-        ("base_ry", "revolute", (0.0, 1.0, 0.0)),
-    ],
-    "none": [],
-}
 
 
 # --------------------------------------------------------------------------------------
 # Robot files and the catalogue
 # --------------------------------------------------------------------------------------
-
-
-def example_robot_data_dir() -> str:
-    """The `.../cmeel.prefix/share/example-robot-data` directory of this interpreter."""
-    candidates = [sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]] + sys.path
-    for base in candidates:
-        d = os.path.join(base, "cmeel.prefix", "share", "example-robot-data")
-        if os.path.isdir(os.path.join(d, "robots")):
-            return d
-    sys.exit("error: example-robot-data not found in this Python's site-packages "
-             "(install it with scripts/setup_venv.sh)")
-
-
-def rpy_matrix(rpy) -> np.ndarray:
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
-def _floats(text, default):
-    return [float(x) for x in text.split()] if text is not None else list(default)
-
-
-@dataclass
-class UrdfJoint:
-    name: str
-    type: str
-    parent: str
-    child: str
-    xyz: list
-    rpy: list
-    axis: list
-    lower: float | None
-    upper: float | None
-    velocity: float | None
-    effort: float | None
-
-
-@dataclass
-class Urdf:
-    path: str
-    links: list
-    joints: list
-    root: str
-    collision_boxes: dict = field(default_factory=dict)  # link -> [(xyz, rpy, size)]
-
-    def movable(self):
-        return [j for j in self.joints if j.type != "fixed"]
-
-
-def parse_urdf(path: str) -> Urdf:
-    root = ET.parse(path).getroot()
-    links = [l.get("name") for l in root.findall("link")]
-    joints = []
-    for j in root.findall("joint"):
-        origin = j.find("origin")
-        axis = j.find("axis")
-        limit = j.find("limit")
-
-        def lim(key):
-            if limit is None or limit.get(key) is None:
-                return None
-            return float(limit.get(key))
-
-        jt = j.get("type")
-        lower, upper = lim("lower"), lim("upper")
-        if jt == "continuous":
-            lower = upper = None
-        joints.append(UrdfJoint(
-            name=j.get("name"), type=jt,
-            parent=j.find("parent").get("link"), child=j.find("child").get("link"),
-            xyz=_floats(origin.get("xyz") if origin is not None else None, (0, 0, 0)),
-            rpy=_floats(origin.get("rpy") if origin is not None else None, (0, 0, 0)),
-            axis=_floats(axis.get("xyz") if axis is not None else None, (1, 0, 0)),
-            lower=lower, upper=upper, velocity=lim("velocity"), effort=lim("effort")))
-    children = {j.child for j in joints}
-    roots = [l for l in links if l not in children]
-    if len(roots) != 1:
-        raise ValueError(f"{path}: expected one root link, found {roots}")
-    boxes = collections.defaultdict(list)
-    for l in root.findall("link"):
-        for c in l.findall("collision"):
-            box = c.find("geometry/box")
-            if box is None:
-                continue
-            origin = c.find("origin")
-            boxes[l.get("name")].append((
-                _floats(origin.get("xyz") if origin is not None else None, (0, 0, 0)),
-                _floats(origin.get("rpy") if origin is not None else None, (0, 0, 0)),
-                _floats(box.get("size"), (0, 0, 0))))
-    return Urdf(path=path, links=links, joints=joints, root=roots[0], collision_boxes=dict(boxes))
-
-
-def sole_from_collision_box(urdf: Urdf, link: str):
-    """Bottom centre of the link's (single) collision box: (link, translation, rotation)."""
-    boxes = urdf.collision_boxes.get(link, [])
-    if len(boxes) != 1:
-        raise ValueError(f"{link}: expected one collision box, found {len(boxes)}")
-    xyz, rpy, size = boxes[0]
-    rot = rpy_matrix(rpy)
-    return link, np.array(xyz) + rot @ np.array([0.0, 0.0, -size[2] / 2]), rot
 
 
 @dataclass
@@ -419,90 +303,17 @@ class PinocchioSide:
 class MujocoSide:
     def __init__(self, urdf: Urdf, base, joint_names, frames):
         """frames: list of (name, link, t, R); the frame is a site on the link's body."""
-        root = ET.parse(urdf.path).getroot()
-        for link in root.findall("link"):
-            # Geometry is irrelevant for the dynamics; dropping it removes mesh files and
-            # (with inertiafromgeom="false") any inertia computed from geoms.
-            for tag in ("visual", "collision"):
-                for e in link.findall(tag):
-                    link.remove(e)
-        for e in root.findall("mujoco"):
-            root.remove(e)
-        mj = ET.SubElement(root, "mujoco")
-        ET.SubElement(mj, "compiler", fusestatic="false", inertiafromgeom="false",
-                      discardvisual="true", balanceinertia="false", boundmass="0",
-                      boundinertia="0", angle="radian")
-        spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
-        self.inertia_notes = self._fix_tiny_inertias(spec)
-        for j in spec.joints:
-            j.damping = np.zeros_like(np.asarray(j.damping, float))
-            j.frictionloss = 0.0
-            j.armature = 0.0
-            j.stiffness = np.zeros_like(np.asarray(j.stiffness, float))
-        chain = BASE_CHAINS[base]
-        if chain:
-            body = spec.body(urdf.root)
-            if body is None or body.name == "world":
-                raise RuntimeError(f"cannot put a {base} base on root link {urdf.root}")
-            if list(body.joints):
-                raise RuntimeError(f"MuJoCo root body {urdf.root} already has joints")
-            for name, kind, axis in chain:
-                jtype = mujoco.mjtJoint.mjJNT_SLIDE if kind == "prismatic" else mujoco.mjtJoint.mjJNT_HINGE
-                body.add_joint(name=name, type=jtype, axis=list(axis), pos=[0, 0, 0])
+        spec, self.inertia_notes = mujoco_spec(urdf, base)
         for name, link, t, rot in frames:
-            body = spec.body(link)
-            if body is None:
-                raise RuntimeError(f"link {link} (of frame {name}) is not a MuJoCo body")
-            quat = np.zeros(4)
-            mujoco.mju_mat2Quat(quat, np.ascontiguousarray(np.asarray(rot, float).reshape(9)))
-            body.add_site(name="ctbench:" + name, pos=list(np.asarray(t, float)), quat=list(quat))
+            add_frame_site(spec, name, link, t, rot)
         m = spec.compile()
         if not np.array_equal(m.opt.gravity, GRAVITY):
             raise RuntimeError(f"MuJoCo gravity is {m.opt.gravity}")
-        if m.nq != m.nv:
-            raise RuntimeError(f"MuJoCo nq={m.nq} != nv={m.nv}")
-        names = [m.joint(i).name for i in range(m.njnt)]
-        missing = [n for n in joint_names if n not in names]
-        extra = sorted(set(names) - set(joint_names))
-        if missing or extra:
-            raise RuntimeError(f"joint sets differ: not in MuJoCo {missing}, only in MuJoCo {extra}")
-        jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in joint_names]
-        self.qadr = np.array([m.jnt_qposadr[j] for j in jids])
-        self.dadr = np.array([m.jnt_dofadr[j] for j in jids])
+        self.qadr, self.dadr = joint_addresses(m, joint_names)
         self.site_ids = {name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ctbench:" + name)
                          for name, _, _, _ in frames}
         self.model, self.data = m, mujoco.MjData(m)
         self.mass = float(m.body_mass.sum())
-
-    @staticmethod
-    def _fix_tiny_inertias(spec):
-        """MuJoCo rejects a full inertia with an eigenvalue below mjMINVAL (1e-15) (Valkyrie's
-        1e-7 kg IMU frames have 3e-22 kg m^2). Give such bodies the same inertia as principal
-        moments + principal axes (diaginertia/iquat), which MuJoCo accepts for bodies without
-        degrees of freedom: the inertia is unchanged, only its encoding differs."""
-        notes = []
-        for b in spec.bodies:
-            fi = np.asarray(b.fullinertia, float)
-            if np.isnan(fi[0]):
-                continue
-            inertia = np.array([[fi[0], fi[3], fi[4]], [fi[3], fi[1], fi[5]], [fi[4], fi[5], fi[2]]])
-            evals, evecs = np.linalg.eigh(inertia)
-            if evals.min() >= 1e-13:
-                continue
-            if np.count_nonzero(fi[3:]) == 0:
-                b.inertia = fi[:3]
-            else:
-                if np.linalg.det(evecs) < 0:
-                    evecs[:, 0] = -evecs[:, 0]
-                q_eig = np.zeros(4)
-                mujoco.mju_mat2Quat(q_eig, np.ascontiguousarray(evecs.reshape(9)))
-                q_new = np.zeros(4)
-                mujoco.mju_mulQuat(q_new, np.asarray(b.iquat, float), q_eig)
-                b.iquat = q_new
-                b.inertia = evals
-            b.fullinertia = [np.nan] * 6
-            notes.append(b.name)
-        return notes
 
     def evaluate(self, q, qd, qdd=None):
         m, d = self.model, self.data
@@ -548,29 +359,12 @@ class MujocoSide:
 # --------------------------------------------------------------------------------------
 
 
-class CtbenchError(RuntimeError):
-    pass
-
-
-def fmt_vec(x):
-    return ",".join(repr(float(v)) for v in x)
-
-
 class CtbenchSide:
     def __init__(self, binary, robot, base, frames, env):
         self.binary, self.robot, self.base, self.frames, self.env = binary, robot, base, frames, env
 
     def run(self, extra):
-        cmd = [self.binary, "inspect", "--robot", self.robot, "--json"] + extra
-        if self.base is not None:  # None: the binary's default base for this robot
-            cmd[4:4] = ["--base", self.base]
-        proc = subprocess.run(cmd, capture_output=True, text=True, env=self.env)
-        if proc.returncode != 0:
-            raise CtbenchError(f"`{' '.join(cmd)}` exited {proc.returncode}: {proc.stderr.strip()[-2000:]}")
-        try:
-            return json.loads(proc.stdout)
-        except json.JSONDecodeError as exc:
-            raise CtbenchError(f"`{' '.join(cmd)}` printed no JSON ({exc}): {proc.stdout[:500]!r}")
+        return ctbench_inspect(self.binary, self.robot, self.base, extra, self.env)
 
     def describe(self):
         return self.run([])
@@ -811,6 +605,160 @@ def static_checks(desc, urdf: Urdf, base, pin_side: PinocchioSide, extras, q_pro
 
 
 # --------------------------------------------------------------------------------------
+# The contact dynamics: our KKT solve against MuJoCo with the soles welded
+# --------------------------------------------------------------------------------------
+
+# The contacts of the catalogue robots (frame, cone kind), as their experiments have them.
+CONTACTS = {"draco_one_leg": [("foot_sole", "planar")],
+            "valkyrie": [("leftSole", "rectangle"), ("rightSole", "rectangle")]}
+# The weld's impedance d (solimp dmin = dmax): MuJoCo's constraint force is the KKT force with
+# the regularisation R = (1 - d) / d * diag(A) added to A = J M^-1 J^T, so the relative
+# disagreement is about (1 - d) / d; 0.9999 is MuJoCo's largest (mjMAXIMP).
+WELD_IMPEDANCES = (0.9, 0.99, 0.999, 0.9999)
+WELD_TIMECONSTS = (0.02, 0.004)  # s: the reference acceleration's stiffness (no effect at phi = 0, v = 0)
+# MuJoCo's regularisation is R = (1 - d) / d * diagApprox, diagApprox of a weld the bodies'
+# body_invweight0 (computed once at qpos0); scaling invweight0 scales R and nothing else.
+REG_SCALES = (1.0, 1e-2, 1e-4)
+WELD_SETTINGS = ([(imp, WELD_TIMECONSTS[0], 1.0) for imp in WELD_IMPEDANCES]
+                 + [(WELD_IMPEDANCES[-1], WELD_TIMECONSTS[1], 1.0)]
+                 + [(WELD_IMPEDANCES[-1], WELD_TIMECONSTS[0], reg) for reg in REG_SCALES[1:]])
+TOL_CONTACT = 1e-4  # at rest, at R x 1e-4 (see check_contact_dynamics)
+TOL_MOVING = 1e-3  # moving, at R x 1e-4: a part that does not scale with R remains
+
+
+def check_contact_dynamics(robot, args, env):
+    """At random configurations (at rest) and random torques, our constrained accelerations and
+    contact wrenches (`ctbench inspect --contact --tau`: the KKT solve of `M qdd + b = S^T u +
+    J_c^T F`, `J_c qdd + Jdot_c qd = 0`) against MuJoCo's `mj_forward` with every sole welded to
+    the world at its current pose (a site-to-site weld at the sole centre, so `phi = 0`), over
+    the weld's impedance and time constant. MuJoCo's wrench is recovered from its constraint
+    force, `J_c^T F = qfrc_constraint` (least squares, `J_c` the world-aligned site Jacobian).
+
+    MuJoCo's soft constraint force is the KKT force with `A = J M^-1 J^T` regularised by
+    `R = (1 - d) / d * diagApprox`, `diagApprox` of a weld its bodies' `body_invweight0`: the
+    disagreement is linear in `(1 - d) / d` and stops at MuJoCo's largest impedance 0.9999
+    (mjMAXIMP). Scaling `body_invweight0` (a runtime field that enters only R) by 1e-2 and 1e-4
+    shows that this floor is the regularisation and nothing else: at rest the error falls
+    with R. Moving (velocities in the null space of `J_c`, so the weld's reference acceleration
+    is 0), a small part that does not fall with R remains (reported, bounded by TOL_MOVING)."""
+    report = {"robot": robot, "ok": True, "errors": []}
+    contacts = CONTACTS.get(robot)
+    if contacts is None or not args.ctbench:
+        return None
+    desc = ctbench_inspect(args.ctbench, robot, None, [], env)
+    base = desc["base"]
+    urdf = parse_urdf(desc["urdf"])
+    frames = {f["name"]: f for f in desc["frames"]}
+    spec, _ = mujoco_spec(urdf, base)
+    for name, _ in contacts:
+        f = frames[name]
+        add_frame_site(spec, name, f["link"], f["placement"]["translation"], f["placement"]["rotation"])
+        spec.worldbody.add_site(name="weld:" + name)
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                          name1="ctbench:" + name, name2="weld:" + name)
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    joints = desc["joints"]
+    names = [j["name"] for j in joints]
+    qadr, dadr = joint_addresses(m, names)
+    act = [i for i, j in enumerate(joints) if j["actuated"]]
+    effort = np.array([joints[i]["effort"] or 100.0 for i in act])
+    sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ctbench:" + n) for n, _ in contacts]
+    wsites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "weld:" + n) for n, _ in contacts]
+    # The world sites are moved at run time: a site made at its body's frame is flagged
+    # `sameframe` and would ignore site_pos / site_quat.
+    m.site_sameframe[wsites] = 0
+    invweight0 = m.body_invweight0.copy()
+    rows = [[0, 2, 4] if kind == "planar" else list(range(6)) for _, kind in contacts]
+    rng = np.random.default_rng([args.seed, zlib.crc32(("contact:" + robot).encode())])
+    results = collections.defaultdict(lambda: {"qdd": 0.0, "wrench": 0.0})
+    t0 = time.time()
+    for i in range(args.contact_states):
+        q, qd_rand, _ = sample_state(rng, joints)
+        u = rng.uniform(-0.2, 0.2, len(act)) * effort
+        extra = [f"--q={fmt_vec(q)}", f"--tau={fmt_vec(u)}"] + sum((["--contact", f"{n}:{k}"] for n, k in contacts), [])
+        # MuJoCo's Jacobians at q, for the wrench and for the null-space velocity.
+        d.qpos[:] = 0.0
+        d.qpos[qadr] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        jc = []
+        for sid, r in zip(sites, rows):
+            jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, jp, jr, sid)
+            jc.append(np.vstack([jp, jr])[r][:, dadr])
+        jc = np.vstack(jc)
+        null = np.eye(len(names)) - np.linalg.pinv(jc) @ jc
+        solved = {}
+        for case, qd in (("rest", np.zeros(len(names))), ("moving", null @ qd_rand)):
+            ours = ctbench_inspect(args.ctbench, robot, None, extra + [f"--qd={fmt_vec(qd)}"], env)
+            qdd_ours = np.array(ours["constrained"]["qdd"])
+            f_ours = np.array(ours["constrained"]["wrench"])
+            for imp, tc, reg in WELD_SETTINGS:
+                m.body_invweight0[:] = invweight0 * reg
+                m.eq_solimp[:] = [imp, imp, 0.001, 0.5, 2.0]
+                m.eq_solref[:] = [tc, 1.0]
+                for sid, wid in zip(sites, wsites):
+                    m.site_pos[wid] = d.site_xpos[sid]
+                    m.site_quat[wid] = mat_quat(d.site_xmat[sid].reshape(3, 3))
+                d.qpos[:] = 0.0
+                d.qpos[qadr] = q
+                d.qvel[:] = 0.0
+                d.qvel[dadr] = qd
+                d.qfrc_applied[:] = 0.0
+                d.qfrc_applied[dadr[act]] = u
+                mujoco.mj_forward(m, d)
+                qdd_mj = d.qacc[dadr].copy()
+                f_mj = np.linalg.lstsq(jc.T, d.qfrc_constraint[dadr], rcond=None)[0]
+                solved[(case, imp, tc, reg)] = (qdd_mj, f_mj)
+            # The error is linear in eps = (1 - d) / d: Richardson's extrapolation of the two
+            # stiffest welds to eps = 0 (d = 1, beyond MuJoCo's mjMAXIMP) cancels that term.
+            (e1, e2), tc = [(1 - x) / x for x in WELD_IMPEDANCES[-2:]], WELD_TIMECONSTS[0]
+            a, b = solved[(case, WELD_IMPEDANCES[-2], tc, 1.0)], solved[(case, WELD_IMPEDANCES[-1], tc, 1.0)]
+            solved[(case, 1.0, tc, 1.0)] = tuple((y2 * e1 - y1 * e2) / (e1 - e2) for y1, y2 in zip(a, b))
+            for (c, imp, tc, reg), (qdd_mj, f_mj) in solved.items():
+                if c != case:
+                    continue
+                key = (case, imp, tc, reg)
+                results[key]["qdd"] = max(results[key]["qdd"],
+                                          float(np.abs(qdd_ours - qdd_mj).max() / max(np.abs(qdd_ours).max(), TINY)))
+                results[key]["wrench"] = max(results[key]["wrench"],
+                                             float(np.abs(f_ours - f_mj).max() / max(np.abs(f_ours).max(), TINY)))
+    print(f"{robot}: contact dynamics, {args.contact_states} random configurations and torques, "
+          f"soles {', '.join(n for n, _ in contacts)} welded (site welds at the sole centres)")
+    print(f"  {'case':<8}{'impedance d':>12}{'timeconst':>11}{'R scale':>9}{'qdd rel err':>14}"
+          f"{'wrench rel err':>16}{'(1-d)/d':>10}")
+    table = []
+    for (case, imp, tc, reg), r in sorted(results.items(), key=lambda kv: (kv[0][0] != "rest", -kv[0][3], kv[0][1],
+                                                                           -kv[0][2])):
+        label = f"{imp:>12g}" if imp < 1 else f"{'-> 1':>12}"
+        print(f"  {case:<8}{label}{tc:>11g}{reg:>9g}{r['qdd']:>14.2e}{r['wrench']:>16.2e}{(1 - imp) / imp:>10.1e}")
+        table.append({"case": case, "impedance": imp, "timeconst": tc, "regularisation_scale": reg, **r})
+
+    def worst(imp, reg, case="rest"):
+        return max(max(r["qdd"], r["wrench"]) for (c, i, _, g), r in results.items()
+                   if i == imp and g == reg and c == case)
+
+    stiff = WELD_IMPEDANCES[-1]
+    floor, scaled = worst(stiff, 1.0), worst(stiff, REG_SCALES[-1])
+    moving = worst(stiff, REG_SCALES[-1], "moving")
+    # At rest the disagreement must scale with MuJoCo's regularisation R: a hundredfold per step
+    # of its scale (then nothing else is left), and be within the tolerance at the smallest.
+    # Moving, a part that does not scale with R remains (reported; bounded by TOL_MOVING).
+    ratio = worst(stiff, REG_SCALES[-2]) / max(scaled, TINY)
+    ok = scaled <= TOL_CONTACT and 50.0 <= ratio <= 200.0 and moving <= TOL_MOVING
+    report.update(ok=ok, table=table, seconds=round(time.time() - t0, 2))
+    print(f"  {'PASS' if ok else 'FAIL'}: at d = {stiff} (MuJoCo's stiffest weld) the worst relative error is "
+          f"{floor:.2e}: MuJoCo's regularisation R = (1-d)/d * invweight; it falls {ratio:.0f}x when R falls 100x, "
+          f"to {scaled:.2e} at R x {REG_SCALES[-1]:g} (tolerance {TOL_CONTACT:.0e}); moving (qd in the null space "
+          f"of J_c) {moving:.2e} there (tolerance {TOL_MOVING:.0e}); the time constant has no effect at phi = 0, "
+          "J_c qd = 0")
+    if not ok:
+        report["errors"].append(f"contact dynamics: {scaled:.2e} at R x {REG_SCALES[-1]:g}, ratio {ratio:.0f}")
+    return report
+
+
+# --------------------------------------------------------------------------------------
 # Main
 # --------------------------------------------------------------------------------------
 
@@ -1031,6 +979,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--base", choices=sorted(BASE_CHAINS), help="override the catalogue's base for every robot")
     ap.add_argument("--json-report", help="write a detailed JSON report here")
+    ap.add_argument("--contact-states", type=int, default=20,
+                    help="random states of the contact-dynamics check (0: skip it)")
     args = ap.parse_args(argv)
     if args.states < 1:
         ap.error("--states must be >= 1")
@@ -1046,6 +996,11 @@ def main(argv=None):
     for robot in [r.strip() for r in args.robots.split(",") if r.strip()]:
         reports.append(check_robot(robot, args, cat, env))
         print()
+        if args.contact_states > 0:
+            contact = check_contact_dynamics(robot, args, env)
+            if contact is not None:
+                reports.append(contact)
+                print()
     ok = all(r["ok"] for r in reports)
     print("ALL PASS" if ok else "SOME CHECKS FAILED: " + ", ".join(r["robot"] for r in reports if not r["ok"]))
     if args.json_report:
