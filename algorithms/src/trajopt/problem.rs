@@ -67,17 +67,6 @@ fn placed_contact_kinematics<T: Real>(
     (phi, jc, w)
 }
 
-/// `phi(q)` from `data` that holds the forward kinematics of `q`.
-fn placed_pose_errors<T: Real>(model: &Model, data: &Data<T>, contacts: &[Contact]) -> DVector<T> {
-    let mut phi = DVector::zeros(contact_dim(contacts));
-    let mut row = 0;
-    for c in contacts {
-        c.pose_error_into(model, data, &mut phi.rows_mut(row, c.dim()));
-        row += c.dim();
-    }
-    phi
-}
-
 /// `d (J_c^T F) / dq` (`nv x nv`, scaled by `scale`) added to `out`, and `d (W_c F) / dq`
 /// (`n_w x nv`) into `cone`, for the contact wrenches `f` (stacked), at the kinematics of the
 /// last [`rnea_derivatives`] in `dd`; `w` is `W_c(q)` (block diagonal over the contacts).
