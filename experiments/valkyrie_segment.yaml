@@ -1,6 +1,6 @@
 # One Valkyrie segment NLP (issue 12's benchmark): the paper's Section 8.2 model and contacts
-# (valkyrie.yaml), from the balanced standing start toward a hand target 2 cm along the paper's
-# reach, 50 intervals of 0.01 s, both soles fixed, ending at rest.
+# (valkyrie.yaml), from the standing start q_init toward a hand target 2 cm along the paper's
+# reach, intervals of 0.01 s, both soles fixed, ending at rest.
 experiment: valkyrie_segment
 description: >
   Valkyrie (Lee, Bakolas, Sentis, Section 8.2): one contact-constrained segment of the left hand's
@@ -40,7 +40,7 @@ output:
   kind: frame_position
   frame: leftPalm
   axes: [x, y, z]
-start: balanced
+start: q_init
 stages:
   nlp:
     backend: interior_point
@@ -84,7 +84,7 @@ provenance:
     note: "The paper's output is the left hand's Cartesian position; leftPalm (the wrist-pitch child link's origin) is the hand frame of the URDF"
   start:
     source: chosen
-    note: "The statically balanced configuration at rest nearest to q_init (algorithms::trajopt::balanced_start): the wrench split of eq. 38 holds it"
+    note: "q_init at rest: its COM is over the support centre and the eq. 38 torques hold it (the start stage checks it); balanced_start's search (written for Draco's one contact) stalls here"
   stages.nlp.target_offset:
     source: derived
     note: "A quarter of the paper's reach (goal minus start = [0.0143, -0.0606, -0.0348] m), about 2 cm: one of its ~5 segments"
