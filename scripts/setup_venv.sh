@@ -19,6 +19,13 @@ venv="${CTBENCH_VENV:-$repo/.venv}"
 # headers that the C++ Pinocchio benchmark (scripts/pinocchio_bench) compiles against (pin's
 # own dependencies ship only the libraries and the boost/urdf_parser headers); the headers
 # version 3 is the one pin 4.1.0 was built with (PINOCCHIO_URDFDOM_HEADERS_MAJOR_VERSION=3).
+# casadi (with its IPOPT and MUMPS) and crocoddyl are the peer baselines of the harness's
+# `peers` stage (scripts/peers/, issue 15). crocoddyl 3.2.1 and libcrocoddyl 3.2.1 are built
+# against libpinocchio 4.1.0 but declare example-robot-data-loaders, which pins
+# example-robot-data 5.0.0; the peers load our URDFs and need neither, so the two are installed
+# without their declared dependencies (libpinocchio and cmeel-boost come with pin).
+nodeps="libcrocoddyl==3.2.1
+crocoddyl==3.2.1"
 requirements="mujoco==4.0.1
 pin==4.1.0
 example-robot-data==6.0.0
@@ -29,10 +36,13 @@ pyarrow==26.0.1
 pandas==3.1.2
 mcap==1.6.0
 matplotlib==3.11.2
-PyYAML==6.0.3"
+PyYAML==6.0.3
+casadi==3.8.2"
 
 stamp="$venv/.ctbench-requirements"
-if [[ -x "$venv/bin/python" && -f "$stamp" ]] && [[ "$(cat "$stamp")" == "$requirements" ]]; then
+wanted="$requirements
+$nodeps"
+if [[ -x "$venv/bin/python" && -f "$stamp" ]] && [[ "$(cat "$stamp")" == "$wanted" ]]; then
     echo "venv up to date: $venv" >&2
     echo "$venv/bin/python"
     exit 0
@@ -54,14 +64,16 @@ trap 'rm -f "$reqfile"' EXIT
 printf '%s\n' "$requirements" >"$reqfile"
 "$venv/bin/python" -m pip install --disable-pip-version-check --quiet --upgrade pip >&2
 "$venv/bin/python" -m pip install --disable-pip-version-check --quiet -r "$reqfile" >&2
+# shellcheck disable=SC2086
+"$venv/bin/python" -m pip install --disable-pip-version-check --quiet --no-deps $nodeps >&2
 # Smoke test before writing the stamp.
 # (example-robot-data 6 is data only: it has no Python module, so look for its files.)
 "$venv/bin/python" - >&2 <<'EOF'
 import os, sysconfig
-import mujoco, numpy, pinocchio, pyarrow, pandas, mcap, matplotlib, yaml
+import mujoco, numpy, pinocchio, pyarrow, pandas, mcap, matplotlib, yaml, casadi, crocoddyl
 erd = os.path.join(sysconfig.get_paths()["purelib"], "cmeel.prefix", "share", "example-robot-data")
 assert os.path.isdir(os.path.join(erd, "robots")), f"example-robot-data not found at {erd}"
 EOF
-printf '%s' "$requirements" >"$stamp"
+printf '%s' "$wanted" >"$stamp"
 echo "venv ready: $venv" >&2
 echo "$venv/bin/python"

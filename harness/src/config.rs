@@ -287,6 +287,9 @@ pub struct StagesConfig {
     /// Trajectory optimisation (Section 7).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nlp: Option<crate::stages::nlp::NlpStageConfig>,
+    /// Peer baselines on the nlp stage's problems (issue 15).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peers: Option<crate::stages::peers::PeersConfig>,
 }
 
 impl StagesConfig {
@@ -462,6 +465,14 @@ impl Experiment {
                     "stages.nlp.plan",
                     "the staged, single and compare plans need the pomdp stage's waypoints",
                 );
+            }
+        }
+        if let Some(peers) = &self.stages.peers {
+            if let Err((field, reason)) = peers.validate() {
+                return Err((format!("stages.peers.{field}"), reason));
+            }
+            if self.stages.nlp.is_none() {
+                return err("stages.peers", "the peers stage needs stages.nlp");
             }
         }
         if let Some(stage) = &self.stages.dynamics_benchmark {

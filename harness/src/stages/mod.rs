@@ -17,6 +17,7 @@ pub mod dynamics_benchmark;
 pub mod ellipsoid;
 pub mod model;
 pub mod nlp;
+pub mod peers;
 pub mod pomdp;
 pub mod reachability;
 pub mod srs;
@@ -136,6 +137,9 @@ pub fn pipeline(experiment: &Experiment) -> Vec<Box<dyn Stage>> {
     }
     if let Some(settings) = &s.nlp {
         stages.push(Box::new(nlp::NlpStage::new(settings.clone())));
+    }
+    if let Some(settings) = &s.peers {
+        stages.push(Box::new(peers::PeersStage::new(settings.clone())));
     }
     stages
 }

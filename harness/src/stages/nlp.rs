@@ -158,6 +158,20 @@ pub struct Trajectory {
     /// The segments' targets.
     pub targets: Vec<DVector<f64>>,
     pub joint_names: Vec<String>,
+    /// Every NLP of a `segment` or `single` plan as posed (start, target, settings), for the
+    /// `peers` stage, which solves the same problems with other tools.
+    pub posed: Vec<PosedNlp>,
+}
+
+/// One NLP as the stage posed it to `algorithms::trajopt::solve_segment`.
+#[derive(Clone, Debug)]
+pub struct PosedNlp {
+    pub plan: &'static str,
+    pub start: DVector<f64>,
+    pub target: DVector<f64>,
+    /// The settings of the call (`knots` the NLP's own number of intervals).
+    pub settings: TrajoptSettings,
+    pub backend: Backend,
 }
 
 pub struct NlpStage {
@@ -321,6 +335,7 @@ impl Stage for NlpStage {
             ))),
             Err(e) => Err(anyhow::Error::from(e)),
         };
+        let mut posed = Vec::new();
         let targets = match cfg.plan {
             Plan::Segment => {
                 let target = match (&cfg.target, &cfg.target_offset, &goal) {
@@ -343,6 +358,13 @@ impl Stage for NlpStage {
                 if let Some(rejected) = push("segment", r)? {
                     return Ok(rejected);
                 }
+                posed.push(PosedNlp {
+                    plan: "segment",
+                    start: x0.clone(),
+                    target: target.clone(),
+                    settings: s.clone(),
+                    backend: cfg.backend,
+                });
                 vec![target]
             }
             plan => {
@@ -360,6 +382,16 @@ impl Stage for NlpStage {
                     if let Some(rejected) = push("single", r)? {
                         return Ok(rejected);
                     }
+                    posed.push(PosedNlp {
+                        plan: "single",
+                        start: x0.clone(),
+                        target: goal,
+                        settings: TrajoptSettings {
+                            knots: n_total,
+                            ..s.clone()
+                        },
+                        backend: cfg.backend,
+                    });
                 }
                 targets
             }
@@ -427,7 +459,8 @@ impl Stage for NlpStage {
         // The table holds every plan; the recording and the figure show the first (the staged
         // one when both ran), with the targets it aimed at.
         let joint_names: Vec<String> = model.joints.iter().map(|j| j.name.clone()).collect();
-        write_table(ctx, &runs, &joint_names)?;
+        let tables: Vec<(&str, &MultiResult)> = runs.iter().map(|(p, r)| (*p, r)).collect();
+        write_table(ctx, &tables, &joint_names, "trajectory.parquet")?;
         let (plan, shown) = &runs[0];
         let shown_targets = if *plan == "single" {
             targets[targets.len() - 1..].to_vec()
@@ -445,16 +478,19 @@ impl Stage for NlpStage {
                 .collect(),
             targets: shown_targets,
             joint_names,
+            posed,
         });
         Ok(report)
     }
 }
 
-/// `trajectory.parquet`: one row per knot of every plan's segments.
-fn write_table(
+/// `trajectory.parquet` (or `file`, in the same schema): one row per knot of every plan's
+/// segments.
+pub fn write_table(
     ctx: &RunContext,
-    runs: &[(&'static str, MultiResult)],
+    runs: &[(&str, &MultiResult)],
     joint_names: &[String],
+    file: &str,
 ) -> Result<()> {
     let model = ctx.model.as_ref().context("no model")?;
     let knots = || {
@@ -520,7 +556,7 @@ fn write_table(
     for i in 0..ny {
         columns.push(float(format!("y.{i}"), &|s, k| s.outputs[k][i]));
     }
-    write_columns(columns, &ctx.run_dir.join("trajectory.parquet"))
+    write_columns(columns, &ctx.run_dir.join(file))
 }
 
 /// The recording's `/nlp/*` topics for one plan: a segment's last knot is the next one's first,

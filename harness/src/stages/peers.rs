@@ -1,0 +1,599 @@
+//! The `peers` stage (issue 15): the NLPs of the `nlp` stage solved again by other tools, side
+//! by side with ctbench, in the same run.
+//!
+//! For every NLP the `nlp` stage posed (`segment` and `single` plans: start, target, settings;
+//! `nlp::PosedNlp`), the stage writes `peers/problem.json` (the run's resolved problem: the
+//! robot's URDF, locked joints, joint order, limits and actuated joints, the contacts with their
+//! cones and planned poses, the output map, the obstacles, and per NLP the start state, target,
+//! `TrajoptSettings` and ctbench's initial guess `algorithms::trajopt::initial_guess`), then,
+//! `repeats` times in turn, solves each NLP with ctbench (`solve_segment`, the `nlp` stage's
+//! backend) and with each peer:
+//!
+//! - `casadi`: `scripts/peers/casadi_transcription.py`, the same NLP in CasADi (exact Hessian)
+//!   solved by IPOPT with ctbench's tolerances;
+//! - `crocoddyl`: `scripts/peers/crocoddyl_reach.py`, the same reach (robot, start, horizon,
+//!   `dt`, contact, limits, target) as Crocoddyl poses it: contact forward dynamics, a different
+//!   NLP (see the script), so its cost is its own and its feasibility is what counts.
+//!
+//! The Python interpreter is `python:` if set, else `$CTBENCH_PYTHON`, else the project venv
+//! (`<repo>/.venv/bin/python`, `scripts/setup_venv.sh`). Each peer writes its trajectory per
+//! knot (`q`, `qd`, `u`, `F`); the stage recomputes the outputs and runs the **same independent
+//! check** as the `nlp` stage (`algorithms::trajopt::verify`, same tolerances) on it.
+//!
+//! Counters, per solver `S` (`ctbench`, `casadi`, `crocoddyl`) and plan `P`: `S_P_converged`
+//! (the solver's own status **and** verify), `S_P_verified`, `S_P_iterations`, `S_P_cost`,
+//! `S_P_violation` (the solver's NLP violation), `S_P_check_max` (the largest excess of verify's
+//! hard residuals: dynamics defect, contact pose, CWC, limits, obstacle depth, end speed and
+//! hold residual with a rest end), the verify maxima `S_P_defect_max`, `S_P_phi_max`,
+//! `S_P_cone_max`, `S_P_limits_max`, `S_P_goal_error`, and for the CasADi peer `casadi_P_cost_gap`
+//! (`|J_casadi - J_ctbench| / max(1, |J_ctbench|)`). Metrics (median over the repeats):
+//! `S_P_seconds` (one solve; ctbench's includes its problem setup and start check, a few ms),
+//! `S_P_setup_seconds` (CasADi: building the expressions and the solver, paid once),
+//! `S_P_per_iteration_seconds`, and `S_P_over_ctbench` (solve time ratio). The peers'
+//! trajectories go to `peers_trajectory.parquet`, in the schema of `trajectory.parquet`, with
+//! `plan` = `S/P`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+
+use super::nlp::{self, Backend, PosedNlp};
+use super::{RunContext, Stage, StageReport};
+use crate::records::StageStatus;
+use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
+use algorithms::trajopt::{
+    initial_guess, solve_segment, verify, EndCondition, MultiResult, OutputMap, SegmentResult,
+    Verification, VerifyTolerances,
+};
+use algorithms::waypoints::Obstacle;
+use robots::contact::WrenchCone;
+
+/// A peer solver.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Peer {
+    /// CasADi + IPOPT on the same NLP.
+    Casadi,
+    /// Crocoddyl on the same reach.
+    Crocoddyl,
+}
+
+impl Peer {
+    pub fn name(self) -> &'static str {
+        match self {
+            Peer::Casadi => "casadi",
+            Peer::Crocoddyl => "crocoddyl",
+        }
+    }
+
+    fn script(self) -> &'static str {
+        match self {
+            Peer::Casadi => "casadi_transcription.py",
+            Peer::Crocoddyl => "crocoddyl_reach.py",
+        }
+    }
+}
+
+fn default_solvers() -> Vec<Peer> {
+    vec![Peer::Casadi, Peer::Crocoddyl]
+}
+
+fn default_repeats() -> usize {
+    3
+}
+
+/// `stages.peers`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PeersConfig {
+    /// The peers to run (default: both).
+    #[serde(default = "default_solvers")]
+    pub solvers: Vec<Peer>,
+    /// Solves per solver and NLP, interleaved (timings are medians).
+    #[serde(default = "default_repeats")]
+    pub repeats: usize,
+    /// The Python interpreter (default: `$CTBENCH_PYTHON`, else the project venv).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub python: Option<String>,
+}
+
+impl Default for PeersConfig {
+    fn default() -> Self {
+        Self {
+            solvers: default_solvers(),
+            repeats: default_repeats(),
+            python: None,
+        }
+    }
+}
+
+impl PeersConfig {
+    /// Checks the settings; returns `(field, reason)`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if self.solvers.is_empty() {
+            return Err(("solvers".into(), "expected at least one peer".into()));
+        }
+        if !(1..=100).contains(&self.repeats) {
+            return Err(("repeats".into(), "expected 1..=100".into()));
+        }
+        Ok(())
+    }
+}
+
+pub struct PeersStage {
+    settings: PeersConfig,
+}
+
+impl PeersStage {
+    pub fn new(settings: PeersConfig) -> Self {
+        Self { settings }
+    }
+}
+
+/// The repository root (the scripts and the default venv live there).
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("the harness crate lives in the workspace")
+        .to_path_buf()
+}
+
+fn python(config: &PeersConfig) -> PathBuf {
+    if let Some(p) = &config.python {
+        return PathBuf::from(p);
+    }
+    if let Ok(p) = std::env::var("CTBENCH_PYTHON") {
+        return PathBuf::from(p);
+    }
+    repo_root().join(".venv").join("bin").join("python")
+}
+
+fn vector(v: &DVector<f64>) -> Value {
+    json!(v.as_slice())
+}
+
+/// `peers/problem.json`: the resolved problem of every posed NLP.
+fn problem_json(
+    ctx: &RunContext,
+    output: &OutputMap,
+    obstacles: &[Obstacle],
+    posed: &[PosedNlp],
+) -> Result<Value> {
+    let model = ctx.model.as_ref().context("no model")?;
+    let source = model
+        .source
+        .as_ref()
+        .context("stages.peers: the model has no URDF file")?;
+    // A built-in robot's path is the robots crate's at compile time; a binary built elsewhere
+    // finds the same file in this repository.
+    let builtin = source
+        .file_name()
+        .map(|f| repo_root().join("robots").join("urdf").join(f));
+    let urdf = match builtin {
+        Some(b) if !source.exists() && b.exists() => b,
+        _ => source.clone(),
+    };
+    let contacts: Vec<Value> = ctx
+        .contacts
+        .iter()
+        .map(|c| {
+            let (cone, friction, half_length, half_width) = match c.cone {
+                WrenchCone::Planar {
+                    friction,
+                    half_length,
+                } => ("planar", friction, half_length, None),
+                WrenchCone::Rectangle {
+                    friction,
+                    half_length,
+                    half_width,
+                } => ("rectangle", friction, half_length, Some(half_width)),
+            };
+            let r = &c.target.rotation;
+            json!({
+                "frame": model.frames[c.frame].name,
+                "cone": cone,
+                "friction": friction,
+                "half_length": half_length,
+                "half_width": half_width,
+                "target_rotation": (0..3).map(|i| vec![r[(i, 0)], r[(i, 1)], r[(i, 2)]]).collect::<Vec<_>>(),
+                "target_translation": c.target.translation.as_slice(),
+            })
+        })
+        .collect();
+    let obstacles: Vec<Value> = obstacles
+        .iter()
+        .map(|o| match o {
+            Obstacle::Box { name, min, max } => {
+                json!({"shape": "box", "name": name, "min": min, "max": max})
+            }
+            Obstacle::Ball {
+                name,
+                centre,
+                radius,
+            } => json!({"shape": "ball", "name": name, "centre": centre, "radius": radius}),
+        })
+        .collect();
+    let problems: Vec<Value> = posed
+        .iter()
+        .map(|p| {
+            let guess = initial_guess(
+                model,
+                &ctx.contacts,
+                output,
+                &p.start,
+                &p.target,
+                &p.settings,
+            );
+            Ok(json!({
+                "plan": p.plan,
+                "x0": vector(&p.start),
+                "target": vector(&p.target),
+                "settings": serde_json::to_value(&p.settings)?,
+                "guess": guess,
+            }))
+        })
+        .collect::<Result<_>>()?;
+    let joints = &model.joints;
+    Ok(json!({
+        "robot": {
+            "urdf": urdf,
+            "base": model.base.name(),
+            "locked": ctx.experiment.robot.locked,
+            "joints": joints.iter().map(|j| &j.name).collect::<Vec<_>>(),
+            "actuated": model.actuated,
+            "lower": joints.iter().map(|j| j.lower).collect::<Vec<_>>(),
+            "upper": joints.iter().map(|j| j.upper).collect::<Vec<_>>(),
+            "velocity": joints.iter().map(|j| j.velocity_limit).collect::<Vec<_>>(),
+            "effort": joints.iter().map(|j| j.effort_limit).collect::<Vec<_>>(),
+            "gravity": model.gravity.as_slice(),
+        },
+        "contacts": contacts,
+        "output": {"frame": model.frames[output.frame].name, "axes": output.axes},
+        "obstacles": obstacles,
+        "problems": problems,
+    }))
+}
+
+/// What a peer reports (the JSON its script writes).
+#[derive(Clone, Debug, Deserialize)]
+struct PeerResult {
+    status: String,
+    converged: bool,
+    iterations: usize,
+    cost: f64,
+    constraint_violation: f64,
+    #[serde(default)]
+    setup_seconds: f64,
+    solve_seconds: Vec<f64>,
+    dt: f64,
+    knots: PeerKnots,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+struct PeerKnots {
+    q: Vec<Vec<f64>>,
+    qd: Vec<Vec<f64>>,
+    u: Vec<Vec<f64>>,
+    f: Vec<Vec<f64>>,
+}
+
+fn run_peer(
+    python: &Path,
+    peer: Peer,
+    problem: &Path,
+    plan: &str,
+    out: &Path,
+) -> Result<PeerResult> {
+    let script = repo_root()
+        .join("scripts")
+        .join("peers")
+        .join(peer.script());
+    let output = Command::new(python)
+        .arg(&script)
+        .arg(problem)
+        .args(["--plan", plan, "--out"])
+        .arg(out)
+        .output()
+        .with_context(|| {
+            format!(
+                "stages.peers: cannot run {} (set stages.peers.python or CTBENCH_PYTHON, or run \
+                 scripts/setup_venv.sh)",
+                python.display()
+            )
+        })?;
+    if !output.status.success() {
+        let err = String::from_utf8_lossy(&output.stderr);
+        let last = err.lines().last().unwrap_or("").trim();
+        bail!("{} failed on plan {plan}: {last}", peer.script());
+    }
+    let text =
+        std::fs::read_to_string(out).with_context(|| format!("reading {}", out.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", out.display()))
+}
+
+/// The peer's trajectory as one [`SegmentResult`] (outputs and velocity residual recomputed).
+fn segment_of(
+    model: &robots::Model,
+    contacts: &[robots::Contact],
+    output: &OutputMap,
+    r: &PeerResult,
+) -> Result<SegmentResult> {
+    let nv = model.nv();
+    let k = &r.knots;
+    if k.q.len() < 2 || k.qd.len() != k.q.len() || k.q.iter().chain(&k.qd).any(|v| v.len() != nv) {
+        bail!("a peer returned a trajectory of the wrong shape");
+    }
+    let col = |v: &Vec<f64>| DVector::from_column_slice(v);
+    let q: Vec<DVector<f64>> = k.q.iter().map(col).collect();
+    let mut data = robots::Data::new(model);
+    let mut residual: f64 = 0.0;
+    for (qk, qdk) in q.iter().zip(&k.qd) {
+        let t = robots::contact::contact_terms(model, &mut data, contacts, qk, &col(qdk));
+        residual = residual.max((&t.jacobian * col(qdk)).amax());
+    }
+    Ok(SegmentResult {
+        status: if r.converged {
+            NlpStatus::Converged
+        } else {
+            NlpStatus::Stalled
+        },
+        message: r.status.clone(),
+        iterations: r.iterations,
+        cost: r.cost,
+        constraint_violation: r.constraint_violation,
+        wall_time: std::time::Duration::from_secs_f64(median(&r.solve_seconds)),
+        dt: r.dt,
+        outputs: q.iter().map(|qk| output.value(model, qk)).collect(),
+        q,
+        qd: k.qd.iter().map(col).collect(),
+        u: k.u.iter().map(col).collect(),
+        f: k.f.iter().map(col).collect(),
+        velocity_residual: residual,
+        size: (0, 0),
+    })
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    match s.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => s[n / 2],
+        n => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+    }
+}
+
+/// A peer's last result and its solve and setup times over the repeats.
+type PeerRuns = (Peer, Option<PeerResult>, Vec<f64>, Vec<f64>);
+
+/// One solver's row for one plan.
+struct Row {
+    solver: &'static str,
+    plan: &'static str,
+    segment: SegmentResult,
+    solve_seconds: Vec<f64>,
+    setup_seconds: Vec<f64>,
+}
+
+fn check_max(v: &Verification, rest: bool) -> f64 {
+    let mut m = v
+        .dynamics_defect
+        .max(v.contact_error)
+        .max(v.cone_violation.max(0.0))
+        .max(v.limit_violation)
+        .max(v.obstacle_penetration);
+    if rest {
+        m = m.max(v.end_speed).max(v.hold_residual);
+    }
+    m
+}
+
+impl Stage for PeersStage {
+    fn name(&self) -> &'static str {
+        "peers"
+    }
+
+    fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
+        let model = ctx.model.as_ref().context("no model")?;
+        let traj = ctx
+            .trajectory
+            .as_ref()
+            .context("stages.peers needs the nlp stage")?;
+        if traj.posed.is_empty() {
+            bail!("stages.peers: the nlp stage posed no segment or single NLP (staged plans have no peer)");
+        }
+        let output = match &ctx.output {
+            Some(algorithms::srs::OutputMap::FramePosition { frame, axes }) => OutputMap {
+                frame: *frame,
+                axes: axes.clone(),
+            },
+            _ => bail!("stages.peers needs a frame_position output"),
+        };
+        let obstacles: Vec<Obstacle> = ctx
+            .experiment
+            .obstacles
+            .iter()
+            .map(|o| o.to_algorithms())
+            .collect();
+        let dir = ctx.run_dir.join("peers");
+        std::fs::create_dir_all(&dir)?;
+        let problem = dir.join("problem.json");
+        let posed = traj.posed.clone();
+        std::fs::write(
+            &problem,
+            serde_json::to_string_pretty(&problem_json(ctx, &output, &obstacles, &posed)?)?,
+        )?;
+        let py = python(&self.settings);
+        let mut rows: Vec<Row> = Vec::new();
+        for p in &posed {
+            let mut ours: Option<SegmentResult> = None;
+            let mut ours_t = Vec::new();
+            let mut theirs: Vec<PeerRuns> = self
+                .settings
+                .solvers
+                .iter()
+                .map(|&s| (s, None, Vec::new(), Vec::new()))
+                .collect();
+            for _ in 0..self.settings.repeats {
+                let mut solver: Box<dyn NlpSolver> = match p.backend {
+                    Backend::InteriorPoint => Box::new(InteriorPoint::new(p.settings.nlp.clone())?),
+                    #[cfg(feature = "ipopt")]
+                    Backend::Ipopt => {
+                        Box::new(algorithms::nlp::Ipopt::new(p.settings.nlp.clone())?)
+                    }
+                    #[cfg(not(feature = "ipopt"))]
+                    Backend::Ipopt => bail!("stages.nlp.backend: ipopt needs --features ipopt"),
+                };
+                let t0 = Instant::now();
+                let seg = solve_segment(
+                    model,
+                    &ctx.contacts,
+                    &output,
+                    &obstacles,
+                    &p.start,
+                    &p.target,
+                    &p.settings,
+                    solver.as_mut(),
+                )?;
+                ours_t.push(t0.elapsed().as_secs_f64());
+                ours = Some(seg);
+                for (peer, last, solve, setup) in theirs.iter_mut() {
+                    let out = dir.join(format!("{}_{}.json", peer.name(), p.plan));
+                    let r = run_peer(&py, *peer, &problem, p.plan, &out)?;
+                    solve.extend(&r.solve_seconds);
+                    setup.push(r.setup_seconds);
+                    *last = Some(r);
+                }
+            }
+            rows.push(Row {
+                solver: "ctbench",
+                plan: p.plan,
+                segment: ours.expect("repeats >= 1"),
+                solve_seconds: ours_t,
+                setup_seconds: Vec::new(),
+            });
+            for (peer, last, solve, setup) in theirs {
+                let r = last.expect("repeats >= 1");
+                rows.push(Row {
+                    solver: peer.name(),
+                    plan: p.plan,
+                    segment: segment_of(model, &ctx.contacts, &output, &r)?,
+                    solve_seconds: solve,
+                    setup_seconds: setup,
+                });
+            }
+        }
+        let mut report = StageReport::ok();
+        let mut failures = Vec::new();
+        let ctbench_time = |plan: &str, rows: &[Row]| {
+            rows.iter()
+                .find(|r| r.solver == "ctbench" && r.plan == plan)
+                .map(|r| median(&r.solve_seconds))
+        };
+        let ctbench_cost = |plan: &str, rows: &[Row]| {
+            rows.iter()
+                .find(|r| r.solver == "ctbench" && r.plan == plan)
+                .map(|r| r.segment.cost)
+        };
+        for row in &rows {
+            let p = posed.iter().find(|p| p.plan == row.plan).expect("posed");
+            let rest = p.settings.end == EndCondition::Rest;
+            let tol = VerifyTolerances {
+                goal: p.settings.terminal_tolerance.unwrap_or(nlp::GOAL_TOLERANCE) + 1e-8,
+                require_rest: rest,
+                ..VerifyTolerances::default()
+            };
+            let v = verify(
+                model,
+                &ctx.contacts,
+                &output,
+                std::slice::from_ref(&row.segment),
+                &obstacles,
+                Some(&p.target),
+                &tol,
+            );
+            let key = |k: &str| format!("{}_{}_{k}", row.solver, row.plan);
+            let solved = row.segment.status == NlpStatus::Converged;
+            if row.solver != "crocoddyl" && !(solved && v.passed()) {
+                failures.push(format!(
+                    "{}/{}: {} ({})",
+                    row.solver,
+                    row.plan,
+                    row.segment.message,
+                    v.failures.join(", ")
+                ));
+            }
+            let s = &row.segment;
+            report = report
+                .counter(&key("converged"), f64::from(u8::from(solved && v.passed())))
+                .counter(&key("solver_converged"), f64::from(u8::from(solved)))
+                .counter(&key("verified"), f64::from(u8::from(v.passed())))
+                .counter(&key("iterations"), s.iterations as f64)
+                .counter(&key("cost"), s.cost)
+                .counter(&key("violation"), s.constraint_violation)
+                .counter(&key("check_max"), check_max(&v, rest))
+                .counter(&key("defect_max"), v.dynamics_defect)
+                .counter(&key("phi_max"), v.contact_error)
+                .counter(&key("cone_max"), v.cone_violation)
+                .counter(&key("limits_max"), v.limit_violation)
+                .counter(&key("end_speed"), v.end_speed)
+                .counter(&key("goal_error"), v.goal_error.unwrap_or(f64::NAN));
+            if row.solver == "casadi" {
+                if let Some(c) = ctbench_cost(row.plan, &rows) {
+                    report =
+                        report.counter(&key("cost_gap"), (s.cost - c).abs() / c.abs().max(1.0));
+                }
+            }
+            let t = median(&row.solve_seconds);
+            report.metrics.insert(key("seconds"), t);
+            report.metrics.insert(
+                key("per_iteration_seconds"),
+                t / (s.iterations.max(1) as f64),
+            );
+            if !row.setup_seconds.is_empty() {
+                report
+                    .metrics
+                    .insert(key("setup_seconds"), median(&row.setup_seconds));
+            }
+            if row.solver != "ctbench" {
+                if let Some(c) = ctbench_time(row.plan, &rows) {
+                    report.metrics.insert(key("over_ctbench"), t / c.max(1e-12));
+                }
+            }
+        }
+        let joint_names: Vec<String> = model.joints.iter().map(|j| j.name.clone()).collect();
+        let peer_runs: Vec<(String, MultiResult)> = rows
+            .iter()
+            .filter(|r| r.solver != "ctbench")
+            .map(|r| {
+                (
+                    format!("{}/{}", r.solver, r.plan),
+                    MultiResult {
+                        converged: r.segment.status == NlpStatus::Converged,
+                        total_time: r.segment.wall_time,
+                        total_iterations: r.segment.iterations,
+                        total_cost: r.segment.cost,
+                        segments: vec![r.segment.clone()],
+                    },
+                )
+            })
+            .collect();
+        if !peer_runs.is_empty() {
+            let tables: Vec<(&str, &MultiResult)> =
+                peer_runs.iter().map(|(p, r)| (p.as_str(), r)).collect();
+            nlp::write_table(ctx, &tables, &joint_names, "peers_trajectory.parquet")?;
+        }
+        if !failures.is_empty() {
+            let mut failed = StageReport::failed(StageStatus::SolverFailure, failures.join("; "));
+            failed.counters = report.counters;
+            failed.metrics = report.metrics;
+            return Ok(failed);
+        }
+        Ok(report)
+    }
+}

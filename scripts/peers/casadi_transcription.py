@@ -1,0 +1,376 @@
+#!/usr/bin/env python3
+"""Peer baseline (issue 15): ctbench's trajectory NLP written in CasADi and solved by IPOPT.
+
+The NLP is the one of `algorithms::trajopt` (algorithms/src/trajopt/problem.rs, the direct
+transcription of the paper's eq. 36), variable for variable and row for row, so that the two
+optima can be compared to 1e-6 in cost:
+
+- decision vector, knot `k < N`: `[q_k, qd_k, u_k, F_k]`; knot `N`: `[q_N, qd_N]` and, when
+  the segment ends at rest, `[u_N, F_N]` (the same layout, so ctbench's initial guess is used
+  as is);
+- per interval `k = 0..N-1`: the position defect `q_{k+1} - q_k - dt qd_{k+1} = 0`; the
+  impulse-form dynamics defect `dt (rnea(q_k, qd_k, (qd_{k+1} - qd_k)/dt) - S^T u_k -
+  J_c(q_k)^T F_k) = 0` (semi-implicit Euler, eq. 3); the CWC `W_c(q_k) F_k <= 0` (eq. 6, eq. 37);
+  then the knot rows of `k + 1`: `phi(q_{k+1}) = 0` and one smooth obstacle row per obstacle,
+  `g_o(f_y(q_{k+1})) >= 0` (algorithms/src/trajopt/obstacles.rs), except on the last interval of
+  a rest end (there `q_N = q_{N-1}` through the defect, so they would repeat);
+- the terminal rows: `J_c(q_N) qd_N = 0` (free end with `contact.terminal_velocity`); with the
+  rest end the static equilibrium `S^T u_N + J_c(q_N)^T F_N - g(q_N) = 0` and `W_c(q_N) F_N <= 0`;
+  the terminal output box `|f_y(q_N) - y^f|_inf <= tol`;
+- bounds: joint position and velocity limits at every knot, torque limits on every `u_k`, the
+  start `x_0` fixed, `qd_N = 0` with the rest end;
+- cost (eqs. 34-35): `sum_{k=0}^{N} (y^f - f_y(q_k))^T Q_y (.) + sum F^T Q_c F` (`F_0..F_N` with
+  the rest end, `F_0..F_{N-1}` and `F_{N-1}` once more with the free end) `+ sum_{k<N} (x_0 -
+  x_k)^T Q_x (.) + qd_N^T Q_v qd_N`.
+
+The dynamics and kinematics are CasADi `SX` expressions generated from the URDF through the
+Pinocchio model tree (`pinocchio_casadi.py`: the pinned `pin` wheel has no `pinocchio.casadi`),
+checked against Pinocchio's numbers at every run (`model_check_error`). IPOPT (the one CasADi
+ships, with MUMPS) gets the exact Hessian of the Lagrangian from CasADi and ctbench's options:
+`tol`, `constr_viol_tol`, `max_iter`, `hessian_approximation`.
+
+Usage (the harness's `peers` stage calls it):
+
+    python casadi_transcription.py PROBLEM.json --plan segment --out RESULT.json [--repeats R]
+
+PROBLEM.json is written by the stage from the run's resolved problem (robot, contacts, output,
+obstacles, start state, target, settings, initial guess). RESULT.json holds the status,
+iterations, cost, constraint violation, the one-time setup time (expressions and solver) apart
+from each solve's time, and the trajectory per knot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from pinocchio_casadi import CasadiModel, check_against_pinocchio  # noqa: E402
+
+DELTA = 1e-12  # the obstacle rows' smoothing constant (obstacles.rs)
+
+
+def load_model(robot: dict) -> pin.Model:
+    """The Pinocchio model of the robot, in ctbench's joint order (checked)."""
+    if robot.get("base", "none") != "none":
+        raise SystemExit(
+            f"casadi peer: base '{robot['base']}' is not supported (only URDFs that hold their own "
+            "virtual joints, base: none, as the one-leg Draco)"
+        )
+    model = pin.buildModelFromUrdf(robot["urdf"])
+    locked = robot.get("locked", {})
+    if locked:
+        qref = pin.neutral(model)
+        ids = []
+        for name, value in locked.items():
+            jid = model.getJointId(name)
+            qref[model.joints[jid].idx_q] = value
+            ids.append(jid)
+        model = pin.buildReducedModel(model, ids, qref)
+    names = [model.names[i] for i in range(1, model.njoints)]
+    if names != robot["joints"]:
+        raise SystemExit(f"casadi peer: joint order {names} differs from ctbench's {robot['joints']}")
+    return model
+
+
+def weight(w, n: int) -> np.ndarray:
+    return np.full(n, float(w)) if np.isscalar(w) else np.asarray(w, dtype=float)
+
+
+def cone_local(c: dict) -> np.ndarray:
+    """The cone in the contact frame (robots/src/contact.rs, `WrenchCone::local_matrix`)."""
+    if c["cone"] != "planar":
+        raise SystemExit(f"casadi peer: cone '{c['cone']}' is not supported yet (planar only)")
+    mu, d = c["friction"], c["half_length"]
+    return np.array([[1.0, -mu, 0.0], [-1.0, -mu, 0.0], [0.0, -d, 1.0], [0.0, -d, -1.0]])
+
+
+class Transcription:
+    """The expressions of one plan's NLP."""
+
+    def __init__(self, cm: CasadiModel, prob: dict, plan: dict):
+        self.cm = cm
+        model = cm.model
+        robot = prob["robot"]
+        s = plan["settings"]
+        self.nv = nv = cm.nv
+        self.actuated = robot["actuated"]
+        self.nu = nu = len(self.actuated)
+        self.contacts = prob["contacts"]
+        self.nc = nc = 3 * len(self.contacts)
+        self.frames = [model.getFrameId(c["frame"]) for c in self.contacts]
+        self.cones = [cone_local(c) for c in self.contacts]
+        self.nw = sum(w.shape[0] for w in self.cones)
+        out = prob["output"]
+        self.out_frame = model.getFrameId(out["frame"])
+        self.axes = out["axes"]
+        self.ny = ny = len(self.axes)
+        self.n = n = s["knots"]
+        self.dt = s["dt"]
+        self.rest = s["end"] == "rest"
+        self.terminal_velocity = s["contact"]["terminal_velocity"] and not self.rest
+        self.terminal_tolerance = s.get("terminal_tolerance")
+        self.x0 = np.asarray(plan["x0"], dtype=float)
+        self.target = np.asarray(plan["target"], dtype=float)
+        self.qy = weight(s["q_y"], ny)
+        self.qc = weight(s["q_c"], nc)
+        self.qx = weight(s["q_x"], 2 * nv)
+        self.qv = weight(s["q_v"], nv)
+        self.obstacles = smooth_obstacles(prob["obstacles"], s["obstacles"], ny)
+        self.stride = 2 * nv + nu + nc
+        self.nvar = n * self.stride + 2 * nv + (nu + nc if self.rest else 0)
+        self.robot = robot
+
+    # Index helpers (problem.rs, `Layout`).
+    def q(self, k):
+        return k * self.stride
+
+    def qd(self, k):
+        return k * self.stride + self.nv
+
+    def u(self, k):
+        return k * self.stride + 2 * self.nv
+
+    def f(self, k):
+        return k * self.stride + 2 * self.nv + self.nu
+
+    def contact_terms(self, q):
+        """phi(q), J_c(q), W_c(q) (robots/src/contact.rs; planar contacts: rows x, z, pitch)."""
+        cm = self.cm
+        phis, jacs, cones = [], [], []
+        for c, fid, local in zip(self.contacts, self.frames, self.cones):
+            R, p = cm.frame_placement(q, fid)
+            Rd = ca.DM(np.asarray(c["target_rotation"]))
+            pd = ca.DM(np.asarray(c["target_translation"]))
+            r = R @ Rd.T
+            phis += [p[0] - pd[0], p[2] - pd[2], ca.atan2(r[0, 2], r[0, 0])]
+            jac = cm.frame_jacobian_world(q, fid)
+            jacs.append(jac[[0, 2, 4], :])
+            rt = R.T
+            to_local = ca.vertcat(
+                ca.horzcat(rt[0, 0], rt[0, 2], 0),
+                ca.horzcat(rt[2, 0], rt[2, 2], 0),
+                ca.horzcat(0, 0, 1),
+            )
+            cones.append(ca.DM(local) @ to_local)
+        return ca.vertcat(*phis), ca.vertcat(*jacs), ca.diagcat(*cones)
+
+    def output(self, q):
+        _, p = self.cm.frame_placement(q, self.out_frame)
+        return ca.vertcat(*[p[a] for a in self.axes])
+
+    def actuation(self, u):
+        tau = [ca.SX(0)] * self.nv
+        for a, j in enumerate(self.actuated):
+            tau[j] = u[a]
+        return ca.vertcat(*tau)
+
+    def knot_rows(self, q):
+        phi, _, _ = self.contact_terms(q)
+        y = self.output(q)
+        return ca.vertcat(phi, *[o(y) for o in self.obstacles])
+
+    def build(self):
+        """(w, cost, g, lbg, ubg, lbw, ubw) in SX."""
+        nv, nu, nc, n, dt = self.nv, self.nu, self.nc, self.n, self.dt
+        w = ca.SX.sym("w", self.nvar)
+        # One SX function per kind of row, called on every knot (expanded into the graph).
+        qs, qds, us, fs, qd1 = (ca.SX.sym(s, d) for s, d in
+                                (("q", nv), ("qd", nv), ("u", nu), ("f", nc), ("qd1", nv)))
+        phi, jc, wc = self.contact_terms(qs)
+        rnea = self.cm.rnea(qs, qds, (qd1 - qds) / dt)
+        defect = dt * (rnea - self.actuation(us) - jc.T @ fs)
+        interval = ca.Function("interval", [qs, qds, us, fs, qd1], [defect, wc @ fs])
+        knot = ca.Function("knot", [qs], [self.knot_rows(qs)])
+        outf = ca.Function("output", [qs], [self.output(qs)])
+        grav = self.cm.rnea(qs, ca.SX.zeros(nv), ca.SX.zeros(nv))
+        rest_rows = ca.Function(
+            "rest", [qs, us, fs], [self.actuation(us) + jc.T @ fs - grav, wc @ fs]
+        )
+        tvel = ca.Function("tvel", [qs, qds], [jc @ qds])
+        no = len(self.obstacles)
+
+        g, lbg, ubg = [], [], []
+
+        def rows(expr, lo, hi):
+            g.append(expr)
+            m = expr.shape[0]
+            lbg.extend([lo] * m if np.isscalar(lo) else lo)
+            ubg.extend([hi] * m if np.isscalar(hi) else hi)
+
+        seg = lambda a, m: w[a:a + m]  # noqa: E731
+        for k in range(n):
+            qk, qdk = seg(self.q(k), nv), seg(self.qd(k), nv)
+            q1, qd1k = seg(self.q(k + 1), nv), seg(self.qd(k + 1), nv)
+            rows(q1 - qk - dt * qd1k, 0.0, 0.0)
+            d, c = interval(qk, qdk, seg(self.u(k), nu), seg(self.f(k), nc), qd1k)
+            rows(d, 0.0, 0.0)
+            rows(c, -np.inf, 0.0)
+            if not (self.rest and k + 1 == n):
+                rows(knot(q1), [0.0] * nc + [0.0] * no, [0.0] * nc + [np.inf] * no)
+        qn, qdn = seg(self.q(n), nv), seg(self.qd(n), nv)
+        if self.terminal_velocity:
+            rows(tvel(qn, qdn), 0.0, 0.0)
+        if self.rest:
+            e, c = rest_rows(qn, seg(self.u(n), nu), seg(self.f(n), nc))
+            rows(e, 0.0, 0.0)
+            rows(c, -np.inf, 0.0)
+        if self.terminal_tolerance is not None:
+            tol = self.terminal_tolerance
+            rows(outf(qn) - self.target, -tol, tol)
+
+        cost = 0
+        for k in range(n + 1):
+            e = self.target - outf(seg(self.q(k), nv))
+            cost += ca.dot(self.qy * e, e)
+            fk = k if (k < n or self.rest) else n - 1
+            fv = seg(self.f(fk), nc)
+            cost += ca.dot(self.qc * fv, fv)
+            if k == n:
+                v = seg(self.qd(k), nv)
+                cost += ca.dot(self.qv * v, v)
+            if k < n:
+                ex = self.x0 - w[self.q(k):self.q(k) + 2 * nv]
+                cost += ca.dot(self.qx * ex, ex)
+
+        lbw, ubw = np.zeros(self.nvar), np.zeros(self.nvar)
+        r = self.robot
+        for k in range(n + 1):
+            lbw[self.q(k):self.q(k) + nv] = r["lower"]
+            ubw[self.q(k):self.q(k) + nv] = r["upper"]
+            lbw[self.qd(k):self.qd(k) + nv] = -np.asarray(r["velocity"])
+            ubw[self.qd(k):self.qd(k) + nv] = r["velocity"]
+            if k < n or self.rest:
+                eff = np.asarray([r["effort"][j] for j in self.actuated])
+                lbw[self.u(k):self.u(k) + nu] = -eff
+                ubw[self.u(k):self.u(k) + nu] = eff
+                lbw[self.f(k):self.f(k) + nc] = -np.inf
+                ubw[self.f(k):self.f(k) + nc] = np.inf
+        lbw[:2 * nv] = self.x0
+        ubw[:2 * nv] = self.x0
+        if self.rest:
+            lbw[self.qd(n):self.qd(n) + nv] = 0.0
+            ubw[self.qd(n):self.qd(n) + nv] = 0.0
+        return w, cost, ca.vertcat(*g), np.asarray(lbg), np.asarray(ubg), lbw, ubw
+
+    def knots(self, x: np.ndarray) -> dict:
+        nv, nu, nc, n = self.nv, self.nu, self.nc, self.n
+        out = {"q": [], "qd": [], "u": [], "f": []}
+        for k in range(n + 1):
+            out["q"].append(x[self.q(k):self.q(k) + nv].tolist())
+            out["qd"].append(x[self.qd(k):self.qd(k) + nv].tolist())
+            if k < n or self.rest:
+                out["u"].append(x[self.u(k):self.u(k) + nu].tolist())
+                out["f"].append(x[self.f(k):self.f(k) + nc].tolist())
+        return out
+
+
+def smooth_obstacles(obstacles: list, rule: dict, ny: int) -> list:
+    """The rows g(y) = (sum z_i^p + delta)^(1/p) - (1 + delta)^(1/p) of obstacles.rs."""
+    if not rule["enabled"]:
+        return []
+    rows = []
+    for o in obstacles:
+        if o["shape"] == "box":
+            lo, hi = np.asarray(o["min"]), np.asarray(o["max"])
+            if lo.size != ny:
+                raise SystemExit(f"casadi peer: obstacle {o['name']} has dimension {lo.size}, output {ny}")
+            p = int(rule["exponent"])
+            centre = 0.5 * (lo + hi)
+            axes = (0.5 * (hi - lo) + rule["margin"]) * lo.size ** (1.0 / p)
+        else:
+            centre = np.asarray(o["centre"])
+            axes = np.full(centre.size, o["radius"] + rule["margin"])
+            p = 2
+
+        def row(y, centre=centre, axes=axes, p=p):
+            s = DELTA
+            for i in range(len(centre)):
+                s = s + ((y[i] - centre[i]) / axes[i]) ** p
+            return s ** (1.0 / p) - (1.0 + DELTA) ** (1.0 / p)
+
+        rows.append(row)
+    return rows
+
+
+def violation(g, lbg, ubg, x, lbw, ubw) -> float:
+    """The max-norm violation of the rows and bounds."""
+    v = np.concatenate([lbg - g, g - ubg, lbw - x, x - ubw, [0.0]])
+    return float(np.max(v[np.isfinite(v)]))
+
+
+def solve(prob: dict, plan_name: str, repeats: int) -> dict:
+    plan = next((p for p in prob["problems"] if p["plan"] == plan_name), None)
+    if plan is None:
+        raise SystemExit(f"casadi peer: no plan '{plan_name}' in the problem file")
+    t0 = time.perf_counter()
+    model = load_model(prob["robot"])
+    cm = CasadiModel(model)
+    tr = Transcription(cm, prob, plan)
+    w, cost, g, lbg, ubg, lbw, ubw = tr.build()
+    nlp = plan["settings"]["nlp"]
+    hessian = {"exact": "exact", "limited_memory": "limited-memory"}[nlp["hessian"]]
+    opts = {
+        "ipopt.tol": nlp["tolerance"],
+        "ipopt.constr_viol_tol": nlp["constraint_violation_tolerance"],
+        "ipopt.max_iter": int(nlp["max_iterations"]),
+        "ipopt.hessian_approximation": hessian,
+        "ipopt.print_level": int(nlp.get("print_level", 0)),
+        "ipopt.sb": "yes",
+        "print_time": False,
+    }
+    if hessian == "limited-memory":
+        opts["ipopt.limited_memory_max_history"] = int(nlp["lbfgs_memory"])
+    solver = ca.nlpsol("peer", "ipopt", {"x": w, "f": cost, "g": g}, opts)
+    setup = time.perf_counter() - t0
+    guess = np.asarray(plan["guess"], dtype=float)
+    times = []
+    for _ in range(repeats):
+        t1 = time.perf_counter()
+        sol = solver(x0=guess, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+        times.append(time.perf_counter() - t1)
+    stats = solver.stats()
+    x = np.asarray(sol["x"]).ravel()
+    gv = np.asarray(sol["g"]).ravel()
+    check = check_against_pinocchio(cm, tr.frames + [tr.out_frame])
+    if check > 1e-9:
+        raise SystemExit(f"casadi peer: the CasADi model differs from Pinocchio by {check:.3e}")
+    return {
+        "solver": "casadi_ipopt",
+        "plan": plan_name,
+        "versions": {"casadi": ca.__version__, "pinocchio": pin.__version__},
+        "status": stats["return_status"],
+        "converged": bool(stats["success"]),
+        "iterations": int(stats["iter_count"]),
+        "cost": float(sol["f"]),
+        "constraint_violation": violation(gv, lbg, ubg, x, lbw, ubw),
+        "setup_seconds": setup,
+        "solve_seconds": times,
+        "size": [int(tr.nvar), int(g.shape[0])],
+        "model_check_error": check,
+        "dt": tr.dt,
+        "knots": tr.knots(x),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("problem", type=Path)
+    ap.add_argument("--plan", default="segment")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--repeats", type=int, default=1)
+    a = ap.parse_args()
+    prob = json.loads(a.problem.read_text())
+    result = solve(prob, a.plan, max(1, a.repeats))
+    a.out.write_text(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
