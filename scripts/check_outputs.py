@@ -5,6 +5,10 @@
   (harness/src/records.rs) are present with their types, and the rows match the run records.
 - Every `trajectory.parquet` (nlp stage) has its columns and, when the stage succeeded, even
   time steps and position defects `q_{k+1} - q_k - dt qd_{k+1}` below 1e-6, recomputed here.
+- Every run with a `peers` stage (issue 15) has, per plan, the ctbench and CasADi rows
+  converged and verified, their costs within 1e-6 (relative), a row for every other peer of its
+  configuration, and a `peers_trajectory.parquet` with the columns of its `trajectory.parquet`
+  and the position defects of every peer's trajectory below 1e-6 (timings are not checked).
 - Every `recording.mcap` opens with the `mcap` package: the JSON messages decode, the
   Foxglove point clouds have consistent sizes, the resolved configuration is attached and the
   git revision is in the metadata.
@@ -89,6 +93,52 @@ def check_trajectory(path, failures):
     return len(frame)
 
 
+def check_peers(run_dir, failures):
+    """The peers stage of one run: presence and convergence of its rows, not timing."""
+    import yaml
+
+    record = json.loads((run_dir / "record.json").read_text())
+    stage = next((s for s in record["stages"] if s["stage"] == "peers"), None)
+    if stage is None:
+        return 0
+    resolved = yaml.safe_load((run_dir / "resolved.yaml").read_text())
+    solvers = resolved["stages"]["peers"].get("solvers", ["casadi", "crocoddyl"])
+    c = stage["counters"]
+    plans = sorted(k[len("ctbench_"):-len("_converged")] for k in c
+                   if k.startswith("ctbench_") and k.endswith("_converged") and "solver" not in k)
+    if not plans:
+        failures.append(f"{run_dir}: peers stage without rows ({stage['status']}: {stage.get('message')})")
+        return 0
+    for plan in plans:
+        for solver in ["ctbench"] + solvers:
+            if f"{solver}_{plan}_cost" not in c:
+                failures.append(f"{run_dir}: peers: no {solver} row for plan {plan}")
+        for solver in ("ctbench", "casadi"):
+            if solver in ["ctbench"] + solvers and c.get(f"{solver}_{plan}_converged") != 1.0:
+                failures.append(f"{run_dir}: peers: {solver}/{plan} did not converge and verify")
+        gap = c.get(f"casadi_{plan}_cost_gap")
+        if "casadi" in solvers and not (gap is not None and gap <= 1e-6):
+            failures.append(f"{run_dir}: peers: casadi/{plan} cost gap {gap} above 1e-6")
+    table = run_dir / "peers_trajectory.parquet"
+    if not table.exists():
+        failures.append(f"{run_dir}: peers_trajectory.parquet missing")
+        return 0
+    frame = pd.read_parquet(table)
+    ours = pd.read_parquet(run_dir / "trajectory.parquet")
+    if list(frame.columns) != list(ours.columns):
+        failures.append(f"{table}: columns differ from trajectory.parquet")
+    qs = [col for col in frame.columns if col.startswith("q.")]
+    for (plan, seg), rows in frame.groupby(["plan", "segment"]):
+        rows = rows.sort_values("knot")
+        dt = rows["t"].diff().dropna().to_numpy()
+        for q in qs:
+            qv, qdv = rows[q].to_numpy(), rows[f"qd.{q[2:]}"].to_numpy()
+            defect = abs(qv[1:] - qv[:-1] - dt * qdv[1:]).max()
+            if defect > 1e-6:
+                failures.append(f"{table}: {plan} segment {seg}: {q} position defect {defect:.2e}")
+    return len(plans)
+
+
 def check_mcap(path, failures):
     messages = 0
     with open(path, "rb") as f:
@@ -127,12 +177,13 @@ def main():
     trajectories = sorted(out.rglob("trajectory.parquet"))
     knots = sum(check_trajectory(p, failures) for p in trajectories)
     recordings = sorted(out.rglob("recording.mcap"))
+    peer_rows = sum(check_peers(p.parent, failures) for p in sorted(out.rglob("record.json")))
     if not tables or not recordings:
         failures.append(f"{out}: expected Parquet tables and MCAP recordings")
     rows = sum(check_parquet(p, failures) for p in tables)
     messages = sum(check_mcap(p, failures) for p in recordings)
     print(f"check_outputs: {len(tables)} Parquet tables ({rows} rows), {len(trajectories)} trajectories "
-          f"({knots} knots), {len(recordings)} MCAP files ({messages} messages)")
+          f"({knots} knots), {len(recordings)} MCAP files ({messages} messages), {peer_rows} peer problems")
     for f in failures:
         print("FAIL", f)
     return 1 if failures else 0

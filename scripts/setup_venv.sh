@@ -19,13 +19,11 @@ venv="${CTBENCH_VENV:-$repo/.venv}"
 # headers that the C++ Pinocchio benchmark (scripts/pinocchio_bench) compiles against (pin's
 # own dependencies ship only the libraries and the boost/urdf_parser headers); the headers
 # version 3 is the one pin 4.1.0 was built with (PINOCCHIO_URDFDOM_HEADERS_MAJOR_VERSION=3).
-# casadi (with its IPOPT and MUMPS) and crocoddyl are the peer baselines of the harness's
-# `peers` stage (scripts/peers/, issue 15). crocoddyl 3.2.1 and libcrocoddyl 3.2.1 are built
-# against libpinocchio 4.1.0 but declare example-robot-data-loaders, which pins
-# example-robot-data 5.0.0; the peers load our URDFs and need neither, so the two are installed
-# without their declared dependencies (libpinocchio and cmeel-boost come with pin).
-nodeps="libcrocoddyl==3.2.1
-crocoddyl==3.2.1"
+# casadi (with its IPOPT and MUMPS) is the CasADi peer of the harness's `peers` stage
+# (scripts/peers/, issue 15). The Crocoddyl peer gets a venv of its own (below): the
+# crocoddyl 3.2.1 wheels are built against pin 4.0.0, and with pin 4.1.0 its contact dynamics
+# crash (measured: a segfault in DifferentialActionModelContactFwdDynamics.calc, an ABI
+# mismatch of the inlined Pinocchio data structures); it also pins example-robot-data 5.0.0.
 requirements="mujoco==4.0.1
 pin==4.1.0
 example-robot-data==6.0.0
@@ -39,9 +37,25 @@ matplotlib==3.11.2
 PyYAML==6.0.3
 casadi==3.8.2"
 
+# The Crocoddyl peer's venv (see above), beside the main one: $CTBENCH_CROCODDYL_VENV, default
+# <venv>-crocoddyl.
+croc_venv="${CTBENCH_CROCODDYL_VENV:-$venv-crocoddyl}"
+croc_requirements="pin==4.0.0
+crocoddyl==3.2.1
+numpy"
+croc_stamp="$croc_venv/.ctbench-requirements"
+if ! [[ -x "$croc_venv/bin/python" && -f "$croc_stamp" && "$(cat "$croc_stamp")" == "$croc_requirements" ]]; then
+    echo "creating the crocoddyl venv at $croc_venv" >&2
+    rm -rf "$croc_venv"
+    "${PYTHON:-python3}" -m venv "$croc_venv"
+    # shellcheck disable=SC2086
+    "$croc_venv/bin/python" -m pip install --disable-pip-version-check --quiet $croc_requirements >&2
+    "$croc_venv/bin/python" -c "import crocoddyl, pinocchio" >&2
+    printf '%s' "$croc_requirements" >"$croc_stamp"
+fi
+
 stamp="$venv/.ctbench-requirements"
-wanted="$requirements
-$nodeps"
+wanted="$requirements"
 if [[ -x "$venv/bin/python" && -f "$stamp" ]] && [[ "$(cat "$stamp")" == "$wanted" ]]; then
     echo "venv up to date: $venv" >&2
     echo "$venv/bin/python"
@@ -64,13 +78,11 @@ trap 'rm -f "$reqfile"' EXIT
 printf '%s\n' "$requirements" >"$reqfile"
 "$venv/bin/python" -m pip install --disable-pip-version-check --quiet --upgrade pip >&2
 "$venv/bin/python" -m pip install --disable-pip-version-check --quiet -r "$reqfile" >&2
-# shellcheck disable=SC2086
-"$venv/bin/python" -m pip install --disable-pip-version-check --quiet --no-deps $nodeps >&2
 # Smoke test before writing the stamp.
 # (example-robot-data 6 is data only: it has no Python module, so look for its files.)
 "$venv/bin/python" - >&2 <<'EOF'
 import os, sysconfig
-import mujoco, numpy, pinocchio, pyarrow, pandas, mcap, matplotlib, yaml, casadi, crocoddyl
+import mujoco, numpy, pinocchio, pyarrow, pandas, mcap, matplotlib, yaml, casadi
 erd = os.path.join(sysconfig.get_paths()["purelib"], "cmeel.prefix", "share", "example-robot-data")
 assert os.path.isdir(os.path.join(erd, "robots")), f"example-robot-data not found at {erd}"
 EOF

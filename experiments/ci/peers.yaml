@@ -1,13 +1,11 @@
 # CI-sized variant of experiments/peers.yaml: the 20-interval Draco segment of
 # experiments/ci/draco_segment.yaml, with the peers (issue 15). CI checks the peer rows for
 # presence and convergence, not timing.
-# One trajectory segment of the one-leg Draco (paper Section 7, eq. 36): 50 intervals of
-# 10 ms from the statically balanced start toward a target 3 cm above the start's output.
 # Every value is tagged in `provenance:` as the paper's or as chosen here.
 experiment: peers_ci
 description: >
-  One-leg Draco (Lee, Bakolas, Sentis, Section 8.1): one contact-constrained segment by direct
-  transcription, from the balanced start near q_init toward an output 3 cm above.
+  Peer baselines (CI-sized) on the one-leg Draco segment: ctbench, CasADi + IPOPT on the same
+  NLP, Crocoddyl on the same reach.
 robot:
   name: draco_one_leg
   q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
@@ -35,7 +33,7 @@ stages:
       q_x: 1.0
       terminal_tolerance: 1.0e-3
   peers:
-    solvers: [casadi]
+    solvers: [casadi, crocoddyl]
     repeats: 1
 seeds: [0]
 provenance:
@@ -81,6 +79,12 @@ provenance:
   stages.nlp.trajopt.terminal_tolerance:
     source: chosen
     note: "Terminal output box of 1 mm beside the final cost (issue 6)"
+  stages.peers.solvers:
+    source: chosen
+    note: "Issue 15: CasADi + IPOPT on the same NLP, Crocoddyl on the same reach"
+  stages.peers.repeats:
+    source: chosen
+    note: "CI-sized: one solve each; CI checks presence and convergence, not timing"
   seeds:
     source: chosen
     note: "The segment is deterministic; one seed"

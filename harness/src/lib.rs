@@ -1,6 +1,6 @@
 //! The experiment harness behind `ctbench`: YAML experiments ([`config`]), the run matrix
 //! ([`matrix`]), stages and the runner ([`stages`], [`runner`]), measurement ([`measure`]),
-//! records ([`records`], Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`], [`table1`]) and regression
+//! records ([`records`], Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`], [`table1`], [`peers_table`]) and regression
 //! tracking ([`bench`]). It drives the algorithms through their public APIs only.
 
 pub mod bench;
@@ -8,6 +8,7 @@ pub mod config;
 pub mod figures;
 pub mod matrix;
 pub mod measure;
+pub mod peers_table;
 pub mod recorder;
 pub mod records;
 pub mod report;

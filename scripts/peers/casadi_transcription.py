@@ -52,32 +52,10 @@ import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from peer_model import load_model  # noqa: E402
 from pinocchio_casadi import CasadiModel, check_against_pinocchio  # noqa: E402
 
 DELTA = 1e-12  # the obstacle rows' smoothing constant (obstacles.rs)
-
-
-def load_model(robot: dict) -> pin.Model:
-    """The Pinocchio model of the robot, in ctbench's joint order (checked)."""
-    if robot.get("base", "none") != "none":
-        raise SystemExit(
-            f"casadi peer: base '{robot['base']}' is not supported (only URDFs that hold their own "
-            "virtual joints, base: none, as the one-leg Draco)"
-        )
-    model = pin.buildModelFromUrdf(robot["urdf"])
-    locked = robot.get("locked", {})
-    if locked:
-        qref = pin.neutral(model)
-        ids = []
-        for name, value in locked.items():
-            jid = model.getJointId(name)
-            qref[model.joints[jid].idx_q] = value
-            ids.append(jid)
-        model = pin.buildReducedModel(model, ids, qref)
-    names = [model.names[i] for i in range(1, model.njoints)]
-    if names != robot["joints"]:
-        raise SystemExit(f"casadi peer: joint order {names} differs from ctbench's {robot['joints']}")
-    return model
 
 
 def weight(w, n: int) -> np.ndarray:

@@ -15,8 +15,10 @@
 //!   `dt`, contact, limits, target) as Crocoddyl poses it: contact forward dynamics, a different
 //!   NLP (see the script), so its cost is its own and its feasibility is what counts.
 //!
-//! The Python interpreter is `python:` if set, else `$CTBENCH_PYTHON`, else the project venv
-//! (`<repo>/.venv/bin/python`, `scripts/setup_venv.sh`). Each peer writes its trajectory per
+//! The CasADi peer's Python is `python:` if set, else `$CTBENCH_PYTHON`, else the project venv
+//! (`<repo>/.venv/bin/python`, `scripts/setup_venv.sh`); the Crocoddyl peer's is
+//! `crocoddyl_python:`, `$CTBENCH_CROCODDYL_PYTHON` or `<repo>/.venv-crocoddyl/bin/python` (its
+//! wheels need pin 4.0.0, the main venv has 4.1.0). Each peer writes its trajectory per
 //! knot (`q`, `qd`, `u`, `F`); the stage recomputes the outputs and runs the **same independent
 //! check** as the `nlp` stage (`algorithms::trajopt::verify`, same tolerances) on it.
 //!
@@ -97,9 +99,13 @@ pub struct PeersConfig {
     /// Solves per solver and NLP, interleaved (timings are medians).
     #[serde(default = "default_repeats")]
     pub repeats: usize,
-    /// The Python interpreter (default: `$CTBENCH_PYTHON`, else the project venv).
+    /// The CasADi peer's Python (default: `$CTBENCH_PYTHON`, else the project venv).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub python: Option<String>,
+    /// The Crocoddyl peer's Python (default: `$CTBENCH_CROCODDYL_PYTHON`, else the project's
+    /// crocoddyl venv, `.venv-crocoddyl`: its wheels need pin 4.0.0, see setup_venv.sh).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crocoddyl_python: Option<String>,
 }
 
 impl Default for PeersConfig {
@@ -108,6 +114,7 @@ impl Default for PeersConfig {
             solvers: default_solvers(),
             repeats: default_repeats(),
             python: None,
+            crocoddyl_python: None,
         }
     }
 }
@@ -143,14 +150,24 @@ fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
-fn python(config: &PeersConfig) -> PathBuf {
-    if let Some(p) = &config.python {
+/// The interpreter of `peer`: the setting, else the environment variable, else the venv that
+/// `scripts/setup_venv.sh` makes.
+fn python(config: &PeersConfig, peer: Peer) -> PathBuf {
+    let (setting, var, venv) = match peer {
+        Peer::Casadi => (&config.python, "CTBENCH_PYTHON", ".venv"),
+        Peer::Crocoddyl => (
+            &config.crocoddyl_python,
+            "CTBENCH_CROCODDYL_PYTHON",
+            ".venv-crocoddyl",
+        ),
+    };
+    if let Some(p) = setting {
         return PathBuf::from(p);
     }
-    if let Ok(p) = std::env::var("CTBENCH_PYTHON") {
+    if let Ok(p) = std::env::var(var) {
         return PathBuf::from(p);
     }
-    repo_root().join(".venv").join("bin").join("python")
+    repo_root().join(venv).join("bin").join("python")
 }
 
 fn vector(v: &DVector<f64>) -> Value {
@@ -428,7 +445,6 @@ impl Stage for PeersStage {
             &problem,
             serde_json::to_string_pretty(&problem_json(ctx, &output, &obstacles, &posed)?)?,
         )?;
-        let py = python(&self.settings);
         let mut rows: Vec<Row> = Vec::new();
         for p in &posed {
             let mut ours: Option<SegmentResult> = None;
@@ -464,6 +480,7 @@ impl Stage for PeersStage {
                 ours = Some(seg);
                 for (peer, last, solve, setup) in theirs.iter_mut() {
                     let out = dir.join(format!("{}_{}.json", peer.name(), p.plan));
+                    let py = python(&self.settings, *peer);
                     let r = run_peer(&py, *peer, &problem, p.plan, &out)?;
                     solve.extend(&r.solve_seconds);
                     setup.push(r.setup_seconds);

@@ -1,0 +1,116 @@
+//! The peer comparison of `ctbench report` (issue 15): per problem (experiment and plan) one
+//! row per solver of the `peers` stage, ctbench first, measured in the same run.
+//!
+//! Columns: setup seconds (CasADi's one-time expression and solver construction; `-` where
+//! there is none to report apart), solve seconds (median over the stage's repeats, then median
+//! [min, max] over seeds), iterations, cost, the solver's own NLP violation, the independent
+//! check's largest hard residual (`check_max`: dynamics defect, contact pose, CWC, limits,
+//! obstacle depth, and with a rest end the end speed and hold residual), whether the solver
+//! converged and the check passed (`ok/runs`), and the solve time over ctbench's.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use crate::records::RunRecord;
+
+const SOLVERS: [&str; 3] = ["ctbench", "casadi", "crocoddyl"];
+
+fn spread(mut v: Vec<f64>, fmt: &dyn Fn(f64) -> String) -> String {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return "-".into();
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    let median = if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    };
+    if n == 1 || v[0] == v[n - 1] {
+        fmt(median)
+    } else {
+        format!("{} [{}, {}]", fmt(median), fmt(v[0]), fmt(v[n - 1]))
+    }
+}
+
+/// The Markdown table, or `None` when no run has a `peers` stage.
+pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
+    // (experiment, plan) -> the peers stages of its runs.
+    let mut groups: BTreeMap<(String, String), Vec<&crate::records::StageRecord>> = BTreeMap::new();
+    for (_, run) in records {
+        let Some(stage) = run.stages.iter().find(|s| s.stage == "peers") else {
+            continue;
+        };
+        let plans: std::collections::BTreeSet<String> = stage
+            .counters
+            .keys()
+            .filter_map(|k| k.strip_prefix("ctbench_"))
+            .filter_map(|k| k.strip_suffix("_converged"))
+            .filter(|k| !k.ends_with("_solver"))
+            .map(str::to_string)
+            .collect();
+        for plan in plans {
+            groups
+                .entry((run.experiment.clone(), plan))
+                .or_default()
+                .push(stage);
+        }
+    }
+    if groups.is_empty() {
+        return None;
+    }
+    let mut out = String::from(
+        "\n### Peers: the same problems solved by other tools, in the same runs\n\n\
+         | problem | solver | setup s | solve s | iterations | cost | NLP violation | check max | ok/runs | solve / ctbench |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for ((experiment, plan), stages) in &groups {
+        for solver in SOLVERS {
+            let key = |k: &str| format!("{solver}_{plan}_{k}");
+            let counter = |k: &str| -> Vec<f64> {
+                stages
+                    .iter()
+                    .filter_map(|s| s.counters.get(&key(k)).copied())
+                    .collect()
+            };
+            let metric = |k: &str| -> Vec<f64> {
+                stages
+                    .iter()
+                    .filter_map(|s| s.metrics.get(&key(k)).copied())
+                    .collect()
+            };
+            let converged = counter("converged");
+            if converged.is_empty() {
+                continue;
+            }
+            let ok = converged.iter().filter(|&&c| c == 1.0).count();
+            let sci = |x: f64| format!("{x:.2e}");
+            let secs = |x: f64| format!("{x:.4}");
+            let _ = writeln!(
+                out,
+                "| {experiment} / {plan} | {solver} | {} | {} | {} | {} | {} | {} | {ok}/{} | {} |",
+                spread(metric("setup_seconds"), &secs),
+                spread(metric("seconds"), &secs),
+                spread(counter("iterations"), &|x| format!("{x:.0}")),
+                spread(counter("cost"), &|x| format!("{x:.9}")),
+                spread(counter("violation"), &sci),
+                spread(counter("check_max"), &sci),
+                converged.len(),
+                if solver == "ctbench" {
+                    "1".to_string()
+                } else {
+                    spread(metric("over_ctbench"), &|x| format!("{x:.2}"))
+                },
+            );
+        }
+    }
+    out.push_str(
+        "\nSolve seconds: median over the stage's interleaved repeats (ctbench's includes its \
+         problem setup and start check). CasADi's setup (expressions and solver, paid once per \
+         problem) is apart. check max: the independent feasibility check \
+         (`algorithms::trajopt::verify`) on each solver's trajectory.\n",
+    );
+    Some(out)
+}
