@@ -885,3 +885,69 @@ fn the_papers_literal_scene_stops_early_as_unholdable_with_its_margin() {
         .join("stages.parquet")
         .exists());
 }
+
+/// The peers stage (issue 15): bad settings name their field; an interpreter that cannot be
+/// run is the stage's error with a one-line reason, after the nlp stage has run.
+#[test]
+fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/ci/peers.yaml"
+    ))
+    .unwrap();
+    let nlp_start = good.find("  nlp:\n").unwrap();
+    let peers_start = good.find("  peers:\n").unwrap();
+    let cases = [
+        (
+            "repeats.yaml",
+            good.replace("repeats: 1", "repeats: 0"),
+            "stages.peers.repeats",
+        ),
+        (
+            "solver.yaml",
+            good.replace("[casadi, crocoddyl]", "[casadi, acados]"),
+            "acados",
+        ),
+        (
+            "no_nlp.yaml",
+            format!("{}{}", &good[..nlp_start], &good[peers_start..]),
+            "stages.peers",
+        ),
+    ];
+    for (name, body, detail) in cases {
+        assert_ne!(body, good, "{name}: the replacement did not apply");
+        let file = write(dir.path(), name, &body);
+        let o = run(&["validate", file.to_str().unwrap()]);
+        let msg = text(&o);
+        assert!(!o.status.success(), "{name}: {msg}");
+        assert!(
+            msg.contains(detail),
+            "{name}: expected '{detail}' in: {msg}"
+        );
+    }
+    let body = good.replace(
+        "    repeats: 1\n",
+        "    repeats: 1\n    python: /nonexistent/python\n",
+    );
+    let file = write(dir.path(), "python.yaml", &body);
+    let out = dir.path().join("out");
+    let o = run(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--no-progress",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let record = records(&out).into_values().next().unwrap();
+    let nlp = record.stages.iter().find(|s| s.stage == "nlp").unwrap();
+    assert_eq!(nlp.counters["segment_converged"], 1.0);
+    let peers = record.stages.iter().find(|s| s.stage == "peers").unwrap();
+    assert_eq!(peers.status.as_str(), "error");
+    let msg = peers.message.as_deref().unwrap();
+    assert!(
+        msg.contains("/nonexistent/python") && !msg.contains('\n'),
+        "{msg}"
+    );
+}

@@ -36,7 +36,8 @@ Usage (the harness's `peers` stage calls it):
 PROBLEM.json is written by the stage from the run's resolved problem (robot, contacts, output,
 obstacles, start state, target, settings, initial guess). RESULT.json holds the status,
 iterations, cost, constraint violation, the one-time setup time (expressions and solver) apart
-from each solve's time, and the trajectory per knot.
+from each solve's time, the part of each solve spent in CasADi's function evaluations
+(`callback_seconds`, the rest is IPOPT's own), and the trajectory per knot.
 """
 
 from __future__ import annotations
@@ -309,12 +310,15 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
     solver = ca.nlpsol("peer", "ipopt", {"x": w, "f": cost, "g": g}, opts)
     setup = time.perf_counter() - t0
     guess = np.asarray(plan["guess"], dtype=float)
-    times = []
+    times, callbacks = [], []
     for _ in range(repeats):
         t1 = time.perf_counter()
         sol = solver(x0=guess, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         times.append(time.perf_counter() - t1)
-    stats = solver.stats()
+        stats = solver.stats()
+        # The time in CasADi's function evaluations (objective, rows, their derivatives, the
+        # Hessian of the Lagrangian); the rest of a solve is IPOPT's own (linear algebra).
+        callbacks.append(sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_")))
     x = np.asarray(sol["x"]).ravel()
     gv = np.asarray(sol["g"]).ravel()
     check = check_against_pinocchio(cm, tr.frames + [tr.out_frame])
@@ -331,6 +335,7 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
         "constraint_violation": violation(gv, lbg, ubg, x, lbw, ubw),
         "setup_seconds": setup,
         "solve_seconds": times,
+        "callback_seconds": callbacks,
         "size": [int(tr.nvar), int(g.shape[0])],
         "model_check_error": check,
         "dt": tr.dt,

@@ -31,6 +31,8 @@
 //! (`|J_casadi - J_ctbench| / max(1, |J_ctbench|)`). Metrics (median over the repeats):
 //! `S_P_seconds` (one solve; ctbench's includes its problem setup and start check, a few ms),
 //! `S_P_setup_seconds` (CasADi: building the expressions and the solver, paid once),
+//! `casadi_P_callback_seconds` (the part of a solve in CasADi's function evaluations; the rest
+//! is IPOPT's own),
 //! `S_P_per_iteration_seconds`, and `S_P_over_ctbench` (solve time ratio). The peers'
 //! trajectories go to `peers_trajectory.parquet`, in the schema of `trajectory.parquet`, with
 //! `plan` = `S/P`.
@@ -287,6 +289,9 @@ struct PeerResult {
     #[serde(default)]
     setup_seconds: f64,
     solve_seconds: Vec<f64>,
+    /// The part of each solve in the peer's function evaluations (CasADi).
+    #[serde(default)]
+    callback_seconds: Vec<f64>,
     dt: f64,
     knots: PeerKnots,
 }
@@ -385,8 +390,8 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
-/// A peer's last result and its solve and setup times over the repeats.
-type PeerRuns = (Peer, Option<PeerResult>, Vec<f64>, Vec<f64>);
+/// A peer's last result and its solve, setup and callback times over the repeats.
+type PeerRuns = (Peer, Option<PeerResult>, Vec<f64>, Vec<f64>, Vec<f64>);
 
 /// One solver's row for one plan.
 struct Row {
@@ -395,6 +400,7 @@ struct Row {
     segment: SegmentResult,
     solve_seconds: Vec<f64>,
     setup_seconds: Vec<f64>,
+    callback_seconds: Vec<f64>,
 }
 
 fn check_max(v: &Verification, rest: bool) -> f64 {
@@ -453,7 +459,7 @@ impl Stage for PeersStage {
                 .settings
                 .solvers
                 .iter()
-                .map(|&s| (s, None, Vec::new(), Vec::new()))
+                .map(|&s| (s, None, Vec::new(), Vec::new(), Vec::new()))
                 .collect();
             for _ in 0..self.settings.repeats {
                 let mut solver: Box<dyn NlpSolver> = match p.backend {
@@ -478,12 +484,13 @@ impl Stage for PeersStage {
                 )?;
                 ours_t.push(t0.elapsed().as_secs_f64());
                 ours = Some(seg);
-                for (peer, last, solve, setup) in theirs.iter_mut() {
+                for (peer, last, solve, setup, callbacks) in theirs.iter_mut() {
                     let out = dir.join(format!("{}_{}.json", peer.name(), p.plan));
                     let py = python(&self.settings, *peer);
                     let r = run_peer(&py, *peer, &problem, p.plan, &out)?;
                     solve.extend(&r.solve_seconds);
                     setup.push(r.setup_seconds);
+                    callbacks.extend(&r.callback_seconds);
                     *last = Some(r);
                 }
             }
@@ -493,8 +500,9 @@ impl Stage for PeersStage {
                 segment: ours.expect("repeats >= 1"),
                 solve_seconds: ours_t,
                 setup_seconds: Vec::new(),
+                callback_seconds: Vec::new(),
             });
-            for (peer, last, solve, setup) in theirs {
+            for (peer, last, solve, setup, callbacks) in theirs {
                 let r = last.expect("repeats >= 1");
                 rows.push(Row {
                     solver: peer.name(),
@@ -502,6 +510,7 @@ impl Stage for PeersStage {
                     segment: segment_of(model, &ctx.contacts, &output, &r)?,
                     solve_seconds: solve,
                     setup_seconds: setup,
+                    callback_seconds: callbacks,
                 });
             }
         }
@@ -572,6 +581,11 @@ impl Stage for PeersStage {
                 key("per_iteration_seconds"),
                 t / (s.iterations.max(1) as f64),
             );
+            if !row.callback_seconds.is_empty() {
+                report
+                    .metrics
+                    .insert(key("callback_seconds"), median(&row.callback_seconds));
+            }
             if !row.setup_seconds.is_empty() {
                 report
                     .metrics
