@@ -12,7 +12,8 @@
 //!   normalised timing metrics) exceeds the baseline's by more than the threshold, which is
 //!   `max(--time-threshold, 1 + 4 * noise)`, `noise` being the calibration's relative
 //!   interquartile spread and its drift over this run. Stages under 2 ms are not timed: at that
-//!   size the noise dominates.
+//!   size the noise dominates. The `peers` stage's metrics (the timings of other programs) are
+//!   not compared; its own CPU time (ctbench's solves) is.
 //!
 //! `--update-baseline` rewrites the baselines from this run instead of comparing.
 
@@ -86,11 +87,17 @@ fn baseline_of(records: &[RunRecord], calibration_s: f64) -> Baseline {
                     counters: s.counters.clone(),
                     cpu_s: s.cpu_s,
                     normalized_cpu: s.cpu_s / calibration_s,
-                    normalized_metrics: s
-                        .metrics
-                        .iter()
-                        .map(|(k, v)| (k.clone(), v / calibration_s))
-                        .collect(),
+                    // The peers stage times other programs (Python processes) on a shared
+                    // machine: its rows are checked for presence and convergence (its
+                    // counters), not for timing (issue 15).
+                    normalized_metrics: if s.stage == "peers" {
+                        BTreeMap::new()
+                    } else {
+                        s.metrics
+                            .iter()
+                            .map(|(k, v)| (k.clone(), v / calibration_s))
+                            .collect()
+                    },
                 };
                 (s.stage.clone(), entry)
             })

@@ -3,10 +3,12 @@
 //!
 //! Columns: setup seconds (CasADi's one-time expression and solver construction; `-` where
 //! there is none to report apart), solve seconds (median over the stage's repeats, then median
-//! [min, max] over seeds), iterations, cost, the solver's own NLP violation, the independent
-//! check's largest hard residual (`check_max`: dynamics defect, contact pose, CWC, limits,
-//! obstacle depth, and with a rest end the end speed and hold residual), whether the solver
-//! converged and the check passed (`ok/runs`), and the solve time over ctbench's.
+//! [min, max] over seeds), iterations, seconds per iteration, cost (for Crocoddyl, ctbench's
+//! eqs. 34-35 evaluated on its trajectory), the solver's own NLP violation (Crocoddyl: its
+//! dynamics gaps), the independent check's largest hard residual (`check_max`: dynamics defect,
+//! contact pose, CWC, limits, obstacle depth, and with a rest end the end speed and hold
+//! residual), whether the solver converged and the check passed (`ok/runs`), and the solve time
+//! over ctbench's.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -63,8 +65,8 @@ pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
     }
     let mut out = String::from(
         "\n### Peers: the same problems solved by other tools, in the same runs\n\n\
-         | problem | solver | setup s | solve s | iterations | cost | NLP violation | check max | ok/runs | solve / ctbench |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+         | problem | solver | setup s | solve s | iterations | s / iteration | cost | NLP violation | check max | ok/runs | solve / ctbench |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for ((experiment, plan), stages) in &groups {
         for solver in SOLVERS {
@@ -90,10 +92,11 @@ pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
             let secs = |x: f64| format!("{x:.4}");
             let _ = writeln!(
                 out,
-                "| {experiment} / {plan} | {solver} | {} | {} | {} | {} | {} | {} | {ok}/{} | {} |",
+                "| {experiment} / {plan} | {solver} | {} | {} | {} | {} | {} | {} | {} | {ok}/{} | {} |",
                 spread(metric("setup_seconds"), &secs),
                 spread(metric("seconds"), &secs),
                 spread(counter("iterations"), &|x| format!("{x:.0}")),
+                spread(metric("per_iteration_seconds"), &|x| format!("{x:.5}")),
                 spread(counter("cost"), &|x| format!("{x:.9}")),
                 spread(counter("violation"), &sci),
                 spread(counter("check_max"), &sci),
