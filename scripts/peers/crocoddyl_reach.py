@@ -62,7 +62,7 @@ KP, KD = 0.0, 50.0  # Baumgarte gains (chosen; Crocoddyl's examples use [0, 50])
 W_CONE = 1e4  # weight of the CoP barrier (chosen)
 W_REST = 1e3  # terminal velocity weight standing for qd_N = 0 (chosen)
 W_GOAL = 1e5  # terminal output weight standing for the 1 mm box (chosen)
-MAX_ITER = 100  # iterations (chosen: measured, Box-FDDP stalls near a stop criterion 1e-5..1e-4)
+MAX_ITER = 100  # iterations (chosen: measured, Box-FDDP stalls at a stop criterion 1e-6..1e-4)
 TH_STOP = 1e-9  # Crocoddyl's default stop threshold
 
 
