@@ -36,7 +36,9 @@
 //! `u.<joint>`, `f.<i>`, `y.<i>`; `u` and `f` at a segment's last knot are its holding torque
 //! and wrench with `end: rest`, null with `end: free`). The recording holds the first plan's
 //! joint states (`/nlp/joint_states`), contact wrenches (`/nlp/wrenches`) and output path with
-//! its targets (`/nlp/output_path`).
+//! its targets (`/nlp/output_path`). The NLPs of the `segment` and `single` plans, as posed
+//! (start, target, settings: `Trajectory::posed`), are what the `peers` stage solves again with
+//! other tools (issue 15).
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
