@@ -57,6 +57,7 @@ from peer_model import load_model  # noqa: E402
 from pinocchio_casadi import CasadiModel, check_against_pinocchio  # noqa: E402
 
 DELTA = 1e-12  # the obstacle rows' smoothing constant (obstacles.rs)
+EVALS = 21  # evaluations per derivative callback timed at the solution
 
 
 def weight(w, n: int) -> np.ndarray:
@@ -321,6 +322,18 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
         callbacks.append(sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_")))
     x = np.asarray(sol["x"]).ravel()
     gv = np.asarray(sol["g"]).ravel()
+    # One evaluation of the constraint Jacobian (with the rows) and of the Lagrangian's Hessian
+    # at the solution, median of EVALS (the harness times ctbench's callbacks the same way).
+    jac, hess = solver.get_function("nlp_jac_g"), solver.get_function("nlp_hess_l")
+    lam = np.asarray(sol["lam_g"]).ravel()
+    evals = {}
+    for name, call in (("jacobian", lambda: jac(x, [])), ("hessian", lambda: hess(x, [], 1.0, lam))):
+        ts = []
+        for _ in range(EVALS):
+            t2 = time.perf_counter()
+            call()
+            ts.append(time.perf_counter() - t2)
+        evals[name] = float(np.median(ts))
     check = check_against_pinocchio(cm, tr.frames + [tr.out_frame])
     if check > 1e-9:
         raise SystemExit(f"casadi peer: the CasADi model differs from Pinocchio by {check:.3e}")
@@ -336,6 +349,7 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
         "setup_seconds": setup,
         "solve_seconds": times,
         "callback_seconds": callbacks,
+        "eval_seconds": evals,
         "size": [int(tr.nvar), int(g.shape[0])],
         "model_check_error": check,
         "dt": tr.dt,

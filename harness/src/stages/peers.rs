@@ -32,7 +32,9 @@
 //! `S_P_seconds` (one solve; ctbench's includes its problem setup and start check, a few ms),
 //! `S_P_setup_seconds` (CasADi: building the expressions and the solver, paid once),
 //! `casadi_P_callback_seconds` (the part of a solve in CasADi's function evaluations; the rest
-//! is IPOPT's own),
+//! is IPOPT's own), `S_P_jacobian_eval_seconds` and `S_P_hessian_eval_seconds` (ctbench and
+//! CasADi: one evaluation of the rows with their Jacobian, and of the Lagrangian's Hessian, at
+//! the solution, median of 21; ctbench's on the rayon pool, CasADi's on one thread),
 //! `S_P_per_iteration_seconds`, and `S_P_over_ctbench` (solve time ratio). The peers'
 //! trajectories go to `peers_trajectory.parquet`, in the schema of `trajectory.parquet`, with
 //! `plan` = `S/P`.
@@ -49,10 +51,11 @@ use serde_json::{json, Value};
 use super::nlp::{self, Backend, PosedNlp};
 use super::{RunContext, Stage, StageReport};
 use crate::records::StageStatus;
+use algorithms::nlp::NlpProblem;
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::trajopt::{
-    initial_guess, solve_segment, verify, EndCondition, MultiResult, OutputMap, SegmentResult,
-    Verification, VerifyTolerances,
+    initial_guess, solve_segment, verify, EndCondition, MultiResult, OutputMap, SegmentProblem,
+    SegmentResult, Verification, VerifyTolerances,
 };
 use algorithms::waypoints::Obstacle;
 use robots::contact::WrenchCone;
@@ -292,8 +295,18 @@ struct PeerResult {
     /// The part of each solve in the peer's function evaluations (CasADi).
     #[serde(default)]
     callback_seconds: Vec<f64>,
+    /// One evaluation of the rows with their Jacobian, and of the Lagrangian's Hessian, at the
+    /// solution (CasADi).
+    #[serde(default)]
+    eval_seconds: Option<EvalSeconds>,
     dt: f64,
     knots: PeerKnots,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize)]
+struct EvalSeconds {
+    jacobian: f64,
+    hessian: f64,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -401,6 +414,65 @@ struct Row {
     solve_seconds: Vec<f64>,
     setup_seconds: Vec<f64>,
     callback_seconds: Vec<f64>,
+    evals: Option<EvalSeconds>,
+}
+
+/// Evaluations per derivative callback timed at the solution.
+const EVALS: usize = 21;
+
+/// The median seconds of one evaluation of ctbench's rows with their Jacobian and of its
+/// Lagrangian Hessian (unit multipliers: the work does not depend on them) at the trajectory
+/// `seg`, as the solver calls them (the per-interval blocks on the current rayon pool).
+fn time_callbacks(
+    model: &robots::Model,
+    contacts: &[robots::Contact],
+    output: &OutputMap,
+    obstacles: &[Obstacle],
+    p: &PosedNlp,
+    seg: &SegmentResult,
+) -> Result<EvalSeconds> {
+    let guess = initial_guess(model, contacts, output, &p.start, &p.target, &p.settings);
+    let mut prob = SegmentProblem::with_obstacles(
+        model,
+        contacts,
+        output,
+        obstacles,
+        &p.start,
+        &p.target,
+        &p.settings,
+        guess,
+    )?;
+    let mut x = Vec::with_capacity(prob.num_variables());
+    for k in 0..seg.q.len() {
+        x.extend(seg.q[k].iter().chain(seg.qd[k].iter()));
+        if let (Some(u), Some(f)) = (seg.u.get(k), seg.f.get(k)) {
+            x.extend(u.iter().chain(f.iter()));
+        }
+    }
+    if x.len() != prob.num_variables() {
+        bail!("stages.peers: the trajectory does not fill the NLP's variables");
+    }
+    let m = prob.num_constraints();
+    let mut g = vec![0.0; m];
+    let mut jac = vec![0.0; prob.jacobian_structure().nnz()];
+    let mut hess = vec![0.0; prob.hessian_structure().map_or(0, |h| h.nnz())];
+    let lambda = vec![1.0; m];
+    let time = |f: &mut dyn FnMut()| {
+        let t: Vec<f64> = (0..EVALS)
+            .map(|_| {
+                let t0 = Instant::now();
+                f();
+                t0.elapsed().as_secs_f64()
+            })
+            .collect();
+        median(&t)
+    };
+    let jacobian = time(&mut || {
+        prob.constraints(&x, &mut g);
+        prob.jacobian_values(&x, &mut jac);
+    });
+    let hessian = time(&mut || prob.hessian_values(&x, 1.0, &lambda, &mut hess));
+    Ok(EvalSeconds { jacobian, hessian })
 }
 
 fn check_max(v: &Verification, rest: bool) -> f64 {
@@ -494,13 +566,16 @@ impl Stage for PeersStage {
                     *last = Some(r);
                 }
             }
+            let ours = ours.expect("repeats >= 1");
+            let evals = time_callbacks(model, &ctx.contacts, &output, &obstacles, p, &ours)?;
             rows.push(Row {
                 solver: "ctbench",
                 plan: p.plan,
-                segment: ours.expect("repeats >= 1"),
+                segment: ours,
                 solve_seconds: ours_t,
                 setup_seconds: Vec::new(),
                 callback_seconds: Vec::new(),
+                evals: Some(evals),
             });
             for (peer, last, solve, setup, callbacks) in theirs {
                 let r = last.expect("repeats >= 1");
@@ -511,6 +586,7 @@ impl Stage for PeersStage {
                     solve_seconds: solve,
                     setup_seconds: setup,
                     callback_seconds: callbacks,
+                    evals: r.eval_seconds,
                 });
             }
         }
@@ -581,6 +657,14 @@ impl Stage for PeersStage {
                 key("per_iteration_seconds"),
                 t / (s.iterations.max(1) as f64),
             );
+            if let Some(e) = row.evals {
+                report
+                    .metrics
+                    .insert(key("jacobian_eval_seconds"), e.jacobian);
+                report
+                    .metrics
+                    .insert(key("hessian_eval_seconds"), e.hessian);
+            }
             if !row.callback_seconds.is_empty() {
                 report
                     .metrics
