@@ -1,7 +1,8 @@
 # The humanoid experiment of the paper's Section 8.2 (Valkyrie, Figs. 7-9) end to end: the srs,
 # ellipsoid and pomdp stages of valkyrie.yaml, then the staged NLPs through the waypoints against
-# one single NLP over the same horizon (issue 12), on the 23-DoF reduced model (6-DoF base, 12 leg joints, 5 left-arm joints), both
-# feet in contact, 3-D left-hand output, 26 actions. Every value is tagged in `provenance:`.
+# one single NLP over the same horizon (issue 12), on the 23-DoF reduced model (6-DoF base, 12
+# leg joints, 5 left-arm joints), both feet in contact, 3-D left-hand output, 26 actions. Every
+# value is tagged in `provenance:`.
 experiment: valkyrie_reach
 description: >
   Valkyrie (Lee, Bakolas, Sentis, Section 8.2 and Appendix E): the left hand reaches from the
