@@ -24,16 +24,24 @@
 //!   maxima above); without one, the least-squares statics QP of the start check
 //!   ([`super::wrench_split`] at rest).
 //!
+//! - the **COM** (reported, not required): the smallest signed distance, over all knots, of the
+//!   ground projection of the centre of mass to the boundary of the support polygon, the convex
+//!   hull (`geo`) of the sole rectangles at their planned poses (positive inside; for planar
+//!   contacts the support interval along x). Dynamic motions may leave it; a plan that ends at
+//!   rest must end inside it.
+//!
 //! With [`VerifyTolerances::require_rest`] every segment must end at rest and holdable (the
 //! velocity hand-over of the staged plan is then zero); otherwise the end is reported only.
 
 #![allow(clippy::needless_range_loop)]
 
-use nalgebra::DVector;
+use geo::{Contains, ConvexHull, Distance, Euclidean, MultiPoint, Point, Polygon};
+use nalgebra::{DVector, Vector3};
 use robots::contact::{contact_terms, Contact};
 use robots::discrete::{actuation, step_with_wrench};
-use robots::dynamics::{forward_kinematics, frame_placement, gravity, Data};
+use robots::dynamics::{center_of_mass, forward_kinematics, frame_placement, gravity, Data};
 use robots::Model;
+use robots::WrenchCone;
 
 use super::{wrench_split, OutputMap, SegmentResult};
 use crate::waypoints::Obstacle;
@@ -114,6 +122,9 @@ pub struct Verification {
     /// The largest static-equilibrium residual of the checked ends (every segment's with
     /// `require_rest`, else the last one's).
     pub hold_residual: f64,
+    /// The smallest signed distance of the COM's ground projection to the support polygon's
+    /// boundary over all knots (m, positive inside; see the module docs).
+    pub com_margin: f64,
     /// One line per failed check.
     pub failures: Vec<String>,
 }
@@ -122,6 +133,69 @@ impl Verification {
     /// Whether every check passed.
     pub fn passed(&self) -> bool {
         self.failures.is_empty()
+    }
+}
+
+/// The support region of the contacts at their planned poses, on the ground plane.
+enum Support {
+    /// Planar contacts: the interval `[lo, hi]` of the soles along x.
+    Interval(f64, f64),
+    /// The convex hull of the sole rectangles' corners (x, y).
+    Polygon(Polygon<f64>),
+}
+
+impl Support {
+    fn of(contacts: &[Contact]) -> Support {
+        let mut corners: Vec<Point<f64>> = Vec::new();
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut planar = true;
+        for c in contacts {
+            let local: Vec<(f64, f64)> = match c.cone {
+                WrenchCone::Planar { half_length, .. } => {
+                    vec![(-half_length, 0.0), (half_length, 0.0)]
+                }
+                WrenchCone::Rectangle {
+                    half_length,
+                    half_width,
+                    ..
+                } => {
+                    planar = false;
+                    vec![
+                        (-half_length, -half_width),
+                        (half_length, -half_width),
+                        (half_length, half_width),
+                        (-half_length, half_width),
+                    ]
+                }
+            };
+            for (x, y) in local {
+                let p = c.target.transform_point(&Vector3::new(x, y, 0.0));
+                lo = lo.min(p.x);
+                hi = hi.max(p.x);
+                corners.push(Point::new(p.x, p.y));
+            }
+        }
+        if planar {
+            Support::Interval(lo, hi)
+        } else {
+            Support::Polygon(MultiPoint::from(corners).convex_hull())
+        }
+    }
+
+    /// The signed distance of `(x, y)` to the boundary (positive inside).
+    fn margin(&self, x: f64, y: f64) -> f64 {
+        match self {
+            Support::Interval(lo, hi) => (x - lo).min(hi - x),
+            Support::Polygon(hull) => {
+                let p = Point::new(x, y);
+                let d = Euclidean.distance(&p, hull.exterior());
+                if hull.contains(&p) {
+                    d
+                } else {
+                    -d
+                }
+            }
+        }
     }
 }
 
@@ -207,6 +281,7 @@ pub fn verify(
         end_speed: 0.0,
         hand_over_speed: 0.0,
         hold_residual: 0.0,
+        com_margin: f64::INFINITY,
         failures: Vec::new(),
     };
     if segments.is_empty() {
@@ -216,6 +291,7 @@ pub fn verify(
     let mut data = Data::<f64>::new(model);
     let nv = model.nv();
     let zero = DVector::zeros(nv);
+    let support = Support::of(contacts);
     let fail = |v: &mut Verification, s: String| v.failures.push(s);
     let mut previous: Option<&SegmentResult> = None;
     for (si, seg) in segments.iter().enumerate() {
@@ -244,6 +320,8 @@ pub fn verify(
         // Knots: contact, limits, outputs; wrenches: cone, torques.
         let mut ys: Vec<Vec<f64>> = Vec::with_capacity(n + 1);
         for k in 0..=n {
+            let com = center_of_mass(model, &mut data, &seg.q[k]);
+            v.com_margin = v.com_margin.min(support.margin(com.x, com.y));
             let terms = contact_terms(model, &mut data, contacts, &seg.q[k], &zero);
             v.contact_error = v.contact_error.max(terms.pose_error.amax());
             for (j, joint) in model.joints.iter().enumerate() {
@@ -419,5 +497,33 @@ mod tests {
         let (a, c) = ([0.28, 0.11], [0.32, 0.07]);
         assert!(depth_at(b, &a) < 0.0 && depth_at(b, &c) < 0.0);
         assert!(chord_depth(b, &a, &c) > 0.0);
+    }
+
+    #[test]
+    fn the_support_margin_is_signed_and_spans_both_feet() {
+        use robots::spatial::Se3;
+        let sole = |y: f64, cone: WrenchCone| Contact {
+            name: String::new(),
+            frame: 0,
+            cone,
+            target: Se3::new(nalgebra::Matrix3::identity(), Vector3::new(0.0, y, 0.0)),
+        };
+        let rect = WrenchCone::Rectangle {
+            friction: 0.7,
+            half_length: 0.1,
+            half_width: 0.05,
+        };
+        let feet = Support::of(&[sole(0.2, rect), sole(-0.2, rect)]);
+        // Between the feet: the hull spans y in [-0.25, 0.25], x in [-0.1, 0.1].
+        assert!((feet.margin(0.0, 0.0) - 0.1).abs() < 1e-12);
+        assert!((feet.margin(0.0, 0.22) - 0.03).abs() < 1e-12);
+        assert!((feet.margin(0.15, 0.0) + 0.05).abs() < 1e-12);
+        let planar = WrenchCone::Planar {
+            friction: 0.4,
+            half_length: 0.1,
+        };
+        let foot = Support::of(&[sole(0.0, planar)]);
+        assert!((foot.margin(0.07, 3.0) - 0.03).abs() < 1e-12);
+        assert!((foot.margin(-0.12, 0.0) + 0.02).abs() < 1e-12);
     }
 }

@@ -30,7 +30,8 @@
 //! violations, the velocity-level contact residual, the final output error against the last
 //! segment's target (`*_final_output_error`) and against the goal (`*_goal_error`), and the
 //! verify maxima `*_defect_max`, `*_phi_max`, `*_cone_max`, `*_limits_max`,
-//! `*_obstacle_penetration`, `*_end_speed`, `*_hold_residual`; metrics: solve seconds per plan
+//! `*_obstacle_penetration`, `*_end_speed`, `*_hold_residual`, and `*_com_margin` (the COM's
+//! smallest signed distance inside the support polygon over the knots); metrics: solve seconds per plan
 //! and `single_over_staged`. Outputs beside the recording: `trajectory.parquet` (one row per
 //! knot of every plan that ran: `plan`, `segment`, `knot`, `t`, `q.<joint>`, `qd.<joint>`,
 //! `u.<joint>`, `f.<i>`, `y.<i>`; `u` and `f` at a segment's last knot are its holding torque
@@ -228,6 +229,7 @@ fn summarise(
         )
         .counter(&format!("{prefix}_end_speed"), v.end_speed)
         .counter(&format!("{prefix}_hold_residual"), v.hold_residual)
+        .counter(&format!("{prefix}_com_margin"), v.com_margin)
         .counter(&format!("{prefix}_segments"), r.segments.len() as f64)
         .counter(&format!("{prefix}_iterations"), r.total_iterations as f64)
         .counter(&format!("{prefix}_cost"), r.total_cost)
