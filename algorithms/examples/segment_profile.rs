@@ -143,12 +143,9 @@ fn main() {
         dynamics_derivatives: derivatives,
         ..TrajoptSettings::default()
     };
-    let evaluations: usize = arg(&args, "--evaluate", 0);
-    if evaluations > 0 {
-        // Only the derivative callbacks, `evaluations` times each at the initial guess with
-        // unit multipliers: a load-independent count under `valgrind --tool=callgrind`.
+    let new_problem = || {
         let guess = initial_guess(&model, &contacts, &output, &x0, &target, &settings);
-        let mut p = SegmentProblem::with_obstacles(
+        SegmentProblem::with_obstacles(
             &model,
             &contacts,
             &output,
@@ -158,7 +155,13 @@ fn main() {
             &settings,
             guess,
         )
-        .unwrap();
+        .unwrap()
+    };
+    let evaluations: usize = arg(&args, "--evaluate", 0);
+    if evaluations > 0 {
+        // Only the derivative callbacks, `evaluations` times each at the initial guess with
+        // unit multipliers: a load-independent count under `valgrind --tool=callgrind`.
+        let mut p = new_problem();
         let mut x = vec![0.0; p.num_variables()];
         p.initial_point(&mut x);
         let lambda = vec![1.0; p.num_constraints()];
@@ -183,18 +186,7 @@ fn main() {
     );
     let mut rows: Vec<[f64; 7]> = Vec::new();
     for _ in 0..repeats {
-        let guess = initial_guess(&model, &contacts, &output, &x0, &target, &settings);
-        let mut problem = SegmentProblem::with_obstacles(
-            &model,
-            &contacts,
-            &output,
-            &[],
-            &x0,
-            &target,
-            &settings,
-            guess,
-        )
-        .unwrap();
+        let mut problem = new_problem();
         let mut wrapped = Timed {
             inner: &mut problem,
             times: Times::default(),

@@ -187,6 +187,27 @@ impl Layout {
     pub fn knot_row(&self, k: usize) -> usize {
         (k - 1) * self.rows_per_step() + self.interval_rows()
     }
+    /// The multipliers of interval `k`'s dynamics rows, cone rows, and of the knot rows of
+    /// `q_k` (rows of interval `k - 1`; knot 0 has none).
+    pub fn interval_multipliers<'l>(
+        &self,
+        lambda: &'l [f64],
+        k: usize,
+    ) -> (&'l [f64], &'l [f64], &'l [f64]) {
+        let (nv, nw) = (self.nv, self.nw);
+        let r0 = k * self.rows_per_step();
+        let knot: &[f64] = if k == 0 {
+            &[]
+        } else {
+            let r = self.knot_row(k);
+            &lambda[r..r + self.knot_rows()]
+        };
+        (
+            &lambda[r0 + nv..r0 + 2 * nv],
+            &lambda[r0 + 2 * nv..r0 + 2 * nv + nw],
+            knot,
+        )
+    }
     /// The first terminal row.
     pub fn tail(&self) -> usize {
         self.n * self.rows_per_step() - if self.rest { self.knot_rows() } else { 0 }
@@ -1062,17 +1083,8 @@ impl<'a> SegmentProblem<'a> {
         } = ws;
         let q_loc = &self.q_local;
         let mut e = 0;
-        let r0 = k * l.rows_per_step();
         let z = Self::dyn_local(&l, x, k);
-        let lam_d = &lambda[r0 + nv..r0 + 2 * nv];
-        let lam_w = &lambda[r0 + 2 * nv..r0 + 2 * nv + nw];
-        // The knot rows of q_k (phi, obstacles) are rows of interval k - 1; knot 0 has none.
-        let lam_knot: &[f64] = if k == 0 {
-            &[]
-        } else {
-            let r = l.knot_row(k);
-            &lambda[r..r + l.knot_rows()]
-        };
+        let (lam_d, lam_w, lam_knot) = l.interval_multipliers(lambda, k);
         let f = &x[l.f(k)..l.f(k) + nc];
         let qs = &x[l.q(k)..l.q(k) + nv];
         let v = z.rows(nv, nv).into_owned();
@@ -1359,15 +1371,7 @@ impl<'a> SegmentProblem<'a> {
             buf: [hb, hc, jb, ..],
             ..
         } = ws;
-        let r0 = k * l.rows_per_step();
-        let lam_d = &lambda[r0 + nv..r0 + 2 * nv];
-        let lam_w = &lambda[r0 + 2 * nv..r0 + 2 * nv + nw];
-        let lam_knot: &[f64] = if k == 0 {
-            &[]
-        } else {
-            let r = l.knot_row(k);
-            &lambda[r..r + l.knot_rows()]
-        };
+        let (lam_d, lam_w, lam_knot) = l.interval_multipliers(lambda, k);
         let f = &x[l.f(k)..l.f(k) + nc];
         let zs = &x[l.q(k)..l.q(k) + 2 * nv];
         let qd1 = DVector::from_column_slice(&x[l.qd(k + 1)..l.qd(k + 1) + nv]);
