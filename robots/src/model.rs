@@ -277,6 +277,24 @@ impl Model {
         )
     }
 
+    /// Warnings about the model that do not prevent its use: actuated joints whose effort or
+    /// velocity limit is zero (URDF's default when `<limit>` is missing), which a torque- or
+    /// velocity-limited plan cannot move.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for j in self.joints.iter().filter(|j| j.actuated) {
+            for (what, value) in [("effort", j.effort_limit), ("velocity", j.velocity_limit)] {
+                if value == 0.0 {
+                    out.push(format!(
+                        "robot '{}': joint '{}' has a zero {what} limit",
+                        self.name, j.name
+                    ));
+                }
+            }
+        }
+        out
+    }
+
     /// Checks a vector's length against `nv`.
     pub fn check_len(&self, what: &str, len: usize) -> Result<(), ModelError> {
         if len != self.nv() {
@@ -614,6 +632,37 @@ pub fn joint_motion(kind: JointKind, axis: &Vector3<f64>, q: f64) -> Se3<f64> {
     }
 }
 
+/// Relative tolerance of the inertia checks, against the largest principal moment (rounding
+/// in URDF files written with a few digits).
+pub const INERTIA_TOLERANCE: f64 = 1e-6;
+
+/// Checks a link's rotational inertia about its COM (the URDF's six values, so symmetric by
+/// construction): positive semi-definite, and its principal moments `I1 <= I2 <= I3` satisfy
+/// the triangle inequality `I1 + I2 >= I3` (MuJoCo's rule: a physical body's inertia does),
+/// both within [`INERTIA_TOLERANCE`] of `I3`.
+pub fn check_rotational_inertia(about_com: &Matrix3<f64>) -> Result<(), String> {
+    if (about_com - about_com.transpose()).abs().max() > 0.0 {
+        return Err("the inertia matrix is not symmetric".into());
+    }
+    let mut moments: Vec<f64> = about_com.symmetric_eigenvalues().iter().copied().collect();
+    moments.sort_by(f64::total_cmp);
+    let scale = moments[2].abs().max(f64::MIN_POSITIVE);
+    let tol = INERTIA_TOLERANCE * scale;
+    if moments[0] < -tol {
+        return Err(format!(
+            "the inertia matrix is not positive semi-definite (principal moments {:.6e}, {:.6e}, {:.6e})",
+            moments[0], moments[1], moments[2]
+        ));
+    }
+    if moments[0] + moments[1] < moments[2] - tol {
+        return Err(format!(
+            "the principal moments {:.6e}, {:.6e}, {:.6e} violate the triangle inequality I1 + I2 >= I3",
+            moments[0], moments[1], moments[2]
+        ));
+    }
+    Ok(())
+}
+
 fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia<f64>, String> {
     let inertial = &link.inertial;
     let m = inertial.mass.value;
@@ -628,6 +677,7 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia<f64>, String> {
     let about_com = Matrix3::new(
         i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
     );
+    check_rotational_inertia(&about_com).map_err(|e| format!("link '{}': {e}", link.name))?;
     let r = rpy_matrix(&inertial.origin.rpy.0);
     Ok(Inertia::from_com(
         m,
