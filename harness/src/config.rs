@@ -342,60 +342,69 @@ impl Default for DynamicsBenchmarkConfig {
 }
 
 impl Experiment {
-    /// Semantic checks that serde cannot express. Returns the field path and the message.
+    /// Semantic checks that serde cannot express: the first problem, as (field path, message).
     pub fn validate(&self) -> Result<(), (String, String)> {
-        let err = |p: &str, m: &str| Err((p.to_string(), m.to_string()));
+        match self.problems().into_iter().next() {
+            Some(p) => Err(p),
+            None => Ok(()),
+        }
+    }
+
+    /// Every semantic problem that needs no robot model, as (field path, message), in field
+    /// order. The checks that need the model are in [`crate::validate`].
+    pub fn problems(&self) -> Vec<(String, String)> {
+        let mut out: Vec<(String, String)> = Vec::new();
+        let mut err = |p: &str, m: &str| out.push((p.to_string(), m.to_string()));
         if self.experiment.trim().is_empty()
             || !self
                 .experiment
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
         {
-            return err(
+            err(
                 "experiment",
                 "expected a name of letters, digits, '_' or '-'",
             );
         }
         if self.seeds.is_empty() {
-            return err("seeds", "expected at least one seed");
+            err("seeds", "expected at least one seed");
         }
         if let Some(base) = &self.robot.base {
             if robots::BaseKind::parse(base).is_none() {
-                return err("robot.base", "expected none, planar or spatial");
+                err("robot.base", "expected none, planar or spatial");
             }
         }
         for (i, c) in self.contacts.iter().enumerate() {
             let p = |f: &str| format!("contacts[{i}].{f}");
             if !(c.friction.is_finite() && c.friction > 0.0) {
-                return Err((p("friction"), "expected a positive number".into()));
+                err(&p("friction"), "expected a positive number");
             }
             if !(c.half_length.is_finite() && c.half_length > 0.0) {
-                return Err((p("half_length"), "expected a positive number".into()));
+                err(&p("half_length"), "expected a positive number (metres)");
             }
             match (c.cone, c.half_width) {
                 (ConeKind::Rectangle, Some(w)) if w.is_finite() && w > 0.0 => {}
-                (ConeKind::Rectangle, _) => {
-                    return Err((
-                        p("half_width"),
-                        "a rectangle needs a positive half_width".into(),
-                    ))
-                }
+                (ConeKind::Rectangle, _) => err(
+                    &p("half_width"),
+                    "a rectangle needs a positive half_width (metres)",
+                ),
                 (ConeKind::Planar, Some(_)) => {
-                    return Err((p("half_width"), "a planar contact has no half_width".into()))
+                    err(&p("half_width"), "a planar contact has no half_width")
                 }
                 (ConeKind::Planar, None) => {}
             }
         }
+        let output_dim = self.output.as_ref().map(|o| o.axes.len());
         if let Some(out) = &self.output {
             if out.axes.is_empty() || out.axes.len() > 3 {
-                return err("output.axes", "expected 1 to 3 axes");
+                err("output.axes", "expected 1 to 3 axes");
             }
             if out.kind == OutputKind::FramePosition && out.frame.is_none() {
-                return err("output.frame", "a frame_position output needs a frame");
+                err("output.frame", "a frame_position output needs a frame");
             }
             if let Some(goal) = &self.goal {
                 if goal.len() != out.axes.len() {
-                    return err(
+                    err(
                         "goal",
                         &format!("expected {} values, one per output axis", out.axes.len()),
                     );
@@ -403,17 +412,24 @@ impl Experiment {
             }
         }
         for (i, o) in self.obstacles.iter().enumerate() {
-            let ok = match o {
-                Obstacle::Box { min, max, .. } => {
-                    min.len() == max.len() && min.iter().zip(max).all(|(a, b)| a < b)
-                }
-                Obstacle::Ball { radius, .. } => *radius > 0.0,
+            let (ok, dim) = match o {
+                Obstacle::Box { min, max, .. } => (
+                    min.len() == max.len() && min.iter().zip(max).all(|(a, b)| a < b),
+                    min.len(),
+                ),
+                Obstacle::Ball { radius, center, .. } => (*radius > 0.0, center.len()),
             };
             if !ok {
-                return Err((
-                    format!("obstacles[{i}]"),
-                    "expected min < max (box) or a positive radius (ball)".into(),
-                ));
+                err(
+                    &format!("obstacles[{i}]"),
+                    "expected min < max (box) or a positive radius (ball)",
+                );
+            }
+            if let Some(d) = output_dim.filter(|&d| d != dim) {
+                err(
+                    &format!("obstacles[{i}]"),
+                    &format!("expected {d} coordinates, one per output axis, found {dim}"),
+                );
             }
         }
         if let Some(s) = &self.sampling {
@@ -422,17 +438,17 @@ impl Experiment {
                 && s.variance_q.is_finite()
                 && s.variance_qd.is_finite())
             {
-                return err("sampling", "expected variance_q > 0 and variance_qd >= 0");
+                err("sampling", "expected variance_q > 0 and variance_qd >= 0");
             }
         }
         if let Some(srs) = &self.stages.srs {
             if let Err(e) = srs.validate() {
-                return Err((format!("stages.srs.{}", e.field), e.reason));
+                err(&format!("stages.srs.{}", e.field), &e.reason);
             }
         }
         if let Some(e) = &self.stages.ellipsoid {
             if !(e.probability > 0.0 && e.probability < 1.0) {
-                return err(
+                err(
                     "stages.ellipsoid.probability",
                     "expected a probability in (0, 1)",
                 );
@@ -440,11 +456,11 @@ impl Experiment {
         }
         if let Some(p) = &self.stages.pomdp {
             if let Err(e) = p.validate() {
-                return err("stages.pomdp", &e.to_string());
+                err("stages.pomdp", &e.to_string());
             }
             let holdability = self.stages.srs.as_ref().is_none_or(|s| s.holdability);
             if p.nodes == algorithms::waypoints::NodeSamples::Holdable && !holdability {
-                return err(
+                err(
                     "stages.pomdp.nodes",
                     "holdable nodes need stages.srs.holdability: true",
                 );
@@ -452,13 +468,15 @@ impl Experiment {
         }
         if let Some(b) = &self.stages.balance {
             if let Err((field, reason)) = b.validate() {
-                return Err((format!("stages.balance.{field}"), reason));
+                err(&format!("stages.balance.{field}"), &reason);
             }
         }
         if let Some(nlp) = &self.stages.nlp {
-            nlp.validate(self.output.as_ref().map(|o| o.axes.len()))?;
+            if let Err((field, reason)) = nlp.validate(output_dim) {
+                err(&field, &reason);
+            }
             if nlp.plan.needs_waypoints() && self.stages.pomdp.is_none() {
-                return err(
+                err(
                     "stages.nlp.plan",
                     "the staged, single and compare plans need the pomdp stage's waypoints",
                 );
@@ -466,13 +484,13 @@ impl Experiment {
         }
         if let Some(stage) = &self.stages.dynamics_benchmark {
             if stage.kernels.is_empty() {
-                return err(
+                err(
                     "stages.dynamics_benchmark.kernels",
                     "expected at least one kernel",
                 );
             }
         }
-        Ok(())
+        out
     }
 }
 
@@ -487,7 +505,19 @@ pub struct ExperimentFile {
 }
 
 impl ExperimentFile {
+    /// Reads and parses a file, stopping at the first problem.
     pub fn load(path: &Path) -> Result<ExperimentFile, ConfigError> {
+        let (name, text) = Self::read(path)?;
+        Self::parse(&name, &text)
+    }
+
+    /// Reads and parses a file without semantic checks ([`Self::parse_unchecked`]).
+    pub fn load_unchecked(path: &Path) -> Result<ExperimentFile, ConfigError> {
+        let (name, text) = Self::read(path)?;
+        Self::parse_unchecked(&name, &text)
+    }
+
+    fn read(path: &Path) -> Result<(String, String), ConfigError> {
         let name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
             file: name.clone(),
@@ -496,53 +526,150 @@ impl ExperimentFile {
             path: String::new(),
             message: e.to_string(),
         })?;
-        Self::parse(&name, &text)
+        Ok((name, text))
     }
 
+    /// Parses and checks a file, stopping at the first problem (see [`crate::validate`] for
+    /// every problem, with the robot's model).
     pub fn parse(name: &str, text: &str) -> Result<ExperimentFile, ConfigError> {
+        let file = Self::parse_unchecked(name, text)?;
+        match file.problems().into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(file),
+        }
+    }
+
+    /// Parses a file into its typed configuration and YAML tree: the syntax and the schema
+    /// only, no semantic checks.
+    pub fn parse_unchecked(name: &str, text: &str) -> Result<ExperimentFile, ConfigError> {
         let de = serde_yaml_ng::Deserializer::from_str(text);
         let base: Experiment = serde_path_to_error::deserialize(de).map_err(|e| {
             let path = clean_path(&e.path().to_string());
             let inner = e.into_inner();
             let located = inner.location().map(|l| (l.line(), l.column()));
-            let (line, column) = located.or_else(|| locate(text, &path)).unzip();
+            let (line, column) = located.or_else(|| locate_nearest(text, &path)).unzip();
             ConfigError {
                 file: name.to_string(),
                 line,
                 column,
-                message: strip_path_prefix(&strip_location(&inner.to_string()), &path),
+                message: one_line(&strip_path_prefix(
+                    &strip_location(&inner.to_string()),
+                    &path,
+                )),
                 path,
             }
         })?;
         let tree: Value =
             serde_yaml_ng::from_str(text).expect("a document that deserialized is valid YAML");
-        let file = ExperimentFile {
+        Ok(ExperimentFile {
             path: name.to_string(),
             text: text.to_string(),
             tree,
             base,
-        };
-        file.base
-            .validate()
-            .map_err(|(p, m)| file.error_at(&p, m))?;
-        for field in file.base.provenance.keys() {
-            if locate(text, field).is_none() {
-                let message = format!("'{field}' names no field of this file");
-                return Err(file.error_at(&format!("provenance.{field}"), message));
-            }
-        }
-        Ok(file)
+        })
     }
 
-    /// An error located at a field path of this file.
+    /// The problems of the file's own configuration (before `vary`) that need no model:
+    /// semantic checks, non-finite numbers anywhere, provenance keys that name no field.
+    pub fn problems(&self) -> Vec<ConfigError> {
+        let mut out: Vec<ConfigError> = self
+            .base
+            .problems()
+            .into_iter()
+            .map(|(p, m)| self.error_at(&p, m))
+            .collect();
+        let mut non_finite = Vec::new();
+        non_finite_numbers(&self.tree, String::new(), &mut non_finite);
+        out.extend(non_finite.into_iter().map(|(p, m)| self.error_at(&p, m)));
+        for field in self.base.provenance.keys() {
+            if locate(&self.text, field).is_none() {
+                let message = format!("'{field}' names no field of this file");
+                out.push(self.error_at(&format!("provenance.{field}"), message));
+            }
+        }
+        out
+    }
+
+    /// An error located at a field path of this file (at its nearest written ancestor when the
+    /// field itself cannot be located, for example an element of a flow list `[a, b]`).
     pub fn error_at(&self, path: &str, message: String) -> ConfigError {
-        let (line, column) = locate(&self.text, path).unzip();
+        let (line, column) = locate_nearest(&self.text, path).unzip();
         ConfigError {
             file: self.path.clone(),
             line,
             column,
             path: path.to_string(),
             message,
+        }
+    }
+}
+
+/// Every number of the tree that is NaN or infinite, as (field path, message). Values under
+/// `vary` are reported at their `vary.PATH` entry.
+fn non_finite_numbers(v: &Value, path: String, out: &mut Vec<(String, String)>) {
+    match v {
+        Value::Number(n) => {
+            if let Some(x) = n.as_f64().filter(|x| !x.is_finite()) {
+                out.push((path, format!("expected a finite number, found {x}")));
+            }
+        }
+        Value::Sequence(items) => {
+            for (i, item) in items.iter().enumerate() {
+                non_finite_numbers(item, format!("{path}[{i}]"), out);
+            }
+        }
+        Value::Mapping(m) => {
+            for (k, item) in m {
+                let key = match k {
+                    Value::String(s) => s.clone(),
+                    other => show(other),
+                };
+                let child = if path.is_empty() {
+                    key
+                } else {
+                    format!("{path}.{key}")
+                };
+                if path == "vary" {
+                    // A vary key is a dotted path: locate it whole.
+                    let mut inner = Vec::new();
+                    non_finite_numbers(item, String::new(), &mut inner);
+                    out.extend(inner.into_iter().map(|(p, m)| (format!("{child}{p}"), m)));
+                } else {
+                    non_finite_numbers(item, child, out);
+                }
+            }
+        }
+        Value::Tagged(t) => non_finite_numbers(&t.value, path, out),
+        _ => {}
+    }
+}
+
+/// A message on one line (YAML parser messages may span several).
+fn one_line(m: &str) -> String {
+    m.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// [`locate`], falling back to the nearest ancestor of the path that can be located; an
+/// element `[i]` of a one-line flow list (`goal: [.nan, 0.52]`) is located at its column.
+pub fn locate_nearest(text: &str, path: &str) -> Option<(usize, usize)> {
+    let mut p = path;
+    loop {
+        if let Some(found) = locate(text, p) {
+            return Some(found);
+        }
+        if let Some((parent, index)) = p
+            .strip_suffix(']')
+            .and_then(|q| q.rsplit_once('['))
+            .and_then(|(a, i)| Some((a, i.parse::<usize>().ok()?)))
+        {
+            if let Some(found) = locate(text, parent).and_then(|at| flow_item(text, at, index)) {
+                return Some(found);
+            }
+        }
+        let cut = p.rfind(['.', '['])?;
+        p = &p[..cut];
+        if p.is_empty() {
+            return None;
         }
     }
 }
@@ -644,6 +771,29 @@ pub fn locate(text: &str, path: &str) -> Option<(usize, usize)> {
         parent_col = scope;
     }
     found
+}
+
+/// The (line, column) of item `index` of a flow list `[a, b, ...]` written on the line of the
+/// key at `at` (no nested lists).
+fn flow_item(text: &str, at: (usize, usize), index: usize) -> Option<(usize, usize)> {
+    let line = text.lines().nth(at.0 - 1)?;
+    let after_key = at.1 - 1 + line.get(at.1 - 1..)?.find(':')? + 1;
+    let open = after_key + line.get(after_key..)?.find('[')?;
+    if !line[after_key..open].trim().is_empty() {
+        return None;
+    }
+    let mut start = open + 1;
+    for (k, item) in line[open + 1..].split(',').enumerate() {
+        if item.contains('[') {
+            return None;
+        }
+        if k == index {
+            let lead = item.len() - item.trim_start().len();
+            return Some((at.0, start + lead + 1));
+        }
+        start += item.len() + 1;
+    }
+    None
 }
 
 fn path_segments(path: &str) -> Option<Vec<Segment>> {

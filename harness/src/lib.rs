@@ -1,11 +1,12 @@
 //! The experiment harness behind `ctbench`: YAML experiments ([`config`]), the run matrix
 //! ([`matrix`]), stages and the runner ([`stages`], [`runner`]), measurement ([`measure`]),
-//! records ([`records`], Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`], [`table1`]) and regression
+//! checks before a run ([`validate`]), the output lock ([`lock`]), records ([`records`], Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`], [`table1`]) and regression
 //! tracking ([`bench`]). It drives the algorithms through their public APIs only.
 
 pub mod bench;
 pub mod config;
 pub mod figures;
+pub mod lock;
 pub mod matrix;
 pub mod measure;
 pub mod recorder;
@@ -14,3 +15,4 @@ pub mod report;
 pub mod runner;
 pub mod stages;
 pub mod table1;
+pub mod validate;

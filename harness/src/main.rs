@@ -5,21 +5,37 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
-use harness::config::ExperimentFile;
-use harness::matrix::{expand, Selection};
+use harness::config::ConfigError;
+use harness::matrix::Selection;
 use harness::measure::CountingAllocator;
 use harness::runner::{run_sweep, RunOptions};
+use harness::validate::{check, check_path, Invalid};
 
 mod commands;
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
+/// Exit statuses of every subcommand (README, "Exit codes").
+const EXIT_CODES: &str = "Exit codes:
+  0  success: every stage of every selected run is ok
+  1  the command could not complete (I/O error, output directory locked by another run, ...)
+  2  invalid input or usage: an experiment file, a .pomdp or URDF file, or an argument;
+     nothing was written
+  3  some run ended with a failed stage (all records and the Parquet table are written);
+     `run --allow-failures` exits 0 instead; `bench`: a regression
+  130, 143  interrupted by SIGINT, SIGTERM (finished runs are written; resume with --resume)";
+
+const EXIT_ERROR: u8 = 1;
+const EXIT_INVALID: u8 = 2;
+const EXIT_RUN_FAILED: u8 = 3;
+
 #[derive(Parser)]
 #[command(
     name = "ctbench",
     version,
-    about = "Contact-constrained trajectory optimization: experiment harness and benchmarks"
+    about = "Contact-constrained trajectory optimization: experiment harness and benchmarks",
+    after_help = EXIT_CODES
 )]
 struct Cli {
     #[command(subcommand)]
@@ -100,6 +116,9 @@ struct RunArgs {
     /// Do not count heap bytes (to measure the counting allocator's overhead).
     #[arg(long)]
     no_heap_tracking: bool,
+    /// Exit 0 even when some run ends with a failed stage (for sweeps that expect some).
+    #[arg(long)]
+    allow_failures: bool,
 }
 
 /// Seeds from the command line.
@@ -146,21 +165,27 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
     if args.no_heap_tracking {
         harness::measure::set_heap_tracking(false);
     }
-    let file = match &args.file {
-        Some(path) => ExperimentFile::load(path)?,
-        None => ExperimentFile::parse(FLAGSHIP.0, FLAGSHIP.1)?,
-    };
     let selection = Selection {
         seeds: args.seeds.clone().map(|s| s.0),
         filters: args.filters.clone(),
         shard: args.shard,
     };
-    let runs = expand(&file, &selection)?;
+    // Every problem of the file and its whole matrix, before anything is written.
+    let checked = match &args.file {
+        Some(path) => check_path(path, &selection)?,
+        None => check(FLAGSHIP.0, FLAGSHIP.1, &selection)?,
+    };
+    print_warnings(&checked.warnings);
+    let (file, runs) = (checked.file, checked.runs);
     if runs.is_empty() {
-        bail!(
-            "{}: the selection (seeds, filters, shard) leaves no run",
-            file.path
-        );
+        return Err(Invalid::from(ConfigError {
+            file: file.path.clone(),
+            line: None,
+            column: None,
+            path: String::new(),
+            message: "the selection (seeds, filters, shard) leaves no run".into(),
+        })
+        .into());
     }
     let options = RunOptions {
         out: args.out.clone(),
@@ -190,22 +215,84 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
         "{}",
         harness::report::render(&located, harness::report::Format::Markdown)?
     );
+    if let Some(signal) = summary.interrupted {
+        eprintln!(
+            "{}: interrupted by {}: {} of {} runs complete; `--resume` runs the rest",
+            file.base.experiment,
+            harness::runner::signal_name(signal),
+            summary.records.len(),
+            runs.len()
+        );
+        return Ok(ExitCode::from(128 + signal as u8));
+    }
+    if summary.failed > 0 && !args.allow_failures {
+        eprintln!(
+            "{}: {} of {} runs ended with a failed stage (exit {EXIT_RUN_FAILED}; --allow-failures exits 0)",
+            file.base.experiment,
+            summary.failed,
+            summary.records.len()
+        );
+        return Ok(ExitCode::from(EXIT_RUN_FAILED));
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+fn print_warnings(warnings: &[ConfigError]) {
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
+}
+
+/// `validate FILE...`: every problem of every file; exit 2 if any file is invalid.
+fn validate(files: &[PathBuf]) -> Result<ExitCode> {
+    let mut invalid = Vec::new();
+    for f in files {
+        match check_path(f, &Selection::default()) {
+            Ok(checked) => {
+                print_warnings(&checked.warnings);
+                println!("{}: ok ({} runs)", f.display(), checked.runs.len());
+            }
+            Err(e) => invalid.extend(e.errors),
+        }
+    }
+    if invalid.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        Err(Invalid { errors: invalid }.into())
+    }
+}
+
+/// An error on one line: its causes appended, each unless the text already holds it.
+fn one_line(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
+/// Whether an error is bad input (exit 2) rather than a failure to complete (exit 1).
+fn is_invalid_input(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.is::<Invalid>()
+            || c.is::<ConfigError>()
+            || c.is::<algorithms::pomdp::PomdpParseError>()
+            || c.is::<robots::ModelError>()
+            || c.is::<algorithms::pomdp::SolveFileError>()
+    })
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run(&args),
-        Command::Validate { files } => files
-            .iter()
-            .try_for_each(|f| {
-                let file = ExperimentFile::load(f)?;
-                let runs = expand(&file, &Selection::default())?;
-                println!("{}: ok ({} runs)", f.display(), runs.len());
-                Ok(())
-            })
-            .map(|()| ExitCode::SUCCESS),
+        Command::Validate { files } => validate(&files),
         Command::Report { dirs, format } => (|| {
             let records = harness::report::collect_records(&dirs)?;
             if records.is_empty() {
@@ -241,7 +328,7 @@ fn main() -> ExitCode {
             };
             harness::bench::bench(&options).map(|regressed| {
                 if regressed {
-                    ExitCode::FAILURE
+                    ExitCode::from(EXIT_RUN_FAILED)
                 } else {
                     ExitCode::SUCCESS
                 }
@@ -253,8 +340,26 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            match e.downcast_ref::<Invalid>() {
+                // One line per problem, each `file:line:col: field: message`.
+                Some(invalid) => {
+                    for problem in &invalid.errors {
+                        eprintln!("{problem}");
+                    }
+                    if invalid.errors.len() > 1 {
+                        eprintln!(
+                            "error: {} problems; nothing was run or written",
+                            invalid.errors.len()
+                        );
+                    }
+                }
+                None => eprintln!("error: {}", one_line(&e)),
+            }
+            if is_invalid_input(&e) {
+                ExitCode::from(EXIT_INVALID)
+            } else {
+                ExitCode::from(EXIT_ERROR)
+            }
         }
     }
 }

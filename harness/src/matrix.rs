@@ -69,7 +69,27 @@ pub struct Selection {
 
 /// Expands the file's `vary:` section and seeds into resolved runs, in a fixed order: the
 /// configurations in lexicographic order of the `vary` paths (last path fastest), then seeds.
+/// Stops at the first configuration with a semantic problem.
 pub fn expand(
+    file: &ExperimentFile,
+    selection: &Selection,
+) -> Result<Vec<ResolvedRun>, ConfigError> {
+    let runs = expand_unchecked(file, selection)?;
+    let mut checked = std::collections::BTreeSet::new();
+    for run in &runs {
+        if !checked.insert(run.config_id.clone()) {
+            continue;
+        }
+        if let Err((field, message)) = run.experiment.validate() {
+            return Err(run.error_at(file, &field, message));
+        }
+    }
+    Ok(runs)
+}
+
+/// [`expand`] without the semantic checks of each configuration: only the `vary` paths and
+/// the schema of each combination are checked.
+pub fn expand_unchecked(
     file: &ExperimentFile,
     selection: &Selection,
 ) -> Result<Vec<ResolvedRun>, ConfigError> {
@@ -105,21 +125,9 @@ pub fn expand(
         let experiment: Experiment =
             serde_path_to_error::deserialize(tree.clone()).map_err(|e| {
                 let field = e.path().to_string();
-                let varied = combination
-                    .keys()
-                    .find(|k| field.starts_with(k.as_str()))
-                    .cloned();
-                let at = varied.map(|k| format!("vary.{k}")).unwrap_or(field.clone());
+                let at = varied_entry(&combination, &field).unwrap_or(field.clone());
                 file.error_at(&at, format!("{field}: {}", e.into_inner()))
             })?;
-        if let Err((field, message)) = experiment.validate() {
-            let varied = combination
-                .keys()
-                .find(|k| field.starts_with(k.as_str()))
-                .cloned();
-            let at = varied.map(|k| format!("vary.{k}")).unwrap_or(field.clone());
-            return Err(file.error_at(&at, format!("{field}: {message}")));
-        }
         let config_id = config_hash(&experiment);
         let keep = selection
             .filters
@@ -145,6 +153,35 @@ pub fn expand(
         }
     }
     Ok(runs)
+}
+
+/// The `vary.PATH` entry that sets `field` (or a field inside it), if any.
+fn varied_entry(combination: &BTreeMap<String, Value>, field: &str) -> Option<String> {
+    combination
+        .keys()
+        .find(|k| {
+            field == k.as_str()
+                || field
+                    .strip_prefix(k.as_str())
+                    .is_some_and(|rest| rest.starts_with(['.', '[']))
+        })
+        .map(|k| format!("vary.{k}"))
+}
+
+impl ResolvedRun {
+    /// A problem of this run's configuration at `field`, located in the file: at the `vary`
+    /// entry that set the field, else at the field itself. The message names the field when
+    /// the location is a `vary` entry.
+    pub fn error_at(&self, file: &ExperimentFile, field: &str, message: String) -> ConfigError {
+        match varied_entry(&self.params, field) {
+            Some(at) => {
+                let mut e = file.error_at(&at, message);
+                e.message = format!("{field}: {}", e.message);
+                e
+            }
+            None => file.error_at(field, message),
+        }
+    }
 }
 
 fn config_hash(experiment: &Experiment) -> String {

@@ -238,7 +238,13 @@ fn broken_files_name_the_line_and_field_and_write_nothing() {
 #[test]
 fn a_failed_stage_is_recorded_and_the_sweep_goes_on() {
     let dir = tempfile::tempdir().unwrap();
-    let extra = "vary:\n  stages.dynamics_benchmark.frames: [[foot_sole], [no_such_frame]]\n";
+    // The paper's literal goal cannot be held with this model: `fatal` ends the run at the
+    // balance stage, `warn` goes on.
+    let extra = "output: {kind: frame_position, frame: body, axes: [x, z]}
+goal: [0.51, 0.52]
+vary:
+  stages.balance.unholdable_goal: [fatal, warn]
+";
     let file = write(
         dir.path(),
         "f.yaml",
@@ -250,24 +256,26 @@ fn a_failed_stage_is_recorded_and_the_sweep_goes_on() {
         file.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
+        "--allow-failures",
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let recs = records(&out);
     let statuses: Vec<&str> = recs.values().map(|r| r.stages[1].status.as_str()).collect();
     assert_eq!(statuses.len(), 2);
     assert!(
-        statuses.contains(&"ok") && statuses.contains(&"error"),
+        statuses.contains(&"ok") && statuses.contains(&"unholdable"),
         "{statuses:?}"
     );
     let failed = recs
         .values()
-        .find(|r| r.stages[1].status.as_str() == "error")
+        .find(|r| r.stages[1].status.as_str() == "unholdable")
         .unwrap();
+    assert_eq!(failed.stages[2].status.as_str(), "skipped");
     assert!(failed.stages[1]
         .message
         .as_deref()
         .unwrap()
-        .contains("no_such_frame"));
+        .contains("(0.51, 0.52)"));
 }
 
 #[test]
@@ -802,7 +810,8 @@ fn the_planning_stages_share_the_checked_start_state() {
         out2.to_str().unwrap(),
         "--no-progress",
     ]);
-    assert!(o.status.success(), "{}", text(&o));
+    // An infeasible start is a failed run: exit 3.
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     let rec = records(&out2).into_values().next().unwrap();
     let status: Vec<(&str, &str)> = rec
         .stages
@@ -839,7 +848,8 @@ fn the_papers_literal_scene_stops_early_as_unholdable_with_its_margin() {
     let out = dir.path().join("out");
     let started = Instant::now();
     let o = run(&["run", file, "--out", out.to_str().unwrap(), "--no-progress"]);
-    assert!(o.status.success(), "{}", text(&o));
+    // A run that ends early is a failed run: exit 3, with its records written.
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     assert!(
         text(&o).contains("unholdable"),
         "the summary names the status: {}",
