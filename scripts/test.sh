@@ -27,7 +27,8 @@ echo "== CI suite: outputs read back with pyarrow and mcap"
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT
 for f in experiments/ci/*.yaml; do
-  "$ctbench" run "$f" --out "$out" --no-progress >/dev/null
+  # --allow-failures: draco_fig6 ends one configuration as memory_budget by design.
+  "$ctbench" run "$f" --out "$out" --no-progress --allow-failures >/dev/null
 done
 "$ctbench" validate experiments/*.yaml experiments/ci/*.yaml
 "$python" scripts/check_outputs.py "$out"

@@ -245,7 +245,14 @@ pub fn bench(options: &BenchOptions) -> Result<bool> {
             progress: false,
             shard: None,
         };
-        summaries.push(run_sweep(&runs, &run_options)?);
+        let summary = run_sweep(&runs, &run_options)?;
+        if let Some(signal) = summary.interrupted {
+            bail!(
+                "interrupted by {}: no comparison",
+                crate::runner::signal_name(signal)
+            );
+        }
+        summaries.push(summary);
     }
     let (calib_after, noise_after) = calibrate();
     let calibration_s = 0.5 * (calib_before + calib_after);
@@ -258,14 +265,15 @@ pub fn bench(options: &BenchOptions) -> Result<bool> {
         100.0 * noise
     );
     let mut regressed = false;
-    std::fs::create_dir_all(&options.baselines)?;
+    std::fs::create_dir_all(&options.baselines)
+        .with_context(|| format!("creating {}", options.baselines.display()))?;
     for summary in &summaries {
         let current = baseline_of(&summary.records, calibration_s);
         let path = options
             .baselines
             .join(format!("{}.json", current.experiment));
         if options.update {
-            std::fs::write(&path, serde_json::to_string_pretty(&current)? + "\n")?;
+            crate::records::write_file(&path, serde_json::to_string_pretty(&current)? + "\n")?;
             eprintln!("wrote {}", path.display());
             continue;
         }

@@ -105,6 +105,11 @@ impl RunRecord {
 }
 
 /// Writes the rows of `records` to a Parquet file.
+/// Writes a file; an error names the path.
+pub fn write_file(path: &Path, contents: impl AsRef<[u8]>) -> Result<()> {
+    std::fs::write(path, contents).with_context(|| format!("writing {}", path.display()))
+}
+
 pub fn write_parquet(records: &[RunRecord], path: &Path) -> Result<()> {
     let rows: Vec<(&RunRecord, usize, &StageRecord)> = records
         .iter()
@@ -194,7 +199,7 @@ pub fn write_columns(columns: Vec<Column>, path: &Path) -> Result<()> {
     let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     ParquetWriter::new(file)
         .finish(&mut frame)
-        .context("writing Parquet")?;
+        .with_context(|| format!("writing Parquet to {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
     Ok(())
 }

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 
 use crate::config::{Experiment, Source};
 use crate::records::{RunRecord, StageStatus};
@@ -31,7 +31,10 @@ pub fn collect_records(dirs: &[PathBuf]) -> Result<Vec<(PathBuf, RunRecord)>> {
         }
         let mut stack = vec![dir.clone()];
         while let Some(d) = stack.pop() {
-            for entry in std::fs::read_dir(&d)?.flatten() {
+            for entry in std::fs::read_dir(&d)
+                .with_context(|| format!("reading {}", d.display()))?
+                .flatten()
+            {
                 let path = entry.path();
                 let name = entry.file_name();
                 if path.is_dir() {

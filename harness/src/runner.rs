@@ -14,11 +14,20 @@
 //! A run is written under `runs/.tmp-<run_id>` and renamed when complete, so a run directory
 //! exists only for complete runs; `--resume` skips them. A stage's failure is a status in its
 //! record, the following stages are `skipped`, and the sweep goes on.
+//!
+//! The sweep holds the lock of its experiment directory ([`crate::lock`]) from before it looks
+//! for complete runs until its Parquet table is written.
+//!
+//! **Interrupts.** On the first SIGINT or SIGTERM no new run starts; the runs in progress
+//! finish and are written, then the Parquet table of every complete run, and the sweep returns
+//! with [`SweepSummary::interrupted`] set (`ctbench` exits `128 + signal`); `--resume` runs the
+//! rest. A second signal ends the process at once (the signal's default action): the run in
+//! progress is abandoned in its `.tmp-*` directory, which the next run of that id removes.
 
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicI32, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
@@ -26,7 +35,7 @@ use anyhow::{bail, Context, Result};
 use crate::matrix::{value_text, ResolvedRun};
 use crate::measure::Meter;
 use crate::recorder::Recorder;
-use crate::records::{write_parquet, RunRecord, StageRecord, StageStatus};
+use crate::records::{write_file, write_parquet, RunRecord, StageRecord, StageStatus};
 use crate::stages::{pipeline, RunContext, StageReport};
 
 /// The revision the binary was built from.
@@ -51,6 +60,48 @@ pub struct SweepSummary {
     /// Runs with a stage that did not succeed.
     pub failed: usize,
     pub parquet: PathBuf,
+    /// The signal (SIGINT or SIGTERM) that stopped the sweep early; `records` then holds the
+    /// complete runs only.
+    pub interrupted: Option<i32>,
+}
+
+/// The first interrupting signal received (0: none).
+static INTERRUPTED: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_signal(signal: libc::c_int) {
+    // Only async-signal-safe calls here: an atomic swap, signal(2), raise(3).
+    if INTERRUPTED.swap(signal, Ordering::SeqCst) != 0 {
+        unsafe {
+            libc::signal(signal, libc::SIG_DFL);
+            libc::raise(signal);
+        }
+    }
+}
+
+/// Installs the SIGINT and SIGTERM handlers of the sweep (idempotent).
+fn install_signal_handlers() {
+    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    unsafe {
+        libc::signal(libc::SIGINT, handler);
+        libc::signal(libc::SIGTERM, handler);
+    }
+}
+
+/// The signal received, if any.
+fn interrupted() -> Option<i32> {
+    match INTERRUPTED.load(Ordering::SeqCst) {
+        0 => None,
+        s => Some(s),
+    }
+}
+
+/// `SIGINT`, `SIGTERM` or the number.
+pub fn signal_name(signal: i32) -> String {
+    match signal {
+        libc::SIGINT => "SIGINT".into(),
+        libc::SIGTERM => "SIGTERM".into(),
+        s => format!("signal {s}"),
+    }
 }
 
 pub fn experiment_dir(out: &Path, experiment: &str) -> PathBuf {
@@ -63,6 +114,9 @@ pub fn run_sweep(runs: &[ResolvedRun], options: &RunOptions) -> Result<SweepSumm
         bail!("the selection leaves no run to execute")
     };
     let experiment = first.experiment.experiment.clone();
+    install_signal_handlers();
+    let _lock =
+        crate::lock::lock_output(&experiment_dir(&options.out, &experiment), options.shard)?;
     let runs_dir = experiment_dir(&options.out, &experiment).join("runs");
     let mut pending = Vec::new();
     let mut records: Vec<Option<RunRecord>> = vec![None; runs.len()];
@@ -98,6 +152,9 @@ pub fn run_sweep(runs: &[ResolvedRun], options: &RunOptions) -> Result<SweepSumm
     let results = Mutex::new(Vec::new());
     let worker = || -> Result<()> {
         loop {
+            if interrupted().is_some() {
+                return Ok(());
+            }
             let k = next.fetch_add(1, Ordering::SeqCst);
             let Some(&i) = pending.get(k) else {
                 return Ok(());
@@ -129,10 +186,10 @@ pub fn run_sweep(runs: &[ResolvedRun], options: &RunOptions) -> Result<SweepSumm
     for (i, record) in results.into_inner().expect("workers finished") {
         records[i] = Some(record);
     }
-    let records: Vec<RunRecord> = records
-        .into_iter()
-        .map(|r| r.expect("every run has a record"))
-        .collect();
+    let interrupted = interrupted();
+    // Every run has a record, unless a signal stopped the sweep before it started.
+    let records: Vec<RunRecord> = records.into_iter().flatten().collect();
+    let executed = records.len() - resumed;
     let failed = records
         .iter()
         .filter(|r| r.stages.iter().any(|s| s.status != StageStatus::Ok))
@@ -145,10 +202,11 @@ pub fn run_sweep(runs: &[ResolvedRun], options: &RunOptions) -> Result<SweepSumm
     write_parquet(&records, &parquet)?;
     Ok(SweepSummary {
         records,
-        executed: pending.len(),
+        executed,
         resumed,
         failed,
         parquet,
+        interrupted,
     })
 }
 
@@ -179,7 +237,7 @@ fn execute_run(
     }
     std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let resolved = run.resolved_yaml();
-    std::fs::write(tmp.join("resolved.yaml"), &resolved)?;
+    write_file(&tmp.join("resolved.yaml"), &resolved)?;
     let mut recorder = Recorder::create(&tmp.join("recording.mcap"))?;
     let stages = {
         let mut ctx = RunContext {
@@ -216,7 +274,10 @@ fn execute_run(
         ("run_id".to_string(), run.run_id.clone()),
         ("seed".to_string(), run.seed.to_string()),
     ]);
-    recorder.finish(&resolved, metadata)?;
+    let mcap = tmp.join("recording.mcap");
+    recorder
+        .finish(&resolved, metadata)
+        .with_context(|| format!("writing {}", mcap.display()))?;
     let record = RunRecord {
         experiment: run.experiment.experiment.clone(),
         config_id: run.config_id.clone(),
@@ -230,8 +291,8 @@ fn execute_run(
         git_rev: GIT_REV.to_string(),
         stages,
     };
-    std::fs::write(
-        tmp.join("record.json"),
+    write_file(
+        &tmp.join("record.json"),
         serde_json::to_string_pretty(&record)?,
     )?;
     let dir = runs_dir.join(&run.run_id);

@@ -85,8 +85,8 @@ impl Stage for EllipsoidStage {
             "kappa": ellipsoid.kappa, "probability": ellipsoid.probability,
             "goal": goal.as_slice(), "goal_inside": inside, "srs_fraction_inside": fraction,
         });
-        std::fs::write(
-            ctx.run_dir.join("ellipsoid.json"),
+        crate::records::write_file(
+            &ctx.run_dir.join("ellipsoid.json"),
             serde_json::to_string(&json)?,
         )?;
         ctx.ellipsoid = Some(ellipsoid);

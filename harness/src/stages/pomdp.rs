@@ -232,8 +232,8 @@ impl Stage for PomdpStage {
             "start": scene_start, "goal": scene_goal, "status": format!("{:?}", plan.status),
             "value": plan.initial_value,
         });
-        std::fs::write(
-            ctx.run_dir.join("pomdp.json"),
+        crate::records::write_file(
+            &ctx.run_dir.join("pomdp.json"),
             serde_json::to_string(&json)?,
         )?;
         Ok(report)

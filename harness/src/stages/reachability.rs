@@ -271,8 +271,8 @@ fn write_outputs(
             })
         })
         .collect();
-    std::fs::write(
-        ctx.run_dir.join("reachability.json"),
+    crate::records::write_file(
+        &ctx.run_dir.join("reachability.json"),
         serde_json::to_string(&json)?,
     )?;
 

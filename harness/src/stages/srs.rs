@@ -177,8 +177,8 @@ impl Stage for SrsStage {
                 })
             })
             .collect();
-        std::fs::write(
-            ctx.run_dir.join("srs_histograms.json"),
+        crate::records::write_file(
+            &ctx.run_dir.join("srs_histograms.json"),
             serde_json::to_string(&histograms)?,
         )?;
         ctx.srs = Some(result);
