@@ -37,7 +37,12 @@ impl fmt::Display for ConfigError {
         if !self.path.is_empty() {
             write!(f, ": {}", self.path)?;
         }
-        write!(f, ": {}", self.message)
+        // One line whatever the message quotes from the file.
+        write!(
+            f,
+            ": {}",
+            self.message.replace('\r', "\\r").replace('\n', "\\n")
+        )
     }
 }
 
@@ -559,8 +564,18 @@ impl ExperimentFile {
                 path,
             }
         })?;
-        let tree: Value =
-            serde_yaml_ng::from_str(text).expect("a document that deserialized is valid YAML");
+        // The typed reader tolerates some documents that the untyped one rejects (a key given
+        // twice in a map, a tag on a key): those are errors too, located.
+        let tree: Value = serde_yaml_ng::from_str(text).map_err(|e| {
+            let (line, column) = e.location().map(|l| (l.line(), l.column())).unzip();
+            ConfigError {
+                file: name.to_string(),
+                line,
+                column,
+                path: String::new(),
+                message: one_line(&strip_location(&e.to_string())),
+            }
+        })?;
         Ok(ExperimentFile {
             path: name.to_string(),
             text: text.to_string(),

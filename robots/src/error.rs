@@ -33,7 +33,12 @@ impl ModelError {
     pub(crate) fn invalid(source_name: &str, message: String) -> Self {
         ModelError::Urdf {
             source_name: source_name.to_string(),
-            message,
+            message: one_line(&message),
         }
     }
+}
+
+/// A message on one line: line breaks (from names or text quoted out of a file) escaped.
+pub(crate) fn one_line(message: &str) -> String {
+    message.replace('\r', "\\r").replace('\n', "\\n")
 }

@@ -315,7 +315,7 @@ pub fn parse_urdf(text: &str, source_name: &str) -> Result<urdf_rs::Robot, Model
         let pos = e.pos();
         return Err(ModelError::Urdf {
             source_name: format!("{source_name}:{}:{}", pos.row, pos.col),
-            message: e.to_string(),
+            message: crate::error::one_line(&e.to_string()),
         });
     }
     urdf_rs::read_from_string(text).map_err(|e| ModelError::Urdf {
