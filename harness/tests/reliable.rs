@@ -263,7 +263,7 @@ fn exit_codes_tell_success_failed_runs_and_invalid_input_apart() {
         "{err}"
     );
     // Every record and the table are written before the exit.
-    let records = harness::report::collect_records(&[out.clone()]).unwrap();
+    let records = harness::report::collect_records(std::slice::from_ref(&out)).unwrap();
     let statuses: Vec<&str> = records
         .iter()
         .map(|(_, r)| r.stages[1].status.as_str())
@@ -432,7 +432,7 @@ fn a_second_writer_fails_at_once_naming_the_directory_and_the_holder() {
     );
     // The winner wrote every run; the lock is free again and records no holder.
     assert_eq!(
-        harness::report::collect_records(&[out.clone()])
+        harness::report::collect_records(std::slice::from_ref(&out))
             .unwrap()
             .len(),
         4
