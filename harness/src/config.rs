@@ -27,22 +27,19 @@ pub struct ConfigError {
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file)?;
+        let mut text = self.file.clone();
         if let Some(line) = self.line {
-            write!(f, ":{line}")?;
+            text += &format!(":{line}");
             if let Some(col) = self.column {
-                write!(f, ":{col}")?;
+                text += &format!(":{col}");
             }
         }
         if !self.path.is_empty() {
-            write!(f, ": {}", self.path)?;
+            text += &format!(": {}", self.path);
         }
-        // One line whatever the message quotes from the file.
-        write!(
-            f,
-            ": {}",
-            self.message.replace('\r', "\\r").replace('\n', "\\n")
-        )
+        text += &format!(": {}", self.message);
+        // One line whatever the field or the message quotes from the file.
+        write!(f, "{}", text.replace('\r', "\\r").replace('\n', "\\n"))
     }
 }
 
