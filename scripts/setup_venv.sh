@@ -15,7 +15,7 @@ repo="$(cd "$here/.." && pwd)"
 venv="${CTBENCH_VENV:-$repo/.venv}"
 
 # Pinned versions. pyarrow, pandas and mcap read the harness's Parquet tables and MCAP
-# recordings (scripts/check_outputs.py); matplotlib draws the figures; PyYAML reads the runs' resolved.yaml. cmeel-eigen and cmeel-urdfdom-headers ship the Eigen and urdf_model
+# recordings (scripts/check_outputs.py); matplotlib draws the figures; PyYAML reads the runs' resolved.yaml; dask and distributed run sweeps as shards on a cluster (scripts/sweep_cluster.py). cmeel-eigen and cmeel-urdfdom-headers ship the Eigen and urdf_model
 # headers that the C++ Pinocchio benchmark (scripts/pinocchio_bench) compiles against (pin's
 # own dependencies ship only the libraries and the boost/urdf_parser headers); the headers
 # version 3 is the one pin 4.1.0 was built with (PINOCCHIO_URDFDOM_HEADERS_MAJOR_VERSION=3).
@@ -29,7 +29,9 @@ pyarrow==26.0.1
 pandas==3.1.2
 mcap==1.6.0
 matplotlib==3.11.2
-PyYAML==6.0.3"
+PyYAML==6.0.3
+dask==2026.11.0
+distributed==2026.11.0"
 
 stamp="$venv/.ctbench-requirements"
 if [[ -x "$venv/bin/python" && -f "$stamp" ]] && [[ "$(cat "$stamp")" == "$requirements" ]]; then
@@ -58,7 +60,7 @@ printf '%s\n' "$requirements" >"$reqfile"
 # (example-robot-data 6 is data only: it has no Python module, so look for its files.)
 "$venv/bin/python" - >&2 <<'EOF'
 import os, sysconfig
-import mujoco, numpy, pinocchio, pyarrow, pandas, mcap, matplotlib, yaml
+import mujoco, numpy, pinocchio, pyarrow, pandas, mcap, matplotlib, yaml, dask.distributed
 erd = os.path.join(sysconfig.get_paths()["purelib"], "cmeel.prefix", "share", "example-robot-data")
 assert os.path.isdir(os.path.join(erd, "robots")), f"example-robot-data not found at {erd}"
 EOF

@@ -25,12 +25,17 @@ echo "== cross-check of the dynamics against Pinocchio and MuJoCo"
 
 echo "== CI suite: outputs read back with pyarrow and mcap"
 out="$(mktemp -d)"
-trap 'rm -rf "$out"' EXIT
+cluster="$(mktemp -d)"
+trap 'rm -rf "$out" "$cluster"' EXIT
 for f in experiments/ci/*.yaml; do
   # --allow-failures: draco_fig6 ends one configuration as memory_budget by design.
   "$ctbench" run "$f" --out "$out" --no-progress --allow-failures >/dev/null
 done
 "$ctbench" validate experiments/*.yaml experiments/ci/*.yaml
+# The same suite as shards on a two-worker local Dask cluster: the merged records must hold
+# the unsharded runs' statuses and counters.
+"$python" scripts/sweep_cluster.py experiments/ci/*.yaml --workers 2 --out "$cluster" \
+  --ctbench "$ctbench" --allow-failures --same-counters-as "$out" >/dev/null
 "$python" scripts/check_outputs.py "$out"
 "$python" scripts/plot_stage_times.py "$out" --output "$out/stage_times.png"
 "$python" scripts/plot_fig4.py "$out"/srs_draco_ci/runs/*/ --output "$out/fig4.png"
