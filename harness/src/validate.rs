@@ -13,8 +13,9 @@
 //!   hold values inside their limits, `q_init` has `nq` values inside the joint limits, every
 //!   contact frame, the output frame and the benchmark frames exist.
 //!
-//! The model's own warnings (joints with zero effort or velocity limits) are returned apart,
-//! located at `robot.name`; they do not make the file invalid.
+//! The model's own warnings (link inertias that break the triangle inequality, joints with
+//! zero effort or velocity limits: `robots::Model::warnings`) are returned apart, located at
+//! `robot.name`; they do not make the file invalid.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;

@@ -182,6 +182,8 @@ pub struct Model {
     /// Indices of the actuated joints, in q order (the selection matrix `S`).
     pub actuated: Vec<usize>,
     frame_index: HashMap<String, FrameId>,
+    /// What the URDF gets wrong without preventing its use (see [`Model::warnings`]).
+    load_warnings: Vec<String>,
 }
 
 impl Model {
@@ -277,11 +279,16 @@ impl Model {
         )
     }
 
-    /// Warnings about the model that do not prevent its use: actuated joints whose effort or
-    /// velocity limit is zero (URDF's default when `<limit>` is missing), which a torque- or
-    /// velocity-limited plan cannot move.
+    /// Warnings about the model that do not prevent its use: link inertias that break the
+    /// triangle inequality ([`check_triangle_inequality`]), and actuated joints whose effort
+    /// or velocity limit is zero (URDF's default when `<limit>` is missing), which a torque-
+    /// or velocity-limited plan cannot move.
     pub fn warnings(&self) -> Vec<String> {
-        let mut out = Vec::new();
+        let mut out: Vec<String> = self
+            .load_warnings
+            .iter()
+            .map(|w| format!("robot '{}': {w}", self.name))
+            .collect();
         for j in self.joints.iter().filter(|j| j.actuated) {
             for (what, value) in [("effort", j.effort_limit), ("velocity", j.velocity_limit)] {
                 if value == 0.0 {
@@ -337,6 +344,7 @@ struct Builder<'a> {
     joints: Vec<Joint>,
     frames: Vec<Frame>,
     world_inertia: Inertia<f64>,
+    warnings: Vec<String>,
 }
 
 impl<'a> Builder<'a> {
@@ -381,6 +389,7 @@ impl<'a> Builder<'a> {
             joints: Vec::new(),
             frames: Vec::new(),
             world_inertia: Inertia::zero(),
+            warnings: Vec::new(),
         })
     }
 
@@ -485,6 +494,7 @@ impl<'a> Builder<'a> {
             gravity: Vector3::new(0.0, 0.0, -9.81),
             actuated,
             frame_index,
+            load_warnings: self.warnings,
         })
     }
 
@@ -497,6 +507,9 @@ impl<'a> Builder<'a> {
     ) -> Result<(), ModelError> {
         let link = self.links[link_name];
         let inertia = link_inertia(link).map_err(|m| ModelError::invalid(self.source, m))?;
+        if let Err(w) = check_triangle_inequality(&link_rotational_inertia(link)) {
+            self.warnings.push(format!("link '{}': {w}", link.name));
+        }
         let moved = placement.act_inertia(&inertia);
         match body {
             Some(b) => self.joints[b].inertia = self.joints[b].inertia.add(&moved),
@@ -632,35 +645,59 @@ pub fn joint_motion(kind: JointKind, axis: &Vector3<f64>, q: f64) -> Se3<f64> {
     }
 }
 
-/// Relative tolerance of the inertia checks, against the largest principal moment (rounding
-/// in URDF files written with a few digits).
-pub const INERTIA_TOLERANCE: f64 = 1e-6;
+/// Tolerance of the inertia checks: relative to the largest principal moment, with an
+/// absolute floor (kg m^2) for the tiny placeholder links of CAD exports written with a few
+/// digits (example-robot-data's TIAGo has an antenna at -3.5e-8). Chosen here.
+pub const INERTIA_TOLERANCE: (f64, f64) = (1e-6, 1e-7);
 
-/// Checks a link's rotational inertia about its COM (the URDF's six values, so symmetric by
-/// construction): positive semi-definite, and its principal moments `I1 <= I2 <= I3` satisfy
-/// the triangle inequality `I1 + I2 >= I3` (MuJoCo's rule: a physical body's inertia does),
-/// both within [`INERTIA_TOLERANCE`] of `I3`.
+fn principal_moments(about_com: &Matrix3<f64>) -> ([f64; 3], f64) {
+    let mut m: Vec<f64> = about_com.symmetric_eigenvalues().iter().copied().collect();
+    m.sort_by(f64::total_cmp);
+    let tol = (INERTIA_TOLERANCE.0 * m[2].abs()).max(INERTIA_TOLERANCE.1);
+    ([m[0], m[1], m[2]], tol)
+}
+
+/// Checks a link's rotational inertia about its COM (a URDF gives six values, so it is
+/// symmetric by construction; the check is for callers that build a matrix): symmetric and
+/// positive semi-definite within [`INERTIA_TOLERANCE`]. A negative principal moment (for
+/// example a negative diagonal entry) is no rigid body's: the URDF is rejected.
 pub fn check_rotational_inertia(about_com: &Matrix3<f64>) -> Result<(), String> {
     if (about_com - about_com.transpose()).abs().max() > 0.0 {
         return Err("the inertia matrix is not symmetric".into());
     }
-    let mut moments: Vec<f64> = about_com.symmetric_eigenvalues().iter().copied().collect();
-    moments.sort_by(f64::total_cmp);
-    let scale = moments[2].abs().max(f64::MIN_POSITIVE);
-    let tol = INERTIA_TOLERANCE * scale;
-    if moments[0] < -tol {
+    let (m, tol) = principal_moments(about_com);
+    if m[0] < -tol {
         return Err(format!(
             "the inertia matrix is not positive semi-definite (principal moments {:.6e}, {:.6e}, {:.6e})",
-            moments[0], moments[1], moments[2]
-        ));
-    }
-    if moments[0] + moments[1] < moments[2] - tol {
-        return Err(format!(
-            "the principal moments {:.6e}, {:.6e}, {:.6e} violate the triangle inequality I1 + I2 >= I3",
-            moments[0], moments[1], moments[2]
+            m[0], m[1], m[2]
         ));
     }
     Ok(())
+}
+
+/// The triangle inequality of the principal moments `I1 + I2 >= I3` (MuJoCo's rule: a rigid
+/// body's inertia satisfies it), within [`INERTIA_TOLERANCE`]. **Departure from MuJoCo**, which
+/// rejects such a body unless `balanceinertia` is set: here a violation is a warning of
+/// [`Model::warnings`], because many published URDFs have one (12 of example-robot-data's 69,
+/// ANYmal, Go1, PR2 and the Allegro hand among them: placeholder or CAD-rounded inertias that
+/// Pinocchio loads), and the algorithms need only a positive semi-definite inertia.
+pub fn check_triangle_inequality(about_com: &Matrix3<f64>) -> Result<(), String> {
+    let (m, tol) = principal_moments(about_com);
+    if m[0] + m[1] < m[2] - tol {
+        return Err(format!(
+            "the principal moments {:.6e}, {:.6e}, {:.6e} violate the triangle inequality I1 + I2 >= I3",
+            m[0], m[1], m[2]
+        ));
+    }
+    Ok(())
+}
+
+/// A link's rotational inertia about its COM, in the inertial frame, as the URDF gives it.
+fn link_rotational_inertia(link: &urdf_rs::Link) -> Matrix3<f64> {
+    let i = &link.inertial.inertia;
+    Matrix3::new(
+        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+    )
 }
 
 fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia<f64>, String> {
@@ -674,9 +711,7 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia<f64>, String> {
             link.name
         ));
     }
-    let about_com = Matrix3::new(
-        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
-    );
+    let about_com = link_rotational_inertia(link);
     check_rotational_inertia(&about_com).map_err(|e| format!("link '{}': {e}", link.name))?;
     let r = rpy_matrix(&inertial.origin.rpy.0);
     Ok(Inertia::from_com(

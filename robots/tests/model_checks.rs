@@ -1,8 +1,8 @@
-//! Model checks at load time: physical inertias (symmetric positive semi-definite, triangle
-//! inequality), named by link; zero effort or velocity limits reported as warnings.
+//! Model checks at load time: inertias must be symmetric positive semi-definite (an error naming
+//! the link); the triangle inequality and zero effort or velocity limits are warnings.
 
 use nalgebra::Matrix3;
-use robots::model::check_rotational_inertia;
+use robots::model::{check_rotational_inertia, check_triangle_inequality};
 use robots::{load_robot, Model, ModelOptions, RobotRequest};
 
 /// A two-link arm whose `arm` link has the given inertia and whose joint has the given limits.
@@ -36,11 +36,6 @@ fn unphysical_inertias_are_rejected_naming_the_link() {
             r#"ixx="1" ixy="2" ixz="0" iyy="1" iyz="0" izz="1""#,
             "positive semi-definite",
         ),
-        // PSD, but I1 + I2 < I3: no rigid body has it.
-        (
-            r#"ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="1""#,
-            "triangle inequality",
-        ),
     ];
     for (inertia, expected) in cases {
         let e = load(&urdf(inertia, "10", "5")).unwrap_err();
@@ -50,6 +45,19 @@ fn unphysical_inertias_are_rejected_naming_the_link() {
         );
         assert!(!e.contains('\n'), "{e}");
     }
+    // PSD, but I1 + I2 < I3: no rigid body has it, yet many published URDFs do; it loads,
+    // with a warning naming the link.
+    let m = load(&urdf(
+        r#"ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="1""#,
+        "10",
+        "5",
+    ))
+    .unwrap();
+    let w = m.warnings();
+    assert!(
+        w.len() == 1 && w[0].contains("link 'arm'") && w[0].contains("triangle inequality"),
+        "{w:?}"
+    );
     // The boundary cases are accepted: a thin rod (I1 = 0, I2 = I3) and a point mass.
     for inertia in [
         r#"ixx="0" ixy="0" ixz="0" iyy="0.5" iyz="0" izz="0.5""#,
@@ -77,9 +85,12 @@ fn the_inertia_check_agrees_with_an_independent_criterion() {
                 let d = (0.25 * (a - 1.0) * (a - 1.0) + b * b).sqrt();
                 let mut ev = [t - d, t + d, c];
                 ev.sort_by(f64::total_cmp);
-                let physical = psd && ev[0] + ev[1] >= ev[2] - 1e-9;
-                let margin = (ev[0] + ev[1] - ev[2]).abs().min(ev[0].abs());
-                if margin > 1e-6 && physical != check_rotational_inertia(&m).is_ok() {
+                if ev[0].abs() > 1e-6 && psd != check_rotational_inertia(&m).is_ok() {
+                    disagreements += 1;
+                }
+                let triangle = ev[0] + ev[1] >= ev[2];
+                let margin = (ev[0] + ev[1] - ev[2]).abs();
+                if margin > 1e-6 && triangle != check_triangle_inequality(&m).is_ok() {
                     disagreements += 1;
                 }
             }
