@@ -245,6 +245,8 @@ struct Stats {
     regressions: u64,
     seconds: f64,
     slowest_ms: f64,
+    /// Each failing input's reason and where it was saved.
+    failures: Vec<String>,
 }
 
 /// Reads one input: whether it was rejected, or what went wrong.
@@ -362,13 +364,7 @@ fn fuzz(target: &Target, inputs: u64, seed: u64) -> Stats {
         stats.seconds,
         stats.slowest_ms
     );
-    assert!(
-        failures.is_empty(),
-        "{} failing inputs (copy them to harness/tests/fuzz_regressions/{}/):\n{}",
-        failures.len(),
-        target.name,
-        failures.join("\n")
-    );
+    stats.failures = failures;
     stats
 }
 
@@ -399,6 +395,8 @@ fn quiet_panics() {
 
 fn check_all(n: u64, seed: u64) {
     quiet_panics();
+    // Every parser runs whatever the others found; then the failures, all of them.
+    let mut failures = Vec::new();
     for target in targets() {
         let stats = fuzz(&target, n, seed);
         // The mutations reach both sides: some inputs are rejected, some still accepted.
@@ -407,7 +405,19 @@ fn check_all(n: u64, seed: u64) {
             "{}: {stats:?}",
             target.name
         );
+        failures.extend(stats.failures.iter().map(|f| {
+            format!(
+                "{}: {f} (copy it to harness/tests/fuzz_regressions/{}/)",
+                target.name, target.name
+            )
+        }));
     }
+    assert!(
+        failures.is_empty(),
+        "{} failing inputs:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }
 
 #[test]
