@@ -51,6 +51,12 @@ pub struct PomdpParseError {
     pub message: String,
 }
 
+/// The most entries of the dense tables `T` and `O`, `|A| |S| (|S| + |O|)` (80 MB of `f64`):
+/// a file beyond it is rejected before anything is allocated, rather than exhausting memory or
+/// time (found by the harness's fuzzing). Chosen here: ten times Cassandra's `tag` (870 states,
+/// 5 actions, 30 observations: 3.9e6 entries), the largest classic benchmark.
+pub const MAX_TABLE_ENTRIES: usize = 10_000_000;
+
 /// A sum for a message: rounded to 9 decimals, so that `0.85 + 0.2` shows as `1.05`.
 fn short(x: f64) -> f64 {
     (x * 1e9).round() / 1e9
@@ -375,6 +381,11 @@ impl<'a> Parser<'a> {
                 if n == 0 {
                     return Err(self.error_here(format!("a POMDP needs at least one {word}")));
                 }
+                if n > MAX_TABLE_ENTRIES {
+                    return Err(self.error_here(format!(
+                        "{n} {word}s: more than the dense tables can hold ({MAX_TABLE_ENTRIES} entries)"
+                    )));
+                }
                 self.pos += 1;
                 return Ok((0..n).map(|i| i.to_string()).collect());
             }
@@ -438,6 +449,13 @@ impl<'a> Parser<'a> {
         let ns = self.names(Kind::State)?.len();
         let na = self.names(Kind::Action)?.len();
         let no = self.names(Kind::Observation)?.len();
+        let entries = (ns as u128) * (ns as u128 + no as u128) * (na as u128);
+        if entries > MAX_TABLE_ENTRIES as u128 {
+            return Err(self.error_here(format!(
+                "{ns} states, {na} actions and {no} observations need {entries} table entries \
+                 (|A| |S| (|S| + |O|)); the dense tables hold at most {MAX_TABLE_ENTRIES}"
+            )));
+        }
         self.tables = Some(Tables {
             ns,
             na,
