@@ -28,11 +28,17 @@ echo "== MuJoCo replay with contact (ctbench verify)"
 
 echo "== CI suite: outputs read back with pyarrow and mcap"
 out="$(mktemp -d)"
-trap 'rm -rf "$out"' EXIT
+cluster="$(mktemp -d)"
+trap 'rm -rf "$out" "$cluster"' EXIT
 for f in experiments/ci/*.yaml; do
-  "$ctbench" run "$f" --out "$out" --no-progress >/dev/null
+  # --allow-failures: draco_fig6 ends one configuration as memory_budget by design.
+  "$ctbench" run "$f" --out "$out" --no-progress --allow-failures >/dev/null
 done
 "$ctbench" validate experiments/*.yaml experiments/ci/*.yaml
+# The same suite as shards on a two-worker local Dask cluster: the merged records must hold
+# the unsharded runs' statuses and counters.
+"$python" scripts/sweep_cluster.py experiments/ci/*.yaml --workers 2 --out "$cluster" \
+  --ctbench "$ctbench" --allow-failures --same-counters-as "$out" >/dev/null
 # The MuJoCo replay of the CI segment (its verify stage, figures and replay.mcap are checked below).
 "$ctbench" verify "$out"/draco_segment_ci/runs/*/ --python "$python" -- --no-robustness >/dev/null
 "$python" scripts/check_outputs.py "$out"

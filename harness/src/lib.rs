@@ -1,11 +1,13 @@
 //! The experiment harness behind `ctbench`: YAML experiments ([`config`]), the run matrix
 //! ([`matrix`]), stages and the runner ([`stages`], [`runner`]), measurement ([`measure`]),
-//! records ([`records`], Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`], [`table1`], [`peers_table`]) and regression
-//! tracking ([`bench`]). It drives the algorithms through their public APIs only.
+//! checks before a run ([`validate`]), the output lock ([`lock`]), records ([`records`],
+//! Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`], [`table1`],
+//! [`peers_table`]) and regression tracking ([`bench`]). It drives the algorithms through their public APIs only.
 
 pub mod bench;
 pub mod config;
 pub mod figures;
+pub mod lock;
 pub mod matrix;
 pub mod measure;
 pub mod peers_table;
@@ -16,3 +18,4 @@ pub mod robot_view;
 pub mod runner;
 pub mod stages;
 pub mod table1;
+pub mod validate;
