@@ -178,8 +178,10 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class PinocchioSide:
-    def __init__(self, urdf_path, base, joint_names, frames):
-        """frames: list of (name, link, t, R or None); t is None -> use the URDF frame."""
+    def __init__(self, urdf_path, base, joint_names, frames, locked=None):
+        """frames: list of (name, link, t, R or None); t is None -> use the URDF frame.
+        locked: {joint: value} (an experiment's `robot.locked`), fused by pin.buildReducedModel
+        at that value, as `robots::model` fuses a locked joint into a fixed one."""
         chain = BASE_CHAINS[base]
         if chain:
             comp = pin.JointModelComposite()
@@ -190,6 +192,13 @@ class PinocchioSide:
             model = pin.buildModelFromUrdf(urdf_path, comp, "ctbench_base")
         else:
             model = pin.buildModelFromUrdf(urdf_path)
+        if locked:
+            qref = pin.neutral(model)
+            for name, value in locked.items():
+                if not model.existJointName(name) or model.joints[model.getJointId(name)].nq != 1:
+                    raise RuntimeError(f"locked joint {name} is not a one-coordinate joint of Pinocchio's model")
+                qref[model.joints[model.getJointId(name)].idx_q] = float(value)
+            model = pin.buildReducedModel(model, [model.getJointId(n) for n in locked], qref)
         if not np.allclose(model.gravity.linear, GRAVITY, rtol=0, atol=0):
             raise RuntimeError(f"Pinocchio gravity is {model.gravity.linear}")
 

@@ -33,6 +33,9 @@ for f in experiments/ci/*.yaml; do
   "$ctbench" run "$f" --out "$out" --no-progress >/dev/null
 done
 "$ctbench" validate experiments/*.yaml experiments/ci/*.yaml
+# The recorded segments checked with Pinocchio, independently of the Rust code (issue 12).
+"$python" scripts/check_trajectory_pinocchio.py "$out"/valkyrie_segment_ci/runs/*/ "$out"/draco_segment_ci/runs/*/
+"$python" scripts/test_check_trajectory.py "$out"/valkyrie_segment_ci/runs/*/ "$out"/draco_segment_ci/runs/*/
 # The MuJoCo replay of the CI segment (its verify stage, figures and replay.mcap are checked below).
 "$ctbench" verify "$out"/draco_segment_ci/runs/*/ --python "$python" -- --no-robustness >/dev/null
 "$python" scripts/check_outputs.py "$out"

@@ -1,0 +1,135 @@
+#!/usr/bin/env python3
+"""Tests of scripts/check_trajectory_pinocchio.py.
+
+Usage: test_check_trajectory.py RUN_DIR... [--ctbench target/release/ctbench]
+(run directories of the nlp stage, e.g. the CI suite's draco_segment_ci and valkyrie_segment_ci)
+
+- the cones written there against Caron, Pham and Nakamura's construction: the wrench of
+  random forces inside the friction pyramids at the four corners of the sole lies inside the
+  rectangle cone (all rows <= 0), and a corner force outside its pyramid, or a force applied
+  beyond the sole's edge, gives a positive row; the same for the planar cone and its two ends;
+- every given run passes;
+- a copy of each run with one knot's q shifted by 1e-4 (the first joint, at the middle knot)
+  fails, on phi (the soles move) and on the position defect;
+- a copy with one wrench pushed out of its friction cone (f_x += 2 mu |f_z| at the middle knot)
+  fails, on the cone and on the dynamics.
+Exit status 1 on any failure.
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import shutil
+import sys
+import tempfile
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import check_trajectory_pinocchio as ctp  # noqa: E402
+
+FAILURES = []
+
+
+def expect(cond, msg):
+    print(("ok   " if cond else "FAIL ") + msg)
+    if not cond:
+        FAILURES.append(msg)
+
+
+def wrench_of(points, forces):
+    f = sum(forces)
+    tau = sum(np.cross(p, g) for p, g in zip(points, forces))
+    return np.concatenate([f, tau])
+
+
+def test_cones():
+    rng = np.random.default_rng(0)
+    mu, x, y = 0.7, 0.135, 0.08
+    corners = [np.array([sx * x, sy * y, 0.0]) for sx in (1, -1) for sy in (1, -1)]
+    worst = -np.inf
+    for _ in range(2000):
+        forces = []
+        for _ in corners:
+            fz = rng.uniform(0.0, 100.0)
+            forces.append(np.array([rng.uniform(-1, 1) * mu * fz, rng.uniform(-1, 1) * mu * fz, fz]))
+        worst = max(worst, ctp.cone_rows("rectangle", mu, x, y, wrench_of(corners, forces)).max())
+    expect(worst <= 1e-9, f"rectangle cone: corner forces inside their pyramids give rows <= 0 (max {worst:.2e})")
+    # The pyramids' edges span the cone: an edge force at one corner lies on its boundary.
+    edge = ctp.cone_rows("rectangle", mu, x, y, wrench_of(corners[:1], [np.array([mu, mu, 1.0])])).max()
+    expect(abs(edge) <= 1e-12, f"rectangle cone: a pyramid edge at a corner is on the boundary ({edge:.1e})")
+    out = ctp.cone_rows("rectangle", mu, x, y, wrench_of(corners[:1], [np.array([1.1 * mu, 0, 1.0])])).max()
+    expect(out > 0, f"rectangle cone: a corner force outside its pyramid is outside ({out:.3f})")
+    beyond = ctp.cone_rows("rectangle", mu, x, y,
+                           wrench_of([np.array([1.05 * x, 0, 0])], [np.array([0, 0, 1.0])])).max()
+    expect(beyond > 0, f"rectangle cone: a normal force beyond the toe is outside ({beyond:.4f})")
+    # Planar (eq. 37): F = [f_x, f_z, tau_y], tau_y = z f_x - x f_z about the sole centre.
+    d = 0.1
+    inside = ctp.cone_rows("planar", 0.4, d, 0.0, np.array([0.3, 1.0, -0.09])).max()
+    toe = ctp.cone_rows("planar", 0.4, d, 0.0, np.array([0.0, 1.0, -1.05 * d])).max()
+    slip = ctp.cone_rows("planar", 0.4, d, 0.0, np.array([0.41, 1.0, 0.0])).max()
+    expect(inside < 0 < toe and slip > 0, f"planar cone: inside {inside:.3f}, beyond the toe {toe:.3f}, slipping {slip:.3f}")
+
+
+def run_check(ctbench, run_dir, tmp):
+    report = pathlib.Path(tmp) / "report.json"
+    code = ctp.main([str(run_dir), "--ctbench", ctbench, "--json", str(report)])
+    return code, json.loads(report.read_text())["plans"]
+
+
+def perturbed(run_dir, tmp, name, change):
+    dst = pathlib.Path(tmp) / name
+    shutil.copytree(run_dir, dst)
+    table = pd.read_parquet(dst / "trajectory.parquet")
+    change(table)
+    table.to_parquet(dst / "trajectory.parquet", index=False)
+    return dst
+
+
+def test_run(ctbench, run_dir):
+    run_dir = pathlib.Path(run_dir)
+    with tempfile.TemporaryDirectory() as tmp:
+        code, plans = run_check(ctbench, run_dir, tmp)
+        expect(code == 0 and all(p["ok"] for p in plans), f"{run_dir}: passes")
+        _, contacts, _, table = ctp.load_run(run_dir)
+        first = table[table["plan"] == table["plan"].iloc[0]]
+        k = int(first.index[len(first) // 2])
+        qcol = next(c for c in table.columns if c.startswith("q."))
+
+        def shift_q(t):
+            t.loc[k, qcol] += 1e-4
+
+        code, plans = run_check(ctbench, perturbed(run_dir, tmp, "q", shift_q), tmp)
+        p = plans[0]
+        expect(code == 1 and not p["checks"]["phi"] and not p["checks"]["defect"],
+               f"{run_dir}: {qcol} + 1e-4 at row {k} fails (phi {p['phi']:.1e}, defect {p['position_defect']:.1e})")
+
+        mu = contacts[0]["friction"]
+        fz = "f.1" if contacts[0]["cone"] == "planar" else "f.2"
+
+        def push_f(t):
+            t.loc[k, "f.0"] += 2 * mu * abs(t.loc[k, fz])
+
+        code, plans = run_check(ctbench, perturbed(run_dir, tmp, "f", push_f), tmp)
+        p = plans[0]
+        expect(code == 1 and not p["checks"]["cone"] and not p["checks"]["dynamics"],
+               f"{run_dir}: f.0 pushed out of the friction cone at row {k} fails "
+               f"(cone {p['cone']:.3g} N, dynamics {p['dynamics_rel']:.1e})")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dirs", nargs="+")
+    p.add_argument("--ctbench", default=os.path.join(ctp.REPO, "target", "release", "ctbench"))
+    args = p.parse_args()
+    test_cones()
+    for run_dir in args.run_dirs:
+        test_run(args.ctbench, run_dir)
+    print(f"{len(FAILURES)} failure(s)")
+    return 1 if FAILURES else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
