@@ -11,6 +11,8 @@ Usage: test_check_trajectory.py RUN_DIR... [--ctbench target/release/ctbench]
 - every given run passes;
 - a copy of each run with one knot's q shifted by 1e-4 (the first joint, at the middle knot)
   fails, on phi (the soles move) and on the position defect;
+- Pinocchio's joint limits equal the Rust model's (`ctbench inspect --json`), and a copy with
+  one torque at 1.01 x its effort limit fails, on the limits;
 - a copy with one wrench pushed out of its friction cone (f_x += 2 mu |f_z| at the middle knot)
   fails, on the cone and on the dynamics.
 Exit status 1 on any failure.
@@ -18,6 +20,7 @@ Exit status 1 on any failure.
 
 import argparse
 import json
+import math
 import os
 import pathlib
 import shutil
@@ -105,6 +108,27 @@ def test_run(ctbench, run_dir):
         p = plans[0]
         expect(code == 1 and not p["checks"]["phi"] and not p["checks"]["defect"],
                f"{run_dir}: {qcol} + 1e-4 at row {k} fails (phi {p['phi']:.1e}, defect {p['position_defect']:.1e})")
+
+        resolved = ctp.read_resolved(run_dir)
+        rm = ctp.RobotModel(ctbench, resolved, contacts)
+        # Pinocchio's URDF limits against the Rust model's (`inspect --json`): two URDF readers.
+        def rust_limits(j):
+            inf = lambda v, sign: sign * math.inf if v is None else v  # noqa: E731
+            return (inf(j["lower"], -1), inf(j["upper"], 1), inf(j["velocity"], 1), j["effort"])
+
+        same = all((lo, hi, vel) + ((eff,) if j["actuated"] else ()) == rust_limits(j)[:3 + j["actuated"]]
+                   for j, (lo, hi, vel, eff) in zip(rm.joints, rm.limits()) if j["name"] not in rm.base_joints)
+        expect(same, f"{run_dir}: Pinocchio's joint limits equal ctbench inspect's")
+        a = rm.names[rm.actuated[0]]
+        effort = rm.limits()[rm.actuated[0]][3]
+
+        def over_effort(t):
+            t.loc[k, f"u.{a}"] = 1.01 * effort
+
+        code, plans = run_check(ctbench, perturbed(run_dir, tmp, "u", over_effort), tmp)
+        p = plans[0]
+        expect(code == 1 and not p["checks"]["limits"] and p["worst"]["limit"]["where"] == f"u.{a}",
+               f"{run_dir}: u.{a} = 1.01 x its effort limit at row {k} fails (excess {p['limit_excess']:.3g})")
 
         mu = contacts[0]["friction"]
         fz = "f.1" if contacts[0]["cone"] == "planar" else "f.2"
