@@ -8,6 +8,7 @@ Usage: test_check_trajectory.py RUN_DIR... [--ctbench target/release/ctbench]
   random forces inside the friction pyramids at the four corners of the sole lies inside the
   rectangle cone (all rows <= 0), and a corner force outside its pyramid, or a force applied
   beyond the sole's edge, gives a positive row; the same for the planar cone and its two ends;
+- the support polygon's hull and signed margin on the unit square;
 - every given run passes;
 - a copy of each run with one knot's q shifted by 1e-4 (the first joint, at the middle knot)
   fails, on phi (the soles move) and on the position defect;
@@ -74,6 +75,14 @@ def test_cones():
     toe = ctp.cone_rows("planar", 0.4, d, 0.0, np.array([0.0, 1.0, -1.05 * d])).max()
     slip = ctp.cone_rows("planar", 0.4, d, 0.0, np.array([0.41, 1.0, 0.0])).max()
     expect(inside < 0 < toe and slip > 0, f"planar cone: inside {inside:.3f}, beyond the toe {toe:.3f}, slipping {slip:.3f}")
+
+
+def test_support_polygon():
+    hull = ctp.convex_hull(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [1, 0]], float))
+    expect(len(hull) == 4, f"convex hull of a square and an inner point: {len(hull)} vertices")
+    margins = [ctp.polygon_margin(hull, np.array(p, float)) for p in ((0.5, 0.5), (0.9, 0.5), (1.5, 0.5), (2, 2))]
+    expect(np.allclose(margins, [0.5, 0.1, -0.5, -np.sqrt(2)], atol=1e-15),
+           f"signed margins in the unit square: {np.round(margins, 6).tolist()}")
 
 
 def run_check(ctbench, run_dir, tmp):
@@ -149,6 +158,7 @@ def main():
     p.add_argument("--ctbench", default=os.path.join(ctp.REPO, "target", "release", "ctbench"))
     args = p.parse_args()
     test_cones()
+    test_support_polygon()
     for run_dir in args.run_dirs:
         test_run(args.ctbench, run_dir)
     print(f"{len(FAILURES)} failure(s)")
