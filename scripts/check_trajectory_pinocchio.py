@@ -331,6 +331,10 @@ def main(argv=None):
     p.add_argument("--tol-defect", type=float, default=1e-6, help="position defect (m, rad)")
     p.add_argument("--json", type=pathlib.Path, help="write every figure to this file")
     args = p.parse_args(argv)
+    if not os.access(args.ctbench, os.X_OK):
+        print(f"error: no ctbench binary at {args.ctbench} (build it with `cargo build --release -p harness "
+              "--bin ctbench`, or pass --ctbench)", file=sys.stderr)
+        return 2
 
     results, ok = [], True
     models = {}
