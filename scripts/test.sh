@@ -39,6 +39,9 @@ done
 # the unsharded runs' statuses and counters.
 "$python" scripts/sweep_cluster.py experiments/ci/*.yaml --workers 2 --out "$cluster" \
   --ctbench "$ctbench" --allow-failures --same-counters-as "$out" >/dev/null
+# The recorded segments checked with Pinocchio, independently of the Rust code (issue 12).
+"$python" scripts/check_trajectory_pinocchio.py --ctbench "$ctbench" "$out"/valkyrie_segment_ci/runs/*/ "$out"/draco_segment_ci/runs/*/
+"$python" scripts/test_check_trajectory.py --ctbench "$ctbench" "$out"/valkyrie_segment_ci/runs/*/ "$out"/draco_segment_ci/runs/*/
 # The MuJoCo replay of the CI segment (its verify stage, figures and replay.mcap are checked below).
 "$ctbench" verify "$out"/draco_segment_ci/runs/*/ --python "$python" -- --no-robustness >/dev/null
 "$python" scripts/check_outputs.py "$out"
