@@ -5,7 +5,7 @@ Run with the venv made by scripts/setup_venv.sh:
 
     PY=$(scripts/setup_venv.sh | tail -n1)
     $PY scripts/cross_check_dynamics.py --ctbench target/release/ctbench \
-        [--robots draco_one_leg,valkyrie,talos_reduced] [--states 100] [--seed 0] \
+        [--robots draco_one_leg,valkyrie,talos_reduced,g1_29dof_rev_1_0] [--states 100] [--seed 0] \
         [--json-report FILE]
 
 For every robot and every random state it calls `ctbench inspect --json` once and compares
@@ -220,6 +220,7 @@ class PinocchioSide:
             raise RuntimeError(f"joint sets differ: not in Pinocchio {missing}, only in Pinocchio {extra}")
         self.coords = [coords[n] for n in joint_names]
         self.vidx = np.array([c[2] for c in self.coords])
+        self.derivative_model = self._chained_model(urdf_path, chain, locked, joint_names)
 
         self.frame_ids = {}
         for name, link, t, rot in frames:
@@ -242,6 +243,48 @@ class PinocchioSide:
         self.model = model
         self.data = [model.createData() for _ in range(3)]
         self.mass = float(sum(inert.mass for inert in model.inertias))
+
+    @staticmethod
+    def _chained_model(urdf_path, chain, locked, joint_names):
+        """The same robot with the base chain as separate one-DoF joints (massless bodies),
+        for computeRNEADerivatives: Pinocchio differentiates a joint's motion subspace as one
+        rigid block, which a JointModelComposite of chained joints is not (its inner columns
+        move each other), so its dtau/dq differs from the coordinate derivative on the base
+        entries. Returns (model, data, [(idx_q, nq, idx_v) in joint_names order])."""
+        model = pin.buildModelFromUrdf(urdf_path)
+        if chain:
+            base = pin.Model()
+            makers = {"base_x": pin.JointModelPX, "base_y": pin.JointModelPY, "base_z": pin.JointModelPZ,
+                      "base_rz": pin.JointModelRZ, "base_ry": pin.JointModelRY, "base_rx": pin.JointModelRX}
+            parent = 0
+            for name, _, _ in chain:
+                parent = base.addJoint(parent, makers[name](), pin.SE3.Identity(), name)
+                base.appendBodyToJoint(parent, pin.Inertia.Zero(), pin.SE3.Identity())
+            fid = base.addFrame(pin.Frame("ctbench_base", parent, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+            model = pin.appendModel(base, model, fid, pin.SE3.Identity())
+        if locked:
+            qref = pin.neutral(model)
+            for name, value in locked.items():
+                qref[model.joints[model.getJointId(name)].idx_q] = float(value)
+            model = pin.buildReducedModel(model, [model.getJointId(n) for n in locked], qref)
+        model.gravity.linear = GRAVITY
+        coords = {model.names[j]: (model.joints[j].idx_q, model.joints[j].nq, model.joints[j].idx_v)
+                  for j in range(1, model.njoints)}
+        return model, model.createData(), [coords[n] for n in joint_names]
+
+    def rnea_derivatives(self, q, qd, qdd):
+        model, data, coords = self.derivative_model
+        qp, vp, ap = pin.neutral(model), np.zeros(model.nv), np.zeros(model.nv)
+        for (iq, nq, iv), x, xd, xdd in zip(coords, q, qd, qdd):
+            if nq == 2:  # continuous joint: (cos, sin)
+                qp[iq], qp[iq + 1] = math.cos(x), math.sin(x)
+            else:
+                qp[iq] = x
+            vp[iv], ap[iv] = xd, xdd
+        dtau_dq, dtau_dv, _ = pin.computeRNEADerivatives(model, data, qp, vp, ap)
+        vidx = np.array([c[2] for c in coords])
+        ix = np.ix_(vidx, vidx)
+        return np.array(dtau_dq)[ix], np.array(dtau_dv)[ix]
 
     def config(self, q, qd):
         qp = pin.neutral(self.model)
@@ -273,14 +316,10 @@ class PinocchioSide:
         m = self.model
         dk, dj, dd = self.data
         qp, vp = self.config(q, qd)
-        ap = np.zeros(m.nv)
-        ap[self.vidx] = qdd
         zero = np.zeros(m.nv)
         ix = np.ix_(self.vidx, self.vidx)
         out = {}
-        dtau_dq, dtau_dv, _ = pin.computeRNEADerivatives(m, dd, qp, vp, ap)
-        out["dtau_dq"] = np.array(dtau_dq)[ix]
-        out["dtau_dqd"] = np.array(dtau_dv)[ix]
+        out["dtau_dq"], out["dtau_dqd"] = self.rnea_derivatives(q, qd, qdd)
         mm = pin.crba(m, dd, qp)
         mm = np.triu(mm) + np.triu(mm, 1).T
         out["mass_matrix"] = mm[ix]
@@ -983,7 +1022,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ctbench", help="path to the ctbench binary (omit: Pinocchio-vs-MuJoCo self-check only)")
-    ap.add_argument("--robots", default="draco_one_leg,valkyrie,talos_reduced")
+    ap.add_argument("--robots", default="draco_one_leg,valkyrie,talos_reduced,g1_29dof_rev_1_0")
     ap.add_argument("--states", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--base", choices=sorted(BASE_CHAINS), help="override the catalogue's base for every robot")
