@@ -489,10 +489,10 @@ impl Experiment {
         }
         if let Some(peers) = &self.stages.peers {
             if let Err((field, reason)) = peers.validate() {
-                return Err((format!("stages.peers.{field}"), reason));
+                err(&format!("stages.peers.{field}"), &reason);
             }
             if self.stages.nlp.is_none() {
-                return err("stages.peers", "the peers stage needs stages.nlp");
+                err("stages.peers", "the peers stage needs stages.nlp");
             }
         }
         if let Some(stage) = &self.stages.dynamics_benchmark {

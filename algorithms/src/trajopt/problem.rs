@@ -1070,7 +1070,7 @@ impl<'a> SegmentProblem<'a> {
         values: &mut [f64],
     ) {
         let l = self.layout;
-        let (nv, nc, nw) = (l.nv, l.nc, l.nw);
+        let (nv, nc) = (l.nv, l.nc);
         let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
         let obstacles = &self.obstacles;
         let (target, qy) = (&self.target, &self.qy);
@@ -1360,7 +1360,7 @@ impl<'a> SegmentProblem<'a> {
         values: &mut [f64],
     ) {
         let l = self.layout;
-        let (nv, nc, nw) = (l.nv, l.nc, l.nw);
+        let (nv, nc) = (l.nv, l.nc);
         let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
         let obstacles = &self.obstacles;
         let (target, qy) = (&self.target, &self.qy);
