@@ -958,7 +958,8 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
         out.to_str().unwrap(),
         "--no-progress",
     ]);
-    assert!(o.status.success(), "{}", text(&o));
+    // A failed stage: every record is written, and the exit code says so (3).
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     let record = records(&out).into_values().next().unwrap();
     let nlp = record.stages.iter().find(|s| s.stage == "nlp").unwrap();
     assert_eq!(nlp.counters["segment_converged"], 1.0);
