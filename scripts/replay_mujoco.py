@@ -4,7 +4,8 @@
     PY=$(scripts/setup_venv.sh | tail -n1)
     $PY scripts/replay_mujoco.py RUN_DIR --ctbench target/release/ctbench [--json FILE]
         [--timestep 0.001] [--integrator implicitfast] [--cone elliptic] [--geometry box]
-        [--solref 0.005,1] [--solimp 0.9,0.95,0.001] [--hold 0.5] [--pd-hz 10] [--study]
+        [--solref 0.005,1] [--solimp 0.9,0.95,0.001] [--hold 0.5] [--pd-hz 5] [--study]
+        [--controllers tracking,qp,open_loop] [--qp-hz 10] [--qp-w-force 0.01] ...
 
 An optimised trajectory is a claim about the model `f_D` (semi-implicit Euler of
 `M qdd + b = S^T u + J_c^T F`, the contact imposed as an equality, `robots::discrete`). This
@@ -30,7 +31,7 @@ plus
 is held (zero-order hold) over `[t_k, t_k + dt)` with MuJoCo steps of `--timestep` (a divisor
 of the plan's `dt`), and afterwards the last knot's holding torque for `--hold` seconds. Torques
 are clipped to the URDF effort limits and applied as generalized forces on the actuated joints.
-Two modes:
+Three modes (`--controllers`, default all three):
 - `open_loop`: `tau = u_k`;
 - `tracking`: `tau = u_k + K_p (q_ref - q) + K_d (qd_ref - qd)` on the actuated joints, with
   `q_ref`, `qd_ref` linear between the knots (the hold keeps the last knot), and per joint
@@ -38,6 +39,13 @@ Two modes:
   mass matrix at `q_0`, `omega = 2 pi --pd-hz` (5 Hz) and `zeta = --pd-zeta` (1). A
   decentralised joint PD, chosen here (the paper's whole-body controller is not specified
   beyond eq. 38).
+- `qp`: a whole-body inverse-dynamics QP in `(qdd, tau, F)` solved every MuJoCo step, in the
+  manner of TSID: track `qdd_des = qdd_ref + K_p (q_ref - q) + K_d (qd_ref - qd)` on every
+  coordinate (the floating base's included) and the planned wrench, subject to the equations of
+  motion, the stabilised rigid contact, the CWC and the torque limits; a tick whose QP is not
+  solved falls back to the `tracking` command (`qp_failures`). scripts/tracker_qp.py states
+  the QP; its gains and weights are `--qp-hz`, `--qp-zeta`, `--qp-contact-hz`, `--qp-w-acc`,
+  `--qp-w-force`, `--qp-w-tau`, the defaults chosen by the study below.
 Each plan of `trajectory.parquet` (`segment`, `staged`, `single`) is replayed on its own; its
 segments are joined (a segment's last knot is the next one's first).
 
@@ -48,7 +56,8 @@ segments are joined (a segment's last knot is the next one's first).
   `sink_m`: the largest penetration of a sole corner (MuJoCo's contact is soft);
   `tilt_rad`: the largest rotation of a contact frame from its planned orientation;
 - `output_error_m`: the largest Euclidean error of the output `f_y` at the knots (and every
-  10 ms of the hold) against the plan; `joint_error_rad`: the largest actuated-joint error;
+  10 ms of the hold) against the plan; `hold_error_m`: the output error against the plan's
+  last knot at the end of the hold; `joint_error_rad`: the largest actuated-joint error;
 - the contact wrench MuJoCo computes (the sum of a sole's contact forces, as `[f; tau]` in world
   axes about the contact frame, `[f_x, f_z, tau_y]` for a planar contact), against the planned
   cone `W_c F <= 0` at the planned contact pose (paper eq. 6; eq. 37, and the rectangle cone of
@@ -57,11 +66,18 @@ segments are joined (a segment's last knot is the next one's first).
   over the half-size; `wrench_error` the largest difference, averaged over each interval,
   between MuJoCo's wrench and the planned `F_k`, over the robot's weight;
 - `fell`: 1 when the replay diverged (output error over 0.5 m, a sole slid or lifted by 0.1 m,
-  or a MuJoCo warning) and was stopped; `replayed_s` is how long it ran.
-Goals (issue 13), in tracking mode: slip <= 1 mm, lift <= 1 mm, output error <= 1 cm:
-`<plan>_goals_met`. With `--robustness` (on by default) the tracking and open-loop replays are
-repeated with the friction coefficient and every body's mass and inertia scaled by 0.9 and 1.1
-(`<plan>_<mode>_<mu|mass>_<m10|p10>_<name>`).
+  or a MuJoCo warning) and was stopped; `replayed_s` is how long it ran;
+- `qp_failures` (mode `qp`): the ticks whose QP proxsuite did not solve (PD fallback).
+With `--robustness` (on by default) every replay is repeated with the friction coefficient and
+every body's mass and inertia scaled by 0.9 and 1.1 (`<plan>_<mode>_<mu|mass>_<m10|p10>_<name>`;
+the controllers keep the nominal model: the QP's `M`, `b` and cone are the plan's).
+
+**Goals** (issues 13 and 21): a plan meets them (`<plan>_goals_met` = 1) when, with BOTH the
+joint-PD `tracking` mode and the `qp` mode, nominal and in every variant replayed, it does not
+fall, slip <= 1 mm, lift <= 1 mm, output error <= 1 cm at the knots, and `hold_error_m`
+<= 1 cm. A goal controller left out by `--controllers` fails the plan; `--no-robustness`
+judges the nominal replays only. `--json` adds `"verdicts"`: per plan `{"plan", "goals_met",
+"failed": ["<controller>/<variant>: <goal> <value> > <limit>", ...]}`.
 
 Outputs: `verify.json` (with `--json`; `ctbench verify` turns it into the `verify` stage),
 `replay.parquet` (the replayed states at the knots: plan, mode, t, q.<joint>, qd.<joint>),
@@ -75,6 +91,7 @@ prints the table (`verify_study.json`).
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import itertools
 import json
@@ -88,6 +105,7 @@ import numpy as np
 
 from ctbench_models import (GRAVITY, REPO, add_frame_site, ctbench_inspect, joint_addresses, mat_quat,  # noqa: E402
                             mujoco_spec, parse_urdf)
+from tracker_qp import QPGains, QPTracker, Reference  # noqa: E402
 
 import mujoco  # noqa: E402
 
@@ -228,6 +246,7 @@ class Settings:
     hold: float = 0.5
     pd_hz: float = 5.0
     pd_zeta: float = 1.0
+    qp: QPGains = QPGains()
     friction_scale: float = 1.0
     mass_scale: float = 1.0
 
@@ -322,6 +341,7 @@ class ReplayModel:
         m = build((p0, r0))
         if not np.array_equal(m.opt.gravity, GRAVITY):
             raise RuntimeError(f"MuJoCo gravity is {m.opt.gravity}")
+        self.m_control = copy.deepcopy(m)  # the controller's model keeps the nominal masses
         if settings.mass_scale != 1.0:
             m.body_mass[1:] *= settings.mass_scale
             m.body_inertia[1:] *= settings.mass_scale
@@ -441,6 +461,53 @@ FALL_OUTPUT = 0.5  # m: a replay whose output is this far off has fallen; it is 
 FALL_FOOT = 0.1  # m: so has one whose sole slid or lifted this far
 
 
+def joint_pd(rm: ReplayModel):
+    """The `tracking` mode's command `(q, qd, ref) -> tau` (its gains from MuJoCo's mass matrix
+    at the current state of rm.d, the plan's first knot)."""
+    s = rm.settings
+    mm = np.zeros((rm.m.nv, rm.m.nv))
+    mujoco.mj_fullM(rm.m, rm.d, mm)
+    inertia = np.diag(mm)[rm.dadr[rm.act]]
+    omega = 2 * math.pi * s.pd_hz
+    kp, kd = inertia * omega ** 2, 2 * s.pd_zeta * omega * inertia
+    act = rm.act
+    return lambda q, qd, ref: ref.u + kp * (ref.q[act] - q[act]) + kd * (ref.qd[act] - qd[act])
+
+
+def controller(rm: ReplayModel, mode: str):
+    """(command, QP tracker or None) of a mode; `command(q, qd, ref)` is the actuated torque."""
+    pd = joint_pd(rm)
+    if mode == "open_loop":
+        return (lambda q, qd, ref: np.array(ref.u, float)), None
+    if mode == "tracking":
+        return pd, None
+    if mode == "qp":
+        tracker = QPTracker(rm, rm.settings.qp, pd)
+        return tracker.command, tracker
+    raise ValueError(f"unknown controller {mode}")
+
+
+def last_valid(rows):
+    """The last row of a plan's u or f, or the one before when the last is NaN (no final
+    torque)."""
+    return rows[-1] if not np.any(np.isnan(rows[-1])) else rows[-2]
+
+
+def reference(plan: Plan, step, sub, timestep, hold):
+    """(interval k, t, Reference) at a MuJoCo step: linear between the knots, `qdd` the
+    interval's `(qd_{k+1} - qd_k) / dt`; in the hold (`hold` = (u, f)) the last knot at rest."""
+    n_int = len(plan.t) - 1
+    k = step // sub
+    if k < n_int:
+        a = (step % sub) / sub
+        dt = plan.t[k + 1] - plan.t[k]
+        ref = Reference(q=plan.q[k] + a * (plan.q[k + 1] - plan.q[k]), qd=plan.qd[k] + a * (plan.qd[k + 1] - plan.qd[k]),
+                        qdd=(plan.qd[k + 1] - plan.qd[k]) / dt, u=plan.u[k], f=plan.f[k])
+        return k, plan.t[k] + a * dt, ref
+    zero = np.zeros_like(plan.qd[-1])
+    return k, plan.t[-1] + (step - n_int * sub) * timestep, Reference(q=plan.q[-1], qd=zero, qdd=zero, u=hold[0], f=hold[1])
+
+
 def replay(rm: ReplayModel, plan: Plan, mode: str):
     """Runs one plan in one mode; returns (metrics, series)."""
     m, d, s = rm.m, rm.d, rm.settings
@@ -453,14 +520,10 @@ def replay(rm: ReplayModel, plan: Plan, mode: str):
     d.qvel[rm.dadr] = plan.qd[0]
     mujoco.mj_forward(m, d)
     y0 = rm.output()
-    mm = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, d, mm)
-    inertia = np.diag(mm)[rm.dadr[rm.act]]
-    omega = 2 * math.pi * s.pd_hz
-    kp, kd = inertia * omega ** 2, 2 * s.pd_zeta * omega * inertia
+    command, tracker = controller(rm, mode)
     n_int = len(plan.t) - 1
     hold_steps = int(round(s.hold / s.timestep))
-    u_hold = plan.u[-1] if not np.any(np.isnan(plan.u[-1])) else plan.u[-2]
+    hold = (last_valid(plan.u), last_valid(plan.f))
     total = n_int * sub + hold_steps
     knot_every = sub  # samples for the tracking errors: every knot, every dt of the hold
     ts = np.zeros(total)
@@ -477,20 +540,10 @@ def replay(rm: ReplayModel, plan: Plan, mode: str):
     fell = False
     steps = 0
     for step in range(total):
-        k = step // sub
-        if k < n_int:
-            a = (step % sub) / sub
-            q_ref = plan.q[k] + a * (plan.q[k + 1] - plan.q[k])
-            qd_ref = plan.qd[k] + a * (plan.qd[k + 1] - plan.qd[k])
-            u_ff, t_now = plan.u[k], plan.t[k] + a * dt
-        else:
-            q_ref, qd_ref, u_ff = plan.q[-1], np.zeros_like(plan.qd[-1]), u_hold
-            t_now = plan.t[-1] + (step - n_int * sub) * s.timestep
+        k, t_now, ref = reference(plan, step, sub, s.timestep, hold)
+        q_ref = ref.q
         q, qd = d.qpos[rm.qadr], d.qvel[rm.dadr]
-        tau = np.array(u_ff, float)
-        if mode == "tracking":
-            tau = tau + kp * (q_ref[rm.act] - q[rm.act]) + kd * (qd_ref[rm.act] - qd[rm.act])
-        tau = np.clip(tau, -rm.effort, rm.effort)
+        tau = np.clip(command(q, qd, ref), -rm.effort, rm.effort)
         d.qfrc_applied[:] = 0.0
         d.qfrc_applied[rm.dadr[rm.act]] = tau
         mujoco.mj_forward(m, d)
@@ -546,29 +599,53 @@ def replay(rm: ReplayModel, plan: Plan, mode: str):
         out_err = np.zeros(len(y_rep))
     joint_err = np.abs(q_rep[:, rm.act] - np.array(q_ref_s)[:, rm.act]).max(axis=1)
     end = min(n_int, len(out_err) - 1)
+    mujoco.mj_forward(m, d)  # the state at the end of the hold (or where the replay stopped)
+    hold_err = float(np.linalg.norm(rm.output() - plan.y[-1])) if plan.y is not None else 0.0
     metrics = {
         "slip_m": float(slip[:n].max()), "lift_m": float(lift[:n].max()), "sink_m": float(sink[:n].max()),
         "tilt_rad": float(tilt[:n].max()), "output_error_m": float(out_err.max()),
-        "final_output_error_m": float(out_err[end]), "joint_error_rad": float(joint_err.max()),
+        "final_output_error_m": float(out_err[end]), "hold_error_m": hold_err, "joint_error_rad": float(joint_err.max()),
         "cone_max_n": float(cone[:n].max()), "friction_use": float(fric[:n].max()),
         "cop_use": float(cop[:n].max()), "wrench_error": wrench_err / rm.weight, "fell": float(fell),
         "replayed_s": float(n * s.timestep),
     }
+    if tracker is not None:
+        metrics["qp_failures"] = float(tracker.failures)
     series = {"t": ts[:n], "slip": slip[:n].max(axis=1), "lift": lift[:n].max(axis=1),
               "friction_use": fric[:n].max(axis=1), "knot_t": np.array(t_rep), "y": y_rep, "q": q_rep,
               "qd": np.array(qd_rep), "output_error": out_err}
     return metrics, series
 
 
-GOALS = {"slip_m": 1e-3, "lift_m": 1e-3, "output_error_m": 1e-2}
+GOALS = {"slip_m": 1e-3, "lift_m": 1e-3, "output_error_m": 1e-2, "hold_error_m": 1e-2}
 PERTURBATIONS = {"mu_m10": ("friction_scale", 0.9), "mu_p10": ("friction_scale", 1.1),
                  "mass_m10": ("mass_scale", 0.9), "mass_p10": ("mass_scale", 1.1)}
-ROBUST_KEYS = ("slip_m", "lift_m", "output_error_m", "joint_error_rad", "friction_use", "fell")
-MODES = ("tracking", "open_loop")
+ROBUST_KEYS = ("slip_m", "lift_m", "output_error_m", "hold_error_m", "joint_error_rad", "friction_use", "fell",
+               "qp_failures")
+MODES = ("tracking", "qp", "open_loop")
+GOAL_MODES = ("tracking", "qp")  # the controllers a plan must pass with (see the module doc)
 
 
-def replay_run(spec: RunSpec, ctbench, settings: Settings, robustness=True, env=None):
-    """Every plan in both modes (and perturbed); returns (counters, series, per-plan table)."""
+def verdicts(plans, table):
+    """Per plan `{"plan", "goals_met", "failed"}`: the goals of the module doc, over the goal
+    controllers and every variant replayed; a goal controller not replayed fails."""
+    out = []
+    for plan in plans:
+        failed = [f"{mode}: not replayed" for mode in GOAL_MODES
+                  if not any(p == plan.name and mo == mode for p, mo, _, _ in table)]
+        for p, mode, vname, mt in table:
+            if p != plan.name or mode not in GOAL_MODES:
+                continue
+            if mt["fell"]:
+                failed.append(f"{mode}/{vname}: fell at {mt['replayed_s']:.3f} s")
+            failed += [f"{mode}/{vname}: {key[:-2]} {mt[key] * 1e3:.3g} mm > {limit * 1e3:g} mm"
+                       for key, limit in GOALS.items() if not mt[key] <= limit]
+        out.append({"plan": plan.name, "goals_met": not failed, "failed": failed})
+    return out
+
+
+def replay_run(spec: RunSpec, ctbench, settings: Settings, robustness=True, env=None, modes=MODES):
+    """Every plan in each of `modes` (and perturbed); returns (counters, series, per-plan table)."""
     counters, series, table = {}, {}, []
     variants = [("nominal", settings)]
     if robustness:
@@ -580,7 +657,7 @@ def replay_run(spec: RunSpec, ctbench, settings: Settings, robustness=True, env=
             if rm is None:
                 rm = ReplayModel(spec, ctbench, vs, plan.q[0], env)
                 check_model(rm, spec.plans)
-            for mode in MODES:
+            for mode in modes:
                 metrics, ser = replay(rm, plan, mode)
                 table.append((plan.name, mode, vname, metrics))
                 if vname == "nominal":
@@ -589,12 +666,10 @@ def replay_run(spec: RunSpec, ctbench, settings: Settings, robustness=True, env=
                         counters[f"{plan.name}_{mode}_{key}"] = val
                 else:
                     for key in ROBUST_KEYS:
-                        counters[f"{plan.name}_{mode}_{vname}_{key}"] = metrics[key]
-        for plan in spec.plans:
-            if vname == "nominal":
-                tr = next(mt for p, mo, v, mt in table if p == plan.name and mo == "tracking" and v == vname)
-                counters[f"{plan.name}_goals_met"] = float(all(tr[k] <= g for k, g in GOALS.items())
-                                                           and not tr["fell"])
+                        if key in metrics:
+                            counters[f"{plan.name}_{mode}_{vname}_{key}"] = metrics[key]
+    for verdict in verdicts(spec.plans, table):
+        counters[f"{verdict['plan']}_goals_met"] = float(verdict["goals_met"])
     return counters, series, table
 
 
@@ -617,6 +692,14 @@ def check_model(rm: ReplayModel, plans):
 # --------------------------------------------------------------------------------------
 
 
+STYLES = {"tracking": "C0-", "qp": "C2-", "open_loop": "C3--"}
+
+
+def styles(series, plan):
+    """(mode, line style) of the modes replayed for a plan."""
+    return [(mode, style) for mode, style in STYLES.items() if (plan.name, mode) in series]
+
+
 def figures(run_dir, spec: RunSpec, series, table):
     import matplotlib
     matplotlib.use("Agg")
@@ -631,7 +714,7 @@ def figures(run_dir, spec: RunSpec, series, table):
         if plan.y.shape[1] >= 2:
             i, j = (0, 1) if plan.y.shape[1] == 2 else (0, 2)
             ax.plot(plan.y[:, i], plan.y[:, j], "k-", lw=2, label="planned")
-            for mode, style in (("tracking", "C0-"), ("open_loop", "C3--")):
+            for mode, style in styles(series, plan):
                 y = series[(plan.name, mode)]["y"]
                 ax.plot(y[:, i], y[:, j], style, label=f"replayed, {mode}")
             ax.plot(plan.y[0, i], plan.y[0, j], "ko")
@@ -640,7 +723,7 @@ def figures(run_dir, spec: RunSpec, series, table):
             ax.axis("equal")
         else:
             ax.plot(plan.t, plan.y[:, 0], "k-", lw=2, label="planned")
-            for mode, style in (("tracking", "C0-"), ("open_loop", "C3--")):
+            for mode, style in styles(series, plan):
                 ser = series[(plan.name, mode)]
                 ax.plot(ser["knot_t"], ser["y"][:, 0], style, label=f"replayed, {mode}")
             ax.set_xlabel("t (s)")
@@ -652,7 +735,7 @@ def figures(run_dir, spec: RunSpec, series, table):
 
     fig, axs = plt.subplots(3, len(plans), figsize=(5.5 * len(plans), 8), squeeze=False, sharex="col")
     for col, plan in enumerate(plans):
-        for mode, style in (("tracking", "C0-"), ("open_loop", "C3--")):
+        for mode, style in styles(series, plan):
             ser = series[(plan.name, mode)]
             axs[0][col].plot(ser["t"], ser["slip"] * 1e3, style, label=mode)
             axs[1][col].plot(ser["t"], ser["lift"] * 1e3, style, label=mode)
@@ -673,16 +756,18 @@ def figures(run_dir, spec: RunSpec, series, table):
 
     variants = list(dict.fromkeys(v for _, _, v, _ in table))
     if len(variants) > 1:
-        keys = ("slip_m", "lift_m", "output_error_m")
-        fig, axs = plt.subplots(len(plans), len(keys), figsize=(13, 3.2 * len(plans)), squeeze=False)
+        keys = ("slip_m", "lift_m", "output_error_m", "hold_error_m")
+        fig, axs = plt.subplots(len(plans), len(keys), figsize=(17, 3.2 * len(plans)), squeeze=False)
         for r, plan in enumerate(plans):
+            modes = [mode for mode, _ in styles(series, plan)]
+            width = 0.8 / len(modes)
             for c, key in enumerate(keys):
                 ax = axs[r][c]
-                for mi, mode in enumerate(MODES):
+                for mi, mode in enumerate(modes):
                     vals = [next(mt[key] for p, mo, v, mt in table if p == plan.name and mo == mode and v == vn)
                             for vn in variants]
-                    x = np.arange(len(variants)) + (mi - 0.5) * 0.38
-                    ax.bar(x, np.maximum(np.array(vals) * 1e3, 1e-6), width=0.38, label=mode)
+                    x = np.arange(len(variants)) + (mi - (len(modes) - 1) / 2) * width
+                    ax.bar(x, np.maximum(np.array(vals) * 1e3, 1e-6), width=width, label=mode)
                 ax.set_yscale("log")
                 ax.axhline(GOALS[key] * 1e3, color="gray", lw=0.8, ls=":")
                 ax.set_xticks(np.arange(len(variants)), variants, fontsize=8)
@@ -785,14 +870,22 @@ def write_replay_mcap(run_dir, spec: RunSpec, series, rm: ReplayModel):
 
 
 def print_table(table):
-    keys = ("slip_m", "lift_m", "sink_m", "output_error_m", "joint_error_rad", "friction_use", "cop_use",
-            "cone_max_n", "wrench_error", "fell")
+    keys = ("slip_m", "lift_m", "sink_m", "output_error_m", "hold_error_m", "joint_error_rad", "friction_use",
+            "cop_use", "cone_max_n", "wrench_error", "fell", "qp_failures")
     print(f"  {'plan':<8} {'mode':<10} {'variant':<9}" + "".join(f"{k:>16}" for k in keys))
     for plan, mode, vname, mt in table:
-        print(f"  {plan:<8} {mode:<10} {vname:<9}" + "".join(f"{mt[k]:>16.4g}" for k in keys))
+        print(f"  {plan:<8} {mode:<10} {vname:<9}"
+              + "".join(f"{mt[k]:>16.4g}" if k in mt else f"{'-':>16}" for k in keys))
 
 
-def study(spec: RunSpec, ctbench, base: Settings, env=None):
+def print_verdicts(verdict_list):
+    print("goals (tracking and qp, nominal and every variant: no fall, slip <= 1 mm, lift <= 1 mm, output error "
+          "<= 1 cm at the knots and at the end of the hold):")
+    for v in verdict_list:
+        print(f"  {v['plan']}: " + ("met" if v["goals_met"] else "missed: " + "; ".join(v["failed"])))
+
+
+def study(spec: RunSpec, ctbench, base: Settings, env=None, modes=MODES):
     """The nominal replay over a grid of MuJoCo settings."""
     grid = {"timestep": (0.002, 0.001, 0.0005), "solref": ((0.02, 1.0), (0.005, 1.0), (0.002, 1.0)),
             "integrator": ("euler", "implicitfast", "rk4"), "geometry": ("box", "corners"),
@@ -807,16 +900,16 @@ def study(spec: RunSpec, ctbench, base: Settings, env=None):
         if sr[0] >= 2 * ts_:  # MuJoCo: timeconst at least 2 time steps
             variants.add(dataclasses.replace(base, timestep=ts_, solref=sr))
     variants = sorted(variants, key=lambda s: (s.geometry, s.cone, s.integrator, s.timestep, s.solref))
-    print(f"\nstudy ({len(variants)} settings; tracking / open loop):")
+    print(f"\nstudy ({len(variants)} settings; {' / '.join(modes)}):")
     print(f"  {'settings':<80}{'plan':<9}{'slip mm':>16}{'lift mm':>16}{'sink mm':>16}{'out err mm':>16}"
           f"{'wrench err':>16}")
     for vs in variants:
         rm = None
         for plan in spec.plans:
             rm = rm or ReplayModel(spec, ctbench, vs, plan.q[0], env)
-            res = {mode: replay(rm, plan, mode)[0] for mode in MODES}
+            res = {mode: replay(rm, plan, mode)[0] for mode in modes}
             rows.append({"settings": dataclasses.asdict(vs), "plan": plan.name, **res})
-            cell = lambda k, f=1e3: f"{res['tracking'][k] * f:.3g} / {res['open_loop'][k] * f:.3g}"  # noqa: E731
+            cell = lambda k, f=1e3: " / ".join(f"{res[mode][k] * f:.3g}" for mode in modes)  # noqa: E731
             print(f"  {vs.label():<80}{plan.name:<9}{cell('slip_m'):>16}{cell('lift_m'):>16}{cell('sink_m'):>16}"
                   f"{cell('output_error_m'):>16}{cell('wrench_error', 1):>16}")
     return rows
@@ -824,6 +917,14 @@ def study(spec: RunSpec, ctbench, base: Settings, env=None):
 
 def parse_floats(text):
     return tuple(float(x) for x in text.split(","))
+
+
+def parse_modes(text):
+    modes = tuple(dict.fromkeys(x.strip() for x in text.split(",") if x.strip()))
+    unknown = [x for x in modes if x not in MODES]
+    if unknown or not modes:
+        raise argparse.ArgumentTypeError(f"unknown controller(s) {unknown}; choose from {', '.join(MODES)}")
+    return modes
 
 
 def main(argv=None):
@@ -847,6 +948,16 @@ def main(argv=None):
     ap.add_argument("--hold", type=float, default=d.hold)
     ap.add_argument("--pd-hz", type=float, default=d.pd_hz)
     ap.add_argument("--pd-zeta", type=float, default=d.pd_zeta)
+    ap.add_argument("--controllers", type=parse_modes, default=MODES,
+                    help=f"comma-separated modes to replay (default: {','.join(MODES)})")
+    g = QPGains()
+    ap.add_argument("--qp-hz", type=float, default=g.kp_hz, help="the QP's tracking frequency (Hz; K_p = omega^2)")
+    ap.add_argument("--qp-zeta", type=float, default=g.zeta, help="the QP's tracking damping ratio")
+    ap.add_argument("--qp-contact-hz", type=float, default=g.contact_hz,
+                    help="the QP's contact-task (Baumgarte) frequency (Hz)")
+    ap.add_argument("--qp-w-acc", type=float, default=g.w_acc, help="the QP's weight on |qdd - qdd_des|^2")
+    ap.add_argument("--qp-w-force", type=float, default=g.w_force, help="the QP's weight on |F - F_ref|^2")
+    ap.add_argument("--qp-w-tau", type=float, default=g.w_tau, help="the QP's regularisation |tau - u_ff|^2")
     ap.add_argument("--no-robustness", action="store_true", help="skip the +-10 %% friction and mass replays")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--study", action="store_true", help="also replay over a grid of MuJoCo settings")
@@ -856,7 +967,9 @@ def main(argv=None):
                         solref=args.solref, solimp=args.solimp, sole_thickness=args.sole_thickness,
                         corner_radius=args.corner_radius, planar_half_width=args.planar_half_width,
                         sole_scale=args.sole_scale,
-                        hold=args.hold, pd_hz=args.pd_hz, pd_zeta=args.pd_zeta)
+                        hold=args.hold, pd_hz=args.pd_hz, pd_zeta=args.pd_zeta,
+                        qp=QPGains(kp_hz=args.qp_hz, zeta=args.qp_zeta, contact_hz=args.qp_contact_hz,
+                                   w_acc=args.qp_w_acc, w_force=args.qp_w_force, w_tau=args.qp_w_tau))
     for name in ("resolved.yaml", "trajectory.parquet"):
         if not os.path.isfile(os.path.join(args.run_dir, name)):
             print(f"error: {args.run_dir}: no {name}", file=sys.stderr)
@@ -865,24 +978,24 @@ def main(argv=None):
     if not spec.plans:
         print(f"error: {args.run_dir}/trajectory.parquet: no knots", file=sys.stderr)
         return 1
-    counters, series, table = replay_run(spec, args.ctbench, settings, robustness=not args.no_robustness)
+    counters, series, table = replay_run(spec, args.ctbench, settings, robustness=not args.no_robustness,
+                                         modes=args.controllers)
     print(f"replay of {args.run_dir} in MuJoCo {mujoco.__version__} ({settings.label()}, "
-          f"PD {settings.pd_hz:g} Hz, hold {settings.hold:g} s):")
+          f"PD {settings.pd_hz:g} Hz, QP {settings.qp}, hold {settings.hold:g} s):")
     print_table(table)
-    missed = [p.name for p in spec.plans if not counters[f"{p.name}_goals_met"]]
-    print("goals (tracking: slip <= 1 mm, lift <= 1 mm, output error <= 1 cm): "
-          + ("met by every plan" if not missed else f"missed by {', '.join(missed)}"))
+    verdict_list = verdicts(spec.plans, table)
+    print_verdicts(verdict_list)
     if not args.no_figures:
         figures(args.run_dir, spec, series, table)
     write_replay_table(args.run_dir, spec, series)
     write_replay_mcap(args.run_dir, spec, series, ReplayModel(spec, args.ctbench, settings, spec.plans[0].q[0]))
     if args.study:
-        rows = study(spec, args.ctbench, settings)
+        rows = study(spec, args.ctbench, settings, modes=args.controllers)
         with open(os.path.join(args.run_dir, "verify_study.json"), "w") as fh:
             json.dump(rows, fh, indent=1)
     if args.json:
         doc = {"status": "ok", "message": None, "cpu_s": time.process_time() - c0,
-               "counters": counters, "metrics": {"replay_seconds": time.time() - t0},
+               "counters": counters, "metrics": {"replay_seconds": time.time() - t0}, "verdicts": verdict_list,
                "settings": dataclasses.asdict(settings), "mujoco": mujoco.__version__}
         with open(args.json, "w") as fh:
             json.dump(doc, fh, indent=1)

@@ -20,7 +20,8 @@ venv="${CTBENCH_VENV:-$repo/.venv}"
 # own dependencies ship only the libraries and the boost/urdf_parser headers); the headers
 # version 3 is the one pin 4.1.0 was built with (PINOCCHIO_URDFDOM_HEADERS_MAJOR_VERSION=3).
 # casadi (with its IPOPT and MUMPS) is the CasADi peer of the harness's `peers` stage
-# (scripts/peers/, issue 15). The Crocoddyl peer gets a venv of its own (below): the
+# (scripts/peers/, issue 15). proxsuite (dense ProxQP) solves the whole-body QP of the
+# replay's `qp` tracker (scripts/tracker_qp.py). The Crocoddyl peer gets a venv of its own (below): the
 # crocoddyl 3.2.1 wheels are built against pin 4.0.0, and with pin 4.1.0 its contact dynamics
 # crash (measured: a segfault in DifferentialActionModelContactFwdDynamics.calc, an ABI
 # mismatch of the inlined Pinocchio data structures); it also pins example-robot-data 5.0.0.
@@ -37,7 +38,8 @@ matplotlib==3.11.2
 PyYAML==6.0.3
 casadi==3.8.2
 dask==2026.11.0
-distributed==2026.11.0"
+distributed==2026.11.0
+proxsuite==0.8.0"
 
 # The Crocoddyl peer's venv (see above), beside the main one: $CTBENCH_CROCODDYL_VENV, default
 # <venv>-crocoddyl.
@@ -84,7 +86,7 @@ printf '%s\n' "$requirements" >"$reqfile"
 # (example-robot-data 6 is data only: it has no Python module, so look for its files.)
 "$venv/bin/python" - >&2 <<'EOF'
 import os, sysconfig
-import mujoco, numpy, pinocchio, pyarrow, pandas, mcap, matplotlib, yaml, casadi, dask.distributed
+import mujoco, numpy, pinocchio, pyarrow, pandas, mcap, matplotlib, yaml, casadi, dask.distributed, proxsuite
 erd = os.path.join(sysconfig.get_paths()["purelib"], "cmeel.prefix", "share", "example-robot-data")
 assert os.path.isdir(os.path.join(erd, "robots")), f"example-robot-data not found at {erd}"
 EOF

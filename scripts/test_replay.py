@@ -7,13 +7,19 @@
 1. Draco at its balanced start (the `start` stage of experiments/ci/draco_segment.yaml, the
    first knot of its trajectory), holding its static torques (eq. 38, `ctbench inspect
    --contact`; for Draco n_u = n_c and they are the unique holding torques), keeps the foot
-   within 1 mm (slip and lift) for 1 s in tracking mode, and MuJoCo's contact wrench there is
-   ours (the KKT solve) within 1 % of the weight.
+   within 1 mm (slip and lift) for 1 s in tracking mode and in qp mode, and MuJoCo's contact
+   wrench there is ours (the KKT solve) within 1 % of the weight.
 2. Valkyrie standing at the q_init of experiments/ci/valkyrie_reach.yaml (locked joints as there),
-   holding its eq. 38 torques, keeps both feet within 1 mm for 1 s in tracking mode.
-3. The Draco segment trajectory meets the issue's goals in tracking mode (slip <= 1 mm, lift
-   <= 1 mm, output error <= 1 cm), and the open-loop replay is reported beside it.
-4. `ctbench verify` on that run adds a `verify` stage to record.json and stages.parquet, and
+   holding its eq. 38 torques, keeps both feet within 1 mm for 1 s in tracking and qp mode.
+3. The QP tracker (scripts/tracker_qp.py) on the Draco segment's own knots, the state on the
+   plan: the plan's dynamics hold in MuJoCo's M, b and J_c (the wrench convention), the QP's
+   equality residual is below 1e-8, its wrench satisfies the cone and its torque the limits (to
+   1e-8), and its torque is the plan's to TAU_TOL of the largest torque (the plan's contact
+   acceleration is O(dt), not 0: see tracker_qp's doc); at rest on the balanced start (a
+   consistent plan) to 1e-6.
+4. The Draco segment trajectory meets the goals (replay_mujoco's doc: tracking and qp), and
+   the open-loop replay is reported beside it.
+5. `ctbench verify` on that run adds a `verify` stage to record.json and stages.parquet, and
    exits non-zero with one line on a missing directory and on a run without a trajectory.
 
 Prints 'N passed, N failed'; exit status 1 on a failure.
@@ -31,6 +37,7 @@ import pandas as pd
 
 import replay_mujoco as rp
 from ctbench_models import REPO, ctbench_inspect, fmt_vec
+from tracker_qp import QPTracker, Reference
 
 RESULTS = []
 
@@ -54,14 +61,67 @@ def hold_test(name, spec, q0, ctbench, duration=1.0, dt=0.01):
     res = {}
     for mode in rp.MODES:
         res[mode], _ = rp.replay(rm, plan, mode)
-    tr, ol = res["tracking"], res["open_loop"]
-    check(f"{name} holds its feet for {duration:g} s (tracking)",
-          tr["slip_m"] <= 1e-3 and tr["lift_m"] <= 1e-3 and not tr["fell"],
-          f"slip {tr['slip_m'] * 1e3:.4f} mm, lift {tr['lift_m'] * 1e3:.4f} mm, sink {tr['sink_m'] * 1e3:.3f} mm, "
-          f"joint error {tr['joint_error_rad']:.2e} rad; MuJoCo wrench vs ours {tr['wrench_error']:.2e} of the "
-          f"weight (open loop: slip {ol['slip_m'] * 1e3:.3g} mm, lift {ol['lift_m'] * 1e3:.3g} mm, "
-          f"joint error {ol['joint_error_rad']:.2e} rad, fell {bool(ol['fell'])})")
-    return tr
+    ol = res["open_loop"]
+    for mode in rp.GOAL_MODES:
+        tr = res[mode]
+        check(f"{name} holds its feet for {duration:g} s ({mode})",
+              tr["slip_m"] <= 1e-3 and tr["lift_m"] <= 1e-3 and not tr["fell"],
+              f"slip {tr['slip_m'] * 1e3:.4f} mm, lift {tr['lift_m'] * 1e3:.4f} mm, sink {tr['sink_m'] * 1e3:.3f} mm, "
+              f"joint error {tr['joint_error_rad']:.2e} rad, QP failures {tr.get('qp_failures', 0):g}; MuJoCo wrench "
+              f"vs ours {tr['wrench_error']:.2e} of the weight (open loop: slip {ol['slip_m'] * 1e3:.3g} mm, lift "
+              f"{ol['lift_m'] * 1e3:.3g} mm, joint error {ol['joint_error_rad']:.2e} rad, fell {bool(ol['fell'])})")
+    return res["tracking"], rm, plan
+
+
+TAU_TOL = 0.05  # QP torque vs the plan's on its knots, of the largest planned torque (measured: see main)
+
+
+def knot_reference(plan, k):
+    dt = plan.t[k + 1] - plan.t[k]
+    return Reference(q=plan.q[k], qd=plan.qd[k], qdd=(plan.qd[k + 1] - plan.qd[k]) / dt, u=plan.u[k], f=plan.f[k])
+
+
+def qp_on_knots(rm, plan):
+    """Per knot of the plan, the state on it: (plan's dynamics residual, QP equality residual,
+    cone/limit violation, |tau - u_k|), as maxima over the knots."""
+    tracker = QPTracker(rm, rm.settings.qp, fallback=None)
+    kin = tracker.kin
+    dyn = eq = viol = dtau = 0.0
+    for k in range(len(plan.t) - 1):
+        ref = knot_reference(plan, k)
+        x = tracker.solve(plan.q[k], plan.qd[k], ref)
+        _, a, b, c = tracker.last
+        mass, bias = kin.mass_and_bias()
+        jac = a[tracker.nv:, :tracker.nv]
+        plan_side = mass @ ref.qdd + bias - tracker.s_t @ ref.u - jac.T @ ref.f
+        dyn = max(dyn, float(np.abs(plan_side).max()))
+        if x is None:
+            return None
+        eq = max(eq, float(np.abs(a @ x - b).max()))
+        cx = c @ x
+        viol = max(viol, float(np.maximum(cx - tracker.upper, tracker.lower - cx).max()))
+        dtau = max(dtau, float(np.abs(x[tracker.nv:tracker.nv + tracker.nu] - ref.u).max()))
+    return dyn, eq, viol, dtau
+
+
+def qp_tests(rm, plan, hold_plan):
+    """Test 3 on the plan's knots and at rest (hold_plan, a consistent plan)."""
+    scale = float(np.abs(plan.u[:-1]).max())
+    res = qp_on_knots(rm, plan)
+    if res is None:
+        check("qp on the segment's knots", False, "proxsuite did not solve a knot's QP")
+        return
+    dyn, eq, viol, dtau = res
+    check("the plan's dynamics in MuJoCo's M, b, J_c (wrench convention)", dyn <= 1e-6 * scale * 10,
+          f"max |M qdd_k + b - S^T u_k - J_c^T f_k| = {dyn:.2e} (largest torque {scale:.3g} N m)")
+    check("qp on the segment's knots: equalities, cone and torque limits", eq <= 1e-8 and viol <= 1e-8,
+          f"equality residual {eq:.2e}, largest cone/limit row violation {viol:.2e}")
+    check(f"qp on the segment's knots: tau is the plan's to {TAU_TOL:g} of the largest torque",
+          dtau <= TAU_TOL * scale, f"max |tau - u_k| = {dtau:.3g} N m = {dtau / scale:.3g} of {scale:.3g} N m")
+    _, _, _, dtau_rest = qp_on_knots(rm, hold_plan)
+    scale_rest = float(np.abs(hold_plan.u).max())
+    check("qp at rest on the balanced start: tau is the holding torque", dtau_rest <= 1e-6 * scale_rest,
+          f"max |tau - u| = {dtau_rest:.2e} N m (of {scale_rest:.3g} N m)")
 
 
 def main():
@@ -79,7 +139,7 @@ def main():
         draco = rp.load_run(run_dir)
         q0 = draco.plans[0].q[0]
         static = rp.run_spec(rp.load_yaml(os.path.join(run_dir, "resolved.yaml")))
-        tr = hold_test("draco_one_leg at its balanced start", static, q0, ctbench)
+        tr, _, hold_plan = hold_test("draco_one_leg at its balanced start", static, q0, ctbench)
         check("draco_one_leg: MuJoCo's contact wrench at rest is the KKT solve's", tr["wrench_error"] <= 0.01,
               f"{tr['wrench_error']:.2e} of the weight")
 
@@ -88,18 +148,22 @@ def main():
         valk = rp.run_spec(config)
         hold_test("valkyrie standing at q_init", valk, np.array(config["robot"]["q_init"], float), ctbench)
 
-        # 3. The segment trajectory, tracking and open loop.
+        # 3. The QP tracker on the segment's knots.
+        rm = rp.ReplayModel(draco, ctbench, rp.Settings(), q0)
+        qp_tests(rm, draco.plans[0], hold_plan)
+
+        # 4. The segment trajectory, tracking, qp and open loop.
         counters, _, table = rp.replay_run(draco, ctbench, rp.Settings(), robustness=False)
         for plan, mode, _, mt in table:
             print(f"  {plan} {mode}: slip {mt['slip_m'] * 1e3:.4f} mm, lift {mt['lift_m'] * 1e3:.4f} mm, "
-                  f"output error {mt['output_error_m'] * 1e3:.3f} mm, joint error {mt['joint_error_rad']:.2e} rad, "
-                  f"friction use {mt['friction_use']:.3f}, CoP use {mt['cop_use']:.3f}")
-        tr = next(mt for p, mo, _, mt in table if mo == "tracking")
-        check("draco segment: the goals in tracking mode", counters["segment_goals_met"] == 1.0,
-              f"slip {tr['slip_m'] * 1e3:.4f} mm, lift {tr['lift_m'] * 1e3:.4f} mm, "
-              f"output error {tr['output_error_m'] * 1e3:.3f} mm")
+                  f"output error {mt['output_error_m'] * 1e3:.3f} mm, hold error {mt['hold_error_m'] * 1e3:.3f} mm, "
+                  f"joint error {mt['joint_error_rad']:.2e} rad, friction use {mt['friction_use']:.3f}, "
+                  f"CoP use {mt['cop_use']:.3f}")
+        verdict = rp.verdicts(draco.plans, table)[0]
+        check("draco segment: the goals (tracking and qp)", counters["segment_goals_met"] == 1.0,
+              "met" if verdict["goals_met"] else "; ".join(verdict["failed"]))
 
-        # 4. ctbench verify.
+        # 5. ctbench verify.
         proc = subprocess.run([ctbench, "verify", run_dir, "--python", sys.executable, "--", "--no-robustness"],
                               capture_output=True, text=True)
         record = json.load(open(os.path.join(run_dir, "record.json")))
