@@ -636,8 +636,9 @@ def verdicts(plans, table):
         for p, mode, vname, mt in table:
             if p != plan.name or mode not in GOAL_MODES:
                 continue
-            if mt["fell"]:
-                failed.append(f"{mode}/{vname}: fell at {mt['replayed_s']:.3f} s")
+            if mt["fell"]:  # the other goals' values then say where it stopped
+                failed.append(f"{mode}/{vname}: fell at {mt['replayed_s']:.3f} s > 0 s")
+                continue
             failed += [f"{mode}/{vname}: {key[:-2]} {mt[key] * 1e3:.3g} mm > {limit * 1e3:g} mm"
                        for key, limit in GOALS.items() if not mt[key] <= limit]
         out.append({"plan": plan.name, "goals_met": not failed, "failed": failed})

@@ -16,7 +16,7 @@
    equality residual is below 1e-8, its wrench satisfies the cone and its torque the limits (to
    1e-8), and its torque is the plan's to TAU_TOL of the largest torque (the plan's contact
    acceleration is O(dt), not 0: see tracker_qp's doc); at rest on the balanced start (a
-   consistent plan) to 1e-6.
+   consistent plan) to 1e-6 (measured 1e-13).
 4. The Draco segment trajectory meets the goals (replay_mujoco's doc: tracking and qp), and
    the open-loop replay is reported beside it.
 5. `ctbench verify` on that run adds a `verify` stage to record.json and stages.parquet, and
@@ -73,7 +73,8 @@ def hold_test(name, spec, q0, ctbench, duration=1.0, dt=0.01):
     return res["tracking"], rm, plan
 
 
-TAU_TOL = 0.05  # QP torque vs the plan's on its knots, of the largest planned torque (measured: see main)
+TAU_TOL = 2e-3  # QP torque vs the plan's on its knots, of the largest torque (measured 5.6e-4, 2026-12-20)
+DYN_TOL = 1e-7  # the plan's dynamics residual in MuJoCo, of the largest torque (measured 6.3e-9)
 
 
 def knot_reference(plan, k):
@@ -112,7 +113,7 @@ def qp_tests(rm, plan, hold_plan):
         check("qp on the segment's knots", False, "proxsuite did not solve a knot's QP")
         return
     dyn, eq, viol, dtau = res
-    check("the plan's dynamics in MuJoCo's M, b, J_c (wrench convention)", dyn <= 1e-6 * scale * 10,
+    check("the plan's dynamics in MuJoCo's M, b, J_c (wrench convention)", dyn <= DYN_TOL * scale,
           f"max |M qdd_k + b - S^T u_k - J_c^T f_k| = {dyn:.2e} (largest torque {scale:.3g} N m)")
     check("qp on the segment's knots: equalities, cone and torque limits", eq <= 1e-8 and viol <= 1e-8,
           f"equality residual {eq:.2e}, largest cone/limit row violation {viol:.2e}")
