@@ -79,6 +79,36 @@ fall, slip <= 1 mm, lift <= 1 mm, output error <= 1 cm at the knots, and `hold_e
 judges the nominal replays only. `--json` adds `"verdicts"`: per plan `{"plan", "goals_met",
 "failed": ["<controller>/<variant>: <goal> <value> > <limit>", ...]}`.
 
+**The QP's gains** (`--qp-*` defaults: 10 Hz tracking, zeta 1, contact task 10 Hz, w_a 1,
+w_f 1e-2, w_u 1e-6) come from the study of scripts/tracker_study.py, 2026-12-20, AMD EPYC
+(2 cores, shared with a cargo build), MuJoCo 4.0.1, proxsuite 0.8.0:
+
+    ctbench run experiments/ci/draco_segment.yaml --out /tmp/trk; ctbench run experiments/draco.yaml --out /tmp/trk
+    $PY scripts/tracker_study.py /tmp/trk/draco_segment_ci/runs/*/ /tmp/trk/draco/runs/*/ \\
+        --ctbench target/release/ctbench
+    $PY scripts/tracker_study.py ... --kp-hz 10 --w-force 0.01 --contact-hz 5,20
+
+Mode `qp` only, nominal and the four +-10 % variants; per plan the goal worst off over the five
+(its worst value) or the falls, and the ticks the QP failed (PD fallback):
+
+    Kp Hz  w_f    contact Hz | CI segment        | staged            | single
+    5      0.001  10         | FAIL lift 2.9 mm, 5 QP fail | FAIL lift 3.56 mm, 93 QP fail | FAIL fell 5/5, 238 QP fail
+    5      0.01   10         | pass lift 0.401 mm | FAIL lift 2.91 mm, 160 QP fail | FAIL fell 5/5, 179 QP fail
+    5      0.1    10         | pass out 6.75 mm  | FAIL lift 5.16 mm | FAIL fell 5/5, 181 QP fail
+    10     0.001  10         | pass lift 0.43 mm | FAIL out 10.6 mm  | FAIL fell 5/5, 69 QP fail
+    10     0.01   5          | FAIL lift 1.02 mm | FAIL lift 3.04 mm, 52 QP fail | FAIL fell 5/5, 6 QP fail
+    10     0.01   10         | pass lift 0.43 mm | pass lift 0.695 mm | FAIL fell 5/5, 78 QP fail
+    10     0.01   20         | pass slip 0.168 mm | FAIL lift 2.88 mm, 359 QP fail | FAIL fell 5/5, 372 QP fail
+    10     0.1    10         | pass lift 0.43 mm | FAIL slip 2.67 mm | FAIL fell 5/5, 96 QP fail
+    20     0.001  10         | pass lift 0.438 mm | FAIL fell 1/5, 1144 QP fail | FAIL fell 5/5, 403 QP fail
+    20     0.01   10         | pass lift 0.438 mm | FAIL lift 7.69 mm, 70 QP fail | FAIL fell 5/5, 662 QP fail
+    20     0.1    10         | pass lift 0.437 mm | FAIL lift 4.06 mm, 16 QP fail | FAIL fell 5/5, 186 QP fail
+
+10 Hz with w_f 1e-2 is the only point that passes the CI segment and the staged plan. The
+single plan falls at every point (also with the PD and open loop): its knots hold the centre
+of pressure on the sole edge, the friction cone and a joint at its 200 N m limit (DESIGN 7),
+and the QP, left no margin, drifts from 0.1 s on and tips the foot at about 1.1 s.
+
 Outputs: `verify.json` (with `--json`; `ctbench verify` turns it into the `verify` stage),
 `replay.parquet` (the replayed states at the knots: plan, mode, t, q.<joint>, qd.<joint>),
 `replay.mcap` (the replayed robot for Foxglove: see write_replay_mcap),
@@ -501,11 +531,13 @@ def reference(plan: Plan, step, sub, timestep, hold):
     if k < n_int:
         a = (step % sub) / sub
         dt = plan.t[k + 1] - plan.t[k]
-        ref = Reference(q=plan.q[k] + a * (plan.q[k + 1] - plan.q[k]), qd=plan.qd[k] + a * (plan.qd[k + 1] - plan.qd[k]),
+        ref = Reference(q=plan.q[k] + a * (plan.q[k + 1] - plan.q[k]),
+                        qd=plan.qd[k] + a * (plan.qd[k + 1] - plan.qd[k]),
                         qdd=(plan.qd[k + 1] - plan.qd[k]) / dt, u=plan.u[k], f=plan.f[k])
         return k, plan.t[k] + a * dt, ref
     zero = np.zeros_like(plan.qd[-1])
-    return k, plan.t[-1] + (step - n_int * sub) * timestep, Reference(q=plan.q[-1], qd=zero, qdd=zero, u=hold[0], f=hold[1])
+    ref = Reference(q=plan.q[-1], qd=zero, qdd=zero, u=hold[0], f=hold[1])
+    return k, plan.t[-1] + (step - n_int * sub) * timestep, ref
 
 
 def replay(rm: ReplayModel, plan: Plan, mode: str):
@@ -604,7 +636,8 @@ def replay(rm: ReplayModel, plan: Plan, mode: str):
     metrics = {
         "slip_m": float(slip[:n].max()), "lift_m": float(lift[:n].max()), "sink_m": float(sink[:n].max()),
         "tilt_rad": float(tilt[:n].max()), "output_error_m": float(out_err.max()),
-        "final_output_error_m": float(out_err[end]), "hold_error_m": hold_err, "joint_error_rad": float(joint_err.max()),
+        "final_output_error_m": float(out_err[end]), "hold_error_m": hold_err,
+        "joint_error_rad": float(joint_err.max()),
         "cone_max_n": float(cone[:n].max()), "friction_use": float(fric[:n].max()),
         "cop_use": float(cop[:n].max()), "wrench_error": wrench_err / rm.weight, "fell": float(fell),
         "replayed_s": float(n * s.timestep),
@@ -637,7 +670,7 @@ def verdicts(plans, table):
             if p != plan.name or mode not in GOAL_MODES:
                 continue
             if mt["fell"]:  # the other goals' values then say where it stopped
-                failed.append(f"{mode}/{vname}: fell at {mt['replayed_s']:.3f} s > 0 s")
+                failed.append(f"{mode}/{vname}: fell 1 > 0 (at {mt['replayed_s']:.3f} s)")
                 continue
             failed += [f"{mode}/{vname}: {key[:-2]} {mt[key] * 1e3:.3g} mm > {limit * 1e3:g} mm"
                        for key, limit in GOALS.items() if not mt[key] <= limit]
@@ -768,7 +801,8 @@ def figures(run_dir, spec: RunSpec, series, table):
                     vals = [next(mt[key] for p, mo, v, mt in table if p == plan.name and mo == mode and v == vn)
                             for vn in variants]
                     x = np.arange(len(variants)) + (mi - (len(modes) - 1) / 2) * width
-                    ax.bar(x, np.maximum(np.array(vals) * 1e3, 1e-6), width=width, label=mode)
+                    ax.bar(x, np.maximum(np.array(vals) * 1e3, 1e-6), width=width, label=mode,
+                           color=STYLES[mode][:2])
                 ax.set_yscale("log")
                 ax.axhline(GOALS[key] * 1e3, color="gray", lw=0.8, ls=":")
                 ax.set_xticks(np.arange(len(variants)), variants, fontsize=8)

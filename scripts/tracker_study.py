@@ -4,15 +4,17 @@ frequency and wrench weight make the defaults of scripts/replay_mujoco.py.
 
     PY=$(scripts/setup_venv.sh | tail -n1)
     $PY scripts/tracker_study.py RUN_DIR... --ctbench target/release/ctbench
-        [--kp-hz 5,10,20] [--w-force 1e-3,1e-2,1e-1] [--json FILE]
+        [--kp-hz 5,10,20] [--w-force 1e-3,1e-2,1e-1] [--contact-hz 10] [--json FILE]
 
 Every plan of every run is replayed in mode `qp` (the replay's default MuJoCo settings and
-hold) for each grid point, nominal and with friction and masses x0.9 and x1.1, the other
-gains at their defaults. Per grid point and plan the table gives the worst value over the five
-variants of each goal of replay_mujoco.py (slip, lift, output error at the knots, hold error),
-the variants that fell and the QP failures; `pass` counts the plans that meet every goal with
-the QP (the PD mode's share of the goals does not depend on these gains). The winner passes the
-most plans, then has the smallest sum over plans of the worst goal ratio (value over limit).
+hold) for each grid point (tracking frequency x wrench weight x contact-task frequency),
+nominal and with friction and masses x0.9 and x1.1, the other gains at their defaults. Per
+grid point and plan the table gives the worst value over the five variants of each goal of
+replay_mujoco.py (slip, lift, output error at the knots, hold error), the variants that fell
+and the QP failures; `pass` says whether the plan meets every goal with the QP (the PD mode's
+share of the goals does not depend on these gains). The winner passes the most plans, then has
+the smallest sum over plans of the worst goal ratio (value over limit). The model of each
+variant is built once; a grid point only changes the replay's `Settings.qp`.
 """
 
 from __future__ import annotations
@@ -52,8 +54,8 @@ def study(runs, ctbench, grid):
     base = rp.Settings()
     models = [(label, spec, variant_models(spec, ctbench, base)) for label, spec in runs]
     rows = []
-    for kp_hz, w_force in grid:
-        gains = dataclasses.replace(base.qp, kp_hz=kp_hz, w_force=w_force)
+    for kp_hz, w_force, contact_hz in grid:
+        gains = dataclasses.replace(base.qp, kp_hz=kp_hz, w_force=w_force, contact_hz=contact_hz)
         for label, spec, variants in models:
             for plan in spec.plans:
                 t0 = time.time()
@@ -61,15 +63,16 @@ def study(runs, ctbench, grid):
                 for _, rm in variants:
                     rm.settings = dataclasses.replace(rm.settings, qp=gains)  # gains only: the model stays
                     results.append(rp.replay(rm, plan, "qp")[0])
-                rows.append({"kp_hz": kp_hz, "w_force": w_force, "plan": f"{label}/{plan.name}",
-                             **worst(results), "seconds": time.time() - t0})
+                rows.append({"kp_hz": kp_hz, "w_force": w_force, "contact_hz": contact_hz,
+                             "plan": f"{label}/{plan.name}", **worst(results), "seconds": time.time() - t0})
                 print_row(rows[-1])
     return rows
 
 
 def print_row(r):
-    print(f"| {r['kp_hz']:g} | {r['w_force']:g} | {r['plan']} | {r['slip_m'] * 1e3:.3g} | {r['lift_m'] * 1e3:.3g} "
-          f"| {r['output_error_m'] * 1e3:.3g} | {r['hold_error_m'] * 1e3:.3g} | {r['fell']:g} | {r['qp_failures']:g} "
+    print(f"| {r['kp_hz']:g} | {r['w_force']:g} | {r['contact_hz']:g} | {r['plan']} | {r['slip_m'] * 1e3:.3g} "
+          f"| {r['lift_m'] * 1e3:.3g} | {r['output_error_m'] * 1e3:.3g} | {r['hold_error_m'] * 1e3:.3g} "
+          f"| {r['fell']:g} | {r['qp_failures']:g} "
           f"| {'yes' if r['pass'] else 'no'} | {r['seconds']:.1f} |", flush=True)
 
 
@@ -77,7 +80,7 @@ def winner(rows):
     """The grid point that passes the most plans, then the smallest summed worst ratio."""
     points = {}
     for r in rows:
-        p = points.setdefault((r["kp_hz"], r["w_force"]), [0, 0.0])
+        p = points.setdefault((r["kp_hz"], r["w_force"], r["contact_hz"]), [0, 0.0])
         p[0] += r["pass"]
         p[1] += r["ratio"]
     return min(points.items(), key=lambda kv: (-kv[1][0], kv[1][1]))
@@ -93,15 +96,18 @@ def main(argv=None):
     ap.add_argument("--ctbench", required=True)
     ap.add_argument("--kp-hz", type=floats, default=[5.0, 10.0, 20.0])
     ap.add_argument("--w-force", type=floats, default=[1e-3, 1e-2, 1e-1])
+    ap.add_argument("--contact-hz", type=floats, default=[QPGains().contact_hz])
     ap.add_argument("--json", help="write the rows here")
     args = ap.parse_args(argv)
     runs = [(rp.load_yaml(f"{d}/resolved.yaml")["experiment"], rp.load_run(d)) for d in args.run_dirs]
     print(f"defaults besides the grid: {QPGains()}")
-    print("| Kp Hz | w_f | plan | slip mm | lift mm | out err mm | hold err mm | fell | QP fail | pass | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    rows = study(runs, args.ctbench, list(itertools.product(args.kp_hz, args.w_force)))
-    (kp_hz, w_force), (passed, ratio) = winner(rows)
-    print(f"winner: Kp {kp_hz:g} Hz, w_f {w_force:g} ({passed} plan(s) pass, summed worst ratio {ratio:.3g})")
+    print("| Kp Hz | w_f | contact Hz | plan | slip mm | lift mm | out err mm | hold err mm | fell | QP fail | pass "
+          "| s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    rows = study(runs, args.ctbench, list(itertools.product(args.kp_hz, args.w_force, args.contact_hz)))
+    (kp_hz, w_force, contact_hz), (passed, ratio) = winner(rows)
+    print(f"winner: Kp {kp_hz:g} Hz, w_f {w_force:g}, contact {contact_hz:g} Hz ({passed} plan(s) pass, summed worst "
+          f"ratio {ratio:.3g})")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=1)
