@@ -16,7 +16,7 @@
    equality residual is below 1e-8, its wrench satisfies the cone and its torque the limits (to
    1e-8), and its torque is the plan's to TAU_TOL of the largest torque (the plan's contact
    acceleration is O(dt), not 0: see tracker_qp's doc); at rest on the balanced start (a
-   consistent plan) to 1e-6 (measured 1e-13).
+   consistent plan) to 1e-6 (measured 7e-12).
 4. The Draco segment trajectory meets the goals (replay_mujoco's doc: tracking and qp), and
    the open-loop replay is reported beside it.
 5. `ctbench verify` on that run adds a `verify` stage to record.json and stages.parquet, and
