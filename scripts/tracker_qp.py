@@ -41,7 +41,8 @@ With zero tracking error, `qdd_ref` and `f_k` consistent with `u_k` (the plan's 
 defect is zero) and the contact acceleration of the plan zero, the optimum is
 `(qdd_ref, u_k, f_k)`. The NLP imposes the contact at position level at the knots, so on a
 plan's knots `J_c qdd_ref + Jdot_c qd` is `O(dt)` and `tau` differs from `u_k` by that much
-(scripts/test_replay.py measures it).
+(scripts/test_replay.py measures it: on the CI segment, 0.11 N m, 5.6e-4 of the
+largest torque).
 """
 
 from __future__ import annotations
@@ -135,30 +136,22 @@ class QPTracker:
 
     def __init__(self, rm, gains: QPGains, fallback):
         spec = rm.spec
-        self.gains, self.fallback, self.qadr = gains, fallback, rm.qadr
+        self.fallback, self.qadr = fallback, rm.qadr
         self.planar = [c.cone == "planar" for c in spec.contacts]
         self.kin = ContactKinematics(rm.m_control, rm.dadr, rm.sites, self.planar, rm.planned)
-        self.cones = rm.cones
+        self.cones = rm.cones  # W_local, the planned friction and sole
         self.nv, self.nu = len(spec.joints), len(spec.actuated)
         self.nc = sum(c.dim for c in spec.contacts)
         self.s_t = np.zeros((self.nv, self.nu))
         self.s_t[rm.act, np.arange(self.nu)] = 1.0
         n_cone = sum(len(w) for w in self.cones)
-        self.lower = np.concatenate([np.full(n_cone, -1e20), -rm.effort])
-        self.upper = np.concatenate([np.zeros(n_cone), rm.effort])
-        self.lower[np.isinf(self.lower)] = -1e20
-        self.upper[np.isinf(self.upper)] = 1e20
-        n = self.nv + self.nu + self.nc
-        weights = np.concatenate([np.full(self.nv, gains.w_acc), np.full(self.nu, gains.w_tau),
-                                  np.full(self.nc, gains.w_force)])
-        self.hessian = np.diag(2 * weights)
-        self.weights = weights
-        self.qp = proxsuite.proxqp.dense.QP(n, self.nv + self.nc, n_cone + self.nu)
-        self.qp.settings.eps_abs = 1e-10
-        self.qp.settings.eps_rel = 0.0
-        self.qp.settings.max_iter = 200
-        self.qp.settings.verbose = False
-        self.qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        big = 1e20  # proxsuite's infinite bound
+        self.lower = np.clip(np.concatenate([np.full(n_cone, -big), -rm.effort]), -big, big)
+        self.upper = np.clip(np.concatenate([np.zeros(n_cone), rm.effort]), -big, big)
+        self.weights = np.concatenate([np.full(self.nv, gains.w_acc), np.full(self.nu, gains.w_tau),
+                                       np.full(self.nc, gains.w_force)])
+        self.hessian = np.diag(2 * self.weights)
+        self.qp = dense_qp(self.nv + self.nu + self.nc, self.nv + self.nc, n_cone + self.nu)
         self.started = False
         self.failures = 0
         omega, omega_c = 2 * math.pi * gains.kp_hz, 2 * math.pi * gains.contact_hz
@@ -209,6 +202,17 @@ class QPTracker:
             self.failures += 1
             return self.fallback(q, qd, ref)
         return x[self.nv:self.nv + self.nu]
+
+
+def dense_qp(n, n_eq, n_in):
+    """proxsuite's dense QP, solved to 1e-10 (absolute) and warm-started from its last result."""
+    qp = proxsuite.proxqp.dense.QP(n, n_eq, n_in)
+    qp.settings.eps_abs = 1e-10
+    qp.settings.eps_rel = 0.0
+    qp.settings.max_iter = 200
+    qp.settings.verbose = False
+    qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    return qp
 
 
 def block_diag(blocks):
