@@ -1,10 +1,12 @@
 //! The most balanced one-leg Draco configuration that puts the body origin at a given output:
 //! the start of the flagship scene (`experiments/draco.yaml`, `robot.q_init`) is derived with
-//! `cargo run --release -p algorithms --example draco_holdable_start -- 0.12 0.35`.
+//! `cargo run --release -p algorithms --example draco_holdable_start -- 0.12 0.35 0.02`.
 //!
 //! It runs the static-balance sweep of `algorithms::balance` (the curve `{phi = 0, f_y = y}`,
 //! the contact planned at the paper's `q_init` sole) and prints the configuration with the
-//! largest centre-of-pressure margin, that margin and its certified upper bound.
+//! largest centre-of-pressure margin, that margin and its certified upper bound. The optional
+//! third argument is a joint margin (rad): the sweep then keeps every actuated joint that far
+//! inside its limits (a plan posed with `margins.joint_position` starts there with room).
 
 use algorithms::balance::{static_balance, CurveSettings};
 use algorithms::srs::OutputMap;
@@ -14,12 +16,22 @@ use robots::{load_robot, Contact, RobotRequest, WrenchCone};
 const PAPER_Q_INIT: [f64; 6] = [0.352, 0.348, 0.0, -0.95, 2.2, -1.25];
 
 fn main() {
-    let args: Vec<f64> = std::env::args()
+    let usage = "usage: draco_holdable_start X Z [JOINT_MARGIN]";
+    let mut args: Vec<f64> = std::env::args()
         .skip(1)
-        .map(|a| a.parse().expect("usage: draco_holdable_start X Z"))
+        .map(|a| a.parse().expect(usage))
         .collect();
-    assert_eq!(args.len(), 2, "usage: draco_holdable_start X Z");
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).expect("draco loads");
+    assert!(matches!(args.len(), 2 | 3), "{usage}");
+    let joint_margin = if args.len() == 3 {
+        args.pop().unwrap_or(0.0)
+    } else {
+        0.0
+    };
+    let mut model = load_robot(&RobotRequest::named("draco_one_leg")).expect("draco loads");
+    for &j in &model.actuated.clone() {
+        model.joints[j].lower += joint_margin;
+        model.joints[j].upper -= joint_margin;
+    }
     let q_init = DVector::from_row_slice(&PAPER_Q_INIT);
     let cone = WrenchCone::Planar {
         friction: 0.4,

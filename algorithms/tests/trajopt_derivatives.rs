@@ -441,3 +441,99 @@ fn analytic_dynamics_derivatives_equal_autodiff() {
         assert!(eh < 1e-9, "{name}: Hessian differs by {eh:.2e}");
     }
 }
+
+/// `sigma grad f(x) + J(x)^T lambda`, the gradient of the Lagrangian.
+fn lagrangian_gradient(p: &mut SegmentProblem, x: &[f64], sigma: f64, lambda: &[f64]) -> Vec<f64> {
+    let pattern = p.jacobian_structure();
+    let mut jac = vec![0.0; pattern.nnz()];
+    let mut grad = vec![0.0; x.len()];
+    p.jacobian_values(x, &mut jac);
+    p.gradient(x, &mut grad);
+    for g in grad.iter_mut() {
+        *g *= sigma;
+    }
+    for (e, v) in jac.iter().enumerate() {
+        grad[pattern.cols[e]] += lambda[pattern.rows[e]] * v;
+    }
+    grad
+}
+
+/// The exact Hessian of the Lagrangian against central differences of its gradient, with the
+/// terms of the executable-plans issue on: the margins (planning cone, its shifted bounds, the
+/// joint and torque bounds), the wrench-rate cost with a join to a previous wrench, and the
+/// ball and box terminal sets; Draco, both end conditions.
+#[test]
+fn hessian_with_margins_wrench_rate_and_ball_matches_differences_of_the_gradient() {
+    use algorithms::trajopt::{EndCondition, GoalShape, Margins, Weight};
+    let d = draco();
+    for (end, shape) in [
+        (EndCondition::Rest, GoalShape::Ball),
+        (EndCondition::Free, GoalShape::Ball),
+        (EndCondition::Rest, GoalShape::Box),
+    ] {
+        let s = TrajoptSettings {
+            knots: 4,
+            end,
+            goal_shape: shape,
+            q_wrench_rate: Weight::Scalar(0.3),
+            margins: Margins {
+                cop: 0.02,
+                friction_scale: 0.8,
+                min_normal_force: 10.0,
+                joint_position: 0.05,
+                torque_use: 0.9,
+            },
+            ..settings(4)
+        };
+        let guess = initial_guess(&d.model, &d.contacts, &d.output, &d.x0, &d.target, &s);
+        let previous = DVector::from_vec(vec![3.0, 150.0, -1.0]);
+        let mut p = SegmentProblem::new(
+            &d.model,
+            &d.contacts,
+            &d.output,
+            &d.x0,
+            &d.target,
+            &s,
+            guess,
+        )
+        .after_wrench(Some(&previous));
+        let x = test_point(&p);
+        let m = p.num_constraints();
+        let lambda: Vec<f64> = (0..m).map(|i| ((i as f64) * 1.3).cos()).collect();
+        let sigma = 0.7;
+        let pattern = p.hessian_structure().unwrap();
+        let mut hess = vec![0.0; pattern.nnz()];
+        p.hessian_values(&x, sigma, &lambda, &mut hess);
+        let n = x.len();
+        let mut exact = vec![vec![0.0; n]; n];
+        for (e, v) in hess.iter().enumerate() {
+            let (r, c) = (pattern.rows[e], pattern.cols[e]);
+            assert!(
+                r >= c,
+                "{end:?} {shape:?}: entry ({r}, {c}) above the diagonal"
+            );
+            exact[r][c] += v;
+            if r != c {
+                exact[c][r] += v;
+            }
+        }
+        let h = 1e-6;
+        let mut worst = 0.0f64;
+        for j in 0..n {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[j] += h;
+            xm[j] -= h;
+            let gp = lagrangian_gradient(&mut p, &xp, sigma, &lambda);
+            let gm = lagrangian_gradient(&mut p, &xm, sigma, &lambda);
+            for i in 0..n {
+                let fd = (gp[i] - gm[i]) / (2.0 * h);
+                worst = worst.max((fd - exact[i][j]).abs() / exact[i][j].abs().max(1.0));
+            }
+        }
+        eprintln!("{end:?} {shape:?}: Hessian against differences {worst:.2e}");
+        assert!(
+            worst < 1e-5,
+            "{end:?} {shape:?}: Hessian differs by {worst:.2e}"
+        );
+    }
+}

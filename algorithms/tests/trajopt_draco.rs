@@ -788,6 +788,7 @@ fn a_segment_that_starts_moving_brakes_to_rest_and_verifies() {
         assert!(!v.passed() && v.hand_over_speed > 0.05 && v.chain_gap == 0.0);
         let lenient = VerifyTolerances {
             require_rest: false,
+            require_final_rest: false,
             ..tolerances()
         };
         let v = verify(
@@ -827,4 +828,232 @@ fn the_hold_guess_is_consistent_with_a_moving_start() {
     }
     // The final knot has a wrench: the guess has N + 1 of them.
     assert_eq!(g.len(), 10 * stride + 12 + 6);
+}
+
+/// A Draco segment 3 cm up (the CI segment), solved without and with margins.
+fn margin_segment(margins: algorithms::trajopt::Margins, rate: f64) -> (Draco, SegmentResult) {
+    let d = draco();
+    let x0 = margin_start(&d);
+    let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
+    let target = &y0 + DVector::from_vec(vec![0.0, 0.03]);
+    let settings = TrajoptSettings {
+        knots: 20,
+        dt: 0.01,
+        terminal_tolerance: Some(1e-3),
+        q_wrench_rate: algorithms::trajopt::Weight::Scalar(rate),
+        margins,
+        ..TrajoptSettings::default()
+    };
+    let mut solver = InteriorPoint::new(settings.nlp.clone()).unwrap();
+    let r = solve_segment(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        &[],
+        &x0,
+        &target,
+        &settings,
+        &mut solver,
+    )
+    .unwrap();
+    assert_eq!(
+        r.status,
+        NlpStatus::Converged,
+        "{margins:?}",
+        margins = settings.margins
+    );
+    let yf = r.outputs.last().unwrap();
+    assert!(
+        (yf - &target).norm() <= 1e-3 + 1e-8,
+        "the goal is a ball: final output {yf}, target {target}"
+    );
+    (d, r)
+}
+
+/// The balanced start with its centre of pressure 2 cm inside the toe (as the harness's start
+/// stage does for a CoP margin of 2 cm): a start closer to the edge than the margin cannot be
+/// left without a jump.
+fn margin_start(d: &Draco) -> DVector<f64> {
+    let settings = BalanceSettings {
+        margin: 0.02 / DX,
+        ..BalanceSettings::default()
+    };
+    let q = balanced_start(&d.model, &d.contacts, &q_init(), &settings)
+        .unwrap()
+        .q;
+    let mut x = DVector::zeros(12);
+    x.rows_mut(0, 6).copy_from(&q);
+    x
+}
+
+/// A plan posed with margins has them at every knot (less the solver's tolerance), measured
+/// here from eq. 37 written out for the flat foot (sole axes = world axes) and the URDF limits,
+/// and the margins bind: the plan without them rides closer to the sole edge, the friction
+/// limit and the torque limit than the margins allow, and costs less.
+#[test]
+fn a_plan_posed_with_margins_keeps_them_at_every_knot() {
+    use algorithms::trajopt::Margins;
+    let margins = Margins {
+        cop: 0.02,
+        friction_scale: 0.8,
+        min_normal_force: 10.0,
+        joint_position: 0.02,
+        torque_use: 0.9,
+    };
+    let (d, plain) = margin_segment(Margins::default(), 0.0);
+    let (_, kept) = margin_segment(margins.clone(), 0.0);
+    let tol = 1e-6;
+    let x0 = margin_start(&d);
+    let (mut cop, mut friction, mut normal, mut torque) =
+        (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
+    for f in &kept.f {
+        normal = normal.min(f[1]);
+        cop = cop.min(DX - f[2].abs() / f[1]);
+        friction = friction.max(f[0].abs() / (MU * f[1]));
+    }
+    for u in &kept.u {
+        for (a, &j) in d.model.actuated.iter().enumerate() {
+            torque = torque.max(u[a].abs() / d.model.joints[j].effort_limit);
+        }
+    }
+    eprintln!("with margins: CoP {cop:.4} m from the edge, friction ratio {friction:.4}, normal force {normal:.2} N, torque use {torque:.4}");
+    assert!(cop >= margins.cop - tol, "CoP {cop}");
+    assert!(
+        friction <= margins.friction_scale + tol,
+        "friction ratio {friction}"
+    );
+    assert!(
+        normal >= margins.min_normal_force - tol,
+        "normal force {normal}"
+    );
+    assert!(torque <= margins.torque_use + tol, "torque use {torque}");
+    for q in &kept.q[1..] {
+        for (j, joint) in d.model.joints.iter().enumerate() {
+            let room = margins
+                .joint_position
+                .min(x0[j] - joint.lower)
+                .min(joint.upper - x0[j]);
+            if joint.lower.is_finite() {
+                assert!(q[j] - joint.lower >= room - tol, "joint {j} at {}", q[j]);
+            }
+            if joint.upper.is_finite() {
+                assert!(joint.upper - q[j] >= room - tol, "joint {j} at {}", q[j]);
+            }
+        }
+    }
+    // The library's measure of the same margins agrees.
+    let a = algorithms::trajopt::achieved(&d.model, &d.contacts, std::slice::from_ref(&kept));
+    assert!((a.cop_edge_distance - cop).abs() < 1e-9, "{a:?}");
+    assert!((a.friction_ratio - friction).abs() < 1e-9, "{a:?}");
+    assert!((a.min_normal_force - normal).abs() < 1e-9, "{a:?}");
+    let p = algorithms::trajopt::achieved(&d.model, &d.contacts, std::slice::from_ref(&plain));
+    eprintln!(
+        "without margins: {p:?}; cost {} against {}",
+        plain.cost, kept.cost
+    );
+    assert!(
+        p.cop_edge_distance < margins.cop
+            || p.friction_ratio > margins.friction_scale
+            || p.torque_use > margins.torque_use,
+        "the margins do not bind: {p:?}"
+    );
+    assert!(
+        kept.cost >= plain.cost - 1e-6,
+        "a smaller feasible set cannot cost less"
+    );
+}
+
+/// The wrench-rate cost smooths the contact force: the largest change between consecutive
+/// wrenches falls.
+#[test]
+fn the_wrench_rate_cost_lowers_the_largest_wrench_jump() {
+    use algorithms::trajopt::{achieved, Margins};
+    let (d, rough) = margin_segment(Margins::default(), 0.0);
+    let (_, smooth) = margin_segment(Margins::default(), 1e-3);
+    let jump =
+        |r: &SegmentResult| achieved(&d.model, &d.contacts, std::slice::from_ref(r)).wrench_jump;
+    eprintln!(
+        "largest wrench jump: {:.3} N without, {:.3} N with the rate cost",
+        jump(&rough),
+        jump(&smooth)
+    );
+    assert!(
+        jump(&smooth) < 0.5 * jump(&rough),
+        "{} against {}",
+        jump(&smooth),
+        jump(&rough)
+    );
+}
+
+/// A staged plan with moving hand-overs (receding-horizon windows): it converges, hands over
+/// moving states (no stop before the goal), ends at rest and holdable, passes the independent
+/// check, and each window's hand-over knot lies in its waypoint's ball.
+#[test]
+fn staged_with_moving_handovers_does_not_stop_before_the_goal() {
+    use algorithms::trajopt::Handover;
+    let d = draco();
+    let x0 = balanced(&d);
+    let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
+    let waypoints: Vec<DVector<f64>> = (1..=3)
+        .map(|i| &y0 + DVector::from_vec(vec![0.0, 0.01 * i as f64]))
+        .collect();
+    let settings = TrajoptSettings {
+        knots: 12,
+        dt: 0.01,
+        terminal_tolerance: Some(1e-3),
+        waypoint_tolerance: Some(5e-3),
+        handover: Handover::Moving,
+        ..TrajoptSettings::default()
+    };
+    let mut solver = InteriorPoint::new(settings.nlp.clone()).unwrap();
+    let staged = solve_staged(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        &[],
+        &x0,
+        &waypoints,
+        &settings,
+        &mut solver,
+    )
+    .unwrap();
+    for (i, s) in staged.segments.iter().enumerate() {
+        report(&format!("moving segment {i}"), s);
+    }
+    assert!(staged.converged);
+    assert_eq!(staged.segments.len(), 3);
+    for (i, s) in staged.segments.iter().enumerate() {
+        assert_eq!(s.intervals(), 12, "segment {i} keeps one segment's knots");
+        let y = s.outputs.last().unwrap();
+        let radius = if i + 1 == waypoints.len() { 1e-3 } else { 5e-3 };
+        assert!(
+            (y - &waypoints[i]).norm() <= radius + 1e-7,
+            "segment {i} ends at {y}"
+        );
+    }
+    let tol = VerifyTolerances {
+        require_rest: false,
+        ..VerifyTolerances::default()
+    };
+    let v = verify(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        &staged.segments,
+        &[],
+        waypoints.last(),
+        &tol,
+    );
+    assert!(v.passed(), "{:?}", v.failures);
+    assert_eq!(v.stops, 0, "hand-over speed {}", v.hand_over_speed);
+    assert!(
+        v.hand_over_speed > 1e-4,
+        "hand-over speed {}",
+        v.hand_over_speed
+    );
+    assert!(
+        v.end_speed <= 1e-8,
+        "the plan ends at rest: {}",
+        v.end_speed
+    );
 }

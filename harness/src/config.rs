@@ -480,6 +480,18 @@ impl Experiment {
             if let Err((field, reason)) = nlp.validate(output_dim) {
                 err(&field, &reason);
             }
+            let cop = nlp.trajopt.margins.cop;
+            for (i, c) in self.contacts.iter().enumerate() {
+                let smallest = c.half_width.map_or(c.half_length, |w| w.min(c.half_length));
+                if cop >= smallest {
+                    err(
+                        "stages.nlp.trajopt.margins.cop",
+                        &format!(
+                            "{cop} m leaves no sole of contacts[{i}] (half-size {smallest} m)"
+                        ),
+                    );
+                }
+            }
             if nlp.plan.needs_waypoints() && self.stages.pomdp.is_none() {
                 err(
                     "stages.nlp.plan",

@@ -23,7 +23,8 @@ const EXIT_CODES: &str = "Exit codes:
   2  invalid input or usage: an experiment file, a .pomdp or URDF file, or an argument;
      nothing was written
   3  some run ended with a failed stage (all records and the Parquet table are written);
-     `run --allow-failures` exits 0 instead; `bench`: a regression
+     `run --allow-failures` exits 0 instead; `bench`: a regression; `verify`: a plan
+     missed a replay goal (it fell, slipped or missed its output)
   130, 143  interrupted by SIGINT, SIGTERM (finished runs are written; resume with --resume)";
 
 const EXIT_ERROR: u8 = 1;
@@ -392,7 +393,7 @@ fn main() -> ExitCode {
             if ok {
                 ExitCode::SUCCESS
             } else {
-                ExitCode::FAILURE
+                ExitCode::from(EXIT_RUN_FAILED)
             }
         }),
         Command::Pomdp(command) => commands::pomdp::run(&command).map(|()| ExitCode::SUCCESS),

@@ -46,6 +46,9 @@ pub enum StageStatus {
     OutOfBudget,
     /// A memory budget stopped the stage cleanly (full reachability propagation, Fig. 6).
     MemoryBudget,
+    /// A plan missed a goal of its physics replay (it fell, slipped, or missed its output;
+    /// `ctbench verify`).
+    ReplayFailed,
     /// The stage returned an error or panicked.
     Error,
     /// A previous stage did not succeed.
@@ -62,6 +65,7 @@ impl StageStatus {
             StageStatus::SolverFailure => "solver_failure",
             StageStatus::OutOfBudget => "out_of_budget",
             StageStatus::MemoryBudget => "memory_budget",
+            StageStatus::ReplayFailed => "replay_failed",
             StageStatus::Error => "error",
             StageStatus::Skipped => "skipped",
         }

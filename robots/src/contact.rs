@@ -123,6 +123,14 @@ impl WrenchCone {
         to_local: &mut DMatrix<T>,
         out: &mut DMatrixViewMut<T>,
     ) {
+        self.to_local_into(rotation, to_local);
+        out.gemm(T::one(), local, to_local, T::zero());
+    }
+
+    /// The map from a world-axes wrench to this cone's local one, `F_local = T(R) F` (`dim x
+    /// dim`, into `to_local`): `blockdiag(R^T, R^T)` for a rectangle, its x-z-pitch rows and
+    /// columns for a planar contact.
+    pub fn to_local_into<T: Real>(&self, rotation: &Matrix3<T>, to_local: &mut DMatrix<T>) {
         let rt = rotation.transpose();
         to_local.fill(T::zero());
         match self {
@@ -139,7 +147,66 @@ impl WrenchCone {
                 to_local.view_mut((3, 3), (3, 3)).copy_from(&rt);
             }
         }
-        out.gemm(T::one(), local, to_local, T::zero());
+    }
+
+    /// The wrench `f_world` (world axes, moment about the sole centre) in the contact frame of
+    /// rotation `rotation`.
+    pub fn local_wrench(&self, rotation: &Matrix3<f64>, f_world: &[f64]) -> DVector<f64> {
+        let mut to_local = DMatrix::zeros(self.dim(), self.dim());
+        self.to_local_into(rotation, &mut to_local);
+        to_local * DVector::from_column_slice(f_world)
+    }
+
+    /// The friction coefficient `mu`.
+    pub fn friction(&self) -> f64 {
+        match *self {
+            WrenchCone::Planar { friction, .. } | WrenchCone::Rectangle { friction, .. } => {
+                friction
+            }
+        }
+    }
+
+    /// The sole's half-sizes: `[d_x]` (planar) or `[X, Y]`.
+    pub fn half_sizes(&self) -> Vec<f64> {
+        match *self {
+            WrenchCone::Planar { half_length, .. } => vec![half_length],
+            WrenchCone::Rectangle {
+                half_length,
+                half_width,
+                ..
+            } => vec![half_length, half_width],
+        }
+    }
+
+    /// The same cone with friction `friction_scale * mu` on a sole shrunk by `inset` on every
+    /// side (the planning cone of a plan with margins).
+    pub fn shrunk(&self, friction_scale: f64, inset: f64) -> WrenchCone {
+        match *self {
+            WrenchCone::Planar {
+                friction,
+                half_length,
+            } => WrenchCone::Planar {
+                friction: friction * friction_scale,
+                half_length: half_length - inset,
+            },
+            WrenchCone::Rectangle {
+                friction,
+                half_length,
+                half_width,
+            } => WrenchCone::Rectangle {
+                friction: friction * friction_scale,
+                half_length: half_length - inset,
+                half_width: half_width - inset,
+            },
+        }
+    }
+
+    /// The normal-force axis of the local wrench (`f_z`): 1 (planar) or 2.
+    pub fn normal_axis(&self) -> usize {
+        match self {
+            WrenchCone::Planar { .. } => 1,
+            WrenchCone::Rectangle { .. } => 2,
+        }
     }
 }
 

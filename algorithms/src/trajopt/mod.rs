@@ -19,8 +19,8 @@
 //!   through a super-ellipse that contains it (conservative; see `obstacles.rs`). The chords
 //!   between knots are checked afterwards by [`verify`];
 //! - the start state fixed (equal bounds), the segment's end ([`EndCondition`], below), and
-//!   optionally a terminal output box `|f_y(q_N) - y^f|_inf <= tol` beside the quadratic final
-//!   cost ([`TrajoptSettings::terminal_tolerance`] for a segment that aims at the goal,
+//!   optionally a terminal output set `|f_y(q_N) - y^f| <= tol` beside the quadratic final
+//!   cost, a Euclidean ball by default or a max-norm box ([`GoalShape`]) ([`TrajoptSettings::terminal_tolerance`] for a segment that aims at the goal,
 //!   [`TrajoptSettings::waypoint_tolerance`] for the intermediate segments of a staged plan).
 //!
 //! # How a segment ends, and the velocity hand-over
@@ -47,6 +47,22 @@
 //!
 //! [`EndCondition::Free`] is the paper's free end: no wrench at the last knot, `F_f` identified
 //! with `F_{N-1}` (below).
+//!
+//! **Moving hand-overs** ([`Handover::Moving`], issue 21): a plan that stops at every waypoint
+//! is not the paper's Algorithm 2, which hands the final state, velocity included, to the next
+//! segment. The hand-over must then stay *viable*: a moving state from which no admissible
+//! input reaches the next waypoint and stops is a plan that falls later. So each intermediate
+//! segment `i` is solved as the first half of a receding-horizon window of `2N` intervals:
+//! knots `0..=N` aim at waypoint `i` (the output cost's target) and knot `N` must lie in its
+//! set (`|f_y(q_N) - y_i| <= waypoint_tolerance`); knots `N+1..=2N` aim at waypoint `i + 1`, and
+//! the window ends there at rest and holdable (its terminal set). Only the first `N` intervals
+//! are kept, and the next window starts from the kept end, moving. The window's second half is
+//! a certificate: a feasible continuation from the hand-over state to the next waypoint and to
+//! rest exists. The last segment is an ordinary segment to the goal that ends at rest (the last
+//! window's second half is a feasible point of it). A kept segment's cost is eq. 34 over its
+//! own knots toward its own waypoint (with the free end's `F_f = F_{N-1}`); its iterations and
+//! time are the window's. This is chosen here (the paper does not say how it keeps hand-overs
+//! viable).
 //!
 //! # Counting degrees of freedom: the contact rule
 //!
@@ -86,6 +102,15 @@
 //! Beside eq. 35, the final cost may hold `qd_N^T Q_v qd_N` (`q_v`, default 0: the paper's
 //! cost; it is zero with the rest end). With the free end, a positive `Q_v` asks each segment
 //! to arrive slowly (the "stabilizable end points" of the paper's Fig. 4(f)).
+//!
+//! For plans meant to be executed (issue 21; none of this is the paper's, and every default is
+//! off):
+//! - a **wrench-rate** term `sum_k (F_{k+1} - F_k)^T Q_r (F_{k+1} - F_k)` over consecutive
+//!   wrenches (`q_wrench_rate`), and across a staged plan's joins the term `(F_0 -
+//!   F_prev)^T Q_r (F_0 - F_prev)` to the previous segment's last wrench: contact forces that
+//!   a physical contact can follow, instead of a jump when a segment leaves rest;
+//! - **margins** ([`Margins`], `margins.rs`): the cone of a shrunk sole with scaled friction,
+//!   a minimum normal force, joint-limit and torque-use margins, the same for every plan.
 //!
 //! # Derivatives
 //!
@@ -158,6 +183,7 @@
 //! converged only when the solver converged **and** [`verify`] passed (the harness does both).
 
 mod ad;
+mod margins;
 mod obstacles;
 mod problem;
 mod start;
@@ -173,7 +199,9 @@ use robots::dynamics::Data;
 use robots::{FrameId, Model};
 use serde::{Deserialize, Serialize};
 
+pub use margins::{achieved, AchievedMargins, Margins};
 pub use obstacles::ObstacleRule;
+use problem::Layout;
 pub use problem::SegmentProblem;
 pub use start::{
     balanced_start, check_start, whole_body_torques, wrench_split, BalanceSettings, BalancedStart,
@@ -282,6 +310,30 @@ pub enum EndCondition {
     Free,
 }
 
+/// How the segments of a staged plan (Algorithm 2) hand over (see the module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Handover {
+    /// Every segment ends at rest and holdable; the next starts there (chosen in issue 11).
+    #[default]
+    Rest,
+    /// The paper's hand-over of the moving state: each intermediate segment is the first half
+    /// of a receding-horizon window that goes on to the next waypoint and ends there at rest,
+    /// so that every hand-over state is viable.
+    Moving,
+}
+
+/// The shape of a terminal set `|f_y(q_N) - y^f| <= tol` (see `terminal_tolerance`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalShape {
+    /// The Euclidean ball: "within 1 mm" is a distance (the default; `verify` measures it).
+    #[default]
+    Ball,
+    /// The max-norm box `|f_y(q_N) - y^f|_inf <= tol` (its corners are `sqrt(n_y) tol` away).
+    Box,
+}
+
 /// How the exact derivatives of the dynamics rows are computed (with `derivatives: exact`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -312,19 +364,29 @@ pub struct TrajoptSettings {
     /// `Q_v`: weight of the final velocity, `qd_N^T Q_v qd_N` in the final cost (not the
     /// paper's; default 0, see the module docs).
     pub q_v: Weight,
+    /// `Q_r`: the wrench-rate weight, `(F_{k+1} - F_k)^T Q_r (F_{k+1} - F_k)` summed over
+    /// consecutive wrenches and across the joins of a staged plan (not the paper's; default 0).
+    pub q_wrench_rate: Weight,
     /// If set, the terminal constraint `|f_y(q_N) - y^f|_inf <= tolerance` (m) of a segment
     /// that aims at the goal: [`solve_segment`], [`solve_single`] and the last segment of
     /// [`solve_staged`].
     pub terminal_tolerance: Option<f64>,
-    /// If set, the terminal box of the intermediate segments of [`solve_staged`] (m; the
+    /// If set, the terminal set of the intermediate segments of [`solve_staged`] (m; the
     /// harness uses the waypoint cell's half-size `eps_y`).
     pub waypoint_tolerance: Option<f64>,
+    /// The shape of the terminal sets of `terminal_tolerance` and `waypoint_tolerance`
+    /// (default: a ball).
+    pub goal_shape: GoalShape,
     /// How each segment ends (default: at rest).
     pub end: EndCondition,
+    /// How the segments of a staged plan hand over (default: at rest).
+    pub handover: Handover,
     /// The obstacle rows (on by default).
     pub obstacles: ObstacleRule,
     /// The contact rule and start-check tolerances.
     pub contact: ContactRule,
+    /// The margins of a plan meant to be executed (default: none, the paper's problem).
+    pub margins: Margins,
     /// The initial guess.
     pub initial_guess: InitialGuess,
     /// Passed to the NLP solver.
@@ -353,11 +415,15 @@ impl Default for TrajoptSettings {
             q_c: Weight::Scalar(1e-6),
             q_x: Weight::Scalar(1.0),
             q_v: Weight::Scalar(0.0),
+            q_wrench_rate: Weight::Scalar(0.0),
             terminal_tolerance: None,
             waypoint_tolerance: None,
+            goal_shape: GoalShape::Ball,
             end: EndCondition::Rest,
+            handover: Handover::Rest,
             obstacles: ObstacleRule::default(),
             contact: ContactRule::default(),
+            margins: Margins::default(),
             initial_guess: InitialGuess::Hold,
             nlp: NlpSettings {
                 tolerance: 1e-8,
@@ -389,6 +455,7 @@ impl TrajoptSettings {
         self.q_c.check("q_c", None)?;
         self.q_x.check("q_x", None)?;
         self.q_v.check("q_v", None)?;
+        self.q_wrench_rate.check("q_wrench_rate", None)?;
         for (name, t) in [
             ("terminal_tolerance", self.terminal_tolerance),
             ("waypoint_tolerance", self.waypoint_tolerance),
@@ -399,12 +466,23 @@ impl TrajoptSettings {
                         "{name}: must be finite and >= 0"
                     )));
                 }
+                if t == 0.0 && self.goal_shape == GoalShape::Ball {
+                    return Err(TrajoptError::Settings(format!(
+                        "{name}: a ball (goal_shape: ball) needs a radius > 0"
+                    )));
+                }
             }
+        }
+        if self.handover == Handover::Moving && self.end != EndCondition::Rest {
+            return bad(
+                "handover: moving needs `end: rest` (each window, and the plan, ends at rest)",
+            );
         }
         if self.end == EndCondition::Rest && self.contact.terminal_velocity {
             return bad("contact.terminal_velocity: implied by `end: rest` (qd_N = 0); it needs `end: free`");
         }
         self.obstacles.check().map_err(TrajoptError::Settings)?;
+        self.margins.validate().map_err(TrajoptError::Settings)?;
         let c = &self.contact;
         for (name, v) in [
             ("contact.pose_tolerance", c.pose_tolerance),
@@ -442,7 +520,8 @@ impl TrajoptSettings {
         self.q_y.check("q_y", Some(ny))?;
         self.q_c.check("q_c", Some(nc))?;
         self.q_x.check("q_x", Some(nx))?;
-        self.q_v.check("q_v", Some(nx / 2))
+        self.q_v.check("q_v", Some(nx / 2))?;
+        self.q_wrench_rate.check("q_wrench_rate", Some(nc))
     }
 
     fn start_tolerances(&self) -> StartTolerances {
@@ -645,6 +724,36 @@ pub fn solve_segment(
     settings: &TrajoptSettings,
     solver: &mut dyn NlpSolver,
 ) -> Result<SegmentResult, TrajoptError> {
+    solve_segment_with(
+        model, contacts, output, obstacles, x0, target, None, None, settings, solver,
+    )
+}
+
+/// A receding-horizon window of a staged plan with moving hand-overs: knot `knot` must lie in
+/// the set of `waypoint` (`|f_y - waypoint| <= tolerance`), the knots up to it aim at it, and
+/// only they are kept.
+#[derive(Clone, Copy)]
+struct Window<'a> {
+    knot: usize,
+    waypoint: &'a DVector<f64>,
+    tolerance: f64,
+}
+
+/// [`solve_segment`] with the join term of `q_wrench_rate` to `previous_wrench`, the last
+/// wrench of the previous segment of a staged plan.
+#[allow(clippy::too_many_arguments)]
+fn solve_segment_with(
+    model: &Model,
+    contacts: &[Contact],
+    output: &OutputMap,
+    obstacles: &[Obstacle],
+    x0: &DVector<f64>,
+    target: &DVector<f64>,
+    previous_wrench: Option<&DVector<f64>>,
+    window: Option<Window>,
+    settings: &TrajoptSettings,
+    solver: &mut dyn NlpSolver,
+) -> Result<SegmentResult, TrajoptError> {
     let t0 = Instant::now();
     let nv = model.nv();
     let nc = contact_dim(contacts);
@@ -655,6 +764,10 @@ pub fn solve_segment(
             got: target.len(),
         });
     }
+    settings
+        .margins
+        .check_contacts(contacts)
+        .map_err(TrajoptError::Settings)?;
     let rows = obstacles::smooth_obstacles(obstacles, &settings.obstacles, output.axes.len())
         .map_err(TrajoptError::Settings)?;
     check_start(model, contacts, x0, &settings.start_tolerances())?;
@@ -670,17 +783,42 @@ pub fn solve_segment(
     }
     let guess = initial_guess(model, contacts, output, x0, target, settings);
     let mut problem =
-        SegmentProblem::from_rows(model, contacts, output, rows, x0, target, settings, guess);
+        SegmentProblem::from_rows(model, contacts, output, rows, x0, target, settings, guess)
+            .after_wrench(previous_wrench);
+    if let Some(w) = window {
+        problem = problem.windowed(w.knot, w.waypoint, settings.goal_shape, w.tolerance);
+    }
     let size = (problem.num_variables(), problem.num_constraints());
     let sol = solve_with(solver, &mut problem, &settings.derivative_strategy())?;
-    let l = problem.layout;
-    let x = &sol.x;
+    let mut l = problem.layout;
+    let mut x = &sol.x[..];
+    let mut cost = sol.objective;
+    if let Some(w) = window {
+        // Keep the knots up to the hand-over: a free-end segment of `w.knot` intervals, whose
+        // variables are the window's first ones; its cost is eq. 34 toward its own waypoint.
+        l = Layout {
+            n: w.knot,
+            rest: false,
+            ..l
+        };
+        x = &x[..l.num_variables()];
+        cost = kept_cost(
+            model,
+            contacts,
+            output,
+            x0,
+            w.waypoint,
+            previous_wrench,
+            settings,
+            x,
+        );
+    }
     let mut data = Data::<f64>::new(model);
     let mut res = SegmentResult {
         status: sol.status,
         message: sol.message.clone(),
         iterations: sol.iterations,
-        cost: sol.objective,
+        cost,
         constraint_violation: sol.constraint_violation,
         wall_time: Duration::ZERO,
         dt: settings.dt,
@@ -710,6 +848,31 @@ pub fn solve_segment(
     }
     res.wall_time = t0.elapsed();
     Ok(res)
+}
+
+/// The cost (eqs. 34-35, with the wrench-rate join) of the kept part `x` of a window: a
+/// free-end segment of `x`'s knots toward `waypoint`.
+#[allow(clippy::too_many_arguments)]
+fn kept_cost(
+    model: &Model,
+    contacts: &[Contact],
+    output: &OutputMap,
+    x0: &DVector<f64>,
+    waypoint: &DVector<f64>,
+    previous_wrench: Option<&DVector<f64>>,
+    settings: &TrajoptSettings,
+    x: &[f64],
+) -> f64 {
+    let stride = 2 * model.nv() + model.nu() + contact_dim(contacts);
+    let kept = TrajoptSettings {
+        knots: (x.len() - 2 * model.nv()) / stride,
+        end: EndCondition::Free,
+        terminal_tolerance: None,
+        ..settings.clone()
+    };
+    let mut p = SegmentProblem::new(model, contacts, output, x0, waypoint, &kept, x.to_vec())
+        .after_wrench(previous_wrench);
+    p.objective(x)
 }
 
 /// A chained start may sit this far inside an obstacle row (its previous segment met the row
@@ -748,7 +911,7 @@ impl MultiResult {
 
 /// Algorithm 2 (staged): one NLP of `settings.knots` intervals per waypoint, each starting from
 /// the last state of the previous segment (at rest with [`EndCondition::Rest`]). The last
-/// segment has the terminal box [`TrajoptSettings::terminal_tolerance`], the others
+/// segment has the terminal set [`TrajoptSettings::terminal_tolerance`], the others
 /// [`TrajoptSettings::waypoint_tolerance`].
 #[allow(clippy::too_many_arguments)]
 pub fn solve_staged(
@@ -763,15 +926,37 @@ pub fn solve_staged(
 ) -> Result<MultiResult, TrajoptError> {
     let mut segments = Vec::with_capacity(waypoints.len());
     let mut x0 = start.clone();
+    let moving = settings.handover == Handover::Moving;
+    if moving && waypoints.len() > 1 && settings.waypoint_tolerance.is_none() {
+        return Err(TrajoptError::Settings(
+            "handover: moving needs waypoint_tolerance (the hand-over sets)".into(),
+        ));
+    }
     for (i, wp) in waypoints.iter().enumerate() {
         let mut s = settings.clone();
         if i > 0 {
             s.contact.velocity_tolerance = settings.contact.chained_velocity_tolerance;
         }
-        if i + 1 < waypoints.len() {
+        let next = waypoints.get(i + 1);
+        if i + 2 < waypoints.len() || (next.is_some() && !moving) {
             s.terminal_tolerance = settings.waypoint_tolerance;
         }
-        let seg = solve_segment(model, contacts, output, obstacles, &x0, wp, &s, solver)?;
+        let previous = segments.last().and_then(|p: &SegmentResult| p.f.last());
+        let (target, window) = match next {
+            Some(next) if moving => {
+                s.knots = 2 * settings.knots;
+                let window = Window {
+                    knot: settings.knots,
+                    waypoint: wp,
+                    tolerance: settings.waypoint_tolerance.unwrap_or_default(),
+                };
+                (next, Some(window))
+            }
+            _ => (wp, None),
+        };
+        let seg = solve_segment_with(
+            model, contacts, output, obstacles, &x0, target, previous, window, &s, solver,
+        )?;
         let ok = seg.status == NlpStatus::Converged;
         x0 = seg.final_state();
         segments.push(seg);

@@ -23,7 +23,9 @@ use std::sync::Mutex;
 
 use super::ad::{hessian_pairs, jacobian_columns, DualJ};
 use super::obstacles::{smooth_obstacles, SmoothObstacle};
-use super::{DynamicsDerivatives, EndCondition, OutputMap, TrajoptError, TrajoptSettings};
+use super::{
+    DynamicsDerivatives, EndCondition, GoalShape, Margins, OutputMap, TrajoptError, TrajoptSettings,
+};
 use crate::nlp::{NlpProblem, SparsityPattern};
 use crate::waypoints::Obstacle;
 
@@ -166,6 +168,72 @@ fn dot<T: Real>(lambda: &[f64], v: &DVector<T>) -> T {
     s
 }
 
+/// The terminal rows are posed with `tol (1 - GOAL_BACKOFF)`, so that a solution within the
+/// solver's constraint tolerance still meets `tol` when `verify` measures it (1 um for a 1 mm
+/// goal).
+const GOAL_BACKOFF: f64 = 1e-3;
+
+/// The terminal set of a segment that aims at a target: `|f_y(q_N) - y^f| <= tol` in the
+/// Euclidean norm ([`GoalShape::Ball`], one row `|e|^2 / (2 tol) <= tol / 2`, scaled so that
+/// its violation reads in metres near the boundary, as `|e| - tol`), or in the max norm
+/// ([`GoalShape::Box`], `n_y` rows `-tol <= e_i <= tol`); `e = f_y(q_N) - y^f`.
+#[derive(Clone, Debug)]
+pub(crate) struct Terminal {
+    pub shape: GoalShape,
+    pub tolerance: f64,
+    /// `y^f`.
+    pub target: DVector<f64>,
+}
+
+impl Terminal {
+    /// The number of rows for an output of dimension `ny`.
+    pub fn rows(&self, ny: usize) -> usize {
+        match self.shape {
+            GoalShape::Ball => 1,
+            GoalShape::Box => ny,
+        }
+    }
+
+    /// The rows at the output `y`.
+    pub fn values<T: Real>(&self, y: &DVector<T>) -> DVector<T> {
+        let target = &self.target;
+        let e = DVector::from_fn(y.len(), |i, _| y[i] - T::from_f64(target[i]).unwrap());
+        match self.shape {
+            GoalShape::Ball => {
+                DVector::from_element(1, e.dot(&e) / T::from_f64(2.0 * self.tolerance).unwrap())
+            }
+            GoalShape::Box => e,
+        }
+    }
+
+    /// The bounds of the rows.
+    pub fn bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        let t = self.tolerance * (1.0 - GOAL_BACKOFF);
+        match self.shape {
+            GoalShape::Ball => {
+                lower[0] = f64::NEG_INFINITY;
+                upper[0] = t / 2.0;
+            }
+            GoalShape::Box => {
+                lower.fill(-t);
+                upper.fill(t);
+            }
+        }
+    }
+
+    /// `d(lambda^T rows)/dy` at the output `y`.
+    pub fn output_gradient<T: Real>(&self, lambda: &[f64], y: &DVector<T>) -> DVector<T> {
+        let c = |x: f64| T::from_f64(x).unwrap();
+        let target = &self.target;
+        match self.shape {
+            GoalShape::Ball => DVector::from_fn(y.len(), |i, _| {
+                (y[i] - c(target[i])) * c(lambda[0] / self.tolerance)
+            }),
+            GoalShape::Box => DVector::from_fn(y.len(), |i, _| c(lambda[i])),
+        }
+    }
+}
+
 /// Index layout of the decision vector and of the rows.
 ///
 /// Knot `k < N` holds `[q_k, qd_k, u_k, F_k]` (stride `2 nv + nu + nc`), the last knot holds
@@ -274,27 +342,40 @@ impl Layout {
 ///
 /// then the terminal rows: optionally `J_c(q_N) qd_N = 0` (`n_c` rows, free end only); with
 /// the rest end the static equilibrium `S^T u_N + J_c(q_N)^T F_N - g(q_N) = 0` (`nv` rows) and
-/// the CWC `W_c(q_N) F_N <= 0`; optionally the terminal output box `|f_y(q_N) - y^f| <= tol`
-/// (`n_y` rows).
+/// the CWC `W_c(q_N) F_N <= 0`; optionally the terminal output set `|f_y(q_N) - y^f| <= tol`
+/// ([`Terminal`]: one row for a ball, `n_y` for a box).
 ///
 /// With the rest end `qd_N = 0` is a pair of equal bounds, so the last position defect reads
 /// `q_N = q_{N-1}`: the knot rows of `q_N` would repeat those of `q_{N-1}` (dependent
 /// gradients, LICQ fails), so the last interval has none.
 pub struct SegmentProblem<'a> {
     model: &'a Model,
-    contacts: &'a [Contact],
+    /// The contacts with the planning cones of [`TrajoptSettings::margins`].
+    contacts: Vec<Contact>,
+    /// The upper bounds of every cone row (`W_local f_min e_z`, [`Margins::cone_upper_bounds`]).
+    cone_upper: Vec<f64>,
+    margins: Margins,
     output: &'a OutputMap,
     obstacles: Vec<SmoothObstacle>,
     pub(crate) layout: Layout,
     dt: f64,
     x0: DVector<f64>,
-    target: DVector<f64>,
+    /// `y^f` of the output cost at every knot (one target, or a window's two: [`Self::windowed`]).
+    targets: Vec<DVector<f64>>,
     qy: DVector<f64>,
     qc: DVector<f64>,
     qx: DVector<f64>,
     qv: DVector<f64>,
+    /// `Q_r`, the wrench-rate weight, and whether it has a nonzero entry.
+    qr: DVector<f64>,
+    rate: bool,
+    /// The last wrench of the previous segment of a staged plan (the join term of `Q_r`).
+    previous_wrench: Option<DVector<f64>>,
     terminal_velocity: bool,
-    terminal_tolerance: Option<f64>,
+    /// The terminal set `|f_y(q_N) - y^f| <= tol` (a ball or a box), if any.
+    terminal: Option<Terminal>,
+    /// A window's hand-over: the waypoint set at knot `m` ([`Self::windowed`]).
+    handover: Option<(usize, Terminal)>,
     /// Analytic dynamics derivatives (or dual numbers through the dynamics).
     analytic: bool,
     guess: Vec<f64>,
@@ -459,7 +540,7 @@ impl<'a> SegmentProblem<'a> {
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn from_rows(
         model: &'a Model,
-        contacts: &'a [Contact],
+        contacts: &[Contact],
         output: &'a OutputMap,
         obstacles: Vec<SmoothObstacle>,
         x0: &DVector<f64>,
@@ -470,6 +551,8 @@ impl<'a> SegmentProblem<'a> {
         let nv = model.nv();
         let nc = contact_dim(contacts);
         let nw = contacts.iter().map(|c| c.cone.num_rows()).sum();
+        let margins = settings.margins.clone();
+        let contacts = margins.planning_contacts(contacts);
         let layout = Layout {
             n: settings.knots,
             nv,
@@ -482,19 +565,34 @@ impl<'a> SegmentProblem<'a> {
         };
         let mut p = Self {
             model,
+            cone_upper: margins.cone_upper_bounds(&contacts),
+            rows: RowScratch::new(model, &contacts),
             contacts,
+            margins,
             output,
             obstacles,
             layout,
             dt: settings.dt,
             x0: x0.clone(),
-            target: target.clone(),
+            targets: vec![target.clone(); settings.knots + 1],
             qy: settings.q_y.diagonal(layout.ny),
             qc: settings.q_c.diagonal(nc),
             qx: settings.q_x.diagonal(2 * nv),
             qv: settings.q_v.diagonal(nv),
+            qr: settings.q_wrench_rate.diagonal(nc),
+            rate: settings
+                .q_wrench_rate
+                .diagonal(nc)
+                .iter()
+                .any(|&w| w != 0.0),
+            previous_wrench: None,
+            handover: None,
             terminal_velocity: settings.contact.terminal_velocity && !layout.rest,
-            terminal_tolerance: settings.terminal_tolerance,
+            terminal: settings.terminal_tolerance.map(|tolerance| Terminal {
+                shape: settings.goal_shape,
+                tolerance,
+                target: target.clone(),
+            }),
             analytic: settings.dynamics_derivatives == DynamicsDerivatives::Analytic,
             guess,
             pattern: SparsityPattern::new(),
@@ -509,17 +607,130 @@ impl<'a> SegmentProblem<'a> {
             jac_buf: DMatrix::zeros(0, 0),
             data: Data::new(model),
             jdata: Data::new(model),
-            rows: RowScratch::new(model, contacts),
             pool: Mutex::new(Vec::new()),
         };
-        p.pattern = p.build_pattern();
-        p.hess_pattern = p.build_hessian_pattern();
-        let (j_last, h_last) = p.last_knot_entries();
-        let knot_entries =
-            (0..layout.n).filter(|&k| layout.has_knot_rows(k)).count() * p.jac_per_knot;
-        p.jac_per_interval = (p.pattern.nnz() - j_last - knot_entries) / layout.n;
-        p.hess_per_interval = (p.hess_pattern.nnz() - h_last) / layout.n;
+        p.build_patterns();
         p
+    }
+
+    /// The Jacobian and Hessian patterns and the entry counts per interval.
+    fn build_patterns(&mut self) {
+        let layout = self.layout;
+        self.pattern = self.build_pattern();
+        self.hess_pattern = self.build_hessian_pattern();
+        let (j_last, h_last) = self.last_knot_entries();
+        let knot_entries =
+            (0..layout.n).filter(|&k| layout.has_knot_rows(k)).count() * self.jac_per_knot;
+        self.jac_per_interval = (self.pattern.nnz() - j_last - knot_entries) / layout.n;
+        let pairs = (0..layout.n).filter(|&k| self.wrench_pair(k)).count() * layout.nc;
+        self.hess_per_interval = (self.hess_pattern.nnz() - h_last - pairs) / layout.n;
+    }
+
+    /// A receding-horizon window of a staged plan with moving hand-overs (see
+    /// [`super::Handover::Moving`]): the knots `0..=m` aim at `waypoint` (the output cost's
+    /// target) and knot `m` must lie in its set, `|f_y(q_m) - waypoint| <= tolerance` (rows after
+    /// the terminal rows); the knots after `m` keep the problem's own target, the next waypoint.
+    pub(crate) fn windowed(
+        mut self,
+        m: usize,
+        waypoint: &DVector<f64>,
+        shape: GoalShape,
+        tolerance: f64,
+    ) -> Self {
+        for t in &mut self.targets[..=m] {
+            t.clone_from(waypoint);
+        }
+        let set = Terminal {
+            shape,
+            tolerance,
+            target: waypoint.clone(),
+        };
+        self.handover = Some((m, set));
+        self.build_patterns();
+        self
+    }
+
+    /// The number of hand-over rows (a window's waypoint set, [`Self::windowed`]).
+    fn handover_rows(&self) -> usize {
+        self.handover
+            .as_ref()
+            .map_or(0, |(_, t)| t.rows(self.layout.ny))
+    }
+
+    /// The first terminal row (the terminal set; the hand-over rows follow it).
+    fn terminal_row(&self) -> usize {
+        let nt = self.terminal.as_ref().map_or(0, |t| t.rows(self.layout.ny));
+        self.num_rows() - self.handover_rows() - nt
+    }
+
+    /// The hand-over set and its multipliers, if knot `k` is a window's hand-over knot.
+    fn handover_multipliers<'l>(
+        &'l self,
+        lambda: &'l [f64],
+        k: usize,
+    ) -> Option<(&'l Terminal, &'l [f64])> {
+        let (m, t) = self.handover.as_ref()?;
+        if *m != k {
+            return None;
+        }
+        let r = self.num_rows() - self.handover_rows();
+        Some((t, &lambda[r..r + self.handover_rows()]))
+    }
+
+    /// The same problem with the join term `(F_0 - F_prev)^T Q_r (F_0 - F_prev)` to the last
+    /// wrench of the previous segment (a staged plan's hand-over).
+    pub fn after_wrench(mut self, previous: Option<&DVector<f64>>) -> Self {
+        self.previous_wrench = previous.cloned();
+        self
+    }
+
+    /// Whether the wrench-rate term pairs `F_k` with `F_{k+1}` (the pair's Hessian entries
+    /// belong to interval `k`).
+    fn wrench_pair(&self, k: usize) -> bool {
+        self.rate && (k + 1 < self.layout.n || self.layout.rest)
+    }
+
+    /// The number of wrench-rate terms that hold `F_k` (its pairs and the join).
+    fn rate_terms(&self, k: usize) -> f64 {
+        if !self.rate {
+            return 0.0;
+        }
+        let before = k > 0 || self.previous_wrench.is_some();
+        let after = k < self.layout.n && self.wrench_pair(k);
+        f64::from(u8::from(before) + u8::from(after))
+    }
+
+    /// The wrench-rate cost `sum_k (F_{k+1} - F_k)^T Q_r (F_{k+1} - F_k)` over the segment's
+    /// consecutive wrenches, plus the join term, and its gradient (added into `grad`).
+    fn wrench_rate_cost(&self, x: &[f64], mut grad: Option<&mut [f64]>) -> f64 {
+        if !self.rate {
+            return 0.0;
+        }
+        let l = self.layout;
+        let last = if l.rest { l.n } else { l.n - 1 };
+        let mut total = 0.0;
+        let mut term = |a: Option<usize>, b: usize, grad: &mut Option<&mut [f64]>| {
+            for i in 0..l.nc {
+                let fa = match (a, &self.previous_wrench) {
+                    (Some(a), _) => x[l.f(a) + i],
+                    (None, Some(p)) => p[i],
+                    (None, None) => return,
+                };
+                let d = x[l.f(b) + i] - fa;
+                total += self.qr[i] * d * d;
+                if let Some(g) = grad.as_deref_mut() {
+                    g[l.f(b) + i] += 2.0 * self.qr[i] * d;
+                    if let Some(a) = a {
+                        g[l.f(a) + i] -= 2.0 * self.qr[i] * d;
+                    }
+                }
+            }
+        };
+        term(None, 0, &mut grad);
+        for k in 0..last {
+            term(Some(k), k + 1, &mut grad);
+        }
+        total
     }
 
     /// The transcription with the rows of `obstacles` under `settings.obstacles`; `Err` for an
@@ -527,7 +738,7 @@ impl<'a> SegmentProblem<'a> {
     #[allow(clippy::too_many_arguments)]
     pub fn with_obstacles(
         model: &'a Model,
-        contacts: &'a [Contact],
+        contacts: &[Contact],
         output: &'a OutputMap,
         obstacles: &[Obstacle],
         x0: &DVector<f64>,
@@ -545,7 +756,7 @@ impl<'a> SegmentProblem<'a> {
     /// The transcription without obstacles.
     pub fn new(
         model: &'a Model,
-        contacts: &'a [Contact],
+        contacts: &[Contact],
         output: &'a OutputMap,
         x0: &DVector<f64>,
         target: &DVector<f64>,
@@ -573,8 +784,11 @@ impl<'a> SegmentProblem<'a> {
         if l.rest {
             m += l.nv + l.nw;
         }
-        if self.terminal_tolerance.is_some() {
-            m += l.ny;
+        if let Some(t) = &self.terminal {
+            m += t.rows(l.ny);
+        }
+        if let Some((_, t)) = &self.handover {
+            m += t.rows(l.ny);
         }
         m
     }
@@ -642,10 +856,18 @@ impl<'a> SegmentProblem<'a> {
             }
             r += nv + nw;
         }
-        if self.terminal_tolerance.is_some() {
-            for i in 0..l.ny {
+        if let Some(t) = &self.terminal {
+            for i in 0..t.rows(l.ny) {
                 for j in 0..nv {
                     p.push(r + i, l.q(l.n) + j);
+                }
+            }
+            r += t.rows(l.ny);
+        }
+        if let Some((m, t)) = &self.handover {
+            for i in 0..t.rows(l.ny) {
+                for j in 0..nv {
+                    p.push(r + i, l.q(*m) + j);
                 }
             }
         }
@@ -680,6 +902,11 @@ impl<'a> SegmentProblem<'a> {
             }
             for i in 0..l.nc {
                 p.push(l.f(k) + i, l.f(k) + i);
+            }
+            if self.wrench_pair(k) {
+                for i in 0..l.nc {
+                    p.push(l.f(k + 1) + i, l.f(k) + i);
+                }
             }
         }
         for i in 0..2 * nv {
@@ -716,8 +943,11 @@ impl<'a> SegmentProblem<'a> {
             jac += l.nv * (l.nv + l.nu + l.nc) + l.nw * (l.nv + l.nc);
             hess += l.nc * l.nv + l.nc;
         }
-        if self.terminal_tolerance.is_some() {
-            jac += l.ny * l.nv;
+        if let Some(t) = &self.terminal {
+            jac += t.rows(l.ny) * l.nv;
+        }
+        if let Some((_, t)) = &self.handover {
+            jac += t.rows(l.ny) * l.nv;
         }
         (jac, hess)
     }
@@ -767,7 +997,7 @@ impl<'a> SegmentProblem<'a> {
     fn interval_rows_f64(&mut self, x: &[f64], k: usize, out: &mut [f64]) {
         let l = self.layout;
         let (nv, nc, dt) = (l.nv, l.nc, self.dt);
-        let (model, contacts) = (self.model, self.contacts);
+        let (model, contacts) = (self.model, &self.contacts[..]);
         let RowScratch {
             q,
             qd,
@@ -826,7 +1056,7 @@ impl<'a> SegmentProblem<'a> {
     fn placed_knot_rows(&mut self, out: &mut [f64]) {
         let (model, data) = (self.model, &self.data);
         let mut row = 0;
-        for c in self.contacts {
+        for c in &self.contacts {
             let mut view =
                 nalgebra::DVectorViewMut::from_slice(&mut out[row..row + c.dim()], c.dim());
             c.pose_error_into(model, data, &mut view);
@@ -943,6 +1173,19 @@ impl<'a> SegmentProblem<'a> {
     }
 
     /// `sum_i Q_y,i (y^f_i - y_i)^2`.
+    /// `sigma e_y^T Q_y e_y` and, at a window's hand-over knot, `lambda_h^T h(y)` of its
+    /// waypoint rows `h`.
+    fn output_terms<T: Real>(
+        target: &DVector<f64>,
+        qy: &DVector<f64>,
+        sigma: f64,
+        handover: Option<(&Terminal, &[f64])>,
+        y: &DVector<T>,
+    ) -> T {
+        let rows = handover.map_or(T::zero(), |(t, lam)| dot(lam, &t.values(y)));
+        Self::output_cost(target, qy, y) * T::from_f64(sigma).unwrap() + rows
+    }
+
     fn output_cost<T: Real>(target: &DVector<f64>, qy: &DVector<f64>, y: &DVector<T>) -> T {
         let mut s = T::zero();
         for i in 0..y.len() {
@@ -1093,10 +1336,10 @@ impl<'a> SegmentProblem<'a> {
     }
 
     /// The `q`-gradient of [`Self::knot_lagrangian`], `sigma` times the output cost and
-    /// `lambda_y^T f_y(q)` (the terminal box's rows, `output_multipliers`; empty elsewhere), at
-    /// `q` (runs the kinematics): `[J_phi; J_o]^T lambda` ([`Self::knot_jacobian`]) `+ J_y^T
-    /// (2 sigma Q_y (y - y^f) + lambda_y)`, where `J_y` is the output frame's Jacobian (position
-    /// rows).
+    /// `lambda_t^T t(f_y(q))` (the terminal rows `t`, [`Terminal`]; none elsewhere), at `q`
+    /// (runs the kinematics): `[J_phi; J_o]^T lambda` ([`Self::knot_jacobian`]) `+ J_y^T
+    /// (2 sigma Q_y (y - y^f) + dt/dy^T lambda_t)`, where `J_y` is the output frame's Jacobian
+    /// (position rows).
     #[allow(clippy::too_many_arguments)]
     fn knot_gradient<T: Real>(
         model: &Model,
@@ -1105,7 +1348,7 @@ impl<'a> SegmentProblem<'a> {
         obstacles: &[SmoothObstacle],
         data: &mut Data<T>,
         lambda: &[f64],
-        output_multipliers: &[f64],
+        terminal: Option<(&Terminal, &[f64])>,
         sigma: f64,
         target: &DVector<f64>,
         qy: &DVector<f64>,
@@ -1130,10 +1373,12 @@ impl<'a> SegmentProblem<'a> {
             }
         }
         let y = placed_output(model, data, output);
-        let w_y = DVector::from_fn(y.len(), |i, _| {
+        let mut w_y = DVector::from_fn(y.len(), |i, _| {
             (y[i] - c(target[i])) * c(2.0 * sigma * qy[i])
-                + c(output_multipliers.get(i).copied().unwrap_or(0.0))
         });
+        if let Some((t, lam)) = terminal {
+            w_y += t.output_gradient(lam, &y);
+        }
         frame_jacobian(model, data, output.frame, &mut jac);
         for j in 0..nv {
             for (i, &axis) in output.axes.iter().enumerate() {
@@ -1145,7 +1390,7 @@ impl<'a> SegmentProblem<'a> {
 
     /// The `q_N`-gradient of the rest end's rows in the Lagrangian, `lambda_e^T (S^T u_N +
     /// J_c^T F_N - g(q)) + lambda_w^T W_c(q) F_N`, from the analytic derivatives (`dg/dq` is
-    /// `dtau/dq` at rest), plus [`Self::knot_gradient`] of the output cost and the terminal box.
+    /// `dtau/dq` at rest), plus [`Self::knot_gradient`] of the output cost and the terminal set.
     #[allow(clippy::too_many_arguments)]
     fn rest_gradient<T: Real>(
         &self,
@@ -1153,12 +1398,12 @@ impl<'a> SegmentProblem<'a> {
         data: &mut Data<T>,
         lam_e: &[f64],
         lam_w: &[f64],
-        lam_y: &[f64],
+        lam_y: Option<(&Terminal, &[f64])>,
         sigma: f64,
         f: &[f64],
         q: &DVector<T>,
     ) -> DVector<T> {
-        let (model, contacts) = (self.model, self.contacts);
+        let (model, contacts) = (self.model, &self.contacts[..]);
         let lift =
             |v: &[f64]| DVector::from_iterator(v.len(), v.iter().map(|&x| T::from_f64(x).unwrap()));
         let zero = DVector::zeros(model.nv());
@@ -1188,7 +1433,7 @@ impl<'a> SegmentProblem<'a> {
                 &[],
                 lam_y,
                 sigma,
-                &self.target,
+                &self.targets[self.layout.n],
                 &self.qy,
                 q,
             )
@@ -1266,7 +1511,7 @@ impl<'a> SegmentProblem<'a> {
                 place_frame_chain(model, &mut self.data, q, output.frame);
             }
             let y = placed_output(model, &self.data, output);
-            let e = &self.target - &y;
+            let e = &self.targets[k] - &y;
             for i in 0..l.ny {
                 total += self.qy[i] * e[i] * e[i];
             }
@@ -1311,7 +1556,7 @@ impl<'a> SegmentProblem<'a> {
                 }
             }
         }
-        total
+        total + self.wrench_rate_cost(x, grad)
     }
 
     /// The Hessian entries of interval `k` (see [`Self::build_hessian_pattern`]).
@@ -1327,9 +1572,10 @@ impl<'a> SegmentProblem<'a> {
     ) {
         let l = self.layout;
         let (nv, nc) = (l.nv, l.nc);
-        let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
+        let (model, contacts, output, dt) = (self.model, &self.contacts[..], self.output, self.dt);
         let obstacles = &self.obstacles;
-        let (target, qy) = (&self.target, &self.qy);
+        let (target, qy) = (&self.targets[k], &self.qy);
+        let lam_h = self.handover_multipliers(lambda, k);
         let Workspace {
             data,
             jdata: jd,
@@ -1385,7 +1631,13 @@ impl<'a> SegmentProblem<'a> {
                 let wrench = dot(lam_w, &(w * &fh)) - dot(lam_d, &(jc.transpose() * &fh)) * dt;
                 wrench
                     + Self::knot_lagrangian(model, contacts, output, obstacles, hd, lam_knot, &phi)
-                    + Self::output_cost(target, qy, &placed_output(model, hd, output)) * sigma
+                    + Self::output_terms(
+                        target,
+                        qy,
+                        sigma,
+                        lam_h,
+                        &placed_output(model, hd, output),
+                    )
             },
             &mut hc.view_mut((0, 0), (nv, nv)),
         );
@@ -1429,9 +1681,9 @@ impl<'a> SegmentProblem<'a> {
     ) {
         let l = self.layout;
         let (nv, nc) = (l.nv, l.nc);
-        let (model, contacts, output) = (self.model, self.contacts, self.output);
+        let (model, contacts, output) = (self.model, &self.contacts[..], self.output);
         let obstacles = &self.obstacles;
-        let (target, qy) = (&self.target, &self.qy);
+        let (target, qy) = (&self.targets[self.layout.n], &self.qy);
         let Workspace {
             hdata: hd,
             jdata: jd,
@@ -1441,7 +1693,9 @@ impl<'a> SegmentProblem<'a> {
         } = ws;
         let mut e = 0;
         let rn = l.tail();
-        let (tv, tt) = (self.terminal_velocity, self.terminal_tolerance.is_some());
+        let tv = self.terminal_velocity;
+        let terminal = self.terminal.as_ref();
+        let nt = terminal.map_or(0, |t| t.rows(l.ny));
         let lam_knot: &[f64] = if l.rest {
             &[]
         } else {
@@ -1467,8 +1721,8 @@ impl<'a> SegmentProblem<'a> {
         if self.analytic && l.rest {
             // Only q_N enters nonlinearly (qd_N = 0 is fixed, the free end's terminal rows are
             // absent): the q_N x q_N block is the Jacobian of the analytic gradient.
-            let r_y = self.num_rows() - l.ny;
-            let lam_y: &[f64] = if tt { &lambda[r_y..r_y + l.ny] } else { &[] };
+            let r_y = self.terminal_row();
+            let lam_y = terminal.map(|t| (t, &lambda[r_y..r_y + nt]));
             jacobian_columns(
                 &zn[..nv],
                 &self.q_local,
@@ -1502,8 +1756,8 @@ impl<'a> SegmentProblem<'a> {
                         r += nv + l.nw;
                     }
                     let y = placed_output(model, hd, output);
-                    if tt {
-                        s += dot(&lambda[r..r + l.ny], &y);
+                    if let Some(t) = terminal {
+                        s += dot(&lambda[r..r + nt], &t.values(&y));
                     }
                     s + Self::output_cost(target, qy, &y) * sigma
                 },
@@ -1533,8 +1787,9 @@ impl<'a> SegmentProblem<'a> {
                     e += 1;
                 }
             }
+            let terms = self.rate_terms(l.n);
             for i in 0..nc {
-                values[e] = 2.0 * sigma * self.qc[i];
+                values[e] = 2.0 * sigma * (self.qc[i] + terms * self.qr[i]);
                 e += 1;
             }
         }
@@ -1617,9 +1872,10 @@ impl<'a> SegmentProblem<'a> {
     ) {
         let l = self.layout;
         let (nv, nc) = (l.nv, l.nc);
-        let (model, contacts, output, dt) = (self.model, self.contacts, self.output, self.dt);
+        let (model, contacts, output, dt) = (self.model, &self.contacts[..], self.output, self.dt);
         let obstacles = &self.obstacles;
-        let (target, qy) = (&self.target, &self.qy);
+        let (target, qy) = (&self.targets[k], &self.qy);
+        let lam_h = self.handover_multipliers(lambda, k);
         let Workspace {
             data,
             jdata: jd,
@@ -1650,17 +1906,7 @@ impl<'a> SegmentProblem<'a> {
             &self.q_local,
             |qj| {
                 Self::knot_gradient(
-                    model,
-                    contacts,
-                    output,
-                    obstacles,
-                    jd,
-                    lam_knot,
-                    &[],
-                    sigma,
-                    target,
-                    qy,
-                    qj,
+                    model, contacts, output, obstacles, jd, lam_knot, lam_h, sigma, target, qy, qj,
                 )
             },
             hc,
@@ -1683,8 +1929,8 @@ impl<'a> SegmentProblem<'a> {
         debug_assert_eq!(e, values.len());
     }
 
-    /// The constant diagonals of an interval's Hessian entries (`Q_x`, `Q_c`) into `values`;
-    /// returns their number.
+    /// The constant entries of an interval's Hessian (the diagonals of `Q_x`, `Q_c` and `Q_r`,
+    /// and the `F_{k+1} x F_k` pair of `Q_r`) into `values`; returns their number.
     fn constant_hessian_entries(&self, sigma: f64, k: usize, values: &mut [f64]) -> usize {
         let l = self.layout;
         let mut e = 0;
@@ -1694,9 +1940,16 @@ impl<'a> SegmentProblem<'a> {
         }
         // F_k; with the free end the final wrench term F_f = F_{N-1} doubles the last one.
         let w = if k + 1 == l.n && !l.rest { 4.0 } else { 2.0 };
+        let terms = self.rate_terms(k);
         for i in 0..l.nc {
-            values[e] = w * sigma * self.qc[i];
+            values[e] = w * sigma * self.qc[i] + 2.0 * sigma * terms * self.qr[i];
             e += 1;
+        }
+        if self.wrench_pair(k) {
+            for i in 0..l.nc {
+                values[e] = -2.0 * sigma * self.qr[i];
+                e += 1;
+            }
         }
         e
     }
@@ -1712,7 +1965,7 @@ impl<'a> SegmentProblem<'a> {
     ) {
         let l = self.layout;
         let (nv, nc, nw) = (l.nv, l.nc, l.nw);
-        let (model, contacts, dt) = (self.model, self.contacts, self.dt);
+        let (model, contacts, dt) = (self.model, &self.contacts[..], self.dt);
         let Workspace {
             derivatives: dd,
             buf: [d_q, cone, ..],
@@ -1790,7 +2043,7 @@ impl<'a> SegmentProblem<'a> {
             return 0;
         }
         let (model, contacts, output, obstacles) =
-            (self.model, self.contacts, self.output, &self.obstacles);
+            (self.model, &self.contacts[..], self.output, &self.obstacles);
         let Workspace {
             data,
             jdata: dd,
@@ -1823,7 +2076,7 @@ impl<'a> SegmentProblem<'a> {
     fn interval_jacobian(&self, ws: &mut Workspace, x: &[f64], k: usize, values: &mut [f64]) {
         let l = self.layout;
         let (nv, nc, nw) = (l.nv, l.nc, l.nw);
-        let (model, contacts, dt) = (self.model, self.contacts, self.dt);
+        let (model, contacts, dt) = (self.model, &self.contacts[..], self.dt);
         let Workspace {
             data,
             jdata: dd,
@@ -1892,14 +2145,17 @@ impl NlpProblem for SegmentProblem<'_> {
         for k in 0..=l.n {
             for j in 0..nv {
                 let joint = &self.model.joints[j];
-                x_l[l.q(k) + j] = joint.lower;
-                x_u[l.q(k) + j] = joint.upper;
+                let (lo, hi) = self
+                    .margins
+                    .joint_bounds(joint.lower, joint.upper, self.x0[j]);
+                x_l[l.q(k) + j] = lo;
+                x_u[l.q(k) + j] = hi;
                 x_l[l.qd(k) + j] = -joint.velocity_limit;
                 x_u[l.qd(k) + j] = joint.velocity_limit;
             }
             if k < l.n || l.rest {
                 for (a, &j) in self.model.actuated.iter().enumerate() {
-                    let e = self.model.joints[j].effort_limit;
+                    let e = self.margins.effort(self.model.joints[j].effort_limit);
                     x_l[l.u(k) + a] = -e;
                     x_u[l.u(k) + a] = e;
                 }
@@ -1931,6 +2187,7 @@ impl NlpProblem for SegmentProblem<'_> {
             let r0 = k * l.rows_per_step() + 2 * l.nv;
             for i in 0..l.nw {
                 g_l[r0 + i] = f64::NEG_INFINITY;
+                g_u[r0 + i] = self.cone_upper[i];
             }
             if l.has_knot_rows(k) {
                 let r = l.knot_row(k + 1) + l.nc;
@@ -1943,14 +2200,18 @@ impl NlpProblem for SegmentProblem<'_> {
             let r = l.tail() + l.nv;
             for i in 0..l.nw {
                 g_l[r + i] = f64::NEG_INFINITY;
+                g_u[r + i] = self.cone_upper[i];
             }
         }
-        if let Some(tol) = self.terminal_tolerance {
-            let r = self.num_rows() - l.ny;
-            for i in 0..l.ny {
-                g_l[r + i] = -tol;
-                g_u[r + i] = tol;
-            }
+        if let Some(t) = &self.terminal {
+            let nt = t.rows(l.ny);
+            let r = self.terminal_row();
+            t.bounds(&mut g_l[r..r + nt], &mut g_u[r..r + nt]);
+        }
+        if let Some((_, t)) = &self.handover {
+            let nh = t.rows(l.ny);
+            let r = self.num_rows() - nh;
+            t.bounds(&mut g_l[r..r + nh], &mut g_u[r..r + nh]);
         }
     }
 
@@ -1990,7 +2251,8 @@ impl NlpProblem for SegmentProblem<'_> {
         let mut r = l.tail();
         if self.terminal_velocity {
             let z = DVector::from_column_slice(&x[l.q(l.n)..l.q(l.n) + 2 * nv]);
-            let v = Self::terminal_velocity_rows(self.model, self.contacts, &mut self.data, nv, &z);
+            let v =
+                Self::terminal_velocity_rows(self.model, &self.contacts, &mut self.data, nv, &z);
             g[r..r + l.nc].copy_from_slice(v.as_slice());
             r += l.nc;
         }
@@ -1998,7 +2260,7 @@ impl NlpProblem for SegmentProblem<'_> {
             let q = self.q_at(x, l.n);
             let v = Self::rest_rows(
                 self.model,
-                self.contacts,
+                &self.contacts,
                 &mut self.data,
                 &q,
                 &x[l.u(l.n)..l.u(l.n) + l.nu],
@@ -2007,12 +2269,18 @@ impl NlpProblem for SegmentProblem<'_> {
             g[r..r + nv + l.nw].copy_from_slice(v.as_slice());
             r += nv + l.nw;
         }
-        if self.terminal_tolerance.is_some() {
+        if let Some(t) = &self.terminal {
             let q = self.q_at(x, l.n);
             let y = output_value(self.model, &mut self.data, self.output, &q);
-            for i in 0..l.ny {
-                g[r + i] = y[i] - self.target[i];
-            }
+            let v = t.values(&y);
+            g[r..r + v.len()].copy_from_slice(v.as_slice());
+            r += v.len();
+        }
+        if let Some((m, t)) = &self.handover {
+            let q = self.q_at(x, *m);
+            let y = output_value(self.model, &mut self.data, self.output, &q);
+            let v = t.values(&y);
+            g[r..r + v.len()].copy_from_slice(v.as_slice());
         }
     }
 
@@ -2026,9 +2294,10 @@ impl NlpProblem for SegmentProblem<'_> {
 
     fn hessian_values(&mut self, x: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
         let per = self.hess_per_interval;
+        let nc = self.layout.nc;
         let last = self.per_interval(
             values,
-            |_| per,
+            |k| per + if self.wrench_pair(k) { nc } else { 0 },
             |ws, k, out| {
                 if self.analytic {
                     self.interval_hessian_analytic(ws, x, sigma, lambda, k, out)
@@ -2055,7 +2324,7 @@ impl NlpProblem for SegmentProblem<'_> {
         );
         let (l, model) = (self.layout, self.model);
         let (nv, nc) = (l.nv, l.nc);
-        let (contacts, output) = (self.contacts, self.output);
+        let (contacts, output) = (&self.contacts[..], self.output);
         let (dd, jz) = (&mut self.jdata, &mut self.jac_buf);
         let values = last;
         let mut e = 0;
@@ -2111,14 +2380,28 @@ impl NlpProblem for SegmentProblem<'_> {
                 }
             }
         }
-        if self.terminal_tolerance.is_some() {
+        if let Some(t) = &self.terminal {
             jacobian_columns(
                 &zn[..nv],
                 &self.q_local,
-                |qd| output_value(model, dd, output, qd),
+                |qd| t.values(&output_value(model, dd, output, qd)),
                 jz,
             );
-            for i in 0..l.ny {
+            for i in 0..t.rows(l.ny) {
+                for j in 0..nv {
+                    values[e] = jz[(i, j)];
+                    e += 1;
+                }
+            }
+        }
+        if let Some((m, t)) = &self.handover {
+            jacobian_columns(
+                &x[l.q(*m)..l.q(*m) + nv],
+                &self.q_local,
+                |qd| t.values(&output_value(model, dd, output, qd)),
+                jz,
+            );
+            for i in 0..t.rows(l.ny) {
                 for j in 0..nv {
                     values[e] = jz[(i, j)];
                     e += 1;

@@ -18,7 +18,8 @@
 //!   hi_i - y_i)` is concave and piecewise linear along a chord, so its maximum is at an end or
 //!   where two of its pieces cross; for a ball it is `r - dist(c, chord)`;
 //! - the **outputs**: the recorded `f_y(q_k)` against forward kinematics;
-//! - the **goal**: `|f_y(q_N) - y_goal|_inf` of the last segment;
+//! - the **goal**: the Euclidean distance `|f_y(q_N) - y_goal|_2` of the last segment (a goal
+//!   "within 1 mm" is a ball);
 //! - the **end**: `|qd_N|_inf` and holdability. With a final wrench (the rest end) the static
 //!   equilibrium residual `|S^T u_N + J_c^T F_N - g(q_N)|_inf` (its cone and torques are in the
 //!   maxima above); without one, the least-squares statics QP of the start check
@@ -30,8 +31,16 @@
 //!   contacts the support interval along x). Dynamic motions may leave it; a plan that ends at
 //!   rest must end inside it.
 //!
+//! - the **margins** (reported): the smallest CoP distance to a sole edge, the largest
+//!   friction ratio, the smallest normal force, the smallest distance to a joint limit, the
+//!   largest torque use and the largest wrench jump between consecutive wrenches
+//!   ([`super::achieved`], with the true cones and limits);
+//! - the **stops**: the intermediate segments that end at rest (`|qd_N|_inf <=
+//!   rest_speed`).
+//!
 //! With [`VerifyTolerances::require_rest`] every segment must end at rest and holdable (the
-//! velocity hand-over of the staged plan is then zero); otherwise the end is reported only.
+//! velocity hand-over of the staged plan is then zero), with
+//! [`VerifyTolerances::require_final_rest`] the last one; otherwise the end is reported only.
 
 #![allow(clippy::needless_range_loop)]
 
@@ -43,7 +52,7 @@ use robots::dynamics::{center_of_mass, forward_kinematics, frame_placement, grav
 use robots::Model;
 use robots::WrenchCone;
 
-use super::{wrench_split, OutputMap, SegmentResult};
+use super::{achieved, wrench_split, AchievedMargins, OutputMap, SegmentResult};
 use crate::waypoints::Obstacle;
 
 /// The tolerances of [`verify`].
@@ -71,6 +80,8 @@ pub struct VerifyTolerances {
     pub hold: f64,
     /// Every segment must end at rest and holdable.
     pub require_rest: bool,
+    /// The last segment must end at rest and holdable (a staged plan with moving hand-overs).
+    pub require_final_rest: bool,
 }
 
 impl Default for VerifyTolerances {
@@ -87,6 +98,7 @@ impl Default for VerifyTolerances {
             rest_speed: 1e-8,
             hold: 1e-6,
             require_rest: true,
+            require_final_rest: true,
         }
     }
 }
@@ -113,7 +125,7 @@ pub struct Verification {
     pub chords_in_obstacles: usize,
     /// The largest difference between recorded and recomputed outputs.
     pub output_mismatch: f64,
-    /// `|f_y(q_N) - y_goal|_inf` of the last segment (when a goal is given).
+    /// `|f_y(q_N) - y_goal|_2` of the last segment (when a goal is given).
     pub goal_error: Option<f64>,
     /// `|qd_N|_inf` of the last segment.
     pub end_speed: f64,
@@ -125,6 +137,10 @@ pub struct Verification {
     /// The smallest signed distance of the COM's ground projection to the support polygon's
     /// boundary over all knots (m, positive inside; see the module docs).
     pub com_margin: f64,
+    /// The margins the plan achieved.
+    pub margins: AchievedMargins,
+    /// The intermediate segments that end at rest.
+    pub stops: usize,
     /// One line per failed check.
     pub failures: Vec<String>,
 }
@@ -299,6 +315,8 @@ pub fn verify(
         hand_over_speed: 0.0,
         hold_residual: 0.0,
         com_margin: f64::INFINITY,
+        margins: achieved(model, contacts, segments),
+        stops: 0,
         failures: Vec::new(),
     };
     if segments.is_empty() {
@@ -393,6 +411,7 @@ pub fn verify(
             v.end_speed = speed;
         } else {
             v.hand_over_speed = v.hand_over_speed.max(speed);
+            v.stops += usize::from(speed <= tol.rest_speed);
         }
         if tol.require_rest || last {
             let hold = if seg.u.len() > n {
@@ -403,7 +422,7 @@ pub fn verify(
                 wrench_split(model, contacts, &seg.q[n], &zero, false).residual
             };
             v.hold_residual = v.hold_residual.max(hold);
-            if tol.require_rest {
+            if tol.require_rest || (last && tol.require_final_rest) {
                 if speed > tol.rest_speed {
                     fail(
                         &mut v,
@@ -437,8 +456,9 @@ pub fn verify(
             .axes
             .iter()
             .enumerate()
-            .map(|(i, &a)| (p[a] - goal[i]).abs())
-            .fold(0.0, f64::max);
+            .map(|(i, &a)| (p[a] - goal[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
         v.goal_error = Some(e);
     }
     let checks = [

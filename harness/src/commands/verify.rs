@@ -12,6 +12,12 @@
 //!
 //! A missing directory, a directory without `record.json` or without `trajectory.parquet`
 //! (a run with no `nlp` stage) is one clear line and a non-zero exit, before anything runs.
+//!
+//! **The verdict.** A plan that misses a replay goal (see the script's module doc: it falls,
+//! slips or lifts more than 1 mm, or misses its output by more than 1 cm at the knots or after
+//! the hold) gets one line naming the plan and the failed goals, and the run's `verify` stage
+//! the status `replay_failed`; the command then exits 3. Exit 0 means that every plan of every
+//! run met every goal.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -53,6 +59,46 @@ struct ReplayOutput {
     cpu_s: f64,
     counters: BTreeMap<String, f64>,
     metrics: BTreeMap<String, f64>,
+    /// One per plan (older scripts wrote only the `<plan>_goals_met` counters).
+    #[serde(default)]
+    verdicts: Vec<Verdict>,
+}
+
+/// Whether one plan met the replay goals, and the goals it missed.
+#[derive(Deserialize)]
+struct Verdict {
+    plan: String,
+    goals_met: bool,
+    #[serde(default)]
+    failed: Vec<String>,
+}
+
+impl ReplayOutput {
+    /// The verdicts, from the counters `<plan>_goals_met` where the script wrote none.
+    fn verdicts(&self) -> Vec<Verdict> {
+        if !self.verdicts.is_empty() {
+            return self
+                .verdicts
+                .iter()
+                .map(|v| Verdict {
+                    plan: v.plan.clone(),
+                    goals_met: v.goals_met,
+                    failed: v.failed.clone(),
+                })
+                .collect();
+        }
+        self.counters
+            .iter()
+            .filter_map(|(name, value)| {
+                let plan = name.strip_suffix("_goals_met")?;
+                Some(Verdict {
+                    plan: plan.to_string(),
+                    goals_met: *value == 1.0,
+                    failed: Vec::new(),
+                })
+            })
+            .collect()
+    }
 }
 
 fn check_run_dir(dir: &Path) -> Result<()> {
@@ -132,10 +178,36 @@ pub fn run(args: &VerifyArgs) -> Result<bool> {
                 .with_context(|| format!("reading {}", json.display()))?;
             let out: ReplayOutput = serde_json::from_str(&text)
                 .with_context(|| format!("{}: not a replay report", json.display()))?;
+            let missed: Vec<Verdict> = out
+                .verdicts()
+                .into_iter()
+                .filter(|v| !v.goals_met)
+                .collect();
+            for v in &missed {
+                let goals = if v.failed.is_empty() {
+                    "see verify.json".to_string()
+                } else {
+                    v.failed.join("; ")
+                };
+                eprintln!(
+                    "{}: plan {}: replay goals missed: {goals}",
+                    dir.display(),
+                    v.plan
+                );
+            }
+            let (status, message) = if missed.is_empty() || out.status != StageStatus::Ok {
+                (out.status, out.message.clone())
+            } else {
+                let plans: Vec<&str> = missed.iter().map(|v| v.plan.as_str()).collect();
+                (
+                    StageStatus::ReplayFailed,
+                    Some(format!("replay goals missed by {}", plans.join(", "))),
+                )
+            };
             StageRecord {
                 stage: "verify".into(),
-                status: out.status,
-                message: out.message,
+                status,
+                message,
                 wall_s,
                 cpu_s: out.cpu_s,
                 peak_heap_bytes: None,

@@ -55,8 +55,9 @@ use crate::records::{write_columns, StageStatus};
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::srs;
 use algorithms::trajopt::{
-    solve_segment, solve_single, solve_staged, verify, EndCondition, MultiResult, OutputMap,
-    SegmentResult, TrajoptError, TrajoptSettings, Verification, VerifyTolerances,
+    solve_segment, solve_single, solve_staged, verify, EndCondition, GoalShape, Handover,
+    MultiResult, OutputMap, SegmentResult, TrajoptError, TrajoptSettings, Verification,
+    VerifyTolerances,
 };
 use algorithms::waypoints;
 
@@ -230,6 +231,25 @@ fn summarise(
         .counter(&format!("{prefix}_end_speed"), v.end_speed)
         .counter(&format!("{prefix}_hold_residual"), v.hold_residual)
         .counter(&format!("{prefix}_com_margin"), v.com_margin)
+        .counter(
+            &format!("{prefix}_cop_edge_min"),
+            v.margins.cop_edge_distance,
+        )
+        .counter(
+            &format!("{prefix}_friction_ratio_max"),
+            v.margins.friction_ratio,
+        )
+        .counter(
+            &format!("{prefix}_normal_force_min"),
+            v.margins.min_normal_force,
+        )
+        .counter(
+            &format!("{prefix}_joint_limit_distance_min"),
+            v.margins.joint_limit_distance,
+        )
+        .counter(&format!("{prefix}_torque_use_max"), v.margins.torque_use)
+        .counter(&format!("{prefix}_wrench_jump_max"), v.margins.wrench_jump)
+        .counter(&format!("{prefix}_stops"), v.stops as f64)
         .counter(&format!("{prefix}_segments"), r.segments.len() as f64)
         .counter(&format!("{prefix}_iterations"), r.total_iterations as f64)
         .counter(&format!("{prefix}_cost"), r.total_cost)
@@ -403,9 +423,15 @@ impl Stage for NlpStage {
             }
         };
         // The independent check of every plan, against the final target of the plan.
+        // verify measures the goal's Euclidean distance: a box's corners are sqrt(n_y) tol away.
+        let corner = match s.goal_shape {
+            GoalShape::Ball => 1.0,
+            GoalShape::Box => (output.axes.len() as f64).sqrt(),
+        };
         let tolerances = VerifyTolerances {
-            goal: s.terminal_tolerance.unwrap_or(GOAL_TOLERANCE) + 1e-8,
-            require_rest: s.end == EndCondition::Rest,
+            goal: s.terminal_tolerance.unwrap_or(GOAL_TOLERANCE) * corner + 1e-8,
+            require_rest: s.end == EndCondition::Rest && s.handover == Handover::Rest,
+            require_final_rest: s.end == EndCondition::Rest,
             ..VerifyTolerances::default()
         };
         let goal_of = targets.last().cloned();

@@ -608,6 +608,7 @@ impl Stage for PeersStage {
             let tol = VerifyTolerances {
                 goal: p.settings.terminal_tolerance.unwrap_or(nlp::GOAL_TOLERANCE) + 1e-8,
                 require_rest: rest,
+                require_final_rest: rest,
                 ..VerifyTolerances::default()
             };
             let v = verify(

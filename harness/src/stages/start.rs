@@ -6,7 +6,8 @@
 //!
 //! - `q_init`: `[q_init; 0]`, as given;
 //! - `balanced`: the statically balanced configuration nearest to `q_init`, at rest
-//!   (`algorithms::trajopt::balanced_start`). At the paper's `q_init` Draco's COM is 0.14 m
+//!   (`algorithms::trajopt::balanced_start`), with its centre of pressure at least the NLP's
+//!   CoP margin inside the soles. At the paper's `q_init` Draco's COM is 0.14 m
 //!   ahead of its sole centre, beyond `d_x = 0.1` (DESIGN.md 4), so `[q_init; 0]` cannot be held.
 //!
 //! The state is checked once, before anything expensive runs (`check_start`: limits, contact
@@ -27,6 +28,29 @@ use algorithms::trajopt::{balanced_start, check_start, BalanceSettings, StartTol
 
 pub struct StartStage;
 
+/// The balanced start keeps its centre of pressure at least the NLP's CoP margin inside the
+/// soles (`stages.nlp.trajopt.margins.cop`, as a fraction of the smallest half-size), and at
+/// least `BalanceSettings`' default fraction: a plan posed with a margin cannot leave a start
+/// that sits closer to the edge without a jump.
+fn balance_settings(ctx: &RunContext) -> BalanceSettings {
+    let defaults = BalanceSettings::default();
+    let cop = ctx
+        .experiment
+        .stages
+        .nlp
+        .as_ref()
+        .map_or(0.0, |n| n.trajopt.margins.cop);
+    let smallest = ctx
+        .contacts
+        .iter()
+        .flat_map(|c| c.cone.half_sizes())
+        .fold(f64::INFINITY, f64::min);
+    BalanceSettings {
+        margin: defaults.margin.max(cop / smallest),
+        ..defaults
+    }
+}
+
 impl Stage for StartStage {
     fn name(&self) -> &'static str {
         "start"
@@ -41,12 +65,7 @@ impl Stage for StartStage {
         let q0 = match ctx.experiment.start {
             StartKind::QInit => ctx.q_init.clone(),
             StartKind::Balanced => {
-                match balanced_start(
-                    model,
-                    &ctx.contacts,
-                    &ctx.q_init,
-                    &BalanceSettings::default(),
-                ) {
+                match balanced_start(model, &ctx.contacts, &ctx.q_init, &balance_settings(ctx)) {
                     Ok(b) => b.q,
                     Err(status) => {
                         return Ok(StageReport::failed(
