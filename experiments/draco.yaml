@@ -12,7 +12,7 @@ description: >
   NLP) on the paper's scene translated into the workspace where this model can stop.
 robot:
   name: draco_one_leg
-  q_init: [0.12, 0.35, -0.977035, -0.200557, 2.062754, -0.885161]
+  q_init: [0.12, 0.35, -0.961327, -0.220213, 2.066077, -0.884536]
 contacts:
   - frame: foot_sole
     cone: planar
@@ -64,6 +64,14 @@ stages:
     trajopt:
       knots: 30
       dt: 0.01
+      handover: moving
+      q_wrench_rate: 1.0e-2
+      margins:
+        cop: 0.03
+        friction_scale: 0.7
+        min_normal_force: 20.0
+        joint_position: 0.02
+        torque_use: 0.85
 seeds: [0]
 provenance:
   stages.pomdp.nodes:
@@ -77,7 +85,7 @@ provenance:
     note: "Section 8.1: the one-sided leg Draco; URDF written here from the lab's RBDL model parameters"
   robot.q_init:
     source: derived
-    note: "The most balanced configuration whose body origin is at (0.12, 0.35) with the sole where the paper's q_init puts it: cargo run --release -p algorithms --example draco_holdable_start -- 0.12 0.35 (centre-of-pressure margin 0.080 m). The paper's q_init [0.352, 0.348, 0, -0.95, 2.2, -1.25] cannot be held (COM 0.14 m ahead of the sole centre; margin -0.040 m); the sampling mean, the waypoints' start and the trajectories' start are this one state"
+    note: "The most balanced configuration whose body origin is at (0.12, 0.35) with the sole where the paper's q_init puts it and every joint 0.02 rad inside its limits (the plans' joint margin): cargo run --release -p algorithms --example draco_holdable_start -- 0.12 0.35 0.02 (centre-of-pressure margin 0.0797 m; without the joint margin the hip sits 0.6 mrad from its -0.2 rad limit, margin 0.0798 m). The paper's q_init [0.352, 0.348, 0, -0.95, 2.2, -1.25] cannot be held (COM 0.14 m ahead of the sole centre; margin -0.040 m); the sampling mean, the waypoints' start and the trajectories' start are this one state"
   contacts[0].friction:
     source: paper
     note: "Section 8.1: k_mu = 0.4"
@@ -125,7 +133,7 @@ provenance:
     note: "30 steps of 0.01 s: the horizon of one NLP segment (trajopt knots x dt), so that reachability checks each waypoint over the time the optimiser is given; the paper's 0.05 s at dt 0.001 does not leave a robot starting at rest time to cross a 2 cm cell (measured: segment 0 unreachable)"
   stages.reachability.handover:
     source: chosen
-    note: "Each segment starts from the configurations that reached the previous waypoint cell, at rest: the NLP segments end at rest (trajopt end: rest), so both stages chain the same way. Handing over the moving states (the paper's Section 6.5 read literally) leaves segment 5 unreachable here"
+    note: "Each segment starts from the configurations that reached the previous waypoint cell, at rest: a check from rest, stricter than the NLP's moving hand-over (trajopt handover: moving, whose windows certify each hand-over state). Handing over the moving states (the paper's Section 6.5 read literally) leaves segment 5 unreachable here"
   stages.reachability.dt:
     source: chosen
     note: "Fig. 6's dt = 0.01, the NLP's dt"
@@ -149,7 +157,16 @@ provenance:
     note: "q_init at rest: a holdable state (margin 0.080 m), so the pipeline starts where the robot can stand"
   stages.nlp.trajopt.knots:
     source: chosen
-    note: "30 intervals (0.3 s) per segment for 2 cm waypoint steps, each ending at rest (trajopt end: rest); the paper gives no segment length"
+    note: "30 intervals (0.3 s) per segment for 2 cm waypoint steps; the paper gives no segment length"
+  stages.nlp.trajopt.handover:
+    source: paper
+    note: "Algorithm 2 hands each segment's final state, velocity included, to the next: no stop before the goal. Kept viable by receding-horizon windows (each intermediate segment is the first half of a 2-segment window that ends at the next waypoint at rest; algorithms::trajopt, chosen here). Only the plan's last segment ends at rest"
+  stages.nlp.trajopt.q_wrench_rate:
+    source: chosen
+    note: "Not the paper's: (F_{k+1} - F_k)^2 weighted 1e-2 per knot, also from the start's holding wrench into the first segment and across segment joins; with 1e-3 the single plan still jumps by 120 N at t = 0 and lifts its heel 1.06 mm in the MuJoCo replay (issue 21 study, docs/results)"
+  stages.nlp.trajopt.margins:
+    source: chosen
+    note: "Not the paper's (its optimum rides the sole edge, the friction limit and the joint limits, and falls in MuJoCo): CoP 3 cm inside the 10 cm half-sole, friction 0.7 mu, 20 N spread over toe and heel, joints 0.02 rad inside their limits, torques at most 85 % of the effort limit; the smallest margins of the issue 21 study with which both plans meet the replay goals under the QP tracker, nominal and at +-10 % mass and friction (docs/results)"
   stages.nlp.trajopt.dt:
     source: paper
     note: "Fig. 6: discretisation step 0.01 s"

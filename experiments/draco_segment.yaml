@@ -30,6 +30,13 @@ stages:
       q_c: 1.0e-6
       q_x: 1.0
       terminal_tolerance: 1.0e-3
+      q_wrench_rate: 1.0e-3
+      margins:
+        cop: 0.02
+        friction_scale: 0.8
+        min_normal_force: 10.0
+        joint_position: 0.02
+        torque_use: 0.9
 seeds: [0]
 provenance:
   robot.name:
@@ -74,3 +81,9 @@ provenance:
   seeds:
     source: chosen
     note: "The segment is deterministic; one seed"
+  stages.nlp.trajopt.q_wrench_rate:
+    source: chosen
+    note: "Not the paper's: (F_{k+1} - F_k)^2 weighted 1e-3 per knot, from the start's holding wrench on (issue 21). With the main job's 1e-2 the interior point stops with a KKT matrix it cannot regularise after 26 iterations on the CI segment (measured 2026-12-20)"
+  stages.nlp.trajopt.margins:
+    source: chosen
+    note: "Not the paper's (issue 21 study): CoP 2 cm inside the sole, friction 0.8 mu, 10 N over toe and heel, joints 0.02 rad inside their limits, torques at most 90 % of the effort limit; the balanced start keeps its CoP 2 cm inside the sole too (the start stage). The main job's larger margins (CoP 3 cm, 0.7 mu, 20 N, 85 %) leave this 3 cm rise in 0.2 s at the iteration limit (measured 2026-12-20)"

@@ -12,7 +12,7 @@ description: >
   NLP) on the paper's scene translated into the workspace where this model can stop.
 robot:
   name: draco_one_leg
-  q_init: [0.12, 0.35, -0.977035, -0.200557, 2.062754, -0.885161]
+  q_init: [0.12, 0.35, -0.961327, -0.220213, 2.066077, -0.884536]
 contacts:
   - frame: foot_sole
     cone: planar
@@ -77,7 +77,7 @@ provenance:
     note: "Section 8.1: the one-sided leg Draco; URDF written here from the lab's RBDL model parameters"
   robot.q_init:
     source: derived
-    note: "The most balanced configuration whose body origin is at (0.12, 0.35) with the sole where the paper's q_init puts it: cargo run --release -p algorithms --example draco_holdable_start -- 0.12 0.35 (centre-of-pressure margin 0.080 m). The paper's q_init [0.352, 0.348, 0, -0.95, 2.2, -1.25] cannot be held (COM 0.14 m ahead of the sole centre; margin -0.040 m); the sampling mean, the waypoints' start and the trajectories' start are this one state"
+    note: "The most balanced configuration whose body origin is at (0.12, 0.35) with the sole where the paper's q_init puts it and every joint 0.02 rad inside its limits: cargo run --release -p algorithms --example draco_holdable_start -- 0.12 0.35 0.02 (centre-of-pressure margin 0.0797 m). The paper's q_init [0.352, 0.348, 0, -0.95, 2.2, -1.25] cannot be held (COM 0.14 m ahead of the sole centre; margin -0.040 m); the sampling mean, the waypoints' start and the trajectories' start are this one state"
   contacts[0].friction:
     source: paper
     note: "Section 8.1: k_mu = 0.4"

@@ -12,7 +12,7 @@ description: >
   point against CasADi + IPOPT on the same NLP.
 robot:
   name: draco_one_leg
-  q_init: [0.12, 0.35, -0.977035, -0.200557, 2.062754, -0.885161]
+  q_init: [0.12, 0.35, -0.961327, -0.220213, 2.066077, -0.884536]
 contacts:
   - frame: foot_sole
     cone: planar

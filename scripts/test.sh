@@ -43,8 +43,15 @@ done
 # The recorded segments checked with Pinocchio, independently of the Rust code (issue 12).
 "$python" scripts/check_trajectory_pinocchio.py --ctbench "$ctbench" "$out"/valkyrie_segment_ci/runs/*/ "$out"/valkyrie_reach_ci/runs/*/ "$out"/draco_segment_ci/runs/*/
 "$python" scripts/test_check_trajectory.py --ctbench "$ctbench" "$out"/valkyrie_segment_ci/runs/*/ "$out"/draco_segment_ci/runs/*/
-# The MuJoCo replay of the CI segment (its verify stage, figures and replay.mcap are checked below).
-"$ctbench" verify "$out"/draco_segment_ci/runs/*/ --python "$python" -- --no-robustness >/dev/null
+# The replay gates (issue 21): the CI Draco segment, the CI staged Draco plan and the CI
+# Valkyrie reach, in MuJoCo, nominal and at +-10 % mass and friction; `verify` exits 3 when a
+# plan falls, slips or misses its output (replay_mujoco.py's goals). The QP tracker is judged
+# on every variant; the joint PD too, on the segment and the reach, nominal and under the
+# friction errors (on the 3.6 s staged plan it diverges: see replay_mujoco.py). The verify
+# stages, figures and replay.mcap are checked below.
+"$ctbench" verify "$out"/draco_segment_ci/runs/*/ "$out"/valkyrie_reach_ci/runs/*/ --python "$python" \
+  -- --judge qp,tracking >/dev/null
+"$ctbench" verify "$out"/draco_staged_ci/runs/*/ --python "$python" >/dev/null
 "$python" scripts/check_outputs.py "$out"
 "$python" scripts/plot_stage_times.py "$out" --output "$out/stage_times.png"
 "$python" scripts/plot_fig4.py "$out"/srs_draco_ci/runs/*/ --output "$out/fig4.png"

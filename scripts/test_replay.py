@@ -19,8 +19,9 @@
    consistent plan) to 1e-6 (measured 7e-12).
 4. The Draco segment trajectory meets the goals (replay_mujoco's doc: tracking and qp), and
    the open-loop replay is reported beside it.
-5. `ctbench verify` on that run adds a `verify` stage to record.json and stages.parquet, and
-   exits non-zero with one line on a missing directory and on a run without a trajectory.
+5. `ctbench verify` on that run adds a `verify` stage to record.json and stages.parquet; on a
+   copy whose torques are halved it names the plan that fell and exits 3; it exits non-zero
+   with one line on a missing directory and on a run without a trajectory.
 
 Prints 'N passed, N failed'; exit status 1 on a failure.
 """
@@ -28,6 +29,7 @@ Prints 'N passed, N failed'; exit status 1 on a failure.
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -62,7 +64,7 @@ def hold_test(name, spec, q0, ctbench, duration=1.0, dt=0.01):
     for mode in rp.MODES:
         res[mode], _ = rp.replay(rm, plan, mode)
     ol = res["open_loop"]
-    for mode in rp.GOAL_MODES:
+    for mode in ("tracking", "qp"):
         tr = res[mode]
         check(f"{name} holds its feet for {duration:g} s ({mode})",
               tr["slip_m"] <= 1e-3 and tr["lift_m"] <= 1e-3 and not tr["fell"],
@@ -154,13 +156,14 @@ def main():
         qp_tests(rm, draco.plans[0], hold_plan)
 
         # 4. The segment trajectory, tracking, qp and open loop.
-        counters, _, table = rp.replay_run(draco, ctbench, rp.Settings(), robustness=False)
+        both = ("tracking", "qp")
+        counters, _, table = rp.replay_run(draco, ctbench, rp.Settings(), robustness=False, judged_modes=both)
         for plan, mode, _, mt in table:
             print(f"  {plan} {mode}: slip {mt['slip_m'] * 1e3:.4f} mm, lift {mt['lift_m'] * 1e3:.4f} mm, "
                   f"output error {mt['output_error_m'] * 1e3:.3f} mm, hold error {mt['hold_error_m'] * 1e3:.3f} mm, "
                   f"joint error {mt['joint_error_rad']:.2e} rad, friction use {mt['friction_use']:.3f}, "
                   f"CoP use {mt['cop_use']:.3f}")
-        verdict = rp.verdicts(draco.plans, table)[0]
+        verdict = rp.verdicts(draco.plans, table, both)[0]
         check("draco segment: the goals (tracking and qp)", counters["segment_goals_met"] == 1.0,
               "met" if verdict["goals_met"] else "; ".join(verdict["failed"]))
 
@@ -177,6 +180,22 @@ def main():
                       ("verify_paths.png", "verify_contact.png", "replay.parquet")))
         check("ctbench verify adds the verify stage, its row and its figures", ok,
               f"exit {proc.returncode}, stages {stages}, {len(verify_row)} verify row(s)")
+        # A plan made to fall (its torques halved): verify names it and exits 3.
+        weak = os.path.join(out, "draco_segment_ci", "runs", "weak")
+        shutil.copytree(run_dir, weak)
+        traj = pd.read_parquet(os.path.join(weak, "trajectory.parquet"))
+        ucols = [c for c in traj.columns if c.startswith("u.")]
+        traj[ucols] = traj[ucols] * 0.5
+        traj.to_parquet(os.path.join(weak, "trajectory.parquet"), index=False)
+        proc = subprocess.run([ctbench, "verify", weak, "--python", sys.executable, "--", "--no-robustness",
+                               "--no-figures"], capture_output=True, text=True)
+        named = [line for line in proc.stderr.splitlines() if "plan segment: replay goals missed" in line]
+        status = [st["status"] for st in json.load(open(os.path.join(weak, "record.json")))["stages"]
+                  if st["stage"] == "verify"]
+        check("ctbench verify exits 3 on a plan whose torques are halved, naming the plan and the goal",
+              proc.returncode == 3 and len(named) == 1 and "fell" in named[0] and status == ["replay_failed"],
+              f"exit {proc.returncode}, status {status}, lines {named}")
+        shutil.rmtree(weak)
         empty = os.path.join(out, "empty_run")
         os.makedirs(empty)
         json.dump(record, open(os.path.join(empty, "record.json"), "w"))

@@ -30,7 +30,7 @@ previous tick):
   frame's error against its planned pose: the position difference and the rotation vector of
   `R R_plan^T`, in world axes (rows selected as for `J`).
 - The CWC is the plan's cone `W_local` (`replay_mujoco.cone_matrix`, the planned friction and
-  sole) turned by the *measured* contact rotation as `robots::contact` does:
+  sole, less `--qp-cop-inset` on every side of the sole) turned by the *measured* contact rotation as `robots::contact` does:
   `W_c = W_local blockdiag(R^T, R^T)` (for a planar contact, `R^T` restricted to x, z and the
   pitch row unchanged).
 - If proxsuite does not return `PROXQP_SOLVED` (infeasible, or the iteration limit), the tick
@@ -66,6 +66,7 @@ class QPGains:
     w_acc: float = 1.0
     w_force: float = 1e-2
     w_tau: float = 1e-6
+    cop_inset: float = 0.0  # the QP's soles are this much smaller on every side (m)
 
 
 @dataclass
@@ -139,7 +140,8 @@ class QPTracker:
         self.fallback, self.qadr = fallback, rm.qadr
         self.planar = [c.cone == "planar" for c in spec.contacts]
         self.kin = ContactKinematics(rm.m_control, rm.dadr, rm.sites, self.planar, rm.planned)
-        self.cones = rm.cones  # W_local, the planned friction and sole
+        # W_local: the planned friction, on the sole less `cop_inset` on every side.
+        self.cones = rm.inset_cones(gains.cop_inset)
         self.nv, self.nu = len(spec.joints), len(spec.actuated)
         self.nc = sum(c.dim for c in spec.contacts)
         self.s_t = np.zeros((self.nv, self.nu))

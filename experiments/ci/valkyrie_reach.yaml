@@ -65,6 +65,14 @@ stages:
     trajopt:
       knots: 10
       dt: 0.01
+      handover: moving
+      q_wrench_rate: 1.0e-2
+      margins:
+        cop: 0.03
+        friction_scale: 0.7
+        min_normal_force: 20.0
+        joint_position: 0.02
+        torque_use: 0.85
 start: q_init
 seeds: [0]
 provenance:
@@ -140,3 +148,12 @@ provenance:
   stages.pomdp.eps_y:
     source: chosen
     note: "Cell half-size 1.5 cm (3 cm cells), for the 2000 CI samples: about 50 nodes; the reach test is the default short-horizon eq. 14 test over 0.05 s (algorithms::waypoints::reach)"
+  stages.nlp.trajopt.handover:
+    source: paper
+    note: "Algorithm 2 hands each segment's final state, velocity included, to the next: no stop before the goal, kept viable by receding-horizon windows (algorithms::trajopt, chosen here)"
+  stages.nlp.trajopt.q_wrench_rate:
+    source: chosen
+    note: "Not the paper's: the main job's (experiments/draco.yaml) wrench-rate weight 1e-2, from the start's holding wrench on (issue 21)"
+  stages.nlp.trajopt.margins:
+    source: chosen
+    note: "Not the paper's: the main job's margins (experiments/draco.yaml, issue 21): CoP 3 cm inside each 0.135 x 0.08 m half-sole, friction 0.7 mu, 20 N over the four corners, joints 0.02 rad inside their limits, torques at most 85 % of the effort limit"

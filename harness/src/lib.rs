@@ -2,7 +2,7 @@
 //! ([`matrix`]), stages and the runner ([`stages`], [`runner`]), measurement ([`measure`]),
 //! checks before a run ([`validate`]), the output lock ([`lock`]), records ([`records`],
 //! Parquet; [`recorder`], MCAP), figures ([`figures`], PNG), reports ([`report`], [`table1`],
-//! [`peers_table`], and the HTML page [`html`]) and regression tracking ([`bench`], with the
+//! [`margins_table`], [`peers_table`], and the HTML page [`html`]) and regression tracking ([`bench`], with the
 //! benchmark history [`history`]). It drives the algorithms through their public APIs only.
 
 pub mod bench;
@@ -11,6 +11,7 @@ pub mod figures;
 pub mod history;
 pub mod html;
 pub mod lock;
+pub mod margins_table;
 pub mod matrix;
 pub mod measure;
 pub mod peers_table;

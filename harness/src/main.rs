@@ -141,6 +141,13 @@ struct RunArgs {
     /// Exit 0 even when some run ends with a failed stage (for sweeps that expect some).
     #[arg(long)]
     allow_failures: bool,
+    /// Replay the plans in MuJoCo afterwards (`ctbench verify`); the default for the main job
+    /// (no FILE) when the project's Python venv exists.
+    #[arg(long, conflicts_with = "no_verify")]
+    verify: bool,
+    /// Do not replay the plans, not even the main job's.
+    #[arg(long)]
+    no_verify: bool,
 }
 
 /// Seeds from the command line.
@@ -228,11 +235,18 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
     );
     // The stage table of this sweep, as `ctbench report` prints it.
     let runs_dir = harness::runner::experiment_dir(&args.out, &file.base.experiment).join("runs");
-    let located: Vec<_> = summary
+    let mut located: Vec<_> = summary
         .records
         .iter()
         .map(|r| (runs_dir.join(&r.run_id), r.clone()))
         .collect();
+    let mut replay_failed = false;
+    if let Some(replayed) = replay_after_run(args, &located)? {
+        replay_failed = !replayed;
+        for (dir, record) in &mut located {
+            *record = harness::records::RunRecord::read(&dir.join("record.json"))?;
+        }
+    }
     print!(
         "{}",
         harness::report::render(&located, harness::report::Format::Markdown)?
@@ -256,7 +270,43 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::from(EXIT_RUN_FAILED));
     }
+    if replay_failed && !args.allow_failures {
+        eprintln!(
+            "{}: a plan missed its replay goals (exit {EXIT_RUN_FAILED}; --allow-failures exits 0)",
+            file.base.experiment
+        );
+        return Ok(ExitCode::from(EXIT_RUN_FAILED));
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `run --verify` (the default for the main job when the venv exists): the MuJoCo replay of
+/// every run with a trajectory. `Some(all goals met)` when it replayed, `None` when not; without
+/// the venv the main job says how to get it.
+fn replay_after_run(
+    args: &RunArgs,
+    located: &[(PathBuf, harness::records::RunRecord)],
+) -> Result<Option<bool>> {
+    if args.no_verify || !(args.verify || args.file.is_none()) {
+        return Ok(None);
+    }
+    let dirs: Vec<PathBuf> = located
+        .iter()
+        .map(|(dir, _)| dir.clone())
+        .filter(|dir| dir.join("trajectory.parquet").is_file())
+        .collect();
+    if dirs.is_empty() {
+        return Ok(None);
+    }
+    let Some(python) = commands::verify::project_python() else {
+        eprintln!(
+            "replay: skipped (no Python venv with MuJoCo); `bash scripts/setup_venv.sh` makes it, \
+             then `ctbench verify {}` replays these plans",
+            dirs[0].display()
+        );
+        return Ok(None);
+    };
+    commands::verify::replay(&dirs, &python, &[]).map(Some)
 }
 
 fn print_warnings(warnings: &[ConfigError]) {

@@ -231,6 +231,9 @@ pub fn render(records: &[(PathBuf, RunRecord)], format: Format) -> Result<String
             if let Some(table) = crate::table1::render(records) {
                 out.push_str(&table);
             }
+            if let Some(table) = crate::margins_table::render(records) {
+                out.push_str(&table);
+            }
             if let Some(table) = crate::peers_table::render(records) {
                 out.push_str(&table);
             }

@@ -16,7 +16,8 @@ optima can be compared to 1e-6 in cost:
   a rest end (there `q_N = q_{N-1}` through the defect, so they would repeat);
 - the terminal rows: `J_c(q_N) qd_N = 0` (free end with `contact.terminal_velocity`); with the
   rest end the static equilibrium `S^T u_N + J_c(q_N)^T F_N - g(q_N) = 0` and `W_c(q_N) F_N <= 0`;
-  the terminal output box `|f_y(q_N) - y^f|_inf <= tol`;
+  the terminal output set `|f_y(q_N) - y^f| <= tol (1 - 1e-3)` (a ball, one row scaled by
+  `1 / (2 tol)`, or with `goal_shape: box` the max-norm box), as algorithms::trajopt poses it;
 - bounds: joint position and velocity limits at every knot, torque limits on every `u_k`, the
   start `x_0` fixed, `qd_N = 0` with the rest end;
 - cost (eqs. 34-35): `sum_{k=0}^{N} (y^f - f_y(q_k))^T Q_y (.) + sum F^T Q_c F` (`F_0..F_N` with
@@ -57,6 +58,9 @@ from peer_model import load_model  # noqa: E402
 from pinocchio_casadi import CasadiModel, check_against_pinocchio  # noqa: E402
 
 DELTA = 1e-12  # the obstacle rows' smoothing constant (obstacles.rs)
+GOAL_BACKOFF = 1e-3  # the terminal set's back-off (algorithms/src/trajopt/problem.rs)
+# algorithms::trajopt::Margins' defaults (no margin): the only margins this transcription poses.
+MARGINS_OFF = {"cop": 0.0, "friction_scale": 1.0, "min_normal_force": 0.0, "joint_position": 0.0, "torque_use": 1.0}
 EVALS = 21  # evaluations per derivative callback timed at the solution
 
 
@@ -97,6 +101,11 @@ class Transcription:
         self.rest = s["end"] == "rest"
         self.terminal_velocity = s["contact"]["terminal_velocity"] and not self.rest
         self.terminal_tolerance = s.get("terminal_tolerance")
+        self.goal_shape = s.get("goal_shape", "ball")
+        unsupported = [k for k, v in MARGINS_OFF.items() if s.get("margins", {}).get(k, v) != v]
+        if unsupported or s.get("q_wrench_rate", 0.0) not in (0, 0.0) or s.get("handover", "rest") != "rest":
+            raise NotImplementedError(f"the CasADi transcription has no margins, wrench rate or moving "
+                                      f"hand-over (set: {unsupported or 'q_wrench_rate/handover'})")
         self.x0 = np.asarray(plan["x0"], dtype=float)
         self.target = np.asarray(plan["target"], dtype=float)
         self.qy = weight(s["q_y"], ny)
@@ -203,8 +212,13 @@ class Transcription:
             rows(e, 0.0, 0.0)
             rows(c, -np.inf, 0.0)
         if self.terminal_tolerance is not None:
-            tol = self.terminal_tolerance
-            rows(outf(qn) - self.target, -tol, tol)
+            # algorithms::trajopt's Terminal, with its back-off: a ball (one scaled row) or a box.
+            tol = self.terminal_tolerance * (1.0 - GOAL_BACKOFF)
+            e = outf(qn) - self.target
+            if self.goal_shape == "ball":
+                rows(ca.dot(e, e) / (2.0 * self.terminal_tolerance), -np.inf, tol / 2.0)
+            else:
+                rows(e, -tol, tol)
 
         cost = 0
         for k in range(n + 1):

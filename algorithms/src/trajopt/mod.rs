@@ -106,9 +106,11 @@
 //! For plans meant to be executed (issue 21; none of this is the paper's, and every default is
 //! off):
 //! - a **wrench-rate** term `sum_k (F_{k+1} - F_k)^T Q_r (F_{k+1} - F_k)` over consecutive
-//!   wrenches (`q_wrench_rate`), and across a staged plan's joins the term `(F_0 -
-//!   F_prev)^T Q_r (F_0 - F_prev)` to the previous segment's last wrench: contact forces that
-//!   a physical contact can follow, instead of a jump when a segment leaves rest;
+//!   wrenches (`q_wrench_rate`), and the term `(F_0 - F_prev)^T Q_r (F_0 - F_prev)` to the
+//!   wrench before the segment: across a staged plan's joins the previous segment's last one,
+//!   and before a plan that starts at rest the start's holding wrench (the static split of
+//!   [`check_start`]). Contact forces that a physical contact can follow, instead of a jump
+//!   when a segment leaves rest;
 //! - **margins** ([`Margins`], `margins.rs`): the cone of a shrunk sole with scaled friction,
 //!   a minimum normal force, joint-limit and torque-use margins, the same for every plan.
 //!
@@ -770,7 +772,11 @@ fn solve_segment_with(
         .map_err(TrajoptError::Settings)?;
     let rows = obstacles::smooth_obstacles(obstacles, &settings.obstacles, output.axes.len())
         .map_err(TrajoptError::Settings)?;
-    check_start(model, contacts, x0, &settings.start_tolerances())?;
+    let split = check_start(model, contacts, x0, &settings.start_tolerances())?;
+    // Before a plan that starts at rest the robot stands on its holding wrench: the wrench-rate
+    // term joins the first wrench to it.
+    let at_rest = x0.rows(nv, nv).iter().all(|&v| v == 0.0);
+    let previous_wrench = previous_wrench.or(at_rest.then_some(&split.f));
     let y0 = output.value(model, &x0.rows(0, nv).into_owned());
     for o in &rows {
         let value = o.value(&y0);

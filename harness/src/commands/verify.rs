@@ -143,10 +143,27 @@ fn python(args: &VerifyArgs, repo: &Path) -> Result<PathBuf> {
     }
 }
 
+/// The project venv's interpreter when it exists: `$CTBENCH_PYTHON`, else `<repo>/.venv`
+/// (`scripts/setup_venv.sh`'s default), without making it.
+pub fn project_python() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("CTBENCH_PYTHON") {
+        return Some(PathBuf::from(p));
+    }
+    let venv = repo_root().join(".venv/bin/python");
+    venv.is_file().then_some(venv)
+}
+
 pub fn run(args: &VerifyArgs) -> Result<bool> {
     for dir in &args.run_dirs {
         check_run_dir(dir)?;
     }
+    let python = python(args, &repo_root())?;
+    replay(&args.run_dirs, &python, &args.script_args)
+}
+
+/// Replays every run of `run_dirs` with `python` (see the module docs); whether every plan met
+/// every goal.
+pub fn replay(run_dirs: &[PathBuf], python: &Path, script_args: &[String]) -> Result<bool> {
     let repo = repo_root();
     let script = repo.join("scripts/replay_mujoco.py");
     if !script.is_file() {
@@ -155,21 +172,20 @@ pub fn run(args: &VerifyArgs) -> Result<bool> {
             script.display()
         );
     }
-    let python = python(args, &repo)?;
     let exe = std::env::current_exe().context("locating the ctbench binary")?;
     let mut all_ok = true;
-    for dir in &args.run_dirs {
+    for dir in run_dirs {
         let json = dir.join("verify.json");
         let _ = std::fs::remove_file(&json);
         let start = Instant::now();
-        let status = Command::new(&python)
+        let status = Command::new(python)
             .arg(&script)
             .arg(dir)
             .arg("--ctbench")
             .arg(&exe)
             .arg("--json")
             .arg(&json)
-            .args(&args.script_args)
+            .args(script_args)
             .status()
             .with_context(|| format!("running {} {}", python.display(), script.display()))?;
         let wall_s = start.elapsed().as_secs_f64();
