@@ -75,7 +75,10 @@ def hold_test(name, spec, q0, ctbench, duration=1.0, dt=0.01):
     return res["tracking"], rm, plan
 
 
-TAU_TOL = 2e-3  # QP torque vs the plan's on its knots, of the largest torque (measured 5.6e-4, 2026-12-20)
+# QP torque vs the plan's on its knots, of the largest torque: the plan's contact acceleration is
+# O(dt), not zero (measured 2026-12-20: 5.6e-4 without margins, 1.02e-2 on the CI segment with
+# its margins and wrench-rate cost, whose wrench moves more smoothly than its contact points).
+TAU_TOL = 2e-2
 DYN_TOL = 1e-7  # the plan's dynamics residual in MuJoCo, of the largest torque (measured 6.3e-9)
 
 
@@ -187,13 +190,17 @@ def main():
         ucols = [c for c in traj.columns if c.startswith("u.")]
         traj[ucols] = traj[ucols] * 0.5
         traj.to_parquet(os.path.join(weak, "trajectory.parquet"), index=False)
+        # (The QP tracker follows the planned accelerations and wrench, not the torques: the
+        # joint PD, whose feedforward they are, is judged.)
         proc = subprocess.run([ctbench, "verify", weak, "--python", sys.executable, "--", "--no-robustness",
-                               "--no-figures"], capture_output=True, text=True)
+                               "--no-figures", "--controllers", "tracking", "--judge", "tracking"],
+                              capture_output=True, text=True)
         named = [line for line in proc.stderr.splitlines() if "plan segment: replay goals missed" in line]
         status = [st["status"] for st in json.load(open(os.path.join(weak, "record.json")))["stages"]
                   if st["stage"] == "verify"]
         check("ctbench verify exits 3 on a plan whose torques are halved, naming the plan and the goal",
-              proc.returncode == 3 and len(named) == 1 and "fell" in named[0] and status == ["replay_failed"],
+              proc.returncode == 3 and len(named) == 1 and "tracking/nominal" in named[0]
+              and status == ["replay_failed"],
               f"exit {proc.returncode}, status {status}, lines {named}")
         shutil.rmtree(weak)
         empty = os.path.join(out, "empty_run")

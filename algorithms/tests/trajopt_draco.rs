@@ -414,20 +414,7 @@ fn staged_and_single_both_converge_on_a_short_problem() {
         ..TrajoptSettings::default()
     };
     let mut solver = InteriorPoint::new(settings.nlp.clone()).unwrap();
-    let staged = solve_staged(
-        &d.model,
-        &d.contacts,
-        &d.output,
-        &[],
-        &x0,
-        &waypoints,
-        &settings,
-        &mut solver,
-    )
-    .unwrap();
-    for (i, s) in staged.segments.iter().enumerate() {
-        report(&format!("staged segment {i}"), s);
-    }
+    let staged = staged_plan(&d, &x0, &waypoints, &settings, "staged segment");
     assert!(staged.converged);
     assert_eq!(staged.segments.len(), 2);
     // Each segment starts where the previous one ended.
@@ -1005,21 +992,7 @@ fn staged_with_moving_handovers_does_not_stop_before_the_goal() {
         handover: Handover::Moving,
         ..TrajoptSettings::default()
     };
-    let mut solver = InteriorPoint::new(settings.nlp.clone()).unwrap();
-    let staged = solve_staged(
-        &d.model,
-        &d.contacts,
-        &d.output,
-        &[],
-        &x0,
-        &waypoints,
-        &settings,
-        &mut solver,
-    )
-    .unwrap();
-    for (i, s) in staged.segments.iter().enumerate() {
-        report(&format!("moving segment {i}"), s);
-    }
+    let staged = staged_plan(&d, &x0, &waypoints, &settings, "moving segment");
     assert!(staged.converged);
     assert_eq!(staged.segments.len(), 3);
     for (i, s) in staged.segments.iter().enumerate() {
@@ -1056,4 +1029,30 @@ fn staged_with_moving_handovers_does_not_stop_before_the_goal() {
         "the plan ends at rest: {}",
         v.end_speed
     );
+}
+
+/// The staged plan through `waypoints` without obstacles, each segment reported.
+fn staged_plan(
+    d: &Draco,
+    x0: &DVector<f64>,
+    waypoints: &[DVector<f64>],
+    settings: &TrajoptSettings,
+    label: &str,
+) -> algorithms::trajopt::MultiResult {
+    let mut solver = InteriorPoint::new(settings.nlp.clone()).unwrap();
+    let staged = solve_staged(
+        &d.model,
+        &d.contacts,
+        &d.output,
+        &[],
+        x0,
+        waypoints,
+        settings,
+        &mut solver,
+    )
+    .unwrap();
+    for (i, s) in staged.segments.iter().enumerate() {
+        report(&format!("{label} {i}"), s);
+    }
+    staged
 }
