@@ -87,7 +87,7 @@ fn pd_baseline(verify: Option<&crate::records::StageRecord>, plan: &str) -> Stri
     let counter =
         |name: &str| verify.and_then(|v| v.counters.get(&format!("{plan}_tracking_{name}")));
     match (counter("fell"), counter("replayed_s")) {
-        (Some(&fell), Some(t)) if fell == 1.0 => format!("fell at {t:.2} s"),
+        (Some(&1.0), Some(t)) => format!("fell at {t:.2} s"),
         (Some(_), _) => match counter("output_error_m") {
             Some(e) => format!("stood (output error {:.1} mm)", e * 1e3),
             None => "stood".into(),
@@ -102,7 +102,7 @@ fn verdict(verify: Option<&crate::records::StageRecord>, plan: &str) -> String {
         return "not replayed (`ctbench verify <run dir>`)".into();
     };
     match v.counters.get(&format!("{plan}_goals_met")) {
-        Some(&met) if met == 1.0 => "goals met".into(),
+        Some(&1.0) => "goals met".into(),
         Some(_) => "**goals missed**".into(),
         None if v.status != StageStatus::Ok => format!("verify {}", v.status.as_str()),
         None => "-".into(),

@@ -551,3 +551,56 @@ fn sigint_and_sigterm_stop_cleanly_and_resume_matches_an_uninterrupted_sweep() {
         assert_eq!(outcome(&out), expected, "{name}");
     }
 }
+
+/// Issue 21: margins that leave no sole, or no torque, are found by `validate` before anything
+/// runs, each naming its field.
+#[test]
+fn validate_finds_margins_that_leave_no_sole_and_out_of_range_margins() {
+    let dir = tempfile::tempdir().unwrap();
+    let nlp = |margins: &str| {
+        draco(
+            "draco_one_leg",
+            &format!(
+                "  q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
+contacts:
+  - frame: foot_sole
+    cone: planar
+    friction: 0.4
+    half_length: 0.1
+output: {{kind: frame_position, frame: body, axes: [x, z]}}
+start: balanced
+stages:
+  nlp:
+    plan: segment
+    target_offset: [0.0, 0.03]
+    trajopt:
+      margins: {margins}
+"
+            ),
+        )
+    };
+    for (name, margins, words) in [
+        (
+            "sole",
+            "{cop: 0.1}",
+            "stages.nlp.trajopt.margins.cop: 0.1 m leaves no sole of contacts[0]",
+        ),
+        (
+            "torque",
+            "{torque_use: 1.5}",
+            "margins.torque_use: must be in (0, 1], got 1.5",
+        ),
+        (
+            "friction",
+            "{friction_scale: 0.0}",
+            "margins.friction_scale: must be in (0, 1], got 0",
+        ),
+        ("unknown", "{corner: 1.0}", "unknown field `corner`"),
+    ] {
+        let file = write(dir.path(), &format!("{name}.yaml"), &nlp(margins));
+        let o = run(&["validate", file.to_str().unwrap()]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(words), "{name}: expected '{words}': {err}");
+    }
+}

@@ -144,13 +144,12 @@ fn python(args: &VerifyArgs, repo: &Path) -> Result<PathBuf> {
 }
 
 /// The project venv's interpreter when it exists: `$CTBENCH_PYTHON`, else `<repo>/.venv`
-/// (`scripts/setup_venv.sh`'s default), without making it.
+/// (`scripts/setup_venv.sh`'s default), without making it; `None` when neither is a file.
 pub fn project_python() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("CTBENCH_PYTHON") {
-        return Some(PathBuf::from(p));
-    }
-    let venv = repo_root().join(".venv/bin/python");
-    venv.is_file().then_some(venv)
+    let python = std::env::var_os("CTBENCH_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join(".venv/bin/python"));
+    python.is_file().then_some(python)
 }
 
 pub fn run(args: &VerifyArgs) -> Result<bool> {
