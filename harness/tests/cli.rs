@@ -692,9 +692,10 @@ fn the_ci_segment_is_optimised_recorded_and_drawn() {
     assert!(c("segment_hold_residual") <= 1e-6);
     assert!(c("segment_defect_max") <= 1e-6 && c("segment_cone_max") <= 1e-6);
     assert_eq!(c("segment_knots"), 20.0);
-    // The solver's tolerance is on its scaled rows; unscaled, a little above it.
-    assert!(c("segment_violation_max") <= 1e-7);
-    // The terminal box of 1 mm, up to the solver's constraint tolerance.
+    // The solver's tolerance (1e-8) is on its scaled rows; unscaled, above it: 9.6e-7 with the
+    // segment's margins (2026-12-20), within verify's 1e-6 on the defects and the cone.
+    assert!(c("segment_violation_max") <= 1e-6);
+    // The terminal ball of 1 mm (its max-norm error is no larger).
     assert!(c("segment_final_output_error") <= 1e-3 + 1e-8);
     assert!(c("iterations") > 0.0);
     let run_dir = out.join("draco_segment_ci/runs").join(&rec.run_id);
