@@ -32,6 +32,13 @@ stages:
       q_c: 1.0e-6
       q_x: 1.0
       terminal_tolerance: 1.0e-3
+      q_wrench_rate: 1.0e-3
+      margins:
+        cop: 0.02
+        friction_scale: 0.8
+        min_normal_force: 10.0
+        joint_position: 0.02
+        torque_use: 0.9
   peers:
     solvers: [casadi, crocoddyl]
     repeats: 1
@@ -88,3 +95,9 @@ provenance:
   seeds:
     source: chosen
     note: "The segment is deterministic; one seed"
+  stages.nlp.trajopt.q_wrench_rate:
+    source: chosen
+    note: "The CI segment's (experiments/ci/draco_segment.yaml): every peer with hard constraints (CasADi + IPOPT) poses the same wrench-rate cost, joined to the start's holding wrench (issue 21)"
+  stages.nlp.trajopt.margins:
+    source: chosen
+    note: "The CI segment's margins (experiments/ci/draco_segment.yaml), posed the same way by CasADi (scripts/peers/casadi_transcription.py); Crocoddyl's Box-FDDP, with no hard cone, ignores them"

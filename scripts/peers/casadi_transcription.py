@@ -20,9 +20,16 @@ optima can be compared to 1e-6 in cost:
   `1 / (2 tol)`, or with `goal_shape: box` the max-norm box), as algorithms::trajopt poses it;
 - bounds: joint position and velocity limits at every knot, torque limits on every `u_k`, the
   start `x_0` fixed, `qd_N = 0` with the rest end;
+- the margins of `settings.margins` as algorithms/src/trajopt/margins.rs poses them: the cone
+  of the sole shrunk by `cop` with friction `friction_scale mu`, its rows bounded by
+  `W_local f_min e_z`, finite joint limits moved inward by `joint_position` (never past the
+  start), torques within `torque_use` of the effort limit;
 - cost (eqs. 34-35): `sum_{k=0}^{N} (y^f - f_y(q_k))^T Q_y (.) + sum F^T Q_c F` (`F_0..F_N` with
   the rest end, `F_0..F_{N-1}` and `F_{N-1}` once more with the free end) `+ sum_{k<N} (x_0 -
-  x_k)^T Q_x (.) + qd_N^T Q_v qd_N`.
+  x_k)^T Q_x (.) + qd_N^T Q_v qd_N`, plus the wrench rate `sum (F_{k+1} - F_k)^T Q_r (.)` over
+  the consecutive wrenches, from the problem's `previous_wrench` (the start's holding wrench,
+  written by ctbench) to `F_0` first. A moving hand-over (`handover: moving`) is a staged plan's,
+  not a segment's: it is not posed here.
 
 The dynamics and kinematics are CasADi `SX` expressions generated from the URDF through the
 Pinocchio model tree (`pinocchio_casadi.py`: the pinned `pin` wheel has no `pinocchio.casadi`),
@@ -59,7 +66,7 @@ from pinocchio_casadi import CasadiModel, check_against_pinocchio  # noqa: E402
 
 DELTA = 1e-12  # the obstacle rows' smoothing constant (obstacles.rs)
 GOAL_BACKOFF = 1e-3  # the terminal set's back-off (algorithms/src/trajopt/problem.rs)
-# algorithms::trajopt::Margins' defaults (no margin): the only margins this transcription poses.
+# algorithms::trajopt::Margins' defaults (no margin).
 MARGINS_OFF = {"cop": 0.0, "friction_scale": 1.0, "min_normal_force": 0.0, "joint_position": 0.0, "torque_use": 1.0}
 EVALS = 21  # evaluations per derivative callback timed at the solution
 
@@ -68,12 +75,20 @@ def weight(w, n: int) -> np.ndarray:
     return np.full(n, float(w)) if np.isscalar(w) else np.asarray(w, dtype=float)
 
 
-def cone_local(c: dict) -> np.ndarray:
-    """The cone in the contact frame (robots/src/contact.rs, `WrenchCone::local_matrix`)."""
+def cone_local(c: dict, margins: dict) -> np.ndarray:
+    """The planning cone in the contact frame (robots/src/contact.rs, `WrenchCone::local_matrix`
+    of `shrunk(friction_scale, cop)`, algorithms/src/trajopt/margins.rs)."""
     if c["cone"] != "planar":
         raise SystemExit(f"casadi peer: cone '{c['cone']}' is not supported yet (planar only)")
-    mu, d = c["friction"], c["half_length"]
+    mu, d = c["friction"] * margins["friction_scale"], c["half_length"] - margins["cop"]
     return np.array([[1.0, -mu, 0.0], [-1.0, -mu, 0.0], [0.0, -d, 1.0], [0.0, -d, -1.0]])
+
+
+def joint_bounds(lower, upper, q0, margin):
+    """`Margins::joint_bounds`: finite limits moved inward by `margin`, never past the start."""
+    lo = np.where(np.isfinite(lower), np.maximum(np.minimum(lower + margin, q0), lower), lower)
+    hi = np.where(np.isfinite(upper), np.minimum(np.maximum(upper - margin, q0), upper), upper)
+    return lo, hi
 
 
 class Transcription:
@@ -84,14 +99,17 @@ class Transcription:
         model = cm.model
         robot = prob["robot"]
         s = plan["settings"]
+        self.margins = {**MARGINS_OFF, **s.get("margins", {})}
         self.nv = nv = cm.nv
         self.actuated = robot["actuated"]
         self.nu = nu = len(self.actuated)
         self.contacts = prob["contacts"]
         self.nc = nc = 3 * len(self.contacts)
         self.frames = [model.getFrameId(c["frame"]) for c in self.contacts]
-        self.cones = [cone_local(c) for c in self.contacts]
+        self.cones = [cone_local(c, self.margins) for c in self.contacts]
         self.nw = sum(w.shape[0] for w in self.cones)
+        # The cone rows' upper bounds `W_local f_min e_z` (normal axis 1 of a planar wrench).
+        self.cone_upper = np.concatenate([w[:, 1] * self.margins["min_normal_force"] for w in self.cones])
         out = prob["output"]
         self.out_frame = model.getFrameId(out["frame"])
         self.axes = out["axes"]
@@ -102,16 +120,14 @@ class Transcription:
         self.terminal_velocity = s["contact"]["terminal_velocity"] and not self.rest
         self.terminal_tolerance = s.get("terminal_tolerance")
         self.goal_shape = s.get("goal_shape", "ball")
-        unsupported = [k for k, v in MARGINS_OFF.items() if s.get("margins", {}).get(k, v) != v]
-        if unsupported or s.get("q_wrench_rate", 0.0) not in (0, 0.0) or s.get("handover", "rest") != "rest":
-            raise NotImplementedError(f"the CasADi transcription has no margins, wrench rate or moving "
-                                      f"hand-over (set: {unsupported or 'q_wrench_rate/handover'})")
+        self.previous_wrench = plan.get("previous_wrench")
         self.x0 = np.asarray(plan["x0"], dtype=float)
         self.target = np.asarray(plan["target"], dtype=float)
         self.qy = weight(s["q_y"], ny)
         self.qc = weight(s["q_c"], nc)
         self.qx = weight(s["q_x"], 2 * nv)
         self.qv = weight(s["q_v"], nv)
+        self.qr = weight(s.get("q_wrench_rate", 0.0), nc)
         self.obstacles = smooth_obstacles(prob["obstacles"], s["obstacles"], ny)
         self.stride = 2 * nv + nu + nc
         self.nvar = n * self.stride + 2 * nv + (nu + nc if self.rest else 0)
@@ -201,7 +217,7 @@ class Transcription:
             rows(q1 - qk - dt * qd1k, 0.0, 0.0)
             d, c = interval(qk, qdk, seg(self.u(k), nu), seg(self.f(k), nc), qd1k)
             rows(d, 0.0, 0.0)
-            rows(c, -np.inf, 0.0)
+            rows(c, -np.inf, self.cone_upper)
             if not (self.rest and k + 1 == n):
                 rows(knot(q1), [0.0] * nc + [0.0] * no, [0.0] * nc + [np.inf] * no)
         qn, qdn = seg(self.q(n), nv), seg(self.qd(n), nv)
@@ -210,7 +226,7 @@ class Transcription:
         if self.rest:
             e, c = rest_rows(qn, seg(self.u(n), nu), seg(self.f(n), nc))
             rows(e, 0.0, 0.0)
-            rows(c, -np.inf, 0.0)
+            rows(c, -np.inf, self.cone_upper)
         if self.terminal_tolerance is not None:
             # algorithms::trajopt's Terminal, with its back-off: a ball (one scaled row) or a box.
             tol = self.terminal_tolerance * (1.0 - GOAL_BACKOFF)
@@ -233,16 +249,19 @@ class Transcription:
             if k < n:
                 ex = self.x0 - w[self.q(k):self.q(k) + 2 * nv]
                 cost += ca.dot(self.qx * ex, ex)
+        cost += self.wrench_rate_cost(w)
 
         lbw, ubw = np.zeros(self.nvar), np.zeros(self.nvar)
         r = self.robot
+        q_lo, q_hi = joint_bounds(np.asarray(r["lower"], float), np.asarray(r["upper"], float), self.x0[:nv],
+                                  self.margins["joint_position"])
         for k in range(n + 1):
-            lbw[self.q(k):self.q(k) + nv] = r["lower"]
-            ubw[self.q(k):self.q(k) + nv] = r["upper"]
+            lbw[self.q(k):self.q(k) + nv] = q_lo
+            ubw[self.q(k):self.q(k) + nv] = q_hi
             lbw[self.qd(k):self.qd(k) + nv] = -np.asarray(r["velocity"])
             ubw[self.qd(k):self.qd(k) + nv] = r["velocity"]
             if k < n or self.rest:
-                eff = np.asarray([r["effort"][j] for j in self.actuated])
+                eff = np.asarray([r["effort"][j] for j in self.actuated]) * self.margins["torque_use"]
                 lbw[self.u(k):self.u(k) + nu] = -eff
                 ubw[self.u(k):self.u(k) + nu] = eff
                 lbw[self.f(k):self.f(k) + nc] = -np.inf
@@ -253,6 +272,17 @@ class Transcription:
             lbw[self.qd(n):self.qd(n) + nv] = 0.0
             ubw[self.qd(n):self.qd(n) + nv] = 0.0
         return w, cost, ca.vertcat(*g), np.asarray(lbg), np.asarray(ubg), lbw, ubw
+
+    def wrench_rate_cost(self, w):
+        """`sum (F_{k+1} - F_k)^T Q_r (F_{k+1} - F_k)` over the consecutive wrenches, and from the
+        wrench before the plan (`previous_wrench`) to the first (SegmentProblem::wrench_rate_cost)."""
+        if not np.any(self.qr):
+            return 0
+        nc, n = self.nc, self.n
+        wrenches = [w[self.f(k):self.f(k) + nc] for k in range(n + 1 if self.rest else n)]
+        if self.previous_wrench is not None:
+            wrenches.insert(0, ca.DM(self.previous_wrench))
+        return sum(ca.dot(self.qr * (b - a), b - a) for a, b in zip(wrenches, wrenches[1:]))
 
     def knots(self, x: np.ndarray) -> dict:
         nv, nu, nc, n = self.nv, self.nu, self.nc, self.n
