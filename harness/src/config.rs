@@ -355,6 +355,59 @@ impl Experiment {
         }
     }
 
+    /// The sections and stages each stage reads, checked before anything runs (the stages ask
+    /// for them again at run time, with the same words).
+    fn check_stage_inputs(&self, err: &mut impl FnMut(&str, &str)) {
+        let st = &self.stages;
+        let (srs, output, goal) = (st.srs.is_some(), self.output.is_some(), self.goal.is_some());
+        // (stage, whether it is configured, [(whether an input is there, the input)]).
+        type Inputs<'a> = (&'a str, bool, &'a [(bool, &'a str)]);
+        let needs: [Inputs; 5] = [
+            (
+                "srs",
+                srs,
+                &[
+                    (self.sampling.is_some(), "a `sampling:` section"),
+                    (output, "an `output:` section"),
+                ],
+            ),
+            (
+                "ellipsoid",
+                st.ellipsoid.is_some(),
+                &[
+                    (srs, "the srs stage"),
+                    (output, "an `output:` section"),
+                    (goal, "a `goal:`"),
+                ],
+            ),
+            (
+                "pomdp",
+                st.pomdp.is_some(),
+                &[
+                    (srs, "the srs stage"),
+                    (output, "an `output:` section"),
+                    (goal, "a `goal:`"),
+                ],
+            ),
+            (
+                "reachability",
+                st.reachability.is_some(),
+                &[(output, "an `output:` section")],
+            ),
+            ("nlp", st.nlp.is_some(), &[(output, "an `output:` section")]),
+        ];
+        for (stage, present, inputs) in needs {
+            for (have, what) in inputs {
+                if present && !have {
+                    err(
+                        &format!("stages.{stage}"),
+                        &format!("stages.{stage} needs {what}"),
+                    );
+                }
+            }
+        }
+    }
+
     /// Every semantic problem that needs no robot model, as (field path, message), in field
     /// order. The checks that need the model are in [`crate::validate`].
     pub fn problems(&self) -> Vec<(String, String)> {
@@ -507,6 +560,12 @@ impl Experiment {
                 err("stages.peers", "the peers stage needs stages.nlp");
             }
         }
+        if let Some(r) = &self.stages.reachability {
+            if let Err(e) = r.validate() {
+                err(&format!("stages.reachability.{}", e.field), &e.reason);
+            }
+        }
+        self.check_stage_inputs(&mut err);
         if let Some(stage) = &self.stages.dynamics_benchmark {
             if stage.kernels.is_empty() {
                 err(

@@ -604,3 +604,42 @@ stages:
         assert!(err.contains(words), "{name}: expected '{words}': {err}");
     }
 }
+
+/// Issue 25's two holes: a stage whose input stage is missing, and reachability settings out
+/// of range, passed `validate` and failed in the middle of the run. Both are found now.
+#[test]
+fn validate_finds_a_missing_input_stage_and_reachability_settings_out_of_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let ci = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/ci");
+    let pomdp = std::fs::read_to_string(ci.join("pomdp_draco.yaml")).unwrap();
+    let start = pomdp.find("\n  srs:\n").expect("an srs stage");
+    let end = pomdp[start + 1..]
+        .find("\n  ellipsoid:")
+        .expect("an ellipsoid stage")
+        + start
+        + 1;
+    let no_srs = write(
+        dir.path(),
+        "no_srs.yaml",
+        &format!("{}{}", &pomdp[..start], &pomdp[end..]),
+    );
+    let fig6 = std::fs::read_to_string(ci.join("draco_fig6.yaml")).unwrap();
+    let zero_dt = write(
+        dir.path(),
+        "zero_dt.yaml",
+        &fig6.replacen("    dt: 0.01\n", "    dt: 0.0\n", 1),
+    );
+    for (file, words) in [
+        (
+            &no_srs,
+            "stages.ellipsoid: stages.ellipsoid needs the srs stage",
+        ),
+        (&no_srs, "stages.pomdp: stages.pomdp needs the srs stage"),
+        (&zero_dt, "stages.reachability.dt"),
+    ] {
+        let o = run(&["validate", file.to_str().unwrap()]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(words), "expected '{words}': {err}");
+    }
+}
