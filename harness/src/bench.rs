@@ -39,6 +39,14 @@ use crate::runner::{run_sweep, RunOptions, GIT_REV};
 
 /// Stages faster than this are not compared on time.
 const MIN_TIMED_SECONDS: f64 = 2e-3;
+
+/// A stage's timing metrics (`*_seconds`, `*_per_second`: wall clock, normalised by the CPU
+/// calibration) regress beyond this multiple of the CPU-time threshold. Wall time also counts
+/// the time a shared machine takes a core away, which process CPU time does not: measured on
+/// this 2-core VM, idle, 2026-12-20, 3 of 9 runs of the CI suite had a wall metric at ratio
+/// 3.05-3.41 against its baseline (SRS samples per second, a 30 ms NLP solve) while every CPU
+/// time ratio stayed below 1.9.
+const WALL_FACTOR: f64 = 2.0;
 const COUNTER_TOLERANCE: f64 = 1e-9;
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -229,14 +237,15 @@ pub fn compare(current: &Baseline, baseline: &Baseline, threshold: f64) -> Vec<F
                     id(CPU),
                     Some((Kind::NormalizedCpu, cur.normalized_cpu, base.normalized_cpu)),
                 );
+                let wall_threshold = threshold * WALL_FACTOR;
                 for (name, b) in &base.normalized_metrics {
                     if let Some(c) = cur.normalized_metrics.get(name) {
                         // A slowdown: a time that grows, or a rate that falls.
                         let ratio = if is_rate(name) { b / c } else { c / b };
                         push(
                             loc.clone(),
-                            format!("{name} ratio {ratio:.2}"),
-                            ratio > threshold,
+                            format!("{name} ratio {ratio:.2} (threshold {wall_threshold:.2})"),
+                            ratio > wall_threshold,
                             id(name),
                             Some((Kind::NormalizedCpu, *c, *b)),
                         );
@@ -304,7 +313,11 @@ fn history_entries(
                     value,
                     noise: if timing { noise } else { 0.0 },
                     baseline: base_value,
-                    threshold: (timing && timed).then_some(threshold),
+                    threshold: (timing && timed).then_some(if metric == CPU {
+                        threshold
+                    } else {
+                        threshold * WALL_FACTOR
+                    }),
                     regressed: flagged.contains(id.as_str()),
                     valgrind: None,
                 });
@@ -587,12 +600,17 @@ mod tests {
         let baseline = baseline_of(&[srs_record(1.0, 1000.0)], 0.01);
         let faster = baseline_of(&[srs_record(0.5, 2000.0)], 0.01);
         assert!(flagged(&faster, &baseline).is_empty());
-        let slower = baseline_of(&[srs_record(2.0, 500.0)], 0.01);
+        // CPU time 4x: flagged at 1.5; the rate 4x lower: flagged at 1.5 x WALL_FACTOR.
+        let slower = baseline_of(&[srs_record(4.0, 250.0)], 0.01);
         let what = flagged(&slower, &baseline);
         assert_eq!(what.len(), 2, "{what:?}");
         assert!(what
             .iter()
-            .any(|w| w.starts_with("samples_per_second ratio 2.00")));
+            .any(|w| w.starts_with("samples_per_second ratio 4.00")));
+        // A rate 2x lower with the CPU time 2x: the CPU time alone is flagged (wall noise).
+        let what = flagged(&baseline_of(&[srs_record(2.0, 500.0)], 0.01), &baseline);
+        assert_eq!(what.len(), 1, "{what:?}");
+        assert!(what[0].starts_with("cpu time ratio 2.00"), "{what:?}");
         let slow_machine = baseline_of(&[srs_record(2.0, 500.0)], 0.02);
         assert!(flagged(&slow_machine, &baseline).is_empty());
     }
