@@ -533,16 +533,12 @@ impl Experiment {
             if let Err((field, reason)) = nlp.validate(output_dim) {
                 err(&field, &reason);
             }
-            let cop = nlp.trajopt.margins.cop;
             for (i, c) in self.contacts.iter().enumerate() {
-                let smallest = c.half_width.map_or(c.half_length, |w| w.min(c.half_length));
-                if cop >= smallest {
-                    err(
-                        "stages.nlp.trajopt.margins.cop",
-                        &format!(
-                            "{cop} m leaves no sole of contacts[{i}] (half-size {smallest} m)"
-                        ),
-                    );
+                let half_sizes: Vec<f64> =
+                    std::iter::once(c.half_length).chain(c.half_width).collect();
+                let sole = format!("contacts[{i}]");
+                if let Err(e) = nlp.trajopt.margins.check_sole(&sole, &half_sizes) {
+                    err("stages.nlp.trajopt.margins.cop", &e);
                 }
             }
             if nlp.plan.needs_waypoints() && self.stages.pomdp.is_none() {

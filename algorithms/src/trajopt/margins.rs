@@ -92,17 +92,20 @@ impl Margins {
     /// The CoP margin must leave every sole a positive size.
     pub fn check_contacts(&self, contacts: &[Contact]) -> Result<(), String> {
         for c in contacts {
-            let smallest = c
-                .cone
-                .half_sizes()
-                .into_iter()
-                .fold(f64::INFINITY, f64::min);
-            if self.cop >= smallest {
-                return Err(format!(
-                    "margins.cop: {} m leaves no sole of contact `{}` (half-size {smallest} m)",
-                    self.cop, c.name
-                ));
-            }
+            self.check_sole(&format!("contact `{}`", c.name), &c.cone.half_sizes())
+                .map_err(|e| format!("margins.cop: {e}"))?;
+        }
+        Ok(())
+    }
+
+    /// The CoP margin must leave the sole `name`, of half-sizes `half_sizes`, a positive size.
+    pub fn check_sole(&self, name: &str, half_sizes: &[f64]) -> Result<(), String> {
+        let smallest = half_sizes.iter().copied().fold(f64::INFINITY, f64::min);
+        if self.cop >= smallest {
+            return Err(format!(
+                "{} m leaves no sole of {name} (half-size {smallest} m)",
+                self.cop
+            ));
         }
         Ok(())
     }

@@ -206,8 +206,8 @@ pub use obstacles::ObstacleRule;
 use problem::Layout;
 pub use problem::SegmentProblem;
 pub use start::{
-    balanced_start, check_start, whole_body_torques, wrench_split, BalanceSettings, BalancedStart,
-    StartCheck, StartTolerances, WrenchSplit,
+    balanced_start, check_start, holding_wrench, whole_body_torques, wrench_split, BalanceSettings,
+    BalancedStart, StartCheck, StartTolerances, WrenchSplit,
 };
 pub use verify::{sole_corners, verify, SupportRegion, Verification, VerifyTolerances};
 
@@ -772,11 +772,18 @@ fn solve_segment_with(
         .map_err(TrajoptError::Settings)?;
     let rows = obstacles::smooth_obstacles(obstacles, &settings.obstacles, output.axes.len())
         .map_err(TrajoptError::Settings)?;
-    let split = check_start(model, contacts, x0, &settings.start_tolerances())?;
+    check_start(model, contacts, x0, &settings.start_tolerances())?;
     // Before a plan that starts at rest the robot stands on its holding wrench: the wrench-rate
-    // term joins the first wrench to it.
-    let at_rest = x0.rows(nv, nv).iter().all(|&v| v == 0.0);
-    let previous_wrench = previous_wrench.or(at_rest.then_some(&split.f));
+    // term joins the first wrench to it (needed only when that term is on).
+    let rate = settings
+        .q_wrench_rate
+        .diagonal(nc)
+        .iter()
+        .any(|&w| w != 0.0);
+    let hold = (rate && previous_wrench.is_none())
+        .then(|| holding_wrench(model, contacts, x0))
+        .flatten();
+    let previous_wrench = previous_wrench.or(hold.as_ref());
     let y0 = output.value(model, &x0.rows(0, nv).into_owned());
     for o in &rows {
         let value = o.value(&y0);

@@ -372,10 +372,10 @@ pub struct SegmentProblem<'a> {
     /// The last wrench of the previous segment of a staged plan (the join term of `Q_r`).
     previous_wrench: Option<DVector<f64>>,
     terminal_velocity: bool,
-    /// The terminal set `|f_y(q_N) - y^f| <= tol` (a ball or a box), if any.
-    terminal: Option<Terminal>,
-    /// A window's hand-over: the waypoint set at knot `m` ([`Self::windowed`]).
-    handover: Option<(usize, Terminal)>,
+    /// The output sets `|f_y(q_k) - y| <= tol` (a ball or a box) and their knots `k`, whose rows
+    /// follow the other terminal rows in this order: the terminal set at knot `N`, if any, and a
+    /// window's hand-over set at its knot ([`Self::windowed`]). At most one per knot.
+    output_sets: Vec<(usize, Terminal)>,
     /// Analytic dynamics derivatives (or dual numbers through the dynamics).
     analytic: bool,
     guess: Vec<f64>,
@@ -553,6 +553,7 @@ impl<'a> SegmentProblem<'a> {
         let nw = contacts.iter().map(|c| c.cone.num_rows()).sum();
         let margins = settings.margins.clone();
         let contacts = margins.planning_contacts(contacts);
+        let qr = settings.q_wrench_rate.diagonal(nc);
         let layout = Layout {
             n: settings.knots,
             nv,
@@ -579,20 +580,22 @@ impl<'a> SegmentProblem<'a> {
             qc: settings.q_c.diagonal(nc),
             qx: settings.q_x.diagonal(2 * nv),
             qv: settings.q_v.diagonal(nv),
-            qr: settings.q_wrench_rate.diagonal(nc),
-            rate: settings
-                .q_wrench_rate
-                .diagonal(nc)
-                .iter()
-                .any(|&w| w != 0.0),
+            rate: qr.iter().any(|&w| w != 0.0),
+            qr,
             previous_wrench: None,
-            handover: None,
             terminal_velocity: settings.contact.terminal_velocity && !layout.rest,
-            terminal: settings.terminal_tolerance.map(|tolerance| Terminal {
-                shape: settings.goal_shape,
-                tolerance,
-                target: target.clone(),
-            }),
+            output_sets: settings
+                .terminal_tolerance
+                .map(|tolerance| {
+                    let terminal = Terminal {
+                        shape: settings.goal_shape,
+                        tolerance,
+                        target: target.clone(),
+                    };
+                    (settings.knots, terminal)
+                })
+                .into_iter()
+                .collect(),
             analytic: settings.dynamics_derivatives == DynamicsDerivatives::Analytic,
             guess,
             pattern: SparsityPattern::new(),
@@ -645,36 +648,33 @@ impl<'a> SegmentProblem<'a> {
             tolerance,
             target: waypoint.clone(),
         };
-        self.handover = Some((m, set));
+        self.output_sets.push((m, set));
         self.build_patterns();
         self
     }
 
-    /// The number of hand-over rows (a window's waypoint set, [`Self::windowed`]).
-    fn handover_rows(&self) -> usize {
-        self.handover
-            .as_ref()
-            .map_or(0, |(_, t)| t.rows(self.layout.ny))
+    /// The output sets with the first row of each (see [`SegmentProblem::output_sets`]).
+    fn output_set_rows(&self) -> impl Iterator<Item = (usize, &(usize, Terminal))> {
+        let ny = self.layout.ny;
+        let total: usize = self.output_sets.iter().map(|(_, t)| t.rows(ny)).sum();
+        let mut r = self.num_rows() - total;
+        self.output_sets.iter().map(move |set| {
+            let first = r;
+            r += set.1.rows(ny);
+            (first, set)
+        })
     }
 
-    /// The first terminal row (the terminal set; the hand-over rows follow it).
-    fn terminal_row(&self) -> usize {
-        let nt = self.terminal.as_ref().map_or(0, |t| t.rows(self.layout.ny));
-        self.num_rows() - self.handover_rows() - nt
-    }
-
-    /// The hand-over set and its multipliers, if knot `k` is a window's hand-over knot.
-    fn handover_multipliers<'l>(
+    /// The output set at knot `k` and its multipliers, if any.
+    fn output_set_multipliers<'l>(
         &'l self,
         lambda: &'l [f64],
         k: usize,
     ) -> Option<(&'l Terminal, &'l [f64])> {
-        let (m, t) = self.handover.as_ref()?;
-        if *m != k {
-            return None;
-        }
-        let r = self.num_rows() - self.handover_rows();
-        Some((t, &lambda[r..r + self.handover_rows()]))
+        let ny = self.layout.ny;
+        self.output_set_rows()
+            .find(|(_, (m, _))| *m == k)
+            .map(|(r, (_, t))| (t, &lambda[r..r + t.rows(ny)]))
     }
 
     /// The same problem with the join term `(F_0 - F_prev)^T Q_r (F_0 - F_prev)` to the last
@@ -784,10 +784,7 @@ impl<'a> SegmentProblem<'a> {
         if l.rest {
             m += l.nv + l.nw;
         }
-        if let Some(t) = &self.terminal {
-            m += t.rows(l.ny);
-        }
-        if let Some((_, t)) = &self.handover {
+        for (_, t) in &self.output_sets {
             m += t.rows(l.ny);
         }
         m
@@ -856,20 +853,13 @@ impl<'a> SegmentProblem<'a> {
             }
             r += nv + nw;
         }
-        if let Some(t) = &self.terminal {
-            for i in 0..t.rows(l.ny) {
-                for j in 0..nv {
-                    p.push(r + i, l.q(l.n) + j);
-                }
-            }
-            r += t.rows(l.ny);
-        }
-        if let Some((m, t)) = &self.handover {
+        for (m, t) in &self.output_sets {
             for i in 0..t.rows(l.ny) {
                 for j in 0..nv {
                     p.push(r + i, l.q(*m) + j);
                 }
             }
+            r += t.rows(l.ny);
         }
         p
     }
@@ -943,10 +933,7 @@ impl<'a> SegmentProblem<'a> {
             jac += l.nv * (l.nv + l.nu + l.nc) + l.nw * (l.nv + l.nc);
             hess += l.nc * l.nv + l.nc;
         }
-        if let Some(t) = &self.terminal {
-            jac += t.rows(l.ny) * l.nv;
-        }
-        if let Some((_, t)) = &self.handover {
+        for (_, t) in &self.output_sets {
             jac += t.rows(l.ny) * l.nv;
         }
         (jac, hess)
@@ -1575,7 +1562,7 @@ impl<'a> SegmentProblem<'a> {
         let (model, contacts, output, dt) = (self.model, &self.contacts[..], self.output, self.dt);
         let obstacles = &self.obstacles;
         let (target, qy) = (&self.targets[k], &self.qy);
-        let lam_h = self.handover_multipliers(lambda, k);
+        let lam_h = self.output_set_multipliers(lambda, k);
         let Workspace {
             data,
             jdata: jd,
@@ -1694,8 +1681,7 @@ impl<'a> SegmentProblem<'a> {
         let mut e = 0;
         let rn = l.tail();
         let tv = self.terminal_velocity;
-        let terminal = self.terminal.as_ref();
-        let nt = terminal.map_or(0, |t| t.rows(l.ny));
+        let terminal = self.output_set_multipliers(lambda, l.n);
         let lam_knot: &[f64] = if l.rest {
             &[]
         } else {
@@ -1721,8 +1707,7 @@ impl<'a> SegmentProblem<'a> {
         if self.analytic && l.rest {
             // Only q_N enters nonlinearly (qd_N = 0 is fixed, the free end's terminal rows are
             // absent): the q_N x q_N block is the Jacobian of the analytic gradient.
-            let r_y = self.terminal_row();
-            let lam_y = terminal.map(|t| (t, &lambda[r_y..r_y + nt]));
+            let lam_y = terminal;
             jacobian_columns(
                 &zn[..nv],
                 &self.q_local,
@@ -1738,7 +1723,6 @@ impl<'a> SegmentProblem<'a> {
                     let q = zh.rows(0, nv).into_owned();
                     let qd = zh.rows(nv, nv).into_owned();
                     let mut s = HyperDual64::from(0.0);
-                    let mut r = rn;
                     if l.rest {
                         let rows = Self::rest_rows(model, contacts, hd, &q, un, fn_);
                         s += dot(lam_e, &rows.rows(0, nv).into_owned())
@@ -1749,15 +1733,11 @@ impl<'a> SegmentProblem<'a> {
                         model, contacts, output, obstacles, hd, lam_knot, &phi,
                     );
                     if tv {
-                        s += dot(&lambda[r..r + nc], &(jc * qd));
-                        r += nc;
-                    }
-                    if l.rest {
-                        r += nv + l.nw;
+                        s += dot(&lambda[rn..rn + nc], &(jc * qd));
                     }
                     let y = placed_output(model, hd, output);
-                    if let Some(t) = terminal {
-                        s += dot(&lambda[r..r + nt], &t.values(&y));
+                    if let Some((t, lam)) = terminal {
+                        s += dot(lam, &t.values(&y));
                     }
                     s + Self::output_cost(target, qy, &y) * sigma
                 },
@@ -1875,7 +1855,7 @@ impl<'a> SegmentProblem<'a> {
         let (model, contacts, output, dt) = (self.model, &self.contacts[..], self.output, self.dt);
         let obstacles = &self.obstacles;
         let (target, qy) = (&self.targets[k], &self.qy);
-        let lam_h = self.handover_multipliers(lambda, k);
+        let lam_h = self.output_set_multipliers(lambda, k);
         let Workspace {
             data,
             jdata: jd,
@@ -2203,15 +2183,9 @@ impl NlpProblem for SegmentProblem<'_> {
                 g_u[r + i] = self.cone_upper[i];
             }
         }
-        if let Some(t) = &self.terminal {
-            let nt = t.rows(l.ny);
-            let r = self.terminal_row();
-            t.bounds(&mut g_l[r..r + nt], &mut g_u[r..r + nt]);
-        }
-        if let Some((_, t)) = &self.handover {
-            let nh = t.rows(l.ny);
-            let r = self.num_rows() - nh;
-            t.bounds(&mut g_l[r..r + nh], &mut g_u[r..r + nh]);
+        for (r, (_, t)) in self.output_set_rows() {
+            let rows = r..r + t.rows(l.ny);
+            t.bounds(&mut g_l[rows.clone()], &mut g_u[rows]);
         }
     }
 
@@ -2269,18 +2243,12 @@ impl NlpProblem for SegmentProblem<'_> {
             g[r..r + nv + l.nw].copy_from_slice(v.as_slice());
             r += nv + l.nw;
         }
-        if let Some(t) = &self.terminal {
-            let q = self.q_at(x, l.n);
-            let y = output_value(self.model, &mut self.data, self.output, &q);
-            let v = t.values(&y);
-            g[r..r + v.len()].copy_from_slice(v.as_slice());
-            r += v.len();
-        }
-        if let Some((m, t)) = &self.handover {
+        for (m, t) in &self.output_sets {
             let q = self.q_at(x, *m);
             let y = output_value(self.model, &mut self.data, self.output, &q);
             let v = t.values(&y);
             g[r..r + v.len()].copy_from_slice(v.as_slice());
+            r += v.len();
         }
     }
 
@@ -2380,21 +2348,7 @@ impl NlpProblem for SegmentProblem<'_> {
                 }
             }
         }
-        if let Some(t) = &self.terminal {
-            jacobian_columns(
-                &zn[..nv],
-                &self.q_local,
-                |qd| t.values(&output_value(model, dd, output, qd)),
-                jz,
-            );
-            for i in 0..t.rows(l.ny) {
-                for j in 0..nv {
-                    values[e] = jz[(i, j)];
-                    e += 1;
-                }
-            }
-        }
-        if let Some((m, t)) = &self.handover {
+        for (m, t) in &self.output_sets {
             jacobian_columns(
                 &x[l.q(*m)..l.q(*m) + nv],
                 &self.q_local,

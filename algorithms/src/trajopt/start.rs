@@ -276,6 +276,22 @@ pub fn check_start(
     Ok(split)
 }
 
+/// The wrench the robot stands on before a plan that starts at rest (`qd_0 = 0`): the static
+/// split of [`wrench_split`] at the start; `None` for a moving start. The wrench-rate term of
+/// the trajectory NLP joins the plan's first wrench to it (`super::TrajoptSettings::q_wrench_rate`),
+/// and the peers pose the same join.
+pub fn holding_wrench(
+    model: &Model,
+    contacts: &[Contact],
+    x0: &DVector<f64>,
+) -> Option<DVector<f64>> {
+    let nv = model.nv();
+    let (q, qd) = (x0.rows(0, nv).into_owned(), x0.rows(nv, nv).into_owned());
+    qd.iter()
+        .all(|&v| v == 0.0)
+        .then(|| wrench_split(model, contacts, &q, &qd, false).f)
+}
+
 /// The initial torques of the paper's whole-body controller, eq. 38:
 /// `u = (M^-1 N_c^T S^T (S N_c M^-1 S^T)^+)^T g(q)` with
 /// `N_c = I - M^-1 J_c^T (J_c M^-1 J_c^T)^+ J_c` (at rest, `b(0, q) = g(q)`).

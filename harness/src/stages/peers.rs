@@ -54,7 +54,7 @@ use crate::records::StageStatus;
 use algorithms::nlp::NlpProblem;
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::trajopt::{
-    initial_guess, solve_segment, verify, wrench_split, EndCondition, MultiResult, OutputMap,
+    holding_wrench, initial_guess, solve_segment, verify, EndCondition, MultiResult, OutputMap,
     SegmentProblem, SegmentResult, Verification, VerifyTolerances,
 };
 use algorithms::waypoints::Obstacle;
@@ -251,15 +251,8 @@ fn problem_json(
                 &p.target,
                 &p.settings,
             );
-            // The wrench before the plan, which `q_wrench_rate` joins the first one to: the
-            // start's holding wrench when it starts at rest (algorithms::trajopt).
-            let nv = model.nv();
-            let (q0, qd0) = (
-                p.start.rows(0, nv).into_owned(),
-                p.start.rows(nv, nv).into_owned(),
-            );
-            let previous = (qd0.iter().all(|&v| v == 0.0))
-                .then(|| vector(&wrench_split(model, &ctx.contacts, &q0, &qd0, false).f));
+            // The wrench before the plan, which `q_wrench_rate` joins the first one to.
+            let previous = holding_wrench(model, &ctx.contacts, &p.start).map(|f| vector(&f));
             Ok(json!({
                 "plan": p.plan,
                 "x0": vector(&p.start),
