@@ -163,10 +163,10 @@ provenance:
     note: "Algorithm 2 hands each segment's final state, velocity included, to the next: no stop before the goal. Kept viable by receding-horizon windows (each intermediate segment is the first half of a 2-segment window that ends at the next waypoint at rest; algorithms::trajopt, chosen here). Only the plan's last segment ends at rest"
   stages.nlp.trajopt.q_wrench_rate:
     source: chosen
-    note: "Not the paper's: (F_{k+1} - F_k)^2 weighted 1e-2 per knot, also from the start's holding wrench into the first segment and across segment joins; with 1e-3 the single plan still jumps by 120 N at t = 0 and lifts its heel 1.06 mm in the MuJoCo replay (issue 21 study, docs/results)"
+    note: "Not the paper's: (F_{k+1} - F_k)^2 weighted 1e-2 per knot, also from the start's holding wrench into the first segment and across segment joins; with 1e-3 the single plan still jumps by 120 N at t = 0 and lifts its heel 1.06 mm in the MuJoCo replay (the margin study, docs/src/results/executable_plans.md)"
   stages.nlp.trajopt.margins:
     source: chosen
-    note: "Not the paper's (its optimum rides the sole edge, the friction limit and the joint limits, and falls in MuJoCo): CoP 3 cm inside the 10 cm half-sole, friction 0.7 mu, 20 N spread over toe and heel, joints 0.02 rad inside their limits, torques at most 85 % of the effort limit; the smallest margins of the issue 21 study with which both plans meet the replay goals under the QP tracker, nominal and at +-10 % mass and friction (docs/results)"
+    note: "Not the paper's (its optimum rides the sole edge, the friction limit and the joint limits, and falls in MuJoCo): CoP 3 cm inside the 10 cm half-sole, friction 0.7 mu, 20 N spread over toe and heel, joints 0.02 rad inside their limits, torques at most 85 % of the effort limit; the smallest margins of the issue 21 study with which both plans meet the replay goals under the QP tracker, nominal and at +-10 % mass and friction (docs/src/results/executable_plans.md)"
   stages.nlp.trajopt.dt:
     source: paper
     note: "Fig. 6: discretisation step 0.01 s"
