@@ -75,6 +75,9 @@ echo "== regression check against results/baselines"
 echo "== benchmark history and the HTML report in headless Chromium (issue 16)"
 bash scripts/browser/test_report.sh "$ctbench" "$python" "$out" "$out/history"
 
+echo "== the book (docs/): mdbook build and its internal links"
+bash scripts/test_book.sh
+
 echo "== IPOPT backend (feature ipopt)"
 bash scripts/install_ipopt.sh
 cargo test -p algorithms --release --features ipopt --test nlp_hock_schittkowski --test trajopt_ipopt
