@@ -146,10 +146,14 @@ def check_markdown(path):
 def run(book, markdown_files):
     broken, checked, external = check_book(book) if book else ([], 0, 0)
     print(f"{book}: {checked} internal links checked, {external} external not checked")
+    md_checked = md_external = 0
     for path in markdown_files:
         b, c, e = check_markdown(path)
         broken += b
-        print(f"{path}: {c} internal links checked, {e} external not checked")
+        md_checked, md_external = md_checked + c, md_external + e
+    if markdown_files:
+        print(f"{len(markdown_files)} Markdown files ({markdown_files[0]}, ...): "
+              f"{md_checked} internal links checked, {md_external} external not checked")
     for line in broken:
         print(f"BROKEN {line}")
     return broken

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The book (docs/, mdBook): installs mdbook when it is missing, builds the book into docs/book/
-# (ignored by git) and checks every internal link and anchor of the built book and of
-# README.md (scripts/check_book_links.py, which first checks that it catches broken links).
+# (ignored by git) and checks every internal link and anchor of the built book, of README.md
+# and of the chapters' Markdown (scripts/check_book_links.py, which first checks that it
+# catches broken links).
 # Run by scripts/test.sh; `bash scripts/test_book.sh` alone takes seconds once mdbook is there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,4 +31,6 @@ start=$SECONDS
 echo "book built in $((SECONDS - start)) s: docs/book/index.html"
 
 python3 scripts/check_book_links.py --self-test
-python3 scripts/check_book_links.py docs/book README.md
+# The built book (mdBook's anchors), and README.md and the chapters as GitHub renders them.
+mapfile -t chapters < <(find docs/src -name '*.md' | sort)
+python3 scripts/check_book_links.py docs/book README.md "${chapters[@]}"
