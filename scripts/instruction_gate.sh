@@ -51,15 +51,16 @@ gate=scripts/instruction_gate.py
 out=target/instructions
 baseline=results/baselines/instructions.json
 mkdir -p "$out"
-# --output-format=json: one summary per benchmark and line on stdout.
-bench() { # package, output file, gungraun arguments...
-  local package="$1" file="$2"
-  shift 2
-  cargo bench --quiet -p "$package" --bench instructions -- --output-format=json "$@" >"$file"
+# --output-format=json: one summary per benchmark and line on stdout. --workspace runs both
+# crates' `instructions` benches with the features of the test command's build, whose artifacts
+# it reuses (`-p robots` resolved other features of num-traits, libc, ... and rebuilt the graph).
+bench() { # output file, gungraun arguments...
+  local file="$1"
+  shift
+  cargo bench --quiet --workspace --bench instructions -- --output-format=json "$@" >"$file"
 }
-bench robots "$out/robots.jsonl"
-bench algorithms "$out/algorithms.jsonl"
-python3 "$gate" collect "$out/robots.jsonl" "$out/algorithms.jsonl" --out "$out/current.json"
+bench "$out/kernels.jsonl"
+python3 "$gate" collect "$out/kernels.jsonl" --out "$out/current.json"
 python3 "$gate" compare --baseline "$baseline" --current "$out/current.json" \
   --threshold "$threshold" "${update[@]}"
 
@@ -69,7 +70,7 @@ if [[ $self_test == 1 ]]; then
   kernel=rnea/valkyrie
   iterations="$(python3 "$gate" inject-iterations --current "$out/current.json" --kernel "$kernel" --percent 5)"
   echo "== injection test: $kernel slowed by 5 % ($iterations black_box iterations)"
-  CTBENCH_GATE_INJECT="$iterations" bench robots "$out/injected.jsonl" '*::rnea::valkyrie'
+  CTBENCH_GATE_INJECT="$iterations" bench "$out/injected.jsonl" '*::rnea::valkyrie'
   python3 "$gate" check-injection --current "$out/current.json" --injected "$out/injected.jsonl" \
     --kernel "$kernel" --threshold "$threshold"
 fi

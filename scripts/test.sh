@@ -10,27 +10,52 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-echo "== cargo test (release)"
+# `block NAME` starts a timed block: each block's wall time is printed when the next one starts,
+# and all of them again at the end (or at the failure).
+block_names=()
+block_seconds=()
+block_start=$SECONDS
+block() {
+  if ((${#block_names[@]})); then
+    block_seconds+=($((SECONDS - block_start)))
+    printf '   (%d s)\n' "${block_seconds[-1]}"
+  fi
+  block_names+=("$1")
+  block_start=$SECONDS
+  echo "== $1"
+}
+block_summary() { # exit status
+  local status=$1
+  block_seconds+=($((SECONDS - block_start)))
+  echo "== time per block (s)"
+  for i in "${!block_names[@]}"; do
+    printf '%6d  %s\n' "${block_seconds[$i]}" "${block_names[$i]}"
+  done
+  printf '%6d  total (exit %d)\n' "$SECONDS" "$status"
+}
+trap 'block_summary $?' EXIT
+
+block "cargo test (release)"
 cargo test --workspace --release
 # The checks below drive the release binary; cargo test alone may not build it.
 cargo build --release -p harness --bin ctbench
 ctbench=target/release/ctbench
 
-echo "== python venv"
+block "python venv"
 python="$(bash scripts/setup_venv.sh | tail -n1)"
 site="$("$python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
 export EXAMPLE_ROBOT_DATA_DIR="$site/cmeel.prefix/share/example-robot-data"
 
-echo "== cross-check of the dynamics against Pinocchio and MuJoCo"
+block "cross-check of the dynamics against Pinocchio and MuJoCo"
 "$python" scripts/cross_check_dynamics.py --ctbench "$ctbench"
 
-echo "== MuJoCo replay with contact (ctbench verify)"
+block "MuJoCo replay with contact (ctbench verify)"
 "$python" scripts/test_replay.py --ctbench "$ctbench"
 
-echo "== CI suite: outputs read back with pyarrow and mcap"
+block "CI suite: outputs read back with pyarrow and mcap"
 out="$(mktemp -d)"
 cluster="$(mktemp -d)"
-trap 'rm -rf "$out" "$cluster"' EXIT
+trap 'status=$?; rm -rf "$out" "$cluster"; block_summary $status' EXIT
 for f in experiments/ci/*.yaml; do
   # --allow-failures: draco_fig6 ends one configuration as memory_budget by design.
   "$ctbench" run "$f" --out "$out" --no-progress --allow-failures >/dev/null
@@ -59,25 +84,28 @@ done
 "$python" scripts/plot_fig5a.py "$out"/valkyrie_reach_ci/runs/*/ --output "$out/fig5a_valkyrie.png"
 "$python" scripts/plot_segment.py "$out"/draco_segment_ci/runs/*/ --output "$out/fig5cd.png"
 
-echo "== instruction-count gate (results/baselines/instructions.json)"
+block "instruction-count gate (results/baselines/instructions.json)"
 # Instruction counts under callgrind do not depend on the load: a kernel whose count grows by
 # more than 2 % fails. --self-test then slows one kernel by 5 % and checks that it alone is
 # flagged. (A baseline from another toolchain or machine is reported, not failed.)
 python3 scripts/test_instruction_gate.py
 bash scripts/instruction_gate.sh --self-test
 
-echo "== regression check against results/baselines"
+block "regression check against results/baselines"
 # Counters must match exactly; timings are calibrated ratios, with a generous threshold on a
 # shared machine. Every figure, with the gate's instruction counts, goes into a history.
 "$ctbench" bench --time-threshold 3 --record "$out/history" \
   --instructions target/instructions/current.json
 
-echo "== benchmark history and the HTML report in headless Chromium (issue 16)"
+block "benchmark history and the HTML report in headless Chromium"
 bash scripts/browser/test_report.sh "$ctbench" "$python" "$out" "$out/history"
 
-echo "== the book (docs/): mdbook build and its internal links"
+block "the book (docs/): mdbook build and its internal links"
 bash scripts/test_book.sh
 
-echo "== IPOPT backend (feature ipopt)"
+block "IPOPT backend (feature ipopt)"
 bash scripts/install_ipopt.sh
-cargo test -p algorithms --release --features ipopt --test nlp_hock_schittkowski --test trajopt_ipopt
+# --workspace: features resolved as in the test build above, so only `algorithms` recompiles
+# (with `-p algorithms`, typenum, crossbeam, either, ... and all that depends on them did).
+cargo test --workspace --release --features algorithms/ipopt \
+  --test nlp_hock_schittkowski --test trajopt_ipopt

@@ -48,10 +48,8 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+use crate::table::{read_parquet, write_parquet, Column, ColumnType, Table, Values};
 use anyhow::{bail, Context, Result};
-use polars::prelude::{BooleanChunked, Column, DataFrame, DataType, NewChunkedArray};
-
-use crate::records::{read_parquet, write_columns};
 
 /// The history's file in its directory.
 pub const FILE: &str = "history.parquet";
@@ -211,12 +209,12 @@ pub fn machine_description(cpu_model: &str, cores: u64, memory_bytes: u64, os: &
 }
 
 /// The rows of one recording as a table.
-fn frame(revision: &Revision, entries: &[Entry]) -> Result<DataFrame> {
+fn frame(revision: &Revision, entries: &[Entry]) -> Result<Table> {
     let n = entries.len();
     let text = |name: &str, f: &dyn Fn(&Entry) -> String| {
-        Column::new(name.into(), entries.iter().map(f).collect::<Vec<String>>())
+        Column::new(name, entries.iter().map(f).collect::<Vec<String>>())
     };
-    let same = |name: &str, v: &str| Column::new(name.into(), vec![v.to_string(); n]);
+    let same = |name: &str, v: &str| Column::new(name, vec![v.to_string(); n]);
     let columns = vec![
         text("benchmark", &|e| e.benchmark()),
         text("experiment", &|e| e.experiment.clone()),
@@ -225,85 +223,84 @@ fn frame(revision: &Revision, entries: &[Entry]) -> Result<DataFrame> {
         text("metric", &|e| e.metric.clone()),
         text("kind", &|e| e.kind.as_str().to_string()),
         Column::new(
-            "value".into(),
+            "value",
             entries.iter().map(|e| e.value).collect::<Vec<f64>>(),
         ),
         Column::new(
-            "noise".into(),
+            "noise",
             entries.iter().map(|e| e.noise).collect::<Vec<f64>>(),
         ),
         Column::new(
-            "baseline".into(),
+            "baseline",
             entries
                 .iter()
                 .map(|e| e.baseline)
                 .collect::<Vec<Option<f64>>>(),
         ),
         Column::new(
-            "threshold".into(),
+            "threshold",
             entries
                 .iter()
                 .map(|e| e.threshold)
                 .collect::<Vec<Option<f64>>>(),
         ),
         Column::new(
-            "regressed".into(),
+            "regressed",
             entries.iter().map(|e| e.regressed).collect::<Vec<bool>>(),
         ),
         same("git_rev", &revision.git_rev),
         same("commit_date", &revision.commit_date),
         same("machine", &revision.machine),
         same("cpu_model", &revision.cpu_model),
-        Column::new("cores".into(), vec![revision.cores; n]),
-        Column::new("memory_bytes".into(), vec![revision.memory_bytes; n]),
+        Column::new("cores", vec![revision.cores; n]),
+        Column::new("memory_bytes", vec![revision.memory_bytes; n]),
         same("os", &revision.os),
         same("toolchain", &revision.toolchain),
-        Column::new("recorded_unix_s".into(), vec![revision.recorded_unix_s; n]),
+        Column::new("recorded_unix_s", vec![revision.recorded_unix_s; n]),
         Column::new(
-            "valgrind".into(),
+            "valgrind",
             entries
                 .iter()
                 .map(|e| e.valgrind.clone())
                 .collect::<Vec<Option<String>>>(),
         ),
     ];
-    DataFrame::new(n, columns).context("building the history rows")
+    Table::new(columns).context("building the history rows")
 }
 
 /// Both tables over the union of their columns (in `a`'s order, then `b`'s new ones), the
 /// missing ones null; a column of two types takes float64 when both are numeric, else string.
-fn union(a: &DataFrame, b: &DataFrame) -> Result<DataFrame> {
-    let mut schema: Vec<(String, DataType)> = Vec::new();
+fn union(a: &Table, b: &Table) -> Result<Table> {
+    let mut schema: Vec<(&str, ColumnType)> = Vec::new();
     for c in a.columns().iter().chain(b.columns()) {
-        match schema.iter_mut().find(|(n, _)| n == c.name().as_str()) {
-            None => schema.push((c.name().to_string(), c.dtype().clone())),
-            Some((_, t)) if t == c.dtype() || c.dtype() == &DataType::Null => {}
-            Some((_, t)) if t == &DataType::Null => *t = c.dtype().clone(),
+        let kind = c.values.kind();
+        match schema.iter_mut().find(|(n, _)| *n == c.name) {
+            None => schema.push((&c.name, kind)),
+            Some((_, t)) if *t == kind => {}
             // Two numeric types (an older file's integers, say): float64 holds both.
-            Some((_, t)) if t.is_primitive_numeric() && c.dtype().is_primitive_numeric() => {
-                *t = DataType::Float64
+            Some((_, t)) if *t != ColumnType::Str && kind != ColumnType::Str => {
+                *t = ColumnType::F64
             }
-            Some((_, t)) => *t = DataType::String,
+            Some((_, t)) => *t = ColumnType::Str,
         }
     }
-    let aligned = |df: &DataFrame| -> Result<DataFrame> {
-        let columns = schema
-            .iter()
-            .map(|(name, dtype)| match df.column(name) {
-                Ok(c) if c.dtype() == dtype => Ok(c.clone()),
-                Ok(c) => c
-                    .cast(dtype)
-                    .with_context(|| format!("history column {name}: {} to {dtype}", c.dtype())),
-                Err(_) => Ok(Column::full_null(name.as_str().into(), df.height(), dtype)),
-            })
-            .collect::<Result<Vec<_>>>()?;
-        DataFrame::new(df.height(), columns).context("aligning the history's columns")
+    let aligned = |t: &Table, name: &str, kind: ColumnType| -> Result<Values> {
+        match t.column(name) {
+            Some(v) => v
+                .cast(kind)
+                .with_context(|| format!("history column {name}")),
+            None => Ok(Values::nulls(kind, t.height())),
+        }
     };
-    let mut merged = aligned(a)?;
-    merged
-        .vstack_mut(&aligned(b)?)
-        .context("appending to the history")?;
-    Ok(merged)
+    let columns = schema
+        .iter()
+        .map(|&(name, kind)| {
+            let mut values = aligned(a, name, kind)?;
+            values.append(&aligned(b, name, kind)?)?;
+            Ok(Column::new(name, values))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Table::new(columns).context("appending to the history")
 }
 
 /// What an append did.
@@ -323,29 +320,30 @@ pub fn append(dir: &Path, revision: &Revision, entries: &[Entry]) -> Result<Appe
     let new = frame(revision, entries)?;
     let (merged, replaced) = if path.exists() {
         let old = read_parquet(&path)?;
-        let revs = old.column("git_rev").and_then(|c| c.str().cloned());
-        let machines = old.column("machine").and_then(|c| c.str().cloned());
-        let (Ok(revs), Ok(machines)) = (revs, machines) else {
+        let (Some(Values::Str(revs)), Some(Values::Str(machines))) =
+            (old.column("git_rev"), old.column("machine"))
+        else {
             bail!(
                 "{}: not a benchmark history (no git_rev or machine column)",
                 path.display()
             );
         };
-        let keep: BooleanChunked = BooleanChunked::from_iter_values(
-            "keep".into(),
-            (0..old.height()).map(|i| {
-                revs.get(i) != Some(revision.git_rev.as_str())
-                    || machines.get(i) != Some(revision.machine.as_str())
-            }),
-        );
-        let kept = old.filter(&keep).context("filtering the history")?;
+        let keep: Vec<bool> = revs
+            .iter()
+            .zip(machines)
+            .map(|(rev, machine)| {
+                rev.as_deref() != Some(revision.git_rev.as_str())
+                    || machine.as_deref() != Some(revision.machine.as_str())
+            })
+            .collect();
+        let kept = old.filter(&keep);
         let replaced = old.height() - kept.height();
         (union(&kept, &new)?, replaced)
     } else {
         (new, 0)
     };
     let total = merged.height();
-    write_columns(merged.into_columns(), &path)?;
+    write_parquet(&merged, &path)?;
     Ok(Appended {
         path,
         rows: entries.len(),
@@ -383,27 +381,23 @@ pub fn read(dir: &Path) -> Result<Vec<Row>> {
             path.display()
         );
     }
-    let df = read_parquet(&path)?;
-    let strings = |name: &str, required: bool| -> Result<Vec<Option<String>>> {
-        match df.column(name) {
-            Ok(c) => {
-                let c = c.cast(&DataType::String)?;
-                let c = c.str()?;
-                Ok((0..c.len()).map(|i| c.get(i).map(str::to_string)).collect())
-            }
-            Err(_) if !required => Ok(vec![None; df.height()]),
-            Err(_) => bail!("{}: no column {name}", path.display()),
+    let table = read_parquet(&path)?;
+    let n = table.height();
+    let column = |name: &str, required: bool| -> Result<Option<&Values>> {
+        match table.column(name) {
+            None if required => bail!("{}: no column {name}", path.display()),
+            column => Ok(column),
         }
     };
+    let strings = |name: &str, required: bool| -> Result<Vec<Option<String>>> {
+        Ok(column(name, required)?.map_or(vec![None; n], Values::to_strings))
+    };
     let floats = |name: &str, required: bool| -> Result<Vec<Option<f64>>> {
-        match df.column(name) {
-            Ok(c) => {
-                let c = c.cast(&DataType::Float64)?;
-                let c = c.f64()?;
-                Ok((0..c.len()).map(|i| c.get(i)).collect())
-            }
-            Err(_) if !required => Ok(vec![None; df.height()]),
-            Err(_) => bail!("{}: no column {name}", path.display()),
+        match column(name, required)? {
+            None => Ok(vec![None; n]),
+            Some(v) => v
+                .to_f64()
+                .with_context(|| format!("{}: column {name} is not numeric", path.display())),
         }
     };
     let benchmark = strings("benchmark", true)?;
@@ -412,20 +406,20 @@ pub fn read(dir: &Path) -> Result<Vec<Row>> {
     let noise = floats("noise", false)?;
     let baseline = floats("baseline", false)?;
     let threshold = floats("threshold", false)?;
-    let regressed: Vec<Option<bool>> = match df.column("regressed") {
-        Ok(c) => {
-            let c = c.cast(&DataType::Boolean)?;
-            let c = c.bool()?;
-            (0..c.len()).map(|i| c.get(i)).collect()
-        }
-        Err(_) => vec![None; df.height()],
+    let regressed: Vec<Option<bool>> = match column("regressed", false)? {
+        Some(Values::Bool(v)) => v.clone(),
+        Some(v) => v
+            .to_f64()
+            .map(|v| v.iter().map(|x| x.map(|x| x != 0.0)).collect())
+            .with_context(|| format!("{}: column regressed is not boolean", path.display()))?,
+        None => vec![None; n],
     };
     let git_rev = strings("git_rev", true)?;
     let commit_date = strings("commit_date", false)?;
     let machine = strings("machine", false)?;
     let toolchain = strings("toolchain", false)?;
     let text = |v: &Option<String>| v.clone().unwrap_or_default();
-    Ok((0..df.height())
+    Ok((0..n)
         .filter_map(|i| {
             Some(Row {
                 benchmark: benchmark[i].clone()?,

@@ -21,5 +21,6 @@ pub mod report;
 pub mod robot_view;
 pub mod runner;
 pub mod stages;
+pub mod table;
 pub mod table1;
 pub mod validate;

@@ -2,8 +2,8 @@
 //!
 //! # The Parquet schema (`stages.parquet`), one row per (run, stage)
 //!
-//! Strings are Parquet UTF-8 columns, which polars tags as Arrow `string_view` (pyarrow >= 16
-//! reads them as such; pandas as `str`).
+//! Every column is nullable; strings are Parquet UTF-8 columns (pyarrow `string`, pandas `str`);
+//! the mapping of types is [`crate::table`]'s.
 //!
 //! | column | type | meaning |
 //! |---|---|---|
@@ -24,11 +24,11 @@
 //! | `metric.<name>` | float64 (null) | timing-like measurements of the stage (ns per call, ...) |
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::fs::File;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use polars::prelude::{Column, DataFrame, ParquetReader, ParquetWriter, SerReader};
+
+use crate::table::{Column, Table};
 use serde::{Deserialize, Serialize};
 
 /// How a stage ended.
@@ -123,46 +123,46 @@ pub fn write_parquet(records: &[RunRecord], path: &Path) -> Result<()> {
         rows.iter().map(|(r, _, s)| f(r, s)).collect()
     };
     let mut columns: Vec<Column> = vec![
-        Column::new("experiment".into(), text(&|r, _| r.experiment.clone())),
-        Column::new("config_id".into(), text(&|r, _| r.config_id.clone())),
-        Column::new("run_id".into(), text(&|r, _| r.run_id.clone())),
+        Column::new("experiment", text(&|r, _| r.experiment.clone())),
+        Column::new("config_id", text(&|r, _| r.config_id.clone())),
+        Column::new("run_id", text(&|r, _| r.run_id.clone())),
         Column::new(
-            "seed".into(),
+            "seed",
             rows.iter().map(|(r, _, _)| r.seed).collect::<Vec<u64>>(),
         ),
-        Column::new("stage".into(), text(&|_, s| s.stage.clone())),
+        Column::new("stage", text(&|_, s| s.stage.clone())),
         Column::new(
-            "stage_index".into(),
+            "stage_index",
             rows.iter().map(|(_, i, _)| *i as u32).collect::<Vec<u32>>(),
         ),
-        Column::new("status".into(), text(&|_, s| s.status.as_str().to_string())),
+        Column::new("status", text(&|_, s| s.status.as_str().to_string())),
         Column::new(
-            "message".into(),
+            "message",
             rows.iter()
                 .map(|(_, _, s)| s.message.clone())
                 .collect::<Vec<Option<String>>>(),
         ),
         Column::new(
-            "wall_s".into(),
+            "wall_s",
             rows.iter().map(|(_, _, s)| s.wall_s).collect::<Vec<f64>>(),
         ),
         Column::new(
-            "cpu_s".into(),
+            "cpu_s",
             rows.iter().map(|(_, _, s)| s.cpu_s).collect::<Vec<f64>>(),
         ),
         Column::new(
-            "peak_heap_bytes".into(),
+            "peak_heap_bytes",
             rows.iter()
                 .map(|(_, _, s)| s.peak_heap_bytes)
                 .collect::<Vec<Option<u64>>>(),
         ),
         Column::new(
-            "rss_hwm_bytes".into(),
+            "rss_hwm_bytes",
             rows.iter()
                 .map(|(_, _, s)| s.rss_hwm_bytes)
                 .collect::<Vec<Option<u64>>>(),
         ),
-        Column::new("git_rev".into(), text(&|r, _| r.git_rev.clone())),
+        Column::new("git_rev", text(&|r, _| r.git_rev.clone())),
     ];
     let params: BTreeSet<&String> = records.iter().flat_map(|r| r.params.keys()).collect();
     for p in params {
@@ -170,7 +170,7 @@ pub fn write_parquet(records: &[RunRecord], path: &Path) -> Result<()> {
             .iter()
             .map(|(r, _, _)| r.params.get(p).cloned())
             .collect();
-        columns.push(Column::new(format!("param.{p}").into(), values));
+        columns.push(Column::new(format!("param.{p}"), values));
     }
     let counters: BTreeSet<&String> = rows
         .iter()
@@ -181,7 +181,7 @@ pub fn write_parquet(records: &[RunRecord], path: &Path) -> Result<()> {
             .iter()
             .map(|(_, _, s)| s.counters.get(c).copied())
             .collect();
-        columns.push(Column::new(format!("counter.{c}").into(), values));
+        columns.push(Column::new(format!("counter.{c}"), values));
     }
     let metrics: BTreeSet<&String> = rows.iter().flat_map(|(_, _, s)| s.metrics.keys()).collect();
     for m in metrics {
@@ -189,29 +189,13 @@ pub fn write_parquet(records: &[RunRecord], path: &Path) -> Result<()> {
             .iter()
             .map(|(_, _, s)| s.metrics.get(m).copied())
             .collect();
-        columns.push(Column::new(format!("metric.{m}").into(), values));
+        columns.push(Column::new(format!("metric.{m}"), values));
     }
     write_columns(columns, path)
 }
 
-/// Writes equal-length columns to a Parquet file, through a temporary file and a rename so
-/// that a reader never sees half a file.
+/// Writes equal-length columns to a Parquet file (atomically: [`crate::table::write_parquet`]).
 pub fn write_columns(columns: Vec<Column>, path: &Path) -> Result<()> {
-    let height = columns.first().map_or(0, |c| c.len());
-    let mut frame = DataFrame::new(height, columns).context("building the table")?;
-    let tmp = path.with_extension("parquet.tmp");
-    let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    ParquetWriter::new(file)
-        .finish(&mut frame)
-        .with_context(|| format!("writing Parquet to {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
-}
-
-/// Reads a Parquet file written by [`write_parquet`] (for tests and tools).
-pub fn read_parquet(path: &Path) -> Result<DataFrame> {
-    let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    ParquetReader::new(file)
-        .finish()
-        .with_context(|| format!("reading {}", path.display()))
+    let table = Table::new(columns).with_context(|| format!("building {}", path.display()))?;
+    crate::table::write_parquet(&table, path)
 }

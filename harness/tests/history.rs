@@ -7,8 +7,8 @@ use std::process::Command;
 
 use harness::history::{self, Entry, Kind, Revision};
 use harness::html::{escape, markdown_to_html, render, HtmlOptions};
-use harness::records::{read_parquet, write_columns, RunRecord, StageRecord, StageStatus};
-use polars::prelude::{Column, DataType};
+use harness::records::{write_columns, RunRecord, StageRecord, StageStatus};
+use harness::table::{read_parquet, Column, Values};
 
 fn revision(rev: &str, date: &str, machine: &str) -> Revision {
     Revision {
@@ -109,10 +109,7 @@ fn schema_evolution_older_and_newer_files_append_cleanly() {
     // version does not know (as a newer version would have added).
     let n = 3;
     let col = |name: &str, v: Vec<&str>| {
-        Column::new(
-            name.into(),
-            v.into_iter().map(String::from).collect::<Vec<_>>(),
-        )
+        Column::new(name, v.into_iter().map(String::from).collect::<Vec<_>>())
     };
     write_columns(
         vec![
@@ -121,7 +118,7 @@ fn schema_evolution_older_and_newer_files_append_cleanly() {
                 vec!["old/r/s/cpu_s", "old/r/s/cpu_s", "old/r/s/count"],
             ),
             col("kind", vec!["normalized_cpu", "normalized_cpu", "counter"]),
-            Column::new("value".into(), vec![1i64, 2, 5]),
+            Column::new("value", vec![1i64, 2, 5]),
             col("git_rev", vec!["o1", "o2", "o2"]),
             col(
                 "commit_date",
@@ -150,16 +147,20 @@ fn schema_evolution_older_and_newer_files_append_cleanly() {
     let df = read_parquet(&path).unwrap();
     assert_eq!(df.height(), 6);
     // No column lost: the unknown one kept (null in the new rows), the new ones null in the old.
-    let future = df.column("future_column").unwrap().str().unwrap().clone();
-    assert_eq!(future.get(0), Some("x"));
-    assert_eq!(future.get(5), None);
-    let valgrind = df.column("valgrind").unwrap();
-    assert_eq!(valgrind.null_count(), 6);
-    let threshold = df.column("threshold").unwrap().f64().unwrap().clone();
-    assert_eq!(threshold.get(0), None);
-    assert_eq!(threshold.get(3), Some(1.5));
+    let Some(Values::Str(future)) = df.column("future_column") else {
+        panic!("no string column future_column")
+    };
+    assert_eq!(future[0].as_deref(), Some("x"));
+    assert_eq!(future[5], None);
+    let valgrind = df.column("valgrind").unwrap().to_strings();
+    assert!(valgrind.iter().all(Option::is_none));
+    let Some(Values::F64(threshold)) = df.column("threshold") else {
+        panic!("no float column threshold")
+    };
+    assert_eq!(threshold[0], None);
+    assert_eq!(threshold[3], Some(1.5));
     // The old integer values and the new floats: float64 holds both.
-    assert_eq!(df.column("value").unwrap().dtype(), &DataType::Float64);
+    assert!(matches!(df.column("value"), Some(Values::F64(_))));
     let rows = history::read(dir.path()).unwrap();
     assert_eq!(rows.len(), 6);
     assert!(rows.iter().any(
@@ -544,13 +545,13 @@ seeds: [0]
     let mut columns: Vec<Column> = df
         .columns()
         .iter()
-        .filter(|c| c.name().as_str() != "git_rev" && c.name().as_str() != "commit_date")
+        .filter(|c| c.name != "git_rev" && c.name != "commit_date")
         .cloned()
         .collect();
-    columns.push(Column::new("git_rev".into(), vec!["feedc0ffee00"; n]));
+    columns.push(Column::new("git_rev", vec!["feedc0ffee00".to_string(); n]));
     columns.push(Column::new(
-        "commit_date".into(),
-        vec!["2000-01-01T00:00:00+00:00"; n],
+        "commit_date",
+        vec!["2000-01-01T00:00:00+00:00".to_string(); n],
     ));
     write_columns(columns, &path).unwrap();
     let o = ctbench()

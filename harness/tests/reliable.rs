@@ -541,7 +541,7 @@ fn sigint_and_sigterm_stop_cleanly_and_resume_matches_an_uninterrupted_sweep() {
             }
         }
         // The table of the finished runs (two stages each).
-        let table = harness::records::read_parquet(&out.join("slow/stages.parquet")).unwrap();
+        let table = harness::table::read_parquet(&out.join("slow/stages.parquet")).unwrap();
         assert_eq!(table.height(), 2 * complete.len(), "{name}");
         let resumed = run(&["run", f, "--out", o, "--resume"]);
         assert_eq!(resumed.status.code(), Some(0), "{}", stderr(&resumed));

@@ -26,7 +26,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use harness::records::{read_parquet, write_parquet, RunRecord, StageRecord, StageStatus};
+use harness::records::{write_parquet, RunRecord, StageRecord, StageStatus};
+use harness::table::{read_parquet, Values};
 use serde::Deserialize;
 
 #[derive(Args, Debug)]
@@ -287,10 +288,9 @@ fn add_stage(dir: &Path, stage: StageRecord) -> Result<()> {
             continue;
         }
         let frame = read_parquet(&table)?;
-        let ids = frame
-            .column("run_id")
-            .and_then(|c| c.str().cloned())
-            .with_context(|| format!("{}: no run_id column", table.display()))?;
+        let Some(Values::Str(ids)) = frame.column("run_id") else {
+            bail!("{}: no run_id column", table.display());
+        };
         let mut order: Vec<String> = Vec::new();
         for id in ids.iter().flatten() {
             if !order.iter().any(|o| o == id) {

@@ -43,9 +43,9 @@
 //! settings: `Trajectory::posed`), are what the `peers` stage solves again with other tools
 //! (issue 15).
 
+use crate::table::Column;
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
-use polars::prelude::Column;
 use serde::{Deserialize, Serialize};
 
 use super::srs::point3;
@@ -537,31 +537,28 @@ pub fn write_table(
     };
     let float = |name: String, f: &dyn Fn(&SegmentResult, usize) -> f64| {
         Column::new(
-            name.into(),
+            name,
             knots().map(|(_, _, k, _, s)| f(s, k)).collect::<Vec<f64>>(),
         )
     };
     let optional = |name: String, f: &dyn Fn(&SegmentResult, usize) -> Option<f64>| {
         let values: Vec<Option<f64>> = knots().map(|(_, _, k, _, s)| f(s, k)).collect();
-        Column::new(name.into(), values)
+        Column::new(name, values)
     };
     let mut columns = vec![
         Column::new(
-            "plan".into(),
+            "plan",
             knots().map(|(p, ..)| p.to_string()).collect::<Vec<_>>(),
         ),
         Column::new(
-            "segment".into(),
+            "segment",
             knots().map(|(_, i, ..)| i as u32).collect::<Vec<_>>(),
         ),
         Column::new(
-            "knot".into(),
+            "knot",
             knots().map(|(_, _, k, ..)| k as u32).collect::<Vec<_>>(),
         ),
-        Column::new(
-            "t".into(),
-            knots().map(|(_, _, _, t, _)| t).collect::<Vec<_>>(),
-        ),
+        Column::new("t", knots().map(|(_, _, _, t, _)| t).collect::<Vec<_>>()),
     ];
     for (j, name) in joint_names.iter().enumerate() {
         columns.push(float(format!("q.{name}"), &|s, k| s.q[k][j]));

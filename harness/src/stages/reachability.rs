@@ -27,9 +27,9 @@
 //!   steps), the peak of the stored memory, segments and reached segments. Metrics: seconds
 //!   in all and per step.
 
+use crate::table::Column;
 use anyhow::{Context, Result};
 use nalgebra::DVector;
-use polars::prelude::Column;
 
 use super::srs::point3;
 use super::{RunContext, Stage, StageReport};
@@ -228,15 +228,15 @@ fn write_outputs(
     }
     let n = seg_col.len();
     let mut columns = vec![
-        Column::new("mode".into(), vec![mode.to_string(); n]),
-        Column::new("segment".into(), seg_col),
-        Column::new("step".into(), step_col),
-        Column::new("t".into(), t_col),
+        Column::new("mode", vec![mode.to_string(); n]),
+        Column::new("segment", seg_col),
+        Column::new("step", step_col),
+        Column::new("t", t_col),
     ];
     for (k, col) in y_cols.into_iter().enumerate() {
-        columns.push(Column::new(format!("y.{k}").into(), col));
+        columns.push(Column::new(format!("y.{k}"), col));
     }
-    columns.push(Column::new("boundary".into(), boundary_col));
+    columns.push(Column::new("boundary", boundary_col));
     write_columns(columns, &ctx.run_dir.join("reachability.parquet"))?;
 
     let json: Vec<serde_json::Value> = segments
