@@ -5,12 +5,12 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use algorithms::nlp::{InteriorPoint, NlpProblem, NlpStatus};
+use algorithms::nlp::{InteriorPoint, NlpProblem, NlpStatus, Restart};
 use algorithms::trajopt::{
-    balanced_start, check_start, initial_guess, solve_segment, solve_single, solve_staged, verify,
-    BalanceSettings, ContactRule, EndCondition, InitialGuess, ObstacleRule, OutputMap,
-    SegmentProblem, SegmentResult, StartCheck, StartTolerances, TrajoptError, TrajoptSettings,
-    VerifyTolerances,
+    balanced_start, check_start, initial_guess, shifted_guess, solve_segment, solve_segment_from,
+    solve_single, solve_staged, verify, BalanceSettings, ContactRule, EndCondition, InitialGuess,
+    ObstacleRule, OutputMap, SegmentProblem, SegmentResult, StartCheck, StartTolerances,
+    TrajoptError, TrajoptSettings, VerifyTolerances,
 };
 use algorithms::waypoints::Obstacle;
 use nalgebra::{DMatrix, DVector};
@@ -1055,4 +1055,93 @@ fn staged_plan(
         report(&format!("{label} {i}"), s);
     }
     staged
+}
+
+// Warm starts (issue 22): from the optimum, the interior point with a small restart barrier
+// converges in fewer iterations than from the cold guess, to the same point; a shifted guess
+// has the segment's layout; a guess of the wrong length, or a restart out of range, is refused.
+
+/// The CI-like segment of the warm-start tests: 15 intervals, 2 cm up, from the balanced start.
+fn warm_segment(d: &Draco) -> (DVector<f64>, DVector<f64>, TrajoptSettings) {
+    let x0 = balanced(d);
+    let target =
+        d.output.value(&d.model, &x0.rows(0, 6).into_owned()) + DVector::from_vec(vec![0.0, 0.02]);
+    let settings = TrajoptSettings {
+        knots: 15,
+        terminal_tolerance: Some(1e-3),
+        ..TrajoptSettings::default()
+    };
+    (x0, target, settings)
+}
+
+#[test]
+fn a_warm_start_from_the_optimum_takes_fewer_iterations_than_a_cold_start() {
+    let d = draco();
+    let (x0, target, s) = warm_segment(&d);
+    let mut cold = InteriorPoint::new(s.nlp.clone()).unwrap();
+    assert_eq!(cold.restart(), Restart::default());
+    let (m, c, o) = (&d.model, &d.contacts, &d.output);
+    let r0 = solve_segment(m, c, o, &[], &x0, &target, &s, &mut cold).unwrap();
+    assert_eq!(r0.status, NlpStatus::Converged);
+    let guess = shifted_guess(&r0, 0, &s);
+    let restart = Restart {
+        barrier: 1e-6,
+        bound_push: 1e-8,
+    };
+    let mut warm = InteriorPoint::new(s.nlp.clone())
+        .unwrap()
+        .with_restart(restart)
+        .unwrap();
+    let r1 = solve_segment_from(m, c, o, &[], &x0, &target, &s, &mut warm, guess).unwrap();
+    eprintln!("cold {} iterations, warm {}", r0.iterations, r1.iterations);
+    assert_eq!(r1.status, NlpStatus::Converged);
+    assert!(
+        r1.iterations < r0.iterations,
+        "{} >= {}",
+        r1.iterations,
+        r0.iterations
+    );
+    let scale = r0.cost.abs().max(1.0);
+    assert!(
+        (r1.cost - r0.cost).abs() <= 1e-6 * scale,
+        "{} vs {}",
+        r1.cost,
+        r0.cost
+    );
+}
+
+#[test]
+fn a_shifted_guess_moves_the_knots_and_repeats_the_last() {
+    let d = draco();
+    let (x0, target, s) = warm_segment(&d);
+    let mut solver = InteriorPoint::new(s.nlp.clone()).unwrap();
+    let (m, c, o) = (&d.model, &d.contacts, &d.output);
+    let r = solve_segment(m, c, o, &[], &x0, &target, &s, &mut solver).unwrap();
+    let g = shifted_guess(&r, 2, &s);
+    let stride = 12 + 3 + 3;
+    assert_eq!(g.len(), 15 * stride + stride);
+    assert_eq!(&g[..6], r.q[2].as_slice());
+    assert_eq!(&g[stride + 6..stride + 12], r.qd[3].as_slice());
+    assert_eq!(&g[15 * stride..15 * stride + 6], r.q[15].as_slice());
+    assert_eq!(&g[14 * stride..14 * stride + 6], r.q[15].as_slice());
+    let short = TrajoptSettings { knots: 10, ..s };
+    let err = solve_segment_from(m, c, o, &[], &x0, &target, &short, &mut solver, g).unwrap_err();
+    assert!(matches!(err, TrajoptError::Nlp(_)), "{err}");
+    assert!(err.to_string().contains("warm start x"), "{err}");
+}
+
+#[test]
+fn a_restart_out_of_range_is_refused() {
+    let s = TrajoptSettings::default().nlp;
+    for barrier in [0.0, -1.0, f64::NAN, 0.5] {
+        let restart = Restart {
+            barrier,
+            bound_push: 1e-3,
+        };
+        let e = InteriorPoint::new(s.clone())
+            .unwrap()
+            .with_restart(restart)
+            .unwrap_err();
+        assert!(e.to_string().contains("restart barrier"), "{e}");
+    }
 }

@@ -92,7 +92,7 @@ pub use finite_difference::{
     Colouring, ColumnGroups, DensePattern, Derivatives, FdCounts, FdScheme,
     FiniteDifferenceSettings, FiniteDifferences, GradientSource, PatternMode,
 };
-pub use ipm::InteriorPoint;
+pub use ipm::{InteriorPoint, Restart};
 #[cfg(feature = "ipopt")]
 pub use ipopt::Ipopt;
 pub use problem::{NlpProblem, SparsityPattern, INFINITE_BOUND};

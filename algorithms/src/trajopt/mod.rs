@@ -727,8 +727,65 @@ pub fn solve_segment(
     solver: &mut dyn NlpSolver,
 ) -> Result<SegmentResult, TrajoptError> {
     solve_segment_with(
-        model, contacts, output, obstacles, x0, target, None, None, settings, solver,
+        model, contacts, output, obstacles, x0, target, None, None, None, settings, solver,
     )
+}
+
+/// [`solve_segment`] from the primal point `guess` instead of [`initial_guess`]: a warm start,
+/// usually a previous solution shifted by [`shifted_guess`]. Its knot 0 is replaced by `x0`
+/// (the start is fixed). A guess of the wrong length is an error.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_segment_from(
+    model: &Model,
+    contacts: &[Contact],
+    output: &OutputMap,
+    obstacles: &[Obstacle],
+    x0: &DVector<f64>,
+    target: &DVector<f64>,
+    settings: &TrajoptSettings,
+    solver: &mut dyn NlpSolver,
+    guess: Vec<f64>,
+) -> Result<SegmentResult, TrajoptError> {
+    solve_segment_with(
+        model,
+        contacts,
+        output,
+        obstacles,
+        x0,
+        target,
+        None,
+        None,
+        Some(guess),
+        settings,
+        solver,
+    )
+}
+
+/// The primal point of a segment of `settings.knots` intervals made of `previous` advanced by
+/// `shift` knots: knot `k` is `previous`'s knot `k + shift` (its state, torque and wrench),
+/// and the knots past `previous`'s end repeat its last knot (the receding horizon's warm
+/// start; `shift` 0 is `previous` itself). The torque and wrench of a free end's last knot
+/// (which it has not) are those of its last interval.
+pub fn shifted_guess(
+    previous: &SegmentResult,
+    shift: usize,
+    settings: &TrajoptSettings,
+) -> Vec<f64> {
+    let n = settings.knots;
+    let rest = settings.end == EndCondition::Rest;
+    let last = previous.intervals();
+    let mut x = Vec::new();
+    for k in 0..=n {
+        let src = (k + shift).min(last);
+        x.extend(previous.q[src].iter());
+        x.extend(previous.qd[src].iter());
+        if k < n || rest {
+            let w = src.min(previous.u.len().saturating_sub(1));
+            x.extend(previous.u[w].iter());
+            x.extend(previous.f[w].iter());
+        }
+    }
+    x
 }
 
 /// A receding-horizon window of a staged plan with moving hand-overs: knot `knot` must lie in
@@ -753,6 +810,7 @@ fn solve_segment_with(
     target: &DVector<f64>,
     previous_wrench: Option<&DVector<f64>>,
     window: Option<Window>,
+    guess: Option<Vec<f64>>,
     settings: &TrajoptSettings,
     solver: &mut dyn NlpSolver,
 ) -> Result<SegmentResult, TrajoptError> {
@@ -794,7 +852,24 @@ fn solve_segment_with(
             }));
         }
     }
-    let guess = initial_guess(model, contacts, output, x0, target, settings);
+    let guess = match guess {
+        None => initial_guess(model, contacts, output, x0, target, settings),
+        Some(mut g) => {
+            let stride = 2 * nv + model.nu() + nc;
+            let rest = settings.end == EndCondition::Rest;
+            let expected =
+                settings.knots * stride + 2 * nv + if rest { stride - 2 * nv } else { 0 };
+            if g.len() != expected {
+                return Err(TrajoptError::Nlp(NlpError::Dimension {
+                    what: "warm start x",
+                    expected,
+                    got: g.len(),
+                }));
+            }
+            g[..2 * nv].copy_from_slice(x0.as_slice());
+            g
+        }
+    };
     let mut problem =
         SegmentProblem::from_rows(model, contacts, output, rows, x0, target, settings, guess)
             .after_wrench(previous_wrench);
@@ -968,7 +1043,7 @@ pub fn solve_staged(
             _ => (wp, None),
         };
         let seg = solve_segment_with(
-            model, contacts, output, obstacles, &x0, target, previous, window, &s, solver,
+            model, contacts, output, obstacles, &x0, target, previous, window, None, &s, solver,
         )?;
         let ok = seg.status == NlpStatus::Converged;
         x0 = seg.final_state();

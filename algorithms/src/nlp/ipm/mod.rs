@@ -64,8 +64,8 @@ const THETA_MU: f64 = 1.5;
 const TAU_MIN: f64 = 0.99;
 const KAPPA_SIGMA: f64 = 1e10;
 const S_MAX: f64 = 100.0;
+/// IPOPT's `bound_push` and `bound_frac` (equal here).
 const BOUND_PUSH: f64 = 1e-2;
-const BOUND_FRAC: f64 = 1e-2;
 const GAMMA_THETA: f64 = 1e-5;
 const GAMMA_PHI: f64 = 1e-8;
 const DELTA_SWITCH: f64 = 1.0;
@@ -247,15 +247,16 @@ impl<'s> Ipm<'s> {
         self.u[i] - self.z[i]
     }
 
-    /// Pushes `z` strictly inside the bounds (IPOPT's `bound_push`, `bound_frac`).
-    fn push_inside(&mut self) {
+    /// Pushes `z` strictly inside the bounds (IPOPT's `bound_push` and `bound_frac`, both
+    /// `push`).
+    fn push_inside(&mut self, push: f64) {
         for i in 0..self.n {
             let (l, u) = (self.l[i], self.u[i]);
             let mut v = self.z[i];
             match (self.has_l[i], self.has_u[i]) {
                 (true, true) => {
-                    let pl = (BOUND_PUSH * l.abs().max(1.0)).min(BOUND_FRAC * (u - l));
-                    let pu = (BOUND_PUSH * u.abs().max(1.0)).min(BOUND_FRAC * (u - l));
+                    let pl = (push * l.abs().max(1.0)).min(push * (u - l));
+                    let pu = (push * u.abs().max(1.0)).min(push * (u - l));
                     let (lo, hi) = (l + pl, u - pu);
                     v = if lo <= hi {
                         v.clamp(lo, hi)
@@ -263,8 +264,8 @@ impl<'s> Ipm<'s> {
                         0.5 * (l + u)
                     };
                 }
-                (true, false) => v = v.max(l + BOUND_PUSH * l.abs().max(1.0)),
-                (false, true) => v = v.min(u - BOUND_PUSH * u.abs().max(1.0)),
+                (true, false) => v = v.max(l + push * l.abs().max(1.0)),
+                (false, true) => v = v.min(u - push * u.abs().max(1.0)),
                 (false, false) => {}
             }
             self.z[i] = v;
@@ -951,13 +952,60 @@ impl<'s> Ipm<'s> {
 #[derive(Clone, Debug)]
 pub struct InteriorPoint {
     settings: NlpSettings,
+    restart: Restart,
+}
+
+/// How the interior point starts: the initial barrier parameter `mu_0` and how far the start
+/// is pushed inside its bounds (IPOPT's `mu_init` and `bound_push`/`bound_frac`). A warm start
+/// from a previous solution gains from both small (IPOPT's `warm_start_init_point` with
+/// `mu_init` 1e-4 to 1e-6 and a small `warm_start_bound_push`): the default restarts far from
+/// the central path whatever the start point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Restart {
+    /// `mu_0` (default 0.1).
+    pub barrier: f64,
+    /// The relative push inside the bounds (default 1e-2).
+    pub bound_push: f64,
+}
+
+impl Default for Restart {
+    fn default() -> Self {
+        Self {
+            barrier: MU_INIT,
+            bound_push: BOUND_PUSH,
+        }
+    }
 }
 
 impl InteriorPoint {
     /// A solver with validated settings.
     pub fn new(settings: NlpSettings) -> Result<Self, NlpError> {
         settings.validate()?;
-        Ok(Self { settings })
+        Ok(Self {
+            settings,
+            restart: Restart::default(),
+        })
+    }
+
+    /// The same solver starting with `restart`'s barrier and bound push (both in `(0, 0.5)`).
+    pub fn with_restart(mut self, restart: Restart) -> Result<Self, NlpError> {
+        for (name, v) in [
+            ("restart barrier", restart.barrier),
+            ("restart bound_push", restart.bound_push),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v < 0.5) {
+                return Err(NlpError::InvalidSettings(format!(
+                    "{name}: must be in (0, 0.5), got {v}"
+                )));
+            }
+        }
+        self.restart = restart;
+        Ok(self)
+    }
+
+    /// How the solver starts.
+    pub fn restart(&self) -> Restart {
+        self.restart
     }
 
     /// The settings.
@@ -999,9 +1047,9 @@ impl NlpSolver for InteriorPoint {
                 wall_time: start.elapsed(),
             });
         }
-        let mut ipm = Ipm::new(&nlp, &self.settings, false, MU_INIT)?;
+        let mut ipm = Ipm::new(&nlp, &self.settings, false, self.restart.barrier)?;
         ipm.z.copy_from_slice(&z);
-        ipm.push_inside();
+        ipm.push_inside(self.restart.bound_push);
         for i in 0..ipm.n {
             ipm.zl[i] = if ipm.has_l[i] { 1.0 } else { 0.0 };
             ipm.zu[i] = if ipm.has_u[i] { 1.0 } else { 0.0 };
