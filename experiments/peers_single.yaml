@@ -60,7 +60,7 @@ provenance:
     note: "The goal: the single NLP aims at it"
   stages.nlp.trajopt.knots:
     source: derived
-    note: "360 = 30 knots per segment x the 12 segments of the main job's staged plan (README, Table 1: the single NLP of 360 knots)"
+    note: "360 = 30 knots per segment x the 12 segments of the main job's staged plan (docs/src/results/table1.md: the single NLP of 360 knots)"
   stages.nlp.trajopt.dt:
     source: paper
     note: "Fig. 6: discretisation step 0.01 s"

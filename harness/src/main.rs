@@ -16,8 +16,8 @@ mod commands;
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
-/// Exit statuses of every subcommand (README, "Exit codes").
-const EXIT_CODES: &str = "Exit codes:
+/// Exit statuses of every subcommand (the book: docs/src/commands.md), then examples.
+const AFTER_HELP: &str = "Exit codes:
   0  success: every stage of every selected run is ok
   1  the command could not complete (I/O error, output directory locked by another run, ...)
   2  invalid input or usage: an experiment file, a .pomdp or URDF file, or an argument;
@@ -25,7 +25,43 @@ const EXIT_CODES: &str = "Exit codes:
   3  some run ended with a failed stage (all records and the Parquet table are written);
      `run --allow-failures` exits 0 instead; `bench`: a regression; `verify`: a plan
      missed a replay goal (it fell, slipped or missed its output)
-  130, 143  interrupted by SIGINT, SIGTERM (finished runs are written; resume with --resume)";
+  130, 143  interrupted by SIGINT, SIGTERM (finished runs are written; resume with --resume)
+
+Every setting, output and command: the book, docs/src/ (bash scripts/test_book.sh builds it).
+
+Examples:
+  ctbench run                                     # the main job: experiments/draco.yaml, embedded
+  ctbench run experiments/ci/draco_segment.yaml --out /tmp/out
+  ctbench report /tmp/out/draco_segment_ci        # the stage table and Table 1 of those runs";
+
+// The examples at the end of each command's help (harness/tests/cli.rs checks that every
+// command has them and that the files they name exist).
+const RUN_EXAMPLES: &str = "Examples:
+  ctbench run                                     # the main job (replays its plans when the venv exists)
+  ctbench run experiments/draco_table1.yaml --seeds 0..10 --out results
+  ctbench run experiments/draco_fig6.yaml --shard 2/4 --out results/cluster --allow-failures";
+const VALIDATE_EXAMPLES: &str = "Examples:
+  ctbench validate experiments/draco.yaml
+  ctbench validate experiments/*.yaml experiments/ci/*.yaml";
+const REPORT_EXAMPLES: &str = "Examples:
+  ctbench report results/draco
+  ctbench report results/cluster --format csv > cluster.csv
+  ctbench report --format html results/draco --history results/history --output report.html";
+const BENCH_EXAMPLES: &str = "Examples:
+  ctbench bench                                   # the CI suite against results/baselines
+  ctbench bench --time-threshold 3 --record results/history --out results/ci
+  ctbench bench --update-baseline                 # accept an intended change, then commit it";
+const INSPECT_EXAMPLES: &str = "Examples:
+  ctbench inspect --robot valkyrie
+  ctbench inspect --robot draco_one_leg --q=0.352,0.348,0,-0.95,2.2,-1.25 --frame foot_sole --json
+  ctbench inspect --robot draco_one_leg --q=0.352,0.348,0,-0.95,2.2,-1.25 --contact foot_sole:planar --json";
+const VERIFY_EXAMPLES: &str = "Examples:
+  ctbench verify results/draco/runs/*/
+  ctbench verify results/draco_segment_ci/runs/*/ -- --judge tracking,qp
+  ctbench verify results/draco_segment_ci/runs/*/ -- --study     # the settings grid too";
+const POMDP_EXAMPLES: &str = "Examples:
+  ctbench pomdp solve algorithms/tests/data/pomdp/tiger.pomdp
+  ctbench pomdp solve algorithms/tests/data/pomdp/4x3.pomdp --horizon 20 --method qmdp --json";
 
 const EXIT_ERROR: u8 = 1;
 const EXIT_INVALID: u8 = 2;
@@ -36,7 +72,7 @@ const EXIT_RUN_FAILED: u8 = 3;
     name = "ctbench",
     version,
     about = "Contact-constrained trajectory optimization: experiment harness and benchmarks",
-    after_help = EXIT_CODES
+    after_help = AFTER_HELP
 )]
 struct Cli {
     #[command(subcommand)]
@@ -46,13 +82,16 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run an experiment: every configuration of its run matrix with every seed.
+    #[command(after_help = RUN_EXAMPLES)]
     Run(RunArgs),
     /// Check experiment files without running them (errors give file:line:column: field).
+    #[command(after_help = VALIDATE_EXAMPLES)]
     Validate {
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
     /// Summarise run records (Table-1 style) and print the provenance ledger.
+    #[command(after_help = REPORT_EXAMPLES)]
     Report {
         /// Output directories (of `run --out`); shards merge by listing them all.
         /// (With --format html and --history, none is needed.)
@@ -70,6 +109,7 @@ enum Command {
         repo_url: Option<String>,
     },
     /// Run the CI suite and compare with the committed baselines (non-zero exit on regression).
+    #[command(after_help = BENCH_EXAMPLES)]
     Bench {
         #[arg(long, default_value = "experiments/ci")]
         suite: PathBuf,
@@ -96,11 +136,13 @@ enum Command {
         instructions: Option<PathBuf>,
     },
     /// Print a robot model, and its dynamics at a state (machine-readable with --json).
+    #[command(after_help = INSPECT_EXAMPLES)]
     Inspect(commands::inspect::InspectArgs),
     /// Replay run directories' optimised trajectories in MuJoCo with real contact.
+    #[command(after_help = VERIFY_EXAMPLES)]
     Verify(commands::verify::VerifyArgs),
     /// POMDP tools: solve a Cassandra `.pomdp` file.
-    #[command(subcommand)]
+    #[command(subcommand, after_help = POMDP_EXAMPLES)]
     Pomdp(commands::pomdp::PomdpCommand),
 }
 

@@ -1,4 +1,4 @@
-//! `ctbench inspect`: a machine-readable window on a model (schema in the README).
+//! `ctbench inspect`: a machine-readable window on a model (the schema: docs/src/commands.md).
 //!
 //! With `--contact FRAME[:planar|rectangle]` (and `--q`) it also gives what the Python checks
 //! need of the contact dynamics (`scripts/cross_check_dynamics.py`, `scripts/replay_mujoco.py`):

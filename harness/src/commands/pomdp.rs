@@ -7,6 +7,10 @@ use clap::{Args, Subcommand};
 #[derive(Subcommand, Debug)]
 pub enum PomdpCommand {
     /// Solve a `.pomdp` file: the value at its initial belief, the first action, statistics.
+    #[command(after_help = "Examples:
+  ctbench pomdp solve algorithms/tests/data/pomdp/tiger.pomdp
+  ctbench pomdp solve algorithms/tests/data/pomdp/tiger.pomdp --horizon 10
+  ctbench pomdp solve algorithms/tests/data/pomdp/4x3.pomdp --horizon 20 --method qmdp --json")]
     Solve(SolveArgs),
 }
 
