@@ -39,7 +39,25 @@ PyYAML==6.0.3
 casadi==3.8.2
 dask==2026.11.0
 distributed==2026.11.0
-proxsuite==0.8.0"
+proxsuite==0.8.0
+maturin==1.16.0
+pytest==9.2.0"
+
+# maturin builds the ctbench Python package (python/, PyO3, issue 22) and pytest runs its tests
+# (python/tests/); the package itself is built and installed below, after the requirements.
+
+# The ctbench Python package: built by maturin in release into the workspace's target dir, so
+# that it reuses the release artifacts of robots, algorithms and harness that `cargo build
+# --release` made (scripts/test.sh builds ctbench first), and installed into the venv. Cargo
+# makes it a no-op when nothing changed; CTBENCH_SKIP_PACKAGE=1 skips it.
+install_package() {
+    [[ "${CTBENCH_SKIP_PACKAGE:-0}" == 1 ]] && return 0
+    local start=$SECONDS
+    (cd "$repo" && unset CARGO_TARGET_DIR && VIRTUAL_ENV="$venv" PATH="$venv/bin:$PATH" \
+        "$venv/bin/maturin" develop --release --quiet -m python/Cargo.toml >&2)
+    "$venv/bin/python" -c "import ctbench" >&2
+    echo "ctbench Python package built and installed in $((SECONDS - start)) s" >&2
+}
 
 # The Crocoddyl peer's venv (see above), beside the main one: $CTBENCH_CROCODDYL_VENV, default
 # <venv>-crocoddyl.
@@ -62,6 +80,7 @@ stamp="$venv/.ctbench-requirements"
 wanted="$requirements"
 if [[ -x "$venv/bin/python" && -f "$stamp" ]] && [[ "$(cat "$stamp")" == "$wanted" ]]; then
     echo "venv up to date: $venv" >&2
+    install_package
     echo "$venv/bin/python"
     exit 0
 fi
@@ -91,5 +110,6 @@ erd = os.path.join(sysconfig.get_paths()["purelib"], "cmeel.prefix", "share", "e
 assert os.path.isdir(os.path.join(erd, "robots")), f"example-robot-data not found at {erd}"
 EOF
 printf '%s' "$wanted" >"$stamp"
+install_package
 echo "venv ready: $venv" >&2
 echo "$venv/bin/python"

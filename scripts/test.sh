@@ -84,6 +84,9 @@ done
 "$python" scripts/plot_fig5a.py "$out"/valkyrie_reach_ci/runs/*/ --output "$out/fig5a_valkyrie.png"
 "$python" scripts/plot_segment.py "$out"/draco_segment_ci/runs/*/ --output "$out/fig5cd.png"
 
+block "Python package (ctbench) and MPC in MuJoCo"
+bash scripts/test_python.sh "$python" "$ctbench"
+
 block "instruction-count gate (results/baselines/instructions.json)"
 # Instruction counts under callgrind do not depend on the load: a kernel whose count grows by
 # more than 2 % fails. --self-test then slows one kernel by 5 % and checks that it alone is
