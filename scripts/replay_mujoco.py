@@ -555,8 +555,11 @@ def reference(plan: Plan, step, sub, timestep, hold):
     return k, plan.t[-1] + (step - n_int * sub) * timestep, ref
 
 
-def replay(rm: ReplayModel, plan: Plan, mode: str):
-    """Runs one plan in one mode; returns (metrics, series)."""
+def replay(rm: ReplayModel, plan: Plan, mode: str, command=None, perturb=None):
+    """Runs one plan in one mode; returns (metrics, series). `command(q, qd, ref)`, when
+    given, is the controller instead of `mode`'s (it is called once per MuJoCo step, in
+    order, after the state is reset to the plan's first knot; scripts/mpc_mujoco.py), and
+    `perturb(step, t, d)` is called before each MuJoCo step (pushes)."""
     m, d, s = rm.m, rm.d, rm.settings
     dt = float(plan.t[1] - plan.t[0]) if len(plan.t) > 1 else 0.01
     sub = max(1, int(round(dt / s.timestep)))
@@ -567,7 +570,7 @@ def replay(rm: ReplayModel, plan: Plan, mode: str):
     d.qvel[rm.dadr] = plan.qd[0]
     mujoco.mj_forward(m, d)
     y0 = rm.output()
-    command, tracker = controller(rm, mode)
+    command, tracker = controller(rm, mode) if command is None else (command, None)
     n_int = len(plan.t) - 1
     hold_steps = int(round(s.hold / s.timestep))
     hold = (last_valid(plan.u), last_valid(plan.f))
@@ -629,6 +632,8 @@ def replay(rm: ReplayModel, plan: Plan, mode: str):
             for ci in range(len(rm.spec.contacts)):
                 wrench_err = max(wrench_err, float(np.abs(wrench_sum[ci] / sub - planned[ci]).max()))
                 wrench_sum[ci][:] = 0.0
+        if perturb is not None:
+            perturb(step, t_now, d)
         mujoco.mj_step(m, d)
         steps = step + 1
         bad = any(d.warning[i].number > 0 for i in range(len(d.warning)))
