@@ -22,13 +22,18 @@ plan's target, and between solves the QP tracker tracks that solution. The re-so
 - starts at the measured `[q; qd]`, the contacts re-planned at the soles' measured poses and
   the contact velocity removed (`Segment.solve(anchor_contacts=True)`: the NLP's start must lie
   on its contact manifold);
-- has a free end with the final velocity weighted (`end: free`, `q_v` 10) and the target in
-  the final cost only (`terminal_tolerance` 1 m: a short horizon cannot reach it within 1 mm),
-  and no margins (`margins: {}`). Measured on the CI Draco segment under a 30 N push
-  (2026-12-20): with the plan's `end: rest` or its margins, the re-solves after the push are
-  infeasible (a rest within 0.15-0.3 s needs the centre of pressure beyond the sole's edge, or
-  inside its 2 cm margin) and the MPC keeps a stale solution; free-ended, every one converged
-  in 6-9 iterations;
+- has the plan's rest end (every horizon ends at rest and holdable: a viable plan to fall back
+  on), a coarser step (`dt` 0.025: 16 knots see 0.4 s ahead), the target in the final cost only
+  (`terminal_tolerance` 1 m), no margins (`margins: {}`) and at most 40 iterations
+  (`nlp.max_iterations`); `--mpc-set PATH=JSON` changes any of them. Measured on the CI Draco
+  segment under 30-70 N pushes (2026-12-20, 3 s simulated): with the plan's own `dt` 0.01 and
+  15 knots, a rest end is infeasible after the push (it cannot stop within 0.15 s with the
+  centre of pressure on the sole) and a free end (`q_v` 10) converges but falls like the
+  tracker; with the margins, the re-solves after the push are infeasible; without an iteration
+  cap the failing solves take 0.3-1.5 s; a cap of 20 leaves most re-solves unconverged near the
+  hip's joint stop, 40 converges 58 of 60;
+- clips the measured q into the model's joint limits (MuJoCo's limits are soft: a joint at its
+  stop sits beyond it, which the start check refuses);
 - with `--warm shift`, starts from the previous solution advanced by the tick (in knots) with
   the interior point's initial barrier `--barrier` and bound push `--bound-push`; `cold` starts
   from the NLP's own guess with the default barrier 0.1;
@@ -77,9 +82,9 @@ SCENARIOS = ("nominal", "push", "mass_p10", "mu_m10")
 # The horizon segment's settings beside the experiment's (module doc; --mpc-set overrides).
 MPC_OVERRIDES = {
     "stages.nlp.trajopt.terminal_tolerance": 1.0,
-    "stages.nlp.trajopt.end": "free",
-    "stages.nlp.trajopt.q_v": 10.0,
+    "stages.nlp.trajopt.dt": 0.025,
     "stages.nlp.trajopt.margins": {},
+    "stages.nlp.trajopt.nlp.max_iterations": 40,
 }
 CONTROLLERS = ("open_loop", "tracking", "qp", "mpc")
 
@@ -108,7 +113,7 @@ def spec_of(seg: ctbench.Segment):
 
 @dataclasses.dataclass
 class MpcSettings:
-    horizon: int = 15
+    horizon: int = 16
     tick: float = 0.05
     warm: str = "shift"  # shift | cold
     barrier: float = 1e-4
@@ -126,6 +131,8 @@ class Mpc:
         if abs(self.tick_steps * rm.settings.timestep - settings.tick) > 1e-9 or self.shift * dt != settings.tick:
             raise ValueError(f"--tick {settings.tick} must be a multiple of the plan's dt {dt}")
         self.tracker = QPTracker(rm, rm.settings.qp, joint_pd(rm))
+        limits = horizon_segment.robot.limits
+        self.lower, self.upper = limits["lower"], limits["upper"]
         self.step = 0
         self.current = None  # (solution, the step it applies from)
         self.ticks = []  # per tick: dict(t, solve_s, wall_s, iterations, status)
@@ -133,7 +140,9 @@ class Mpc:
 
     def resolve(self, q, qd):
         t = self.step * self.rm.settings.timestep
-        x = np.concatenate([q, qd])
+        # MuJoCo's joint limits are soft: a joint at its stop sits a little beyond it, which the
+        # NLP's start check refuses. The measured q is clipped into the model's limits.
+        x = np.concatenate([np.clip(q, self.lower, self.upper), qd])
         previous = self.current[0] if self.current is not None else None
         warm = {}
         if previous is not None and self.s.warm == "shift":
@@ -202,7 +211,7 @@ def run_scenario(args, seg, plan_sol, horizon_seg, scenario, controllers):
             mujoco.mj_resetData(rm.m, rm.d)
             rm.d.qpos[rm.qadr], rm.d.qvel[rm.dadr] = plan.q[0], plan.qd[0]
             mujoco.mj_forward(rm.m, rm.d)
-            mpc = Mpc(rm, horizon_seg, plan_sol.target, args.mpc, plan_sol.dt)
+            mpc = Mpc(rm, horizon_seg, plan_sol.target, args.mpc, horizon_seg.dt)
             command = mpc.command
         metrics, s = replay(rm, plan, "qp" if mode == "mpc" else mode, command=command, perturb=perturb)
         row = dict(scenario=scenario, controller=mode, fell=bool(metrics["fell"]),
@@ -214,7 +223,7 @@ def run_scenario(args, seg, plan_sol, horizon_seg, scenario, controllers):
                        deadline_misses=int(sum(t["wall_s"] > args.mpc.tick for t in mpc.ticks)),
                        solve_s=percentiles(times), wall_s=percentiles([t["wall_s"] for t in mpc.ticks]),
                        iterations=percentiles([t["iterations"] for t in mpc.ticks]),
-                       statuses=sorted({t["status"] for t in mpc.ticks}))
+                       statuses=[t["status"] for t in mpc.ticks])
             s["ticks"] = mpc.ticks
         rows.append(row)
         series[mode] = s
@@ -284,11 +293,11 @@ def main(argv=None):
     p.add_argument("--controllers", default=",".join(CONTROLLERS))
     p.add_argument("--duration", type=float, default=1.0, help="simulated seconds per replay")
     p.add_argument("--tick", type=float, default=0.05, help="the MPC's re-solve period (s)")
-    p.add_argument("--horizon", type=int, default=15, help="the MPC's knots per solve")
+    p.add_argument("--horizon", type=int, default=16, help="the MPC's knots per solve")
     p.add_argument("--warm", choices=("shift", "cold"), default="shift")
     p.add_argument("--barrier", type=float, default=1e-4, help="initial barrier of a warm start")
     p.add_argument("--bound-push", type=float, default=1e-6, help="bound push of a warm start")
-    p.add_argument("--push-force", type=float, default=60.0, help="N, along world x")
+    p.add_argument("--push-force", type=float, default=40.0, help="N, along world x")
     p.add_argument("--push-at", type=float, default=0.25)
     p.add_argument("--push-for", type=float, default=0.1)
     p.add_argument("--push-body", default="body")

@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-use harness::records::{read_parquet, RunRecord};
+use harness::records::RunRecord;
+use harness::table::read_parquet;
 
 fn ctbench() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ctbench"))
@@ -111,11 +112,7 @@ fn a_two_by_two_matrix_with_two_seeds_gives_eight_runs_and_their_rows() {
     let frame = read_parquet(&out.join("matrix/stages.parquet")).unwrap();
     // Two stages per run: model and dynamics_benchmark.
     assert_eq!(frame.height(), 16);
-    let names: Vec<String> = frame
-        .get_column_names()
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let names: Vec<String> = frame.columns().iter().map(|c| c.name.clone()).collect();
     for column in [
         "experiment",
         "config_id",
@@ -709,11 +706,12 @@ fn the_ci_segment_is_optimised_recorded_and_drawn() {
         "f.0",
         "y.1",
     ] {
-        assert!(table.column(column).is_ok(), "column {column}");
+        assert!(table.column(column).is_some(), "column {column}");
     }
     // The final knot has its holding torque and wrench.
     for column in ["u.kneePitch", "f.1"] {
-        assert_eq!(table.column(column).unwrap().null_count(), 0, "{column}");
+        let values = table.column(column).unwrap().to_strings();
+        assert!(values.iter().all(Option::is_some), "{column}");
     }
     let png = std::fs::read(run_dir.join("fig5cd.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
