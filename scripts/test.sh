@@ -35,6 +35,9 @@ block_summary() { # exit status
 }
 trap 'block_summary $?' EXIT
 
+block "build sharing: the test command reuses the main job's units"
+python3 scripts/check_build_sharing.py
+
 block "cargo test (release)"
 cargo test --workspace --release
 # The checks below drive the release binary; cargo test alone may not build it.
