@@ -16,7 +16,7 @@
 # says so and nothing fails. Each run writes its counts to target/instructions/current.json.
 # Installs valgrind (apt) and the gungraun-runner matching the gungraun library (cargo install,
 # into target/gungraun) when they are missing. Commit a rewritten baseline with the change that
-# explains it; see README.md, "The instruction-count gate".
+# explains it; see docs/src/regression.md, "The instruction-count gate".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
