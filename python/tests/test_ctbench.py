@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import threading
+import time
 
 import numpy as np
 import pandas as pd
@@ -202,3 +204,7 @@ def test_run_and_read_the_records(tmp_path, cli_segment):
     assert nlp["counters"] == counters
     stages = ctbench.read_stages(tmp_path, "draco_segment_ci")
     assert "nlp" in set(stages["stage"])
+    # The sweep's own SIGINT handler is gone again: Ctrl-C interrupts Python as before.
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1.0)
