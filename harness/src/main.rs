@@ -9,7 +9,7 @@ use harness::config::ConfigError;
 use harness::matrix::Selection;
 use harness::measure::CountingAllocator;
 use harness::runner::{run_sweep, RunOptions};
-use harness::validate::{check, check_path, Invalid};
+use harness::validate::{check, check_path, one_line, Invalid};
 
 mod commands;
 
@@ -374,21 +374,6 @@ fn validate(files: &[PathBuf]) -> Result<ExitCode> {
     } else {
         Err(Invalid { errors: invalid }.into())
     }
-}
-
-/// An error on one line: its causes appended, each unless the text already holds it.
-fn one_line(e: &anyhow::Error) -> String {
-    let mut text = String::new();
-    for cause in e.chain() {
-        let c = cause.to_string();
-        if !text.contains(&c) {
-            if !text.is_empty() {
-                text.push_str(": ");
-            }
-            text.push_str(&c);
-        }
-    }
-    text
 }
 
 /// Whether an error is bad input (exit 2) rather than a failure to complete (exit 1).

@@ -240,25 +240,7 @@ fn execute_run(
     write_file(&tmp.join("resolved.yaml"), &resolved)?;
     let mut recorder = Recorder::create(&tmp.join("recording.mcap"))?;
     let stages = {
-        let mut ctx = RunContext {
-            experiment: &run.experiment,
-            seed: run.seed,
-            recorder: &mut recorder,
-            run_dir: &tmp,
-            progress,
-            model: None,
-            contacts: Vec::new(),
-            q_init: nalgebra::DVector::zeros(0),
-            output: None,
-            start: None,
-            srs: None,
-            ellipsoid: None,
-            waypoints: Vec::new(),
-            pomdp_nodes: Vec::new(),
-            cell_half_size: 0.0,
-            reachability: None,
-            trajectory: None,
-        };
+        let mut ctx = RunContext::new(&run.experiment, run.seed, &mut recorder, &tmp, progress);
         let stages = run_stages(&mut ctx, exclusive);
         // Figures of whatever the stages produced, failed runs included; a figure that cannot
         // be drawn is reported and loses nothing else.

@@ -40,6 +40,22 @@ impl fmt::Display for Invalid {
 
 impl std::error::Error for Invalid {}
 
+/// An error on one line, as `ctbench` prints it: its causes appended, each unless the text
+/// already holds it.
+pub fn one_line(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
 impl From<ConfigError> for Invalid {
     fn from(e: ConfigError) -> Self {
         Invalid { errors: vec![e] }

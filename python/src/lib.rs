@@ -20,14 +20,14 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use algorithms::nlp::{InteriorPoint, NlpStatus, Restart};
 use algorithms::trajopt::{
-    shifted_guess, solve_segment, solve_segment_from, verify, EndCondition, GoalShape, Handover,
-    OutputMap, SegmentResult, TrajoptSettings, VerifyTolerances,
+    shifted_guess, solve_segment, solve_segment_from, verify, OutputMap, SegmentResult,
+    TrajoptSettings,
 };
 use anyhow::{bail, Context};
 use harness::config::Experiment;
 use harness::matrix::Selection;
 use harness::recorder::Recorder;
-use harness::stages::nlp::{Backend, Plan, GOAL_TOLERANCE};
+use harness::stages::nlp::{plan_tolerances, Backend, Plan, GOAL_TOLERANCE};
 use harness::stages::{model::ModelStage, start::StartStage, RunContext, Stage};
 use harness::validate::{check, Invalid};
 use nalgebra::{DMatrix, DVector};
@@ -52,20 +52,10 @@ create_exception!(
 /// The CLI's one-line text of an error (`ctbench`'s `main`): its causes appended, each unless
 /// the text already holds it. An experiment file's problems are one line each.
 fn message(e: &anyhow::Error) -> String {
-    if let Some(invalid) = e.downcast_ref::<Invalid>() {
-        return invalid.to_string();
+    match e.downcast_ref::<Invalid>() {
+        Some(invalid) => invalid.to_string(),
+        None => harness::validate::one_line(e),
     }
-    let mut text = String::new();
-    for cause in e.chain() {
-        let c = cause.to_string();
-        if !text.contains(&c) {
-            if !text.is_empty() {
-                text.push_str(": ");
-            }
-            text.push_str(&c);
-        }
-    }
-    text
 }
 
 fn err(e: anyhow::Error) -> PyErr {
@@ -408,25 +398,8 @@ fn model_and_start(experiment: &Experiment) -> anyhow::Result<Posed> {
     ));
     let mut recorder = Recorder::create(&scratch)?;
     let dir = std::env::temp_dir();
-    let mut ctx = RunContext {
-        experiment,
-        seed: experiment.seeds.first().copied().unwrap_or(0),
-        recorder: &mut recorder,
-        run_dir: &dir,
-        progress: false,
-        model: None,
-        contacts: Vec::new(),
-        q_init: DVector::zeros(0),
-        output: None,
-        start: None,
-        srs: None,
-        ellipsoid: None,
-        waypoints: Vec::new(),
-        pomdp_nodes: Vec::new(),
-        cell_half_size: 0.0,
-        reachability: None,
-        trajectory: None,
-    };
+    let seed = experiment.seeds.first().copied().unwrap_or(0);
+    let mut ctx = RunContext::new(experiment, seed, &mut recorder, &dir, false);
     let mut run = || -> anyhow::Result<Posed> {
         let stages: [Box<dyn Stage>; 2] = [Box::new(ModelStage), Box::new(StartStage)];
         for mut stage in stages {
@@ -783,16 +756,7 @@ impl Segment {
                 None => solve_segment(m, c, o, obs, &x0, &target, s, &mut solver)?,
                 Some(g) => solve_segment_from(m, c, o, obs, &x0, &target, s, &mut solver, g)?,
             };
-            let corner = match s.goal_shape {
-                GoalShape::Ball => 1.0,
-                GoalShape::Box => (o.axes.len() as f64).sqrt(),
-            };
-            let tolerances = VerifyTolerances {
-                goal: s.terminal_tolerance.unwrap_or(GOAL_TOLERANCE) * corner + 1e-8,
-                require_rest: s.end == EndCondition::Rest && s.handover == Handover::Rest,
-                require_final_rest: s.end == EndCondition::Rest,
-                ..VerifyTolerances::default()
-            };
+            let tolerances = plan_tolerances(s, o.axes.len());
             let verification = verify(
                 m,
                 c,

@@ -89,7 +89,36 @@ pub struct RunContext<'a> {
     pub trajectory: Option<nlp::Trajectory>,
 }
 
-impl RunContext<'_> {
+impl<'a> RunContext<'a> {
+    /// A run's context before any stage has run.
+    pub fn new(
+        experiment: &'a Experiment,
+        seed: u64,
+        recorder: &'a mut Recorder,
+        run_dir: &'a std::path::Path,
+        progress: bool,
+    ) -> RunContext<'a> {
+        RunContext {
+            experiment,
+            seed,
+            recorder,
+            run_dir,
+            progress,
+            model: None,
+            contacts: Vec::new(),
+            q_init: nalgebra::DVector::zeros(0),
+            output: None,
+            start: None,
+            srs: None,
+            ellipsoid: None,
+            waypoints: Vec::new(),
+            pomdp_nodes: Vec::new(),
+            cell_half_size: 0.0,
+            reachability: None,
+            trajectory: None,
+        }
+    }
+
     /// The start state of the planning stages (set by the `start` stage).
     pub fn start_state(&self) -> Result<&nalgebra::DVector<f64>> {
         self.start

@@ -64,6 +64,22 @@ use algorithms::waypoints;
 /// The terminal box of the plans that aim at the goal when the experiment sets none (m).
 pub const GOAL_TOLERANCE: f64 = 1e-3;
 
+/// The tolerances of the independent check (`trajopt::verify`) of a plan posed with `settings`
+/// and an output of `output_dim` axes. verify measures the goal's Euclidean distance, so a
+/// box's corners are `sqrt(n_y)` tolerances away.
+pub fn plan_tolerances(settings: &TrajoptSettings, output_dim: usize) -> VerifyTolerances {
+    let corner = match settings.goal_shape {
+        GoalShape::Ball => 1.0,
+        GoalShape::Box => (output_dim as f64).sqrt(),
+    };
+    VerifyTolerances {
+        goal: settings.terminal_tolerance.unwrap_or(GOAL_TOLERANCE) * corner + 1e-8,
+        require_rest: settings.end == EndCondition::Rest && settings.handover == Handover::Rest,
+        require_final_rest: settings.end == EndCondition::Rest,
+        ..VerifyTolerances::default()
+    }
+}
+
 /// The NLP backend.
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -423,17 +439,7 @@ impl Stage for NlpStage {
             }
         };
         // The independent check of every plan, against the final target of the plan.
-        // verify measures the goal's Euclidean distance: a box's corners are sqrt(n_y) tol away.
-        let corner = match s.goal_shape {
-            GoalShape::Ball => 1.0,
-            GoalShape::Box => (output.axes.len() as f64).sqrt(),
-        };
-        let tolerances = VerifyTolerances {
-            goal: s.terminal_tolerance.unwrap_or(GOAL_TOLERANCE) * corner + 1e-8,
-            require_rest: s.end == EndCondition::Rest && s.handover == Handover::Rest,
-            require_final_rest: s.end == EndCondition::Rest,
-            ..VerifyTolerances::default()
-        };
+        let tolerances = plan_tolerances(s, output.axes.len());
         let goal_of = targets.last().cloned();
         let checks: Vec<Verification> = runs
             .iter()
