@@ -195,6 +195,16 @@ def test_robot_queries_are_consistent():
 
 
 def test_run_and_read_the_records(tmp_path, cli_segment):
+    # Python's own SIGINT handler, whatever this process inherited: a background job of a
+    # non-interactive shell (CI) starts with SIGINT ignored, and then Python installs none.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        check_run_and_records(tmp_path, cli_segment)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def check_run_and_records(tmp_path, cli_segment):
     dirs = ctbench.run(SEGMENT, tmp_path)
     assert len(dirs) == 1 and os.path.isdir(dirs[0])
     table = ctbench.read_trajectory(dirs[0])
