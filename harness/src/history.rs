@@ -48,8 +48,9 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use crate::table::{read_parquet, write_parquet, Column, ColumnType, Table, Values};
 use anyhow::{bail, Context, Result};
+
+use crate::table::{read_parquet, write_parquet, Column, ColumnType, Table, Values};
 
 /// The history's file in its directory.
 pub const FILE: &str = "history.parquet";

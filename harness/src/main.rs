@@ -34,7 +34,7 @@ Examples:
   ctbench run experiments/ci/draco_segment.yaml --out /tmp/out
   ctbench report /tmp/out/draco_segment_ci        # the stage table and Table 1 of those runs";
 
-// The examples at the end of each command's help (harness/tests/cli.rs checks that every
+// The examples at the end of each command's help (harness/tests/help.rs checks that every
 // command has them and that the files they name exist).
 const RUN_EXAMPLES: &str = "Examples:
   ctbench run                                     # the main job (replays its plans when the venv exists)

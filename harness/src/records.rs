@@ -27,9 +27,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use anyhow::{Context, Result};
-
-use crate::table::{Column, Table};
 use serde::{Deserialize, Serialize};
+
+use crate::table::{write_columns, Column};
 
 /// How a stage ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -192,10 +192,4 @@ pub fn write_parquet(records: &[RunRecord], path: &Path) -> Result<()> {
         columns.push(Column::new(format!("metric.{m}"), values));
     }
     write_columns(columns, path)
-}
-
-/// Writes equal-length columns to a Parquet file (atomically: [`crate::table::write_parquet`]).
-pub fn write_columns(columns: Vec<Column>, path: &Path) -> Result<()> {
-    let table = Table::new(columns).with_context(|| format!("building {}", path.display()))?;
-    crate::table::write_parquet(&table, path)
 }

@@ -215,7 +215,7 @@ impl Column {
 }
 
 /// Equal-length columns with distinct names.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Table {
     columns: Vec<Column>,
     height: usize,
@@ -248,10 +248,6 @@ impl Table {
         &self.columns
     }
 
-    pub fn into_columns(self) -> Vec<Column> {
-        self.columns
-    }
-
     pub fn column(&self, name: &str) -> Option<&Values> {
         self.columns
             .iter()
@@ -274,6 +270,12 @@ impl Table {
             height: keep.iter().filter(|&&k| k).count(),
         }
     }
+}
+
+/// Writes equal-length columns to a Parquet file ([`write_parquet`]).
+pub fn write_columns(columns: Vec<Column>, path: &Path) -> Result<()> {
+    let table = Table::new(columns).with_context(|| format!("building {}", path.display()))?;
+    write_parquet(&table, path)
 }
 
 /// Writes a table to a Parquet file, through a temporary file and a rename so that a reader

@@ -7,8 +7,8 @@ use std::process::Command;
 
 use harness::history::{self, Entry, Kind, Revision};
 use harness::html::{escape, markdown_to_html, render, HtmlOptions};
-use harness::records::{write_columns, RunRecord, StageRecord, StageStatus};
-use harness::table::{read_parquet, Column, Values};
+use harness::records::{RunRecord, StageRecord, StageStatus};
+use harness::table::{read_parquet, write_columns, Column, Values};
 
 fn revision(rev: &str, date: &str, machine: &str) -> Revision {
     Revision {

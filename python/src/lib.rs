@@ -27,7 +27,7 @@ use anyhow::{bail, Context};
 use harness::config::Experiment;
 use harness::matrix::Selection;
 use harness::recorder::Recorder;
-use harness::stages::nlp::{plan_tolerances, Backend, Plan, GOAL_TOLERANCE};
+use harness::stages::nlp::{plan_tolerances, trajopt_output, Backend, Plan, GOAL_TOLERANCE};
 use harness::stages::{model::ModelStage, start::StartStage, RunContext, Stage};
 use harness::validate::{check, Invalid};
 use nalgebra::{DMatrix, DVector};
@@ -587,21 +587,12 @@ impl Segment {
             bail!("stages.nlp.backend: the Python package solves with the interior point");
         }
         let (model, contacts, output, start) = model_and_start(&experiment)?;
-        let output = match output {
-            algorithms::srs::OutputMap::FramePosition { frame, axes } => OutputMap { frame, axes },
-            algorithms::srs::OutputMap::Com { .. } => {
-                bail!("stages.nlp: the trajectory optimiser supports frame_position outputs only")
-            }
-        };
+        let output = trajopt_output(&output)?;
         let nv = model.nv();
         let y0 = output.value(&model, &start.rows(0, nv).into_owned());
         // The nlp stage's target and terminal set (harness::stages::nlp).
-        let target = match (&nlp.target, &nlp.target_offset, &experiment.goal) {
-            (Some(t), _, _) => DVector::from_column_slice(t),
-            (None, Some(d), _) => &y0 + DVector::from_column_slice(d),
-            (None, None, Some(g)) => DVector::from_column_slice(g),
-            (None, None, None) => bail!("stages.nlp: give a target, a target_offset or a goal"),
-        };
+        let goal = experiment.goal.as_deref().map(DVector::from_column_slice);
+        let target = nlp.segment_target(&y0, goal.as_ref())?;
         let mut settings = nlp.trajopt.clone();
         settings.terminal_tolerance.get_or_insert(GOAL_TOLERANCE);
         let obstacles = experiment

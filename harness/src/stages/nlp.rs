@@ -43,7 +43,6 @@
 //! settings: `Trajectory::posed`), are what the `peers` stage solves again with other tools
 //! (issue 15).
 
-use crate::table::Column;
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
@@ -51,7 +50,8 @@ use serde::{Deserialize, Serialize};
 use super::srs::point3;
 use super::{RunContext, Stage, StageReport};
 use crate::recorder::SceneBox;
-use crate::records::{write_columns, StageStatus};
+use crate::records::StageStatus;
+use crate::table::{write_columns, Column};
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::srs;
 use algorithms::trajopt::{
@@ -166,6 +166,36 @@ impl NlpStageConfig {
             }
         }
         Ok(())
+    }
+}
+
+impl NlpStageConfig {
+    /// The `segment` plan's target output: `target`, else the start's output `y0` plus
+    /// `target_offset`, else the experiment's `goal`.
+    pub fn segment_target(
+        &self,
+        y0: &DVector<f64>,
+        goal: Option<&DVector<f64>>,
+    ) -> Result<DVector<f64>> {
+        Ok(match (&self.target, &self.target_offset, goal) {
+            (Some(t), _, _) => DVector::from_column_slice(t),
+            (None, Some(d), _) => y0 + DVector::from_column_slice(d),
+            (None, None, Some(g)) => g.clone(),
+            (None, None, None) => bail!("stages.nlp: give a target, a target_offset or a goal"),
+        })
+    }
+}
+
+/// The trajectory optimiser's output map of the experiment's output (a frame position only).
+pub fn trajopt_output(output: &srs::OutputMap) -> Result<OutputMap> {
+    match output {
+        srs::OutputMap::FramePosition { frame, axes } => Ok(OutputMap {
+            frame: *frame,
+            axes: axes.clone(),
+        }),
+        srs::OutputMap::Com { .. } => {
+            bail!("stages.nlp: the trajectory optimiser supports frame_position outputs only")
+        }
     }
 }
 
@@ -314,13 +344,7 @@ impl Stage for NlpStage {
             .as_ref()
             .context("no model: the model stage did not run")?;
         let output = match &ctx.output {
-            Some(srs::OutputMap::FramePosition { frame, axes }) => OutputMap {
-                frame: *frame,
-                axes: axes.clone(),
-            },
-            Some(srs::OutputMap::Com { .. }) => {
-                bail!("stages.nlp: the trajectory optimiser supports frame_position outputs only")
-            }
+            Some(output) => trajopt_output(output)?,
             None => bail!("stages.nlp needs an `output:` section"),
         };
         let cfg = &self.settings;
@@ -380,14 +404,7 @@ impl Stage for NlpStage {
         let mut posed = Vec::new();
         let targets = match cfg.plan {
             Plan::Segment => {
-                let target = match (&cfg.target, &cfg.target_offset, &goal) {
-                    (Some(t), _, _) => DVector::from_column_slice(t),
-                    (None, Some(d), _) => &y0 + DVector::from_column_slice(d),
-                    (None, None, Some(g)) => g.clone(),
-                    (None, None, None) => {
-                        bail!("stages.nlp: give a target, a target_offset or a goal")
-                    }
-                };
+                let target = cfg.segment_target(&y0, goal.as_ref())?;
                 let r = solve_segment(c, ctc, &output, obs, &x0, &target, s, m).map(|seg| {
                     MultiResult {
                         converged: seg.status == NlpStatus::Converged,

@@ -27,13 +27,13 @@
 //!   steps), the peak of the stored memory, segments and reached segments. Metrics: seconds
 //!   in all and per step.
 
-use crate::table::Column;
 use anyhow::{Context, Result};
 use nalgebra::DVector;
 
 use super::srs::point3;
 use super::{RunContext, Stage, StageReport};
-use crate::records::{write_columns, StageStatus};
+use crate::records::StageStatus;
+use crate::table::{write_columns, Column};
 use algorithms::reachability::{
     propagate, sequential, ReachProblem, ReachStatus, ReachabilitySettings, SegmentReach,
 };
