@@ -264,42 +264,8 @@ pub struct Provenance {
     pub note: String,
 }
 
-/// Settings of each stage; a stage runs when its section is present, in pipeline order.
-#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct StagesConfig {
-    /// The static-balance check of the goal and the start (runs after `model` whenever the
-    /// experiment has contacts and a goal; this section only changes its settings).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub balance: Option<crate::stages::balance::BalanceCheckConfig>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub dynamics_benchmark: Option<DynamicsBenchmarkConfig>,
-    /// The samplewise reachable set (Section 4.1).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub srs: Option<algorithms::srs::SrsSettings>,
-    /// The output ellipsoid (Section 4.2).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ellipsoid: Option<crate::stages::ellipsoid::EllipsoidConfig>,
-    /// The waypoint POMDP (Section 5).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub pomdp: Option<algorithms::waypoints::WaypointSettings>,
-    /// Reachability (Section 6): full or boundary propagation, or epsilon-RandUP.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub reachability: Option<algorithms::reachability::ReachabilitySettings>,
-    /// Trajectory optimisation (Section 7).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub nlp: Option<crate::stages::nlp::NlpStageConfig>,
-    /// Peer baselines on the nlp stage's problems (issue 15).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub peers: Option<crate::stages::peers::PeersConfig>,
-}
-
-impl StagesConfig {
-    /// Whether a planning stage (which starts from the `start` stage's state) is configured.
-    pub fn plans(&self) -> bool {
-        self.pomdp.is_some() || self.reachability.is_some() || self.nlp.is_some()
-    }
-}
+/// The `stages:` section: one optional section per stage, written by the stage registry.
+pub use crate::stages::StagesConfig;
 
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -352,59 +318,6 @@ impl Experiment {
         match self.problems().into_iter().next() {
             Some(p) => Err(p),
             None => Ok(()),
-        }
-    }
-
-    /// The sections and stages each stage reads, checked before anything runs (the stages ask
-    /// for them again at run time, with the same words).
-    fn check_stage_inputs(&self, err: &mut impl FnMut(&str, &str)) {
-        let st = &self.stages;
-        let (srs, output, goal) = (st.srs.is_some(), self.output.is_some(), self.goal.is_some());
-        // (stage, whether it is configured, [(whether an input is there, the input)]).
-        type Inputs<'a> = (&'a str, bool, &'a [(bool, &'a str)]);
-        let needs: [Inputs; 5] = [
-            (
-                "srs",
-                srs,
-                &[
-                    (self.sampling.is_some(), "a `sampling:` section"),
-                    (output, "an `output:` section"),
-                ],
-            ),
-            (
-                "ellipsoid",
-                st.ellipsoid.is_some(),
-                &[
-                    (srs, "the srs stage"),
-                    (output, "an `output:` section"),
-                    (goal, "a `goal:`"),
-                ],
-            ),
-            (
-                "pomdp",
-                st.pomdp.is_some(),
-                &[
-                    (srs, "the srs stage"),
-                    (output, "an `output:` section"),
-                    (goal, "a `goal:`"),
-                ],
-            ),
-            (
-                "reachability",
-                st.reachability.is_some(),
-                &[(output, "an `output:` section")],
-            ),
-            ("nlp", st.nlp.is_some(), &[(output, "an `output:` section")]),
-        ];
-        for (stage, present, inputs) in needs {
-            for (have, what) in inputs {
-                if present && !have {
-                    err(
-                        &format!("stages.{stage}"),
-                        &format!("stages.{stage} needs {what}"),
-                    );
-                }
-            }
         }
     }
 
@@ -499,77 +412,8 @@ impl Experiment {
                 err("sampling", "expected variance_q > 0 and variance_qd >= 0");
             }
         }
-        if let Some(srs) = &self.stages.srs {
-            if let Err(e) = srs.validate() {
-                err(&format!("stages.srs.{}", e.field), &e.reason);
-            }
-        }
-        if let Some(e) = &self.stages.ellipsoid {
-            if !(e.probability > 0.0 && e.probability < 1.0) {
-                err(
-                    "stages.ellipsoid.probability",
-                    "expected a probability in (0, 1)",
-                );
-            }
-        }
-        if let Some(p) = &self.stages.pomdp {
-            if let Err(e) = p.validate() {
-                err("stages.pomdp", &e.to_string());
-            }
-            let holdability = self.stages.srs.as_ref().is_none_or(|s| s.holdability);
-            if p.nodes == algorithms::waypoints::NodeSamples::Holdable && !holdability {
-                err(
-                    "stages.pomdp.nodes",
-                    "holdable nodes need stages.srs.holdability: true",
-                );
-            }
-        }
-        if let Some(b) = &self.stages.balance {
-            if let Err((field, reason)) = b.validate() {
-                err(&format!("stages.balance.{field}"), &reason);
-            }
-        }
-        if let Some(nlp) = &self.stages.nlp {
-            if let Err((field, reason)) = nlp.validate(output_dim) {
-                err(&field, &reason);
-            }
-            for (i, c) in self.contacts.iter().enumerate() {
-                let half_sizes: Vec<f64> =
-                    std::iter::once(c.half_length).chain(c.half_width).collect();
-                let sole = format!("contacts[{i}]");
-                if let Err(e) = nlp.trajopt.margins.check_sole(&sole, &half_sizes) {
-                    err("stages.nlp.trajopt.margins.cop", &e);
-                }
-            }
-            if nlp.plan.needs_waypoints() && self.stages.pomdp.is_none() {
-                err(
-                    "stages.nlp.plan",
-                    "the staged, single and compare plans need the pomdp stage's waypoints",
-                );
-            }
-        }
-        if let Some(peers) = &self.stages.peers {
-            if let Err((field, reason)) = peers.validate() {
-                err(&format!("stages.peers.{field}"), &reason);
-            }
-            if self.stages.nlp.is_none() {
-                err("stages.peers", "the peers stage needs stages.nlp");
-            }
-        }
-        if let Some(r) = &self.stages.reachability {
-            if let Err(e) = r.validate() {
-                err(&format!("stages.reachability.{}", e.field), &e.reason);
-            }
-        }
-        self.check_stage_inputs(&mut err);
-        if let Some(stage) = &self.stages.dynamics_benchmark {
-            if stage.kernels.is_empty() {
-                err(
-                    "stages.dynamics_benchmark.kernels",
-                    "expected at least one kernel",
-                );
-            }
-        }
+        out.extend(crate::stages::settings_problems(self));
+        out.extend(crate::stages::dependency_problems(self));
         out
     }
 }

@@ -569,7 +569,7 @@ impl Attribution {
         match &self.last_good {
             Some((rev, date, value)) => s.push_str(&format!(
                 "; last good revision {rev} ({date}, value {}: {:+.1} % since)",
-                crate::html::num(*value),
+                crate::numbers::num(*value),
                 100.0 * (self.value / value - 1.0)
             )),
             None => s.push_str("; no good revision in the history"),

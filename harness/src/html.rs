@@ -32,6 +32,7 @@ use anyhow::{bail, Context, Result};
 use base64::Engine;
 
 use crate::history::{self, Kind, Row};
+use crate::numbers::num;
 use crate::records::RunRecord;
 
 pub struct HtmlOptions {
@@ -160,23 +161,6 @@ pub fn markdown_to_html(md: &str) -> String {
     flush_paragraph(&mut paragraph, &mut out);
     flush_table(&mut table, &mut out);
     out
-}
-
-/// A number in at most 4 significant digits (integers whole).
-pub fn num(v: f64) -> String {
-    if !v.is_finite() {
-        return format!("{v}");
-    }
-    if v == v.trunc() && v.abs() < 1e15 {
-        return format!("{v:.0}");
-    }
-    let a = v.abs();
-    if !(1e-3..1e6).contains(&a) {
-        format!("{v:.3e}")
-    } else {
-        let digits = (3 - a.log10().floor() as i32).clamp(0, 6) as usize;
-        format!("{v:.digits$}")
-    }
 }
 
 /// A revision as it may appear in an element id.

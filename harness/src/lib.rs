@@ -14,6 +14,7 @@ pub mod lock;
 pub mod margins_table;
 pub mod matrix;
 pub mod measure;
+pub mod numbers;
 pub mod peers_table;
 pub mod recorder;
 pub mod records;

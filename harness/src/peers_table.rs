@@ -14,8 +14,8 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use crate::numbers::stats;
 use crate::records::RunRecord;
-use crate::report::stats;
 
 const SOLVERS: [&str; 3] = ["ctbench", "casadi", "crocoddyl"];
 

@@ -14,6 +14,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 
 use crate::config::{Experiment, Source};
+use crate::numbers::stats;
 use crate::records::{RunRecord, StageStatus};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,21 +52,6 @@ pub fn collect_records(dirs: &[PathBuf]) -> Result<Vec<(PathBuf, RunRecord)>> {
         }
     }
     Ok(found.into_values().collect())
-}
-
-/// Median, min and max (sorts `values`); `None` when empty. The one summary of every table.
-pub(crate) fn stats(values: &mut [f64]) -> Option<(f64, f64, f64)> {
-    if values.is_empty() {
-        return None;
-    }
-    values.sort_by(|a, b| a.total_cmp(b));
-    let n = values.len();
-    let median = if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        0.5 * (values[n / 2 - 1] + values[n / 2])
-    };
-    Some((median, values[0], values[n - 1]))
 }
 
 struct Row {

@@ -286,10 +286,10 @@ fn execute_run(
 fn run_stages(ctx: &mut RunContext, exclusive: bool) -> Vec<StageRecord> {
     let mut records = Vec::new();
     let mut failed = false;
-    for mut stage in pipeline(ctx.experiment) {
+    for (name, mut stage) in pipeline(ctx.experiment) {
         if failed {
             records.push(StageRecord {
-                stage: stage.name().to_string(),
+                stage: name.to_string(),
                 status: StageStatus::Skipped,
                 message: Some("an earlier stage did not succeed".into()),
                 wall_s: 0.0,
@@ -318,7 +318,7 @@ fn run_stages(ctx: &mut RunContext, exclusive: bool) -> Vec<StageRecord> {
         };
         failed = report.status != StageStatus::Ok;
         records.push(StageRecord {
-            stage: stage.name().to_string(),
+            stage: name.to_string(),
             status: report.status,
             message: report.message,
             wall_s: m.wall_s,

@@ -18,8 +18,8 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::numbers::stats;
 use crate::records::{RunRecord, StageRecord};
-use crate::report::stats;
 
 /// One of the paper's rows: label, CPU seconds, iterations, total.
 const PAPER: [(&str, &str, &str, &str); 5] = [

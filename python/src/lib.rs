@@ -27,8 +27,10 @@ use anyhow::{bail, Context};
 use harness::config::Experiment;
 use harness::matrix::Selection;
 use harness::recorder::Recorder;
+use harness::stages::model::{self, ModelStage, Output};
 use harness::stages::nlp::{plan_tolerances, trajopt_output, Backend, Plan, GOAL_TOLERANCE};
-use harness::stages::{model::ModelStage, start::StartStage, RunContext, Stage};
+use harness::stages::start::{StartStage, StartState};
+use harness::stages::{RunContext, Stage};
 use harness::validate::{check, Invalid};
 use nalgebra::{DMatrix, DVector};
 use pyo3::create_exception;
@@ -407,16 +409,16 @@ fn model_and_start(experiment: &Experiment) -> anyhow::Result<Posed> {
                 bail!("{why}");
             }
         }
-        let output = ctx
-            .output
-            .take()
+        let Output(output) = ctx
+            .products
+            .take::<Output>()
             .context("stages.nlp needs an `output:` section")?;
-        Ok((
-            ctx.model.take().context("no model")?,
-            std::mem::take(&mut ctx.contacts),
-            output,
-            ctx.start.take().context("no start state")?,
-        ))
+        let robot = ctx.products.take::<model::Robot>().context("no model")?;
+        let StartState(start) = ctx
+            .products
+            .take::<StartState>()
+            .context("no start state")?;
+        Ok((robot.model, robot.contacts, output, start))
     };
     let result = run();
     drop(recorder);

@@ -92,22 +92,7 @@ use serde::Serialize;
 use std::path::Path;
 use thiserror::Error;
 
-/// An invalid solver setting: the field and what is wrong with it.
-#[derive(Clone, Debug, PartialEq, Eq, Error)]
-#[error("{field}: {message}")]
-pub struct SettingsError {
-    pub field: &'static str,
-    pub message: String,
-}
-
-impl SettingsError {
-    pub(crate) fn new(field: &'static str, message: impl Into<String>) -> Self {
-        Self {
-            field,
-            message: message.into(),
-        }
-    }
-}
+pub use crate::settings::SettingsError;
 
 /// Why a solve could not run.
 #[derive(Clone, Debug, PartialEq, Error)]

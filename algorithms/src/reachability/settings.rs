@@ -159,13 +159,7 @@ impl Default for ReachabilitySettings {
     }
 }
 
-/// A setting out of range, with the field name.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid reachability setting `{field}`: {reason}")]
-pub struct SettingsError {
-    pub field: &'static str,
-    pub reason: String,
-}
+pub use crate::settings::SettingsError;
 
 impl ReachabilitySettings {
     /// Checks ranges.

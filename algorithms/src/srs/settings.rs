@@ -110,13 +110,7 @@ impl Default for SrsSettings {
     }
 }
 
-/// A setting out of range, with the field name.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid SRS setting `{field}`: {reason}")]
-pub struct SettingsError {
-    pub field: &'static str,
-    pub reason: String,
-}
+pub use crate::settings::SettingsError;
 
 impl SrsSettings {
     /// Checks ranges: `alpha < 0`, `eps > 0`, positive weights, `dt > 0`, non-zero counts.
@@ -128,6 +122,9 @@ impl SrsSettings {
             })
         };
         let finite_pos = |v: f64| v.is_finite() && v > 0.0;
+        if self.samples == 0 {
+            return fail("samples", "must be >= 1");
+        }
         if !(self.alpha.is_finite() && self.alpha < 0.0) {
             return fail("alpha", "must be finite and < 0");
         }

@@ -145,6 +145,19 @@ fn non_negative(field: &'static str, x: f64) -> Result<(), SettingsError> {
     }
 }
 
+/// A PBVI setting's error, at its field inside the `pbvi` section.
+fn in_pbvi(e: SettingsError) -> SettingsError {
+    let field = match e.field {
+        "horizon" => "pbvi.horizon",
+        "tolerance" => "pbvi.tolerance",
+        "max_iterations" => "pbvi.max_iterations",
+        "max_beliefs" => "pbvi.max_beliefs",
+        "belief_resolution" => "pbvi.belief_resolution",
+        other => other,
+    };
+    SettingsError { field, ..e }
+}
+
 impl WaypointSettings {
     pub fn validate(&self) -> Result<(), SettingsError> {
         positive("eps_y", self.eps_y)?;
@@ -200,7 +213,9 @@ impl WaypointSettings {
         if self.min_psv_samples < 2 {
             return Err(SettingsError::new("min_psv_samples", "expected >= 2"));
         }
-        self.pbvi_settings().validate()
+        // The solver runs with `pbvi_settings()`, which differs only in `horizon` (checked
+        // above); a `pbvi.horizon` out of range is reported even though `horizon` replaces it.
+        self.pbvi.validate().map_err(in_pbvi)
     }
 
     /// The PBVI settings actually used (horizon and seed from this struct).

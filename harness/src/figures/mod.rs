@@ -31,9 +31,33 @@ use plotters::prelude::*;
 
 use crate::config::{Axis, Obstacle};
 use crate::robot_view::RobotView;
+use crate::stages::ellipsoid::OutputEllipsoid;
+use crate::stages::model::{Output, Robot};
+use crate::stages::nlp::Trajectory;
+use crate::stages::pomdp::Waypoints;
+use crate::stages::reachability::ReachabilityRun;
+use crate::stages::srs::Samples;
+use crate::stages::start::StartState;
 use crate::stages::RunContext;
 
 mod whole_body;
+
+/// The pomdp stage's waypoint centres, start first (none when it did not run).
+fn waypoints<'a>(ctx: &'a RunContext) -> &'a [Vec<f64>] {
+    ctx.products.find::<Waypoints>().map_or(&[], |w| &w.centres)
+}
+
+/// The pomdp stage's node centres (none when it did not run).
+fn pomdp_nodes<'a>(ctx: &'a RunContext) -> &'a [Vec<f64>] {
+    ctx.products.find::<Waypoints>().map_or(&[], |w| &w.nodes)
+}
+
+/// The pomdp stage's cell half-size `eps_y` (0 when it did not run).
+fn cell_half_size(ctx: &RunContext) -> f64 {
+    ctx.products
+        .find::<Waypoints>()
+        .map_or(0.0, |w| w.cell_half_size)
+}
 
 /// The most SRS outputs drawn in Fig. 4.
 pub const MAX_POINTS: usize = 20_000;
@@ -221,7 +245,9 @@ fn output_label(ctx: &RunContext, i: usize) -> String {
 
 /// Fig. 4 from the `srs` (and `ellipsoid`) stages.
 fn fig4(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
-    let Some(srs) = &ctx.srs else { return Ok(()) };
+    let Some(Samples(srs)) = ctx.products.find::<Samples>() else {
+        return Ok(());
+    };
     let dim = start.len();
     let (a, b) = plane(dim);
     let root = BitMapBackend::new(path, (1600, 800)).into_drawing_area();
@@ -235,8 +261,9 @@ fn fig4(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
         .map(|y| (y[a], y[b]))
         .collect();
     let ell = ctx
-        .ellipsoid
-        .as_ref()
+        .products
+        .find::<OutputEllipsoid>()
+        .map(|e| &e.0)
         .map(|e| ellipse(&e.mean, &e.covariance, e.kappa, (a, b)));
     let goal = ctx.experiment.goal.as_ref();
     let extra: Vec<(f64, f64)> = ell
@@ -292,7 +319,7 @@ fn fig4(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
             .legend(|(x, y)| Circle::new((x + 10, y), 3, HOLDABLE.filled()));
     }
     draw_obstacles(&mut chart, &ctx.experiment.obstacles, (a, b))?;
-    if let (Some(ell), Some(e)) = (ell, &ctx.ellipsoid) {
+    if let (Some(ell), Some(e)) = (ell, ctx.products.find::<OutputEllipsoid>().map(|e| &e.0)) {
         chart
             .draw_series(std::iter::once(PathElement::new(
                 ell,
@@ -368,16 +395,15 @@ fn fig4(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
 
 /// Fig. 5(a) from the `pomdp` stage.
 fn fig5a(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
-    if ctx.pomdp_nodes.is_empty() {
+    if pomdp_nodes(ctx).is_empty() {
         return Ok(());
     }
     let dim = start.len();
     let (a, b) = plane(dim);
-    let e = ctx.cell_half_size;
+    let e = cell_half_size(ctx);
     let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
-    let corners = ctx
-        .pomdp_nodes
+    let corners = pomdp_nodes(ctx)
         .iter()
         .flat_map(|c| [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)]);
     let goal = ctx.experiment.goal.as_ref().map(|g| (g[a], g[b]));
@@ -387,8 +413,8 @@ fn fig5a(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
         .collect();
     let caption = format!(
         "POMDP: {} nodes, {} waypoints{}",
-        ctx.pomdp_nodes.len(),
-        ctx.waypoints.len(),
+        pomdp_nodes(ctx).len(),
+        waypoints(ctx).len(),
         if dim == 3 { " (x-z projection)" } else { "" }
     );
     let mut chart = axes(
@@ -399,7 +425,7 @@ fn fig5a(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
         (&output_label(ctx, a), &output_label(ctx, b)),
     )?;
     chart
-        .draw_series(ctx.pomdp_nodes.iter().map(|c| {
+        .draw_series(pomdp_nodes(ctx).iter().map(|c| {
             cell(
                 c,
                 e,
@@ -413,14 +439,14 @@ fn fig5a(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
     draw_obstacles(&mut chart, &ctx.experiment.obstacles, (a, b))?;
     chart
         .draw_series(
-            ctx.waypoints
+            waypoints(ctx)
                 .iter()
                 .map(|c| cell(c, e, (a, b), PATH.mix(0.35).filled())),
         )
         .map_err(err)?;
     chart
         .draw_series(std::iter::once(PathElement::new(
-            ctx.waypoints
+            waypoints(ctx)
                 .iter()
                 .map(|c| (c[a], c[b]))
                 .collect::<Vec<_>>(),
@@ -439,7 +465,7 @@ fn fig5a(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
 
 /// Fig. 5(c)-(d) from the `nlp` stage.
 fn fig5cd(ctx: &RunContext, path: &Path) -> Result<()> {
-    let Some(traj) = &ctx.trajectory else {
+    let Some(traj) = ctx.products.find::<Trajectory>() else {
         return Ok(());
     };
     let Some(dim) = traj.targets.first().map(|t| t.len()) else {
@@ -473,11 +499,11 @@ fn fig5cd(ctx: &RunContext, path: &Path) -> Result<()> {
         (&output_label(ctx, a), &output_label(ctx, b)),
     )?;
     draw_obstacles(&mut chart, &ctx.experiment.obstacles, (a, b))?;
-    if ctx.cell_half_size > 0.0 {
-        let e = ctx.cell_half_size;
+    if cell_half_size(ctx) > 0.0 {
+        let e = cell_half_size(ctx);
         chart
             .draw_series(
-                ctx.waypoints
+                waypoints(ctx)
                     .iter()
                     .map(|c| cell(c, e, (a, b), PATH.mix(0.2).filled())),
             )
@@ -542,7 +568,7 @@ fn ramp(f: f64) -> RGBColor {
 /// Fig. 6 from the `reachability` stage: the cumulative computation time against the number of
 /// steps, per segment, with the stop point of a propagation that hit its memory budget.
 fn fig6(ctx: &RunContext, path: &Path) -> Result<()> {
-    let Some(run) = &ctx.reachability else {
+    let Some(run) = ctx.products.find::<ReachabilityRun>() else {
         return Ok(());
     };
     let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
@@ -610,7 +636,7 @@ fn fig6(ctx: &RunContext, path: &Path) -> Result<()> {
 /// Fig. 5(b) from the `reachability` stage: the reached outputs coloured by time (blue to
 /// red), with the hull of every fifth step and the waypoint cells.
 fn fig5b(ctx: &RunContext, path: &Path) -> Result<()> {
-    let Some(run) = &ctx.reachability else {
+    let Some(run) = ctx.products.find::<ReachabilityRun>() else {
         return Ok(());
     };
     let Some(first) = run.segments.first() else {
@@ -637,9 +663,8 @@ fn fig5b(ctx: &RunContext, path: &Path) -> Result<()> {
         }
         offset += g.result.last_step() as f64 * run.dt;
     }
-    let e = ctx.cell_half_size;
-    let cells = ctx
-        .waypoints
+    let e = cell_half_size(ctx);
+    let cells = waypoints(ctx)
         .iter()
         .flat_map(|c| [(c[a] - e, c[b] - e), (c[a] + e, c[b] + e)]);
     let pts: Vec<(f64, f64)> = shown.iter().map(|p| p.0).chain(cells).collect();
@@ -659,7 +684,7 @@ fn fig5b(ctx: &RunContext, path: &Path) -> Result<()> {
     if e > 0.0 {
         chart
             .draw_series(
-                ctx.waypoints
+                waypoints(ctx)
                     .iter()
                     .map(|c| cell(c, e, (a, b), PATH.mix(0.25).filled())),
             )
@@ -700,10 +725,13 @@ fn fig5b(ctx: &RunContext, path: &Path) -> Result<()> {
 /// Draws every figure that the run's stages produced data for; returns the files written.
 pub fn draw(ctx: &RunContext) -> Result<Vec<String>> {
     register_font();
-    let (Some(model), Some(output)) = (&ctx.model, &ctx.output) else {
+    let (Some(robot), Some(Output(output))) =
+        (ctx.products.find::<Robot>(), ctx.products.find::<Output>())
+    else {
         return Ok(Vec::new());
     };
-    let start = output.eval(model, &mut robots::Data::new(model), &ctx.q_init);
+    let model = &robot.model;
+    let start = output.eval(model, &mut robots::Data::new(model), &robot.q_init);
     if start.is_empty() {
         return Ok(Vec::new());
     }
@@ -715,28 +743,42 @@ pub fn draw(ctx: &RunContext) -> Result<Vec<String>> {
         }
         Ok(())
     };
-    one("fig4.png", ctx.srs.is_some(), &|p| fig4(ctx, &start, p))?;
+    one("fig4.png", ctx.products.find::<Samples>().is_some(), &|p| {
+        fig4(ctx, &start, p)
+    })?;
     // The planning stages start at the `start` stage's state, which may differ from q_init.
-    let plan_start = match &ctx.start {
-        Some(x0) => output.eval(
+    let plan_start = match ctx.products.find::<StartState>() {
+        Some(StartState(x0)) => output.eval(
             model,
             &mut robots::Data::new(model),
             &x0.rows(0, model.nq()).into_owned(),
         ),
         None => start.clone(),
     };
-    one("fig5a.png", !ctx.pomdp_nodes.is_empty(), &|p| {
+    one("fig5a.png", !pomdp_nodes(ctx).is_empty(), &|p| {
         fig5a(ctx, &plan_start, p)
     })?;
-    one("fig5b.png", ctx.reachability.is_some(), &|p| fig5b(ctx, p))?;
-    one("fig6.png", ctx.reachability.is_some(), &|p| fig6(ctx, p))?;
-    one("fig5cd.png", ctx.trajectory.is_some(), &|p| fig5cd(ctx, p))?;
+    one(
+        "fig5b.png",
+        ctx.products.find::<ReachabilityRun>().is_some(),
+        &|p| fig5b(ctx, p),
+    )?;
+    one(
+        "fig6.png",
+        ctx.products.find::<ReachabilityRun>().is_some(),
+        &|p| fig6(ctx, p),
+    )?;
+    one(
+        "fig5cd.png",
+        ctx.products.find::<Trajectory>().is_some(),
+        &|p| fig5cd(ctx, p),
+    )?;
     // Figs. 7-9: a planned trajectory of a 3-D output (Section 8.2's hand).
-    let whole_body = ctx.trajectory.is_some() && start.len() == 3;
+    let whole_body = ctx.products.find::<Trajectory>().is_some() && start.len() == 3;
     one("fig8.png", whole_body, &|p| {
         whole_body::fig8(ctx, &plan_start, p)
     })?;
-    one("fig9.png", whole_body && !ctx.contacts.is_empty(), &|p| {
+    one("fig9.png", whole_body && !robot.contacts.is_empty(), &|p| {
         whole_body::fig9(ctx, model, p)
     })?;
     // Fig. 7 needs the URDF file's link tree (absent for a model built without one).

@@ -31,8 +31,10 @@ use robots::Model;
 use super::{
     axes, err, labelled_path, legend, output_label, ramp, range, ELLIPSE, FONT, OBSTACLE, PATH,
 };
+use super::{cell_half_size, waypoints};
 use crate::config::Obstacle;
 use crate::robot_view::RobotView;
+use crate::stages::model::Robot;
 use crate::stages::nlp::Trajectory;
 use crate::stages::RunContext;
 use algorithms::trajopt::{sole_corners, SegmentResult, SupportRegion};
@@ -79,7 +81,7 @@ fn box_edges(lo: &[f64], hi: &[f64]) -> Vec<[Point3; 2]> {
 
 /// Fig. 8 from the `nlp` (and `pomdp`) stages.
 pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
-    let Some(traj) = &ctx.trajectory else {
+    let Some(traj) = ctx.products.find::<Trajectory>() else {
         return Ok(());
     };
     let plans = plans(traj);
@@ -109,7 +111,7 @@ pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Resul
             _ => None,
         })
         .collect();
-    let e = ctx.cell_half_size;
+    let e = cell_half_size(ctx);
     let all: Vec<Point3> = paths
         .iter()
         .flatten()
@@ -162,7 +164,7 @@ pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Resul
             .map_err(err)?;
     }
     if e > 0.0 {
-        for c in &ctx.waypoints {
+        for c in waypoints(ctx) {
             let lo: Vec<f64> = c.iter().map(|v| v - e).collect();
             let hi: Vec<f64> = c.iter().map(|v| v + e).collect();
             chart
@@ -333,12 +335,18 @@ fn lines_panel(
 
 /// Fig. 9 from the `nlp` stage and the model's contacts.
 pub(super) fn fig9(ctx: &RunContext, model: &Model, path: &Path) -> Result<()> {
-    let Some(traj) = &ctx.trajectory else {
+    let Some(traj) = ctx.products.find::<Trajectory>() else {
         return Ok(());
     };
     let plans = plans(traj);
-    let support = SupportRegion::of(&ctx.contacts);
-    let soles: Vec<Vec<(f64, f64)>> = ctx.contacts.iter().map(sole_corners).collect();
+    let support = SupportRegion::of(&ctx.products.get::<Robot>()?.contacts);
+    let soles: Vec<Vec<(f64, f64)>> = ctx
+        .products
+        .get::<Robot>()?
+        .contacts
+        .iter()
+        .map(sole_corners)
+        .collect();
     let data = std::cell::RefCell::new(Data::new(model));
     let com_samples: Vec<Vec<(f64, (f64, f64))>> = plans
         .iter()
@@ -555,7 +563,7 @@ fn equal_ranges(
 
 /// Fig. 7 from the `nlp` stage and the robot's URDF.
 pub(super) fn fig7(ctx: &RunContext, model: &Model, view: &RobotView, path: &Path) -> Result<()> {
-    let Some(traj) = &ctx.trajectory else {
+    let Some(traj) = ctx.products.find::<Trajectory>() else {
         return Ok(());
     };
     let mut poses: Vec<&DVector<f64>> = traj

@@ -10,7 +10,7 @@
 //!   the default), or is recorded and the run goes on (`warn`: a plan that passes through the
 //!   goal while falling). A set of dimension other than 1 (more freedom than Draco's) has no
 //!   sweep certificate: the goal is then not checked (`goal_checked = 0`).
-//! - **The start**: whether the start configuration (`ctx.start` when the start stage set it,
+//! - **The start**: whether the start configuration (the start stage's state when it ran,
 //!   else `robot.q_init`) is holdable (`algorithms::holdability`); recorded, never fatal (the
 //!   start check of the nlp stage decides what a start must satisfy).
 //!
@@ -23,8 +23,11 @@ use anyhow::{Context, Result};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
+use super::model::{Output, Robot};
 use super::srs::with_finite_limits;
-use super::{RunContext, Stage, StageReport};
+use super::start::StartState;
+use super::{Need, RunContext, SettingsError, Stage, StageKind, StageReport, StagesConfig};
+use crate::config::Experiment;
 use crate::records::StageStatus;
 use algorithms::balance::{static_balance, BalanceError, CurveSettings};
 use algorithms::holdability::{holdability, HoldSettings};
@@ -64,15 +67,6 @@ impl Default for BalanceCheckConfig {
     }
 }
 
-impl BalanceCheckConfig {
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        if self.points < 2 {
-            return Err(("points", "expected at least 2".into()));
-        }
-        Ok(())
-    }
-}
-
 /// Stand-in for "no configuration within the limits" in a counter (counters are finite).
 pub const NO_CONFIGURATION: f64 = -1e9;
 
@@ -80,9 +74,35 @@ pub struct BalanceStage {
     settings: BalanceCheckConfig,
 }
 
-impl BalanceStage {
-    pub fn new(settings: BalanceCheckConfig) -> Self {
-        Self { settings }
+impl StageKind for BalanceStage {
+    const NAME: &'static str = "balance";
+    type Settings = BalanceCheckConfig;
+
+    fn settings(stages: &StagesConfig) -> Option<&BalanceCheckConfig> {
+        stages.balance.as_ref()
+    }
+
+    /// Whenever the experiment has contacts and a goal, with or without its section.
+    fn enabled(experiment: &Experiment) -> bool {
+        !experiment.contacts.is_empty() && experiment.goal.is_some()
+    }
+
+    fn requires(_experiment: &Experiment) -> Vec<Need> {
+        vec![Need::product::<Robot>()]
+    }
+
+    fn validate(settings: &BalanceCheckConfig, _experiment: &Experiment) -> Vec<SettingsError> {
+        let mut problems = Vec::new();
+        if settings.points < 2 {
+            problems.push(SettingsError::new("points", "expected at least 2"));
+        }
+        problems
+    }
+
+    fn build(experiment: &Experiment) -> Self {
+        Self {
+            settings: experiment.stages.balance.clone().unwrap_or_default(),
+        }
     }
 }
 
@@ -92,10 +112,6 @@ fn fmt_point(y: &[f64]) -> String {
 }
 
 impl Stage for BalanceStage {
-    fn name(&self) -> &'static str {
-        "balance"
-    }
-
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
         check(ctx, &self.settings)
     }
@@ -103,36 +119,37 @@ impl Stage for BalanceStage {
 
 /// The check (module docs).
 pub fn check(ctx: &RunContext, settings: &BalanceCheckConfig) -> Result<StageReport> {
-    let model = ctx
-        .model
-        .as_ref()
-        .context("no model: the model stage did not run")?;
+    let Robot {
+        model,
+        contacts,
+        q_init,
+    } = ctx.products.get::<Robot>()?;
     let mut report = StageReport::ok();
-    if ctx.contacts.is_empty() {
+    if contacts.is_empty() {
         return Ok(report.counter("goal_checked", 0.0));
     }
     let bounded = with_finite_limits(model);
     let model = bounded.as_ref().map_or(model, |(m, _)| m);
     let nq = model.nq();
-    let start_q: DVector<f64> = match &ctx.start {
-        Some(x0) => x0.rows(0, nq).into_owned(),
-        None => ctx.q_init.rows(0, nq).into_owned(),
+    let start_q: DVector<f64> = match ctx.products.find::<StartState>() {
+        Some(StartState(x0)) => x0.rows(0, nq).into_owned(),
+        None => q_init.rows(0, nq).into_owned(),
     };
-    let hold = holdability(model, &ctx.contacts, &start_q, HoldSettings::default());
+    let hold = holdability(model, contacts, &start_q, HoldSettings::default());
     report = report
         .counter(
             "start_holdable",
             f64::from(u8::from(hold.verdict.holdable())),
         )
         .counter("start_cop_margin", hold.verdict.cop_margin);
-    let (Some(goal), Some(output)) = (&ctx.experiment.goal, &ctx.output) else {
+    let (Some(goal), Some(output)) = (&ctx.experiment.goal, ctx.products.find::<Output>()) else {
         return Ok(report.counter("goal_checked", 0.0));
     };
     let curve = CurveSettings {
         points: settings.points,
         ..CurveSettings::default()
     };
-    let m = match static_balance(model, &ctx.contacts, output, goal, &ctx.q_init, &curve) {
+    let m = match static_balance(model, contacts, &output.0, goal, q_init, &curve) {
         Ok(m) => m,
         Err(BalanceError::NotOneDimensional { dim }) => {
             report.message = Some(format!(

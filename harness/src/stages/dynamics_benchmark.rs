@@ -17,17 +17,51 @@ use rand_chacha::ChaCha8Rng;
 use robots::dynamics::{self, Data};
 use robots::Model;
 
-use super::{progress_bar, RunContext, Stage, StageReport};
-use crate::config::{DynamicsBenchmarkConfig, Kernel};
+use super::model::Robot;
+use super::{
+    progress_bar, Need, RunContext, SettingsError, Stage, StageKind, StageReport, StagesConfig,
+};
+use crate::config::{DynamicsBenchmarkConfig, Experiment, Kernel};
 use crate::measure::process_cpu_seconds;
 
 pub struct DynamicsBenchmark {
     settings: DynamicsBenchmarkConfig,
 }
 
-impl DynamicsBenchmark {
-    pub fn new(settings: DynamicsBenchmarkConfig) -> Self {
-        Self { settings }
+impl StageKind for DynamicsBenchmark {
+    const NAME: &'static str = "dynamics_benchmark";
+    type Settings = DynamicsBenchmarkConfig;
+
+    fn settings(stages: &StagesConfig) -> Option<&DynamicsBenchmarkConfig> {
+        stages.dynamics_benchmark.as_ref()
+    }
+
+    fn requires(_experiment: &Experiment) -> Vec<Need> {
+        vec![Need::product::<Robot>()]
+    }
+
+    fn validate(
+        settings: &DynamicsBenchmarkConfig,
+        _experiment: &Experiment,
+    ) -> Vec<SettingsError> {
+        let mut problems = Vec::new();
+        if settings.kernels.is_empty() {
+            problems.push(SettingsError::new(
+                "kernels",
+                "expected at least one kernel",
+            ));
+        }
+        problems
+    }
+
+    fn build(experiment: &Experiment) -> Self {
+        Self {
+            settings: experiment
+                .stages
+                .dynamics_benchmark
+                .clone()
+                .unwrap_or_default(),
+        }
     }
 }
 
@@ -56,18 +90,13 @@ fn slowdown() -> Result<usize> {
 }
 
 impl Stage for DynamicsBenchmark {
-    fn name(&self) -> &'static str {
-        "dynamics_benchmark"
-    }
-
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
-        let model = ctx
-            .model
-            .as_ref()
-            .context("no model: the model stage did not run")?;
+        let Robot {
+            model, contacts, ..
+        } = ctx.products.get::<Robot>()?;
         let repeat = slowdown()?;
         let frames: Vec<usize> = if self.settings.frames.is_empty() {
-            ctx.contacts.iter().map(|c| c.frame).collect()
+            contacts.iter().map(|c| c.frame).collect()
         } else {
             self.settings
                 .frames

@@ -6,12 +6,16 @@
 //!
 //! `ellipsoid.json` beside the recording holds the mean, covariance and `kappa` (Fig. 4).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use nalgebra::DVector;
 use robots::Data;
 use serde::{Deserialize, Serialize};
 
-use super::{RunContext, Stage, StageReport};
+use super::model::{Output, Robot};
+use super::products::{Product, ProductId};
+use super::srs::Samples;
+use super::{Need, RunContext, SettingsError, Stage, StageKind, StageReport, StagesConfig};
+use crate::config::Experiment;
 use crate::records::StageStatus;
 use algorithms::ellipsoid::{propagate_second_order, Ellipsoid};
 
@@ -27,34 +31,70 @@ pub struct EllipsoidConfig {
     pub probability: f64,
 }
 
+impl Default for EllipsoidConfig {
+    fn default() -> Self {
+        Self {
+            probability: default_probability(),
+        }
+    }
+}
+
 pub struct EllipsoidStage {
     settings: EllipsoidConfig,
 }
 
-impl EllipsoidStage {
-    pub fn new(settings: EllipsoidConfig) -> Self {
-        Self { settings }
+/// The output ellipsoid `E_kappa` (eq. 17).
+pub struct OutputEllipsoid(pub Ellipsoid);
+
+impl Product for OutputEllipsoid {
+    const MADE_BY: &'static str = "the ellipsoid stage";
+}
+
+impl StageKind for EllipsoidStage {
+    const NAME: &'static str = "ellipsoid";
+    type Settings = EllipsoidConfig;
+
+    fn settings(stages: &StagesConfig) -> Option<&EllipsoidConfig> {
+        stages.ellipsoid.as_ref()
+    }
+
+    fn requires(experiment: &Experiment) -> Vec<Need> {
+        vec![
+            Need::product::<Robot>(),
+            Need::product::<Samples>(),
+            Need::product::<Output>(),
+            Need::given(experiment.goal.is_some(), "a `goal:`"),
+        ]
+    }
+
+    fn produces(_experiment: &Experiment) -> Vec<ProductId> {
+        vec![ProductId::of::<OutputEllipsoid>()]
+    }
+
+    fn validate(settings: &EllipsoidConfig, _experiment: &Experiment) -> Vec<SettingsError> {
+        let p = settings.probability;
+        let mut problems = Vec::new();
+        if !(p > 0.0 && p < 1.0) {
+            problems.push(SettingsError::new(
+                "probability",
+                "expected a probability in (0, 1)",
+            ));
+        }
+        problems
+    }
+
+    fn build(experiment: &Experiment) -> Self {
+        Self {
+            settings: experiment.stages.ellipsoid.clone().unwrap_or_default(),
+        }
     }
 }
 
 impl Stage for EllipsoidStage {
-    fn name(&self) -> &'static str {
-        "ellipsoid"
-    }
-
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
-        let model = ctx
-            .model
-            .as_ref()
-            .context("no model: the model stage did not run")?;
-        let srs = ctx
-            .srs
-            .as_ref()
-            .context("stages.ellipsoid needs the srs stage")?;
-        let output = ctx
-            .output
-            .clone()
-            .context("stages.ellipsoid needs an `output:` section")?;
+        let model = &ctx.products.get::<Robot>()?.model;
+        let Samples(srs) = ctx.products.get::<Samples>()?;
+        let Output(output) = ctx.products.get::<Output>()?;
         let Some(goal) = &ctx.experiment.goal else {
             bail!("stages.ellipsoid needs a `goal:`")
         };
@@ -89,7 +129,7 @@ impl Stage for EllipsoidStage {
             &ctx.run_dir.join("ellipsoid.json"),
             serde_json::to_string(&json)?,
         )?;
-        ctx.ellipsoid = Some(ellipsoid);
+        ctx.products.put(OutputEllipsoid(ellipsoid));
         Ok(report)
     }
 }

@@ -4,17 +4,59 @@ use anyhow::{Context, Result};
 use nalgebra::DVector;
 use robots::{load_robot, BaseKind, Contact, RobotRequest, WrenchCone};
 
-use super::{RunContext, Stage, StageReport};
-use crate::config::{ConeKind, OutputKind};
+use super::products::{Product, ProductId};
+use super::{RunContext, Stage, StageKind, StageReport, StagesConfig};
+use crate::config::{ConeKind, Experiment, OutputKind};
 use algorithms::srs::OutputMap;
 
 pub struct ModelStage;
 
-impl Stage for ModelStage {
-    fn name(&self) -> &'static str {
-        "model"
+/// The robot as the model stage loads it: its model, its contacts (posed at `q_init`) and its
+/// nominal configuration `q_init`.
+pub struct Robot {
+    pub model: robots::Model,
+    pub contacts: Vec<Contact>,
+    pub q_init: DVector<f64>,
+}
+
+impl Product for Robot {
+    const MADE_BY: &'static str = "the model stage";
+}
+
+/// The output map `f_y` of the experiment's `output:` section, on the loaded model.
+#[derive(Clone)]
+pub struct Output(pub OutputMap);
+
+impl Product for Output {
+    const MADE_BY: &'static str = "an `output:` section";
+}
+
+impl StageKind for ModelStage {
+    const NAME: &'static str = "model";
+    type Settings = ();
+
+    fn settings(_stages: &StagesConfig) -> Option<&()> {
+        None
     }
 
+    fn enabled(_experiment: &Experiment) -> bool {
+        true
+    }
+
+    fn produces(experiment: &Experiment) -> Vec<ProductId> {
+        let mut made = vec![ProductId::of::<Robot>()];
+        if experiment.output.is_some() {
+            made.push(ProductId::of::<Output>());
+        }
+        made
+    }
+
+    fn build(_experiment: &Experiment) -> Self {
+        ModelStage
+    }
+}
+
+impl Stage for ModelStage {
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
         let robot = &ctx.experiment.robot;
         let request = RobotRequest {
@@ -56,25 +98,24 @@ impl Stage for ModelStage {
                 robots::contact::contact_dim(&contacts) as f64,
             )
             .counter("mass_kg", model.total_mass());
-        ctx.output = match &ctx.experiment.output {
-            None => None,
-            Some(out) => {
-                let axes = out.axes.iter().map(|a| *a as usize).collect();
-                Some(match out.kind {
-                    OutputKind::Com => OutputMap::Com { axes },
-                    OutputKind::FramePosition => {
-                        let frame = out.frame.as_deref().unwrap_or_default();
-                        OutputMap::FramePosition {
-                            frame: model.frame_id(frame).context("output.frame")?,
-                            axes,
-                        }
+        if let Some(out) = &ctx.experiment.output {
+            let axes = out.axes.iter().map(|a| *a as usize).collect();
+            ctx.products.put(Output(match out.kind {
+                OutputKind::Com => OutputMap::Com { axes },
+                OutputKind::FramePosition => {
+                    let frame = out.frame.as_deref().unwrap_or_default();
+                    OutputMap::FramePosition {
+                        frame: model.frame_id(frame).context("output.frame")?,
+                        axes,
                     }
-                })
-            }
-        };
-        ctx.model = Some(model);
-        ctx.contacts = contacts;
-        ctx.q_init = q_init;
+                }
+            }));
+        }
+        ctx.products.put(Robot {
+            model,
+            contacts,
+            q_init,
+        });
         Ok(report)
     }
 }

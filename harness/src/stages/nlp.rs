@@ -47,8 +47,13 @@ use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
+use super::model::{Output, Robot};
+use super::pomdp::Waypoints;
+use super::products::{Product, ProductId};
 use super::srs::point3;
-use super::{RunContext, Stage, StageReport};
+use super::start::StartState;
+use super::{Need, RunContext, SettingsError, Stage, StageKind, StageReport, StagesConfig};
+use crate::config::Experiment;
 use crate::recorder::SceneBox;
 use crate::records::StageStatus;
 use crate::table::{write_columns, Column};
@@ -128,44 +133,48 @@ pub struct NlpStageConfig {
 }
 
 impl NlpStageConfig {
-    /// Checks the settings that do not need the model; returns `(field, reason)`.
-    pub fn validate(&self, output_dim: Option<usize>) -> Result<(), (String, String)> {
+    /// Every problem of the settings that needs no model, against the experiment's output
+    /// dimension and contacts.
+    pub fn problems(&self, experiment: &Experiment) -> Vec<SettingsError> {
+        let mut problems = Vec::new();
         if let Err(e) = self.trajopt.validate() {
-            return Err(("stages.nlp.trajopt".into(), e.to_string()));
+            problems.push(SettingsError::new("trajopt", e.to_string()));
         }
         if self.target.is_some() && self.target_offset.is_some() {
-            return Err((
-                "stages.nlp.target_offset".into(),
-                "give either target or target_offset, not both".into(),
+            problems.push(SettingsError::new(
+                "target_offset",
+                "give either target or target_offset, not both",
             ));
         }
-        if self.plan != Plan::Segment {
-            let field = match (&self.target, &self.target_offset) {
-                (Some(_), _) => Some("stages.nlp.target"),
-                (None, Some(_)) => Some("stages.nlp.target_offset"),
-                (None, None) => None,
-            };
-            if let Some(field) = field {
-                return Err((
-                    field.into(),
-                    "only the segment plan takes a target; the others aim at the goal".into(),
-                ));
-            }
-        }
-        for (field, v) in [
+        let targets = [
             ("target", &self.target),
             ("target_offset", &self.target_offset),
-        ] {
-            if let (Some(v), Some(dim)) = (v, output_dim) {
+        ];
+        let output_dim = experiment.output.as_ref().map(|o| o.axes.len());
+        for (field, v) in targets {
+            let Some(v) = v else { continue };
+            if self.plan != Plan::Segment {
+                problems.push(SettingsError::new(
+                    field,
+                    "only the segment plan takes a target; the others aim at the goal",
+                ));
+            } else if let Some(dim) = output_dim {
                 if v.len() != dim || v.iter().any(|x| !x.is_finite()) {
-                    return Err((
-                        format!("stages.nlp.{field}"),
+                    problems.push(SettingsError::new(
+                        field,
                         format!("expected {dim} finite values, one per output axis"),
                     ));
                 }
             }
         }
-        Ok(())
+        for (i, c) in experiment.contacts.iter().enumerate() {
+            let half_sizes: Vec<f64> = std::iter::once(c.half_length).chain(c.half_width).collect();
+            let sole = format!("contacts[{i}]");
+            if let Err(e) = self.trajopt.margins.check_sole(&sole, &half_sizes) {
+                problems.push(SettingsError::new("trajopt.margins.cop", e));
+            }
+        }
+        problems
     }
 }
 
@@ -230,9 +239,43 @@ pub struct NlpStage {
     settings: NlpStageConfig,
 }
 
-impl NlpStage {
-    pub fn new(settings: NlpStageConfig) -> Self {
-        Self { settings }
+impl Product for Trajectory {
+    const MADE_BY: &'static str = "the nlp stage";
+}
+
+impl StageKind for NlpStage {
+    const NAME: &'static str = "nlp";
+    type Settings = NlpStageConfig;
+
+    fn settings(stages: &StagesConfig) -> Option<&NlpStageConfig> {
+        stages.nlp.as_ref()
+    }
+
+    fn requires(experiment: &Experiment) -> Vec<Need> {
+        let mut needs = vec![
+            Need::product::<Robot>(),
+            Need::product::<StartState>(),
+            Need::product::<Output>(),
+        ];
+        let plan = Self::settings(&experiment.stages).map_or(Plan::default(), |s| s.plan);
+        if plan.needs_waypoints() {
+            needs.push(Need::product::<Waypoints>().by("plan"));
+        }
+        needs
+    }
+
+    fn produces(_experiment: &Experiment) -> Vec<ProductId> {
+        vec![ProductId::of::<Trajectory>()]
+    }
+
+    fn validate(settings: &NlpStageConfig, experiment: &Experiment) -> Vec<SettingsError> {
+        settings.problems(experiment)
+    }
+
+    fn build(experiment: &Experiment) -> Self {
+        Self {
+            settings: experiment.stages.nlp.clone().unwrap_or_default(),
+        }
     }
 }
 
@@ -334,22 +377,14 @@ fn failure(prefix: &str, r: &MultiResult) -> Option<String> {
 }
 
 impl Stage for NlpStage {
-    fn name(&self) -> &'static str {
-        "nlp"
-    }
-
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
-        let model = ctx
-            .model
-            .as_ref()
-            .context("no model: the model stage did not run")?;
-        let output = match &ctx.output {
-            Some(output) => trajopt_output(output)?,
-            None => bail!("stages.nlp needs an `output:` section"),
-        };
+        let Robot {
+            model, contacts, ..
+        } = ctx.products.get::<Robot>()?;
+        let output = trajopt_output(&ctx.products.get::<Output>()?.0)?;
         let cfg = &self.settings;
         let nv = model.nv();
-        let x0 = ctx.start_state()?.clone();
+        let x0 = ctx.products.get::<StartState>()?.0.clone();
         let q0 = x0.rows(0, nv).into_owned();
         let y0 = output.value(model, &q0);
         let goal = ctx
@@ -366,19 +401,21 @@ impl Stage for NlpStage {
             .collect();
         let mut settings = cfg.trajopt.clone();
         settings.terminal_tolerance.get_or_insert(GOAL_TOLERANCE);
-        if settings.waypoint_tolerance.is_none() && ctx.cell_half_size > 0.0 {
-            settings.waypoint_tolerance = Some(ctx.cell_half_size);
+        let waypoints = ctx.products.find::<Waypoints>();
+        if let Some(w) = waypoints.filter(|w| w.cell_half_size > 0.0) {
+            settings.waypoint_tolerance.get_or_insert(w.cell_half_size);
         }
         let s = &settings;
         let waypoint_targets = || -> Result<Vec<DVector<f64>>> {
             let goal = goal.clone().context("stages.nlp needs a `goal:`")?;
-            if ctx.waypoints.len() < 2 {
+            let centres = waypoints.map_or(&[][..], |w| &w.centres[..]);
+            if centres.len() < 2 {
                 bail!(
                     "stages.nlp: the {:?} plan needs the waypoints of the pomdp stage",
                     cfg.plan
                 )
             }
-            let mut targets: Vec<DVector<f64>> = ctx.waypoints[1..]
+            let mut targets: Vec<DVector<f64>> = centres[1..]
                 .iter()
                 .map(|w| DVector::from_column_slice(w))
                 .collect();
@@ -387,7 +424,7 @@ impl Stage for NlpStage {
         };
         let m = solver.as_mut();
         let obs = obstacles.as_slice();
-        let (c, ctc) = (model, &ctx.contacts);
+        let (c, ctc) = (model, contacts);
         // A rejected start is the stage's `infeasible` status, not an error.
         let mut runs: Vec<(&'static str, MultiResult)> = Vec::new();
         let mut push = |name, r: std::result::Result<MultiResult, TrajoptError>| match r {
@@ -463,7 +500,7 @@ impl Stage for NlpStage {
             .map(|(_, r)| {
                 verify(
                     model,
-                    &ctx.contacts,
+                    contacts,
                     &output,
                     &r.segments,
                     &obstacles,
@@ -523,7 +560,7 @@ impl Stage for NlpStage {
             targets
         };
         write_recording(ctx, shown, &joint_names, &shown_targets)?;
-        ctx.trajectory = Some(Trajectory {
+        ctx.products.put(Trajectory {
             plan,
             dt: s.dt,
             segments: shown.segments.clone(),
@@ -547,7 +584,7 @@ pub fn write_table(
     joint_names: &[String],
     file: &str,
 ) -> Result<()> {
-    let model = ctx.model.as_ref().context("no model")?;
+    let model = &ctx.products.get::<Robot>()?.model;
     let knots = || {
         runs.iter().flat_map(|(plan, r)| {
             let mut t0 = 0.0;
@@ -619,7 +656,7 @@ fn write_recording(
     joint_names: &[String],
     targets: &[DVector<f64>],
 ) -> Result<()> {
-    let model = ctx.model.as_ref().context("no model")?;
+    let model = &ctx.products.get::<Robot>()?.model;
     let view = crate::robot_view::RobotView::new(model)?;
     if let Some(view) = &view {
         ctx.recorder.robot_description(&view.urdf)?;

@@ -48,8 +48,10 @@ use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use super::nlp::{self, Backend, PosedNlp};
-use super::{RunContext, Stage, StageReport};
+use super::model::{Output, Robot};
+use super::nlp::{self, Backend, PosedNlp, Trajectory};
+use super::{Need, RunContext, SettingsError, Stage, StageKind, StageReport, StagesConfig};
+use crate::config::Experiment;
 use crate::records::StageStatus;
 use algorithms::nlp::NlpProblem;
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
@@ -124,26 +126,41 @@ impl Default for PeersConfig {
     }
 }
 
-impl PeersConfig {
-    /// Checks the settings; returns `(field, reason)`.
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        if self.solvers.is_empty() {
-            return Err(("solvers".into(), "expected at least one peer".into()));
-        }
-        if !(1..=100).contains(&self.repeats) {
-            return Err(("repeats".into(), "expected 1..=100".into()));
-        }
-        Ok(())
-    }
-}
-
 pub struct PeersStage {
     settings: PeersConfig,
 }
 
-impl PeersStage {
-    pub fn new(settings: PeersConfig) -> Self {
-        Self { settings }
+impl StageKind for PeersStage {
+    const NAME: &'static str = "peers";
+    type Settings = PeersConfig;
+
+    fn settings(stages: &StagesConfig) -> Option<&PeersConfig> {
+        stages.peers.as_ref()
+    }
+
+    fn requires(_experiment: &Experiment) -> Vec<Need> {
+        vec![
+            Need::product::<Robot>(),
+            Need::product::<Output>(),
+            Need::product::<Trajectory>(),
+        ]
+    }
+
+    fn validate(settings: &PeersConfig, _experiment: &Experiment) -> Vec<SettingsError> {
+        let mut problems = Vec::new();
+        if settings.solvers.is_empty() {
+            problems.push(SettingsError::new("solvers", "expected at least one peer"));
+        }
+        if !(1..=100).contains(&settings.repeats) {
+            problems.push(SettingsError::new("repeats", "expected 1..=100"));
+        }
+        problems
+    }
+
+    fn build(experiment: &Experiment) -> Self {
+        Self {
+            settings: experiment.stages.peers.clone().unwrap_or_default(),
+        }
     }
 }
 
@@ -186,7 +203,8 @@ fn problem_json(
     obstacles: &[Obstacle],
     posed: &[PosedNlp],
 ) -> Result<Value> {
-    let model = ctx.model.as_ref().context("no model")?;
+    let robot = ctx.products.get::<Robot>()?;
+    let model = &robot.model;
     let source = model
         .source
         .as_ref()
@@ -200,7 +218,7 @@ fn problem_json(
         Some(b) if !source.exists() && b.exists() => b,
         _ => source.clone(),
     };
-    let contacts: Vec<Value> = ctx
+    let contacts: Vec<Value> = robot
         .contacts
         .iter()
         .map(|c| {
@@ -245,14 +263,14 @@ fn problem_json(
         .map(|p| {
             let guess = initial_guess(
                 model,
-                &ctx.contacts,
+                &robot.contacts,
                 output,
                 &p.start,
                 &p.target,
                 &p.settings,
             );
             // The wrench before the plan, which `q_wrench_rate` joins the first one to.
-            let previous = holding_wrench(model, &ctx.contacts, &p.start).map(|f| vector(&f));
+            let previous = holding_wrench(model, &robot.contacts, &p.start).map(|f| vector(&f));
             Ok(json!({
                 "plan": p.plan,
                 "x0": vector(&p.start),
@@ -492,21 +510,16 @@ fn check_max(v: &Verification, rest: bool) -> f64 {
 }
 
 impl Stage for PeersStage {
-    fn name(&self) -> &'static str {
-        "peers"
-    }
-
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
-        let model = ctx.model.as_ref().context("no model")?;
-        let traj = ctx
-            .trajectory
-            .as_ref()
-            .context("stages.peers needs the nlp stage")?;
+        let Robot {
+            model, contacts, ..
+        } = ctx.products.get::<Robot>()?;
+        let traj = ctx.products.get::<Trajectory>()?;
         if traj.posed.is_empty() {
             bail!("stages.peers: the nlp stage posed no segment or single NLP (staged plans have no peer)");
         }
-        let output = match &ctx.output {
-            Some(algorithms::srs::OutputMap::FramePosition { frame, axes }) => OutputMap {
+        let output = match &ctx.products.get::<Output>()?.0 {
+            algorithms::srs::OutputMap::FramePosition { frame, axes } => OutputMap {
                 frame: *frame,
                 axes: axes.clone(),
             },
@@ -549,7 +562,7 @@ impl Stage for PeersStage {
                 let t0 = Instant::now();
                 let seg = solve_segment(
                     model,
-                    &ctx.contacts,
+                    contacts,
                     &output,
                     &obstacles,
                     &p.start,
@@ -570,7 +583,7 @@ impl Stage for PeersStage {
                 }
             }
             let ours = ours.expect("repeats >= 1");
-            let evals = time_callbacks(model, &ctx.contacts, &output, &obstacles, p, &ours)?;
+            let evals = time_callbacks(model, contacts, &output, &obstacles, p, &ours)?;
             rows.push(Row {
                 solver: "ctbench",
                 plan: p.plan,
@@ -585,7 +598,7 @@ impl Stage for PeersStage {
                 rows.push(Row {
                     solver: peer.name(),
                     plan: p.plan,
-                    segment: segment_of(model, &ctx.contacts, &output, &r)?,
+                    segment: segment_of(model, contacts, &output, &r)?,
                     solve_seconds: solve,
                     setup_seconds: setup,
                     callback_seconds: callbacks,
@@ -616,7 +629,7 @@ impl Stage for PeersStage {
             };
             let v = verify(
                 model,
-                &ctx.contacts,
+                contacts,
                 &output,
                 std::slice::from_ref(&row.segment),
                 &obstacles,

@@ -18,13 +18,16 @@
 //! the obstacles and the waypoint cells with the path (`/pomdp/waypoints`); `pomdp.json` beside it holds `eps_y`, every node's cell centre, the
 //! waypoint centres, the start and goal outputs, the plan status and the value (Fig. 5(a)).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use nalgebra::DVector;
 use robots::{Data, Model};
 
-use super::srs::point3;
-use super::{RunContext, Stage, StageReport};
-use crate::config::Obstacle;
+use super::model::{Output, Robot};
+use super::products::{Product, ProductId};
+use super::srs::{point3, Samples};
+use super::start::StartState;
+use super::{Need, RunContext, SettingsError, Stage, StageKind, StageReport, StagesConfig};
+use crate::config::{Experiment, Obstacle};
 use crate::recorder::SceneBox;
 use crate::records::StageStatus;
 use algorithms::srs::OutputMap;
@@ -55,30 +58,68 @@ pub struct PomdpStage {
     settings: WaypointSettings,
 }
 
-impl PomdpStage {
-    pub fn new(settings: WaypointSettings) -> Self {
-        Self { settings }
+/// The waypoints of the POMDP's path and the cells they were chosen among.
+pub struct Waypoints {
+    /// The waypoint cells' centres, start first.
+    pub centres: Vec<Vec<f64>>,
+    /// Every node's cell centre.
+    pub nodes: Vec<Vec<f64>>,
+    /// The cell half-size `eps_y`.
+    pub cell_half_size: f64,
+}
+
+impl Product for Waypoints {
+    const MADE_BY: &'static str = "the pomdp stage";
+}
+
+impl StageKind for PomdpStage {
+    const NAME: &'static str = "pomdp";
+    type Settings = WaypointSettings;
+
+    fn settings(stages: &StagesConfig) -> Option<&WaypointSettings> {
+        stages.pomdp.as_ref()
+    }
+
+    fn requires(experiment: &Experiment) -> Vec<Need> {
+        vec![
+            Need::product::<Robot>(),
+            Need::product::<StartState>(),
+            Need::product::<Samples>(),
+            Need::product::<Output>(),
+            Need::given(experiment.goal.is_some(), "a `goal:`"),
+        ]
+    }
+
+    fn produces(_experiment: &Experiment) -> Vec<ProductId> {
+        vec![ProductId::of::<Waypoints>()]
+    }
+
+    fn validate(settings: &WaypointSettings, experiment: &Experiment) -> Vec<SettingsError> {
+        let mut problems: Vec<SettingsError> = settings.validate().err().into_iter().collect();
+        let holdability = experiment.stages.srs.as_ref().is_none_or(|s| s.holdability);
+        if settings.nodes == NodeSamples::Holdable && !holdability {
+            problems.push(SettingsError::new(
+                "nodes",
+                "holdable nodes need stages.srs.holdability: true",
+            ));
+        }
+        problems
+    }
+
+    fn build(experiment: &Experiment) -> Self {
+        Self {
+            settings: experiment.stages.pomdp.clone().unwrap_or_default(),
+        }
     }
 }
 
 impl Stage for PomdpStage {
-    fn name(&self) -> &'static str {
-        "pomdp"
-    }
-
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
-        let model = ctx
-            .model
-            .as_ref()
-            .context("no model: the model stage did not run")?;
-        let srs = ctx
-            .srs
-            .as_ref()
-            .context("stages.pomdp needs the srs stage")?;
-        let output = ctx
-            .output
-            .clone()
-            .context("stages.pomdp needs an `output:` section")?;
+        let Robot {
+            model, contacts, ..
+        } = ctx.products.get::<Robot>()?;
+        let Samples(srs) = ctx.products.get::<Samples>()?;
+        let Output(output) = ctx.products.get::<Output>()?;
         let Some(goal) = ctx.experiment.goal.clone() else {
             bail!("stages.pomdp needs a `goal:`")
         };
@@ -88,7 +129,11 @@ impl Stage for PomdpStage {
         let start = output.eval(
             model,
             &mut data,
-            &ctx.start_state()?.rows(0, model.nq()).into_owned(),
+            &ctx.products
+                .get::<StartState>()?
+                .0
+                .rows(0, model.nq())
+                .into_owned(),
         );
         let obstacles = ctx
             .experiment
@@ -129,14 +174,13 @@ impl Stage for PomdpStage {
         let built = match self.settings.reach {
             ReachTest::Velocity => {
                 let oracle = VelocityOracle {
-                    velocities: output_velocities(model, &output, states),
+                    velocities: output_velocities(model, output, states),
                     min_cos: 0.0,
                 };
                 WaypointModel::build_flat(dim, &flat, &oracle, &scene, &self.settings)?
             }
             ReachTest::ShortHorizon { horizon } => {
-                let oracle =
-                    ShortHorizonOracle::new(model, &ctx.contacts, &output, states, horizon);
+                let oracle = ShortHorizonOracle::new(model, contacts, output, states, horizon);
                 WaypointModel::build_flat(dim, &flat, &oracle, &scene, &self.settings)?
             }
         };
@@ -224,11 +268,13 @@ impl Stage for PomdpStage {
             .map(|w| point3(&DVector::from_column_slice(&w.centre)))
             .collect();
         ctx.recorder.scene("/pomdp/waypoints", 0.0, &boxes, &path)?;
-        ctx.waypoints = path.iter().map(|p| p[..dim].to_vec()).collect();
-        ctx.pomdp_nodes = built.nodes.iter().map(|n| n.centre.clone()).collect();
-        ctx.cell_half_size = built.eps_y;
+        let waypoints = Waypoints {
+            centres: path.iter().map(|p| p[..dim].to_vec()).collect(),
+            nodes: built.nodes.iter().map(|n| n.centre.clone()).collect(),
+            cell_half_size: built.eps_y,
+        };
         let json = serde_json::json!({
-            "eps_y": built.eps_y, "nodes": ctx.pomdp_nodes, "waypoints": ctx.waypoints,
+            "eps_y": built.eps_y, "nodes": waypoints.nodes, "waypoints": waypoints.centres,
             "start": scene_start, "goal": scene_goal, "status": format!("{:?}", plan.status),
             "value": plan.initial_value,
         });
@@ -236,6 +282,7 @@ impl Stage for PomdpStage {
             &ctx.run_dir.join("pomdp.json"),
             serde_json::to_string(&json)?,
         )?;
+        ctx.products.put(waypoints);
         Ok(report)
     }
 }

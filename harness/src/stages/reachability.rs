@@ -27,11 +27,16 @@
 //!   steps), the peak of the stored memory, segments and reached segments. Metrics: seconds
 //!   in all and per step.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use nalgebra::DVector;
 
+use super::model::{Output, Robot};
+use super::pomdp::Waypoints;
+use super::products::{Product, ProductId};
 use super::srs::point3;
-use super::{RunContext, Stage, StageReport};
+use super::start::StartState;
+use super::{Need, RunContext, SettingsError, Stage, StageKind, StageReport, StagesConfig};
+use crate::config::Experiment;
 use crate::records::StageStatus;
 use crate::table::{write_columns, Column};
 use algorithms::reachability::{
@@ -46,13 +51,43 @@ pub struct ReachabilityRun {
     pub segments: Vec<SegmentReach>,
 }
 
+impl Product for ReachabilityRun {
+    const MADE_BY: &'static str = "the reachability stage";
+}
+
 pub struct ReachabilityStage {
     settings: ReachabilitySettings,
 }
 
-impl ReachabilityStage {
-    pub fn new(settings: ReachabilitySettings) -> Self {
-        Self { settings }
+impl StageKind for ReachabilityStage {
+    const NAME: &'static str = "reachability";
+    type Settings = ReachabilitySettings;
+
+    fn settings(stages: &StagesConfig) -> Option<&ReachabilitySettings> {
+        stages.reachability.as_ref()
+    }
+
+    /// Through the pomdp stage's waypoints when it ran, else one segment from the start.
+    fn requires(_experiment: &Experiment) -> Vec<Need> {
+        vec![
+            Need::product::<Robot>(),
+            Need::product::<StartState>(),
+            Need::product::<Output>(),
+        ]
+    }
+
+    fn produces(_experiment: &Experiment) -> Vec<ProductId> {
+        vec![ProductId::of::<ReachabilityRun>()]
+    }
+
+    fn validate(settings: &ReachabilitySettings, _experiment: &Experiment) -> Vec<SettingsError> {
+        settings.validate().err().into_iter().collect()
+    }
+
+    fn build(experiment: &Experiment) -> Self {
+        Self {
+            settings: experiment.stages.reachability.clone().unwrap_or_default(),
+        }
     }
 }
 
@@ -60,36 +95,22 @@ impl ReachabilityStage {
 const MAX_RECORDED_POINTS: usize = 5000;
 
 impl Stage for ReachabilityStage {
-    fn name(&self) -> &'static str {
-        "reachability"
-    }
-
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
-        let model = ctx
-            .model
-            .as_ref()
-            .context("no model: the model stage did not run")?;
-        let output = ctx
-            .output
-            .clone()
-            .context("stages.reachability needs an `output:` section")?;
-        let x0 = ctx.start_state()?.clone();
+        let Robot {
+            model, contacts, ..
+        } = ctx.products.get::<Robot>()?;
+        let Output(output) = ctx.products.get::<Output>()?.clone();
+        let x0 = ctx.products.get::<StartState>()?.0.clone();
         let problem = ReachProblem {
             model,
-            contacts: &ctx.contacts,
+            contacts,
             output,
         };
         let s = &self.settings;
         let started = std::time::Instant::now();
-        let (segments, unreachable) = if ctx.waypoints.len() >= 2 {
-            let r = sequential(
-                &problem,
-                &x0,
-                &ctx.waypoints,
-                ctx.cell_half_size,
-                s,
-                ctx.seed,
-            )?;
+        let waypoints = ctx.products.find::<Waypoints>();
+        let (segments, unreachable) = if let Some(w) = waypoints.filter(|w| w.centres.len() >= 2) {
+            let r = sequential(&problem, &x0, &w.centres, w.cell_half_size, s, ctx.seed)?;
             (r.segments, r.unreachable)
         } else {
             let result = propagate(&problem, &[x0], s, ctx.seed, None)?;
@@ -192,7 +213,7 @@ impl Stage for ReachabilityStage {
         );
 
         write_outputs(ctx, mode, s.dt, &segments)?;
-        ctx.reachability = Some(ReachabilityRun {
+        ctx.products.put(ReachabilityRun {
             mode,
             dt: s.dt,
             segments,

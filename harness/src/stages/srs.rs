@@ -15,21 +15,56 @@
 //! the eq. 11 and eq. 14 QPs, which need finite data; counter `placeholder_limits` (only when
 //! some were replaced).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use nalgebra::DVector;
 use robots::Model;
 
-use super::{RunContext, Stage, StageReport};
+use super::model::{Output, Robot};
+use super::products::{Product, ProductId};
+use super::{Need, RunContext, SettingsError, Stage, StageKind, StageReport, StagesConfig};
+use crate::config::Experiment;
 use crate::records::StageStatus;
-use algorithms::srs::{run_srs, SrsProblem, SrsSettings};
+use algorithms::srs::{run_srs, SrsProblem, SrsResult, SrsSettings};
 
 pub struct SrsStage {
     settings: SrsSettings,
 }
 
-impl SrsStage {
-    pub fn new(settings: SrsSettings) -> Self {
-        Self { settings }
+/// The SRS's kept states, their outputs and counts.
+pub struct Samples(pub SrsResult);
+
+impl Product for Samples {
+    const MADE_BY: &'static str = "the srs stage";
+}
+
+impl StageKind for SrsStage {
+    const NAME: &'static str = "srs";
+    type Settings = SrsSettings;
+
+    fn settings(stages: &StagesConfig) -> Option<&SrsSettings> {
+        stages.srs.as_ref()
+    }
+
+    fn requires(experiment: &Experiment) -> Vec<Need> {
+        vec![
+            Need::product::<Robot>(),
+            Need::given(experiment.sampling.is_some(), "a `sampling:` section"),
+            Need::product::<Output>(),
+        ]
+    }
+
+    fn produces(_experiment: &Experiment) -> Vec<ProductId> {
+        vec![ProductId::of::<Samples>()]
+    }
+
+    fn validate(settings: &SrsSettings, _experiment: &Experiment) -> Vec<SettingsError> {
+        settings.validate().err().into_iter().collect()
+    }
+
+    fn build(experiment: &Experiment) -> Self {
+        Self {
+            settings: experiment.stages.srs.clone().unwrap_or_default(),
+        }
     }
 }
 
@@ -73,28 +108,22 @@ pub fn point3(y: &DVector<f64>) -> [f64; 3] {
 }
 
 impl Stage for SrsStage {
-    fn name(&self) -> &'static str {
-        "srs"
-    }
-
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
-        let model = ctx
-            .model
-            .as_ref()
-            .context("no model: the model stage did not run")?;
+        let Robot {
+            model,
+            contacts,
+            q_init,
+        } = ctx.products.get::<Robot>()?;
         let Some(sampling) = &ctx.experiment.sampling else {
             bail!("stages.srs needs a `sampling:` section")
         };
-        let Some(output) = ctx.output.clone() else {
-            bail!("stages.srs needs an `output:` section")
-        };
+        let Output(output) = ctx.products.get::<Output>()?.clone();
         let bounded = with_finite_limits(model);
         let placeholders = bounded.as_ref().map_or(0, |(_, n)| *n);
         let model = bounded.as_ref().map_or(model, |(m, _)| m);
         let (nq, nv) = (model.nq(), model.nv());
-        let q_init = ctx.q_init.clone();
         let mut mean = DVector::zeros(nq + nv);
-        mean.rows_mut(0, nq).copy_from(&q_init);
+        mean.rows_mut(0, nq).copy_from(q_init);
         let variance = DVector::from_fn(nq + nv, |i, _| {
             if i < nq {
                 sampling.variance_q
@@ -104,7 +133,7 @@ impl Stage for SrsStage {
         });
         let problem = SrsProblem {
             model,
-            contacts: &ctx.contacts,
+            contacts,
             mean,
             variance,
             output,
@@ -181,7 +210,7 @@ impl Stage for SrsStage {
             &ctx.run_dir.join("srs_histograms.json"),
             serde_json::to_string(&histograms)?,
         )?;
-        ctx.srs = Some(result);
+        ctx.products.put(Samples(result));
         Ok(report)
     }
 }

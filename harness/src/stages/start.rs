@@ -18,21 +18,56 @@
 //! The stage runs when a planning stage (`pomdp`, `reachability`, `nlp`) is configured.
 //! Counters: `start_q_offset` (`|q_0 - q_init|_inf`) and the start output `start_y.<i>`.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use nalgebra::DVector;
 
-use super::{RunContext, Stage, StageReport};
-use crate::config::StartKind;
+use super::model::{Output, Robot};
+use super::products::{Product, ProductId};
+use super::{read_by_another, Need, RunContext, Stage, StageKind, StageReport, StagesConfig};
+use crate::config::{Experiment, StartKind};
 use crate::records::StageStatus;
 use algorithms::trajopt::{balanced_start, check_start, BalanceSettings, StartTolerances};
 
 pub struct StartStage;
 
+/// The start state `x_0 = [q_0; qd_0]` of every planning stage.
+pub struct StartState(pub DVector<f64>);
+
+impl Product for StartState {
+    const MADE_BY: &'static str = "the start stage";
+}
+
+impl StageKind for StartStage {
+    const NAME: &'static str = "start";
+    type Settings = ();
+
+    fn settings(_stages: &StagesConfig) -> Option<&()> {
+        None
+    }
+
+    /// Whenever a later stage starts from it.
+    fn enabled(experiment: &Experiment) -> bool {
+        read_by_another::<StartState>(experiment, Self::NAME)
+    }
+
+    fn requires(_experiment: &Experiment) -> Vec<Need> {
+        vec![Need::product::<Robot>()]
+    }
+
+    fn produces(_experiment: &Experiment) -> Vec<ProductId> {
+        vec![ProductId::of::<StartState>()]
+    }
+
+    fn build(_experiment: &Experiment) -> Self {
+        StartStage
+    }
+}
+
 /// The balanced start keeps its centre of pressure at least the NLP's CoP margin inside the
 /// soles (`stages.nlp.trajopt.margins.cop`, as a fraction of the smallest half-size), and at
 /// least `BalanceSettings`' default fraction: a plan posed with a margin cannot leave a start
 /// that sits closer to the edge without a jump.
-fn balance_settings(ctx: &RunContext) -> BalanceSettings {
+fn balance_settings(ctx: &RunContext, robot: &Robot) -> BalanceSettings {
     let defaults = BalanceSettings::default();
     let cop = ctx
         .experiment
@@ -40,7 +75,7 @@ fn balance_settings(ctx: &RunContext) -> BalanceSettings {
         .nlp
         .as_ref()
         .map_or(0.0, |n| n.trajopt.margins.cop);
-    let smallest = ctx
+    let smallest = robot
         .contacts
         .iter()
         .flat_map(|c| c.cone.half_sizes())
@@ -52,20 +87,14 @@ fn balance_settings(ctx: &RunContext) -> BalanceSettings {
 }
 
 impl Stage for StartStage {
-    fn name(&self) -> &'static str {
-        "start"
-    }
-
     fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
-        let model = ctx
-            .model
-            .as_ref()
-            .context("no model: the model stage did not run")?;
+        let robot = ctx.products.get::<Robot>()?;
+        let (model, contacts, q_init) = (&robot.model, &robot.contacts, &robot.q_init);
         let nv = model.nv();
         let q0 = match ctx.experiment.start {
-            StartKind::QInit => ctx.q_init.clone(),
+            StartKind::QInit => q_init.clone(),
             StartKind::Balanced => {
-                match balanced_start(model, &ctx.contacts, &ctx.q_init, &balance_settings(ctx)) {
+                match balanced_start(model, contacts, q_init, &balance_settings(ctx, robot)) {
                     Ok(b) => b.q,
                     Err(status) => {
                         return Ok(StageReport::failed(
@@ -80,20 +109,20 @@ impl Stage for StartStage {
         };
         let mut x0 = DVector::zeros(2 * nv);
         x0.rows_mut(0, nv).copy_from(&q0);
-        if let Err(why) = check_start(model, &ctx.contacts, &x0, &StartTolerances::default()) {
+        if let Err(why) = check_start(model, contacts, &x0, &StartTolerances::default()) {
             return Ok(StageReport::failed(
                 StageStatus::Infeasible,
                 format!("start ({}): {why}", ctx.experiment.start.name()),
             ));
         }
-        let mut report = StageReport::ok().counter("start_q_offset", (&q0 - &ctx.q_init).amax());
-        if let Some(output) = &ctx.output {
+        let mut report = StageReport::ok().counter("start_q_offset", (&q0 - q_init).amax());
+        if let Some(Output(output)) = ctx.products.find::<Output>() {
             let y0 = output.eval(model, &mut robots::Data::new(model), &q0);
             for (i, y) in y0.iter().enumerate() {
                 report = report.counter(&format!("start_y.{i}"), *y);
             }
         }
-        ctx.start = Some(x0);
+        ctx.products.put(StartState(x0));
         Ok(report)
     }
 }
