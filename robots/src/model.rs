@@ -187,21 +187,6 @@ pub struct Model {
 }
 
 impl Model {
-    /// Parses a URDF file.
-    pub fn from_urdf_file(
-        path: impl Into<PathBuf>,
-        options: &ModelOptions,
-    ) -> Result<Model, ModelError> {
-        let path = path.into();
-        let text = std::fs::read_to_string(&path).map_err(|e| ModelError::Urdf {
-            source_name: path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        let mut model = Model::from_urdf_str(&text, &path.display().to_string(), options)?;
-        model.source = Some(path);
-        Ok(model)
-    }
-
     /// Parses URDF text; `source_name` names it in error messages.
     pub fn from_urdf_str(
         text: &str,

@@ -203,16 +203,6 @@ impl<T: Real> Se3<T> {
         }
     }
 
-    /// Expresses a parent-frame force in the child frame.
-    #[inline(always)]
-    pub fn act_inv_force(&self, f: &Force<T>) -> Force<T> {
-        let r = &self.rotation;
-        Force {
-            linear: mat_tr_vec(r, &f.linear),
-            angular: mat_tr_vec(r, &(f.angular - self.translation.cross(&f.linear))),
-        }
-    }
-
     /// Expresses a child-frame inertia in the parent frame.
     #[inline(always)]
     pub fn act_inertia(&self, i: &Inertia<T>) -> Inertia<T> {

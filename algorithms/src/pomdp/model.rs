@@ -233,9 +233,6 @@ impl PomdpModel {
     pub fn action_index(&self, name: &str) -> Option<usize> {
         self.actions.iter().position(|n| n == name)
     }
-    pub fn observation_index(&self, name: &str) -> Option<usize> {
-        self.observations.iter().position(|n| n == name)
-    }
     /// The discount `beta` of eq. 27.
     pub fn discount(&self) -> f64 {
         self.discount
@@ -321,11 +318,6 @@ impl PomdpModel {
             });
         }
         self.initial_belief = belief;
-        Ok(())
-    }
-    pub fn set_discount(&mut self, discount: f64) -> Result<(), ModelError> {
-        check_discount(discount)?;
-        self.discount = discount;
         Ok(())
     }
     pub fn set_value_kind(&mut self, kind: ValueKind) {

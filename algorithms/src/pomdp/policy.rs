@@ -138,9 +138,6 @@ impl AlphaVectorPolicy {
     pub fn best_action(&self, b: &[f64]) -> usize {
         self.best_action_at_step(b, 0)
     }
-    pub fn value_at_step(&self, b: &[f64], step: usize) -> f64 {
-        self.alpha_set(step).value(b)
-    }
     pub fn best_action_at_step(&self, b: &[f64], step: usize) -> usize {
         let set = self.alpha_set(step);
         let (i, _) = set.best(b).expect("non-empty alpha set");

@@ -70,11 +70,6 @@ impl<'a> MapBuilder<'a> {
         }
     }
 
-    /// The joint limits (state coordinates) and the torque limits.
-    pub fn state_bounds(&self) -> (&DVector<f64>, &DVector<f64>, &DVector<f64>) {
-        (&self.limits.lo, &self.limits.hi, &self.limits.effort)
-    }
-
     /// The map of state `x = [q; qd]`.
     pub fn build(&mut self, x: &DVector<f64>) -> Result<StateMap, MapFailure> {
         let m = self.model;
