@@ -7,7 +7,8 @@
   time steps and position defects `q_{k+1} - q_k - dt qd_{k+1}` below 1e-6, recomputed here.
 - Every run with a `peers` stage (issue 15) has, per plan, the ctbench and CasADi rows
   converged and verified, their costs within 1e-6 (relative), a row for every other peer of its
-  configuration, and a `peers_trajectory.parquet` with the columns of its `trajectory.parquet`
+  configuration (CSQP, Box-FDDP: converged, or not with its failure stated), every row that
+  returned a trajectory with its yardstick columns (issue 26), and a `peers_trajectory.parquet` with the columns of its `trajectory.parquet`
   and the position defects of every peer's trajectory below 1e-6 (timings are not checked).
 - Every `recording.mcap` opens with the `mcap` package: every JSON message decodes and
   validates against its channel's JSON Schema (types, properties, items), the Foxglove point
@@ -22,6 +23,7 @@ Usage: check_outputs.py OUT_DIR    (exit status 1 on any failure)
 """
 import base64
 import json
+import math
 import pathlib
 import sys
 import xml.etree.ElementTree as ET
@@ -145,8 +147,41 @@ def check_robot_view(path, urdf, transforms, knots, failures, prefix=""):
                 frame = parents[frame]
 
 
+YARDSTICK = ("objective", "effort", "duration", "path_length", "cop_edge_min",
+             "friction_ratio_max", "joint_limit_distance_min")
+# The peers that solve ctbench's own NLP must converge and verify; the Crocoddyl family solves
+# its own transcription and must either converge or state its failure.
+SAME_NLP = ("ctbench", "casadi")
+
+
+def check_peer_row(run_dir, c, solver, plan, failures):
+    """One row of the peers stage: present, converged (or its failure stated), and with every
+    yardstick column when it returned a trajectory."""
+    key = lambda k: f"{solver}_{plan}_{k}"  # noqa: E731
+    if key("converged") not in c:
+        failures.append(f"{run_dir}: peers: no {solver} row for plan {plan}")
+        return
+    failed = c.get(key("failed")) == 1.0
+    if solver in SAME_NLP and c[key("converged")] != 1.0:
+        failures.append(f"{run_dir}: peers: {solver}/{plan} did not converge and verify")
+    if failed:
+        if c[key("converged")] != 0.0:
+            failures.append(f"{run_dir}: peers: {solver}/{plan} failed but counts as converged")
+        return
+    for k in ("solver_converged", "verified", "iterations", "check_max"):
+        if key(k) not in c:
+            failures.append(f"{run_dir}: peers: {solver}/{plan} lacks {k}")
+    for k in YARDSTICK:
+        v = c.get(key(f"yardstick_{k}"))
+        if v is None or not math.isfinite(v):
+            failures.append(f"{run_dir}: peers: {solver}/{plan} yardstick {k} is {v}")
+    if c[key("converged")] != min(c.get(key("solver_converged"), 0.0), c.get(key("verified"), 0.0)):
+        failures.append(f"{run_dir}: peers: {solver}/{plan} converged is not solver_converged and verified")
+
+
 def check_peers(run_dir, failures):
-    """The peers stage of one run: presence and convergence of its rows, not timing."""
+    """The peers stage of one run: presence, convergence or stated failure, and the yardstick
+    of every row; not timing."""
     import yaml
 
     record = json.loads((run_dir / "record.json").read_text())
@@ -163,11 +198,7 @@ def check_peers(run_dir, failures):
         return 0
     for plan in plans:
         for solver in ["ctbench"] + solvers:
-            if f"{solver}_{plan}_cost" not in c:
-                failures.append(f"{run_dir}: peers: no {solver} row for plan {plan}")
-        for solver in ("ctbench", "casadi"):
-            if solver in ["ctbench"] + solvers and c.get(f"{solver}_{plan}_converged") != 1.0:
-                failures.append(f"{run_dir}: peers: {solver}/{plan} did not converge and verify")
+            check_peer_row(run_dir, c, solver, plan, failures)
         gap = c.get(f"casadi_{plan}_cost_gap")
         if "casadi" in solvers and not (gap is not None and gap <= 1e-6):
             failures.append(f"{run_dir}: peers: casadi/{plan} cost gap {gap} above 1e-6")

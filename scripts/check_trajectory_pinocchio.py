@@ -48,6 +48,18 @@ At every knot of every plan (all its segments, in order), five figures:
    dt |J^T F|, inf norms, max over the plan's knots). Must be <= --tol-dyn (1e-6).
    Beside it the position defect `|q_{k+1} - q_k - dt qd_{k+1}|_inf` (rad or m), <= --tol-defect.
 
+6. **yardstick** (issue 26): the plan's yardstick recomputed here from `trajectory.parquet` and
+   `resolved.yaml` alone, against the `<plan>_yardstick_*` counters of the run's nlp stage
+   (record.json), each within 1e-9 relative (--tol-yardstick): on the joined trajectory (every
+   segment's knots but its last, then the last segment's last knot) toward the final goal
+   (`target`, `f_y(q_0) + target_offset` for a segment plan, else the experiment's `goal`), with
+   `x_0` the first knot and the weights of `stages.nlp.trajopt`: eqs. 34-35 (`sum_{k<N} e_y^T
+   Q_y e_y + F_k^T Q_c F_k + e_x^T Q_x e_x`, plus the final `e_y^T Q_y e_y + F_f^T Q_c F_f`, `F_f`
+   the last knot's wrench or, when it has none, the one before), the effort `sum |u_k|^2 dt`
+   over the running torques, the duration `N dt`, the output path length, and over every knot
+   the smallest CoP distance to a sole edge, the largest friction ratio
+   `|f_t| / (mu f_n)` (contact frame, as the cone above) and the smallest joint-limit distance.
+
 One line per run and plan, PASS or FAIL; exit status 1 if any plan fails (2 on bad input).
 `--json FILE` writes every figure.
 """
@@ -207,6 +219,107 @@ class RobotModel:
         return out
 
 
+def weight(w, n):
+    """A weight of resolved.yaml (a scalar or one value per entry) as a diagonal."""
+    return np.full(n, float(w)) if np.isscalar(w) else np.asarray(w, dtype=float)
+
+
+def goal_of(resolved, plan, y0):
+    nlp = (resolved.get("stages") or {}).get("nlp") or {}
+    if plan == "segment" and nlp.get("target") is not None:
+        return np.asarray(nlp["target"], float)
+    if plan == "segment" and nlp.get("target_offset") is not None:
+        return y0 + np.asarray(nlp["target_offset"], float)
+    if resolved.get("goal") is None:
+        raise InputError("resolved.yaml has no goal for the yardstick")
+    return np.asarray(resolved["goal"], float)
+
+
+def contact_margins(contacts, rots, f, offsets):
+    """(CoP distance to the nearest sole edge, friction ratio) of one stacked wrench."""
+    cop, ratio = math.inf, 0.0
+    for i, (c, r) in enumerate(zip(contacts, rots)):
+        fl = to_contact_frame(c["cone"], r, f[offsets[i]:offsets[i + 1]])
+        if c["cone"] == "planar":
+            fz, tangential, moments = fl[1], abs(fl[0]), [(c["half_length"], fl[2])]
+        else:
+            fz, tangential = fl[2], max(abs(fl[0]), abs(fl[1]))
+            moments = [(c["half_length"], fl[4]), (c["half_width"], fl[3])]
+        for half, moment in moments:
+            cop = min(cop, half - abs(moment) / fz if fz > 0 else -half)
+        ratio = max(ratio, tangential / (c["friction"] * fz) if fz > 0 else math.inf)
+    return cop, ratio
+
+
+def yardstick(rm: RobotModel, contacts, resolved, rows: pd.DataFrame):
+    """The plan's yardstick (see the module docs, figure 6)."""
+    m, d, side = rm.model, rm.data, rm.side
+    trajopt = resolved["stages"]["nlp"]["trajopt"]
+    dt = trajopt["dt"]
+    names = rm.names
+    q = rows[[f"q.{n}" for n in names]].to_numpy(float)
+    qd = rows[[f"qd.{n}" for n in names]].to_numpy(float)
+    u = rows[[f"u.{names[i]}" for i in rm.actuated]].to_numpy(float)
+    fcols = sorted((c for c in rows.columns if c.startswith("f.")), key=lambda c: int(c[2:]))
+    ycols = sorted((c for c in rows.columns if c.startswith("y.")), key=lambda c: int(c[2:]))
+    f, y = rows[fcols].to_numpy(float), rows[ycols].to_numpy(float)
+    seg = rows["segment"].to_numpy()
+    last_of_segment = np.append(seg[1:] != seg[:-1], True)
+    keep = ~last_of_segment
+    keep[-1] = True  # the joined trajectory: every segment's knots but its last, then the end
+    x0 = np.concatenate([q[0], qd[0]])
+    goal = goal_of(resolved, rows["plan"].iloc[0], y[0])
+    qy, qc = weight(trajopt["q_y"], len(ycols)), weight(trajopt["q_c"], len(fcols))
+    qx = weight(trajopt["q_x"], 2 * len(names))
+    jq, jqd, jf, jy = q[keep], qd[keep], f[keep], y[keep]
+    n = len(jq) - 1
+    objective = 0.0
+    for k in range(n + 1):
+        objective += float(qy @ (goal - jy[k]) ** 2)
+        fk = jf[k]
+        if np.isnan(fk).any():  # a free end: F_f = F_{N-1}
+            fk = next(x for x in jf[k::-1] if not np.isnan(x).any())
+        objective += float(qc @ fk ** 2)
+        if k < n:
+            objective += float(qx @ (x0 - np.concatenate([jq[k], jqd[k]])) ** 2)
+    running = ~last_of_segment
+    effort = float((u[running] ** 2).sum() * dt)
+    path = float(np.linalg.norm(np.diff(jy, axis=0), axis=1).sum())
+    dims = [3 if c["cone"] == "planar" else 6 for c in contacts]
+    offsets = np.cumsum([0] + dims)
+    fids = [side.frame_ids[c["frame"]] for c in contacts]
+    cop, ratio, joint = math.inf, 0.0, math.inf
+    limits = rm.limits()
+    for k in range(len(rows)):
+        for j, (lo, hi, _, _) in enumerate(limits):
+            for dist in (q[k, j] - lo, hi - q[k, j]):
+                if math.isfinite(dist):
+                    joint = min(joint, dist)
+        if np.isnan(f[k]).any():
+            continue
+        qp, _ = side.config(q[k], np.zeros(len(names)))
+        pin.framesForwardKinematics(m, d, qp)
+        c_k, r_k = contact_margins(contacts, [d.oMf[i].rotation for i in fids], f[k], offsets)
+        cop, ratio = min(cop, c_k), max(ratio, r_k)
+    return {"objective": objective, "effort": effort, "duration": n * dt, "path_length": path,
+            "cop_edge_min": cop, "friction_ratio_max": ratio, "joint_limit_distance_min": joint}
+
+
+def check_yardstick(run_dir, plan, ours, tol):
+    """ours against the run's `<plan>_yardstick_*` counters: (worst relative difference, ok)."""
+    record = json.loads((run_dir / "record.json").read_text())
+    nlp = next((s for s in record["stages"] if s["stage"] == "nlp"), None)
+    if nlp is None:
+        raise InputError(f"{run_dir / 'record.json'}: no nlp stage")
+    worst = 0.0
+    for name, value in ours.items():
+        theirs = nlp["counters"].get(f"{plan}_yardstick_{name}")
+        if theirs is None:
+            raise InputError(f"{run_dir / 'record.json'}: nlp stage has no {plan}_yardstick_{name}")
+        worst = max(worst, abs(value - theirs) / max(1.0, abs(theirs)))
+    return worst, worst <= tol
+
+
 def check_plan(rm: RobotModel, contacts, dt, rows: pd.DataFrame, tols):
     m, d, side = rm.model, rm.data, rm.side
     n = len(rm.names)
@@ -330,6 +443,8 @@ def main(argv=None):
     p.add_argument("--tol-limit", type=float, default=1e-6, help="joint limit excess")
     p.add_argument("--tol-dyn", type=float, default=1e-6, help="relative impulse residual")
     p.add_argument("--tol-defect", type=float, default=1e-6, help="position defect (m, rad)")
+    p.add_argument("--tol-yardstick", type=float, default=1e-9,
+                   help="relative difference of the yardstick from ctbench's")
     p.add_argument("--json", type=pathlib.Path, help="write every figure to this file")
     args = p.parse_args(argv)
     if not os.access(args.ctbench, os.X_OK):
@@ -348,7 +463,12 @@ def main(argv=None):
             rm = models[key]
             for plan in dict.fromkeys(table["plan"]):
                 rows = table[table["plan"] == plan].sort_values(["segment", "knot"], kind="stable")
-                r = check_plan(rm, contacts, dt, rows.reset_index(drop=True), args)
+                rows = rows.reset_index(drop=True)
+                r = check_plan(rm, contacts, dt, rows, args)
+                r["yardstick"] = yardstick(rm, contacts, resolved, rows)
+                r["yardstick_difference"], r["checks"]["yardstick"] = check_yardstick(
+                    run_dir, plan, r["yardstick"], args.tol_yardstick)
+                r["ok"] = all(r["checks"].values())
                 r.update(run_dir=str(run_dir), plan=plan, robot=resolved["robot"]["name"])
                 results.append(r)
                 ok &= r["ok"]
@@ -357,7 +477,8 @@ def main(argv=None):
                       f"phi {r['phi']:.1e}, cone {r['cone']:.1e} N, limit excess {r['limit_excess']:.3g}, "
                       f"COM margin {r['com_margin']:+.4f} m, dynamics {r['dynamics_rel']:.1e} rel "
                       f"({r['dynamics_abs']:.1e} of {r['dynamics_scale']:.3g} N s), "
-                      f"position defect {r['position_defect']:.1e}: "
+                      f"position defect {r['position_defect']:.1e}, "
+                      f"yardstick {r['yardstick']['objective']:.6g} (off ctbench's by {r['yardstick_difference']:.1e} rel): "
                       + ("PASS" if r["ok"] else "FAIL (" + ", ".join(failed) + ")"))
         except (InputError, CtbenchError, OSError, yaml.YAMLError, KeyError) as exc:
             msg = str(exc)

@@ -62,8 +62,12 @@ install_package() {
 # The Crocoddyl peer's venv (see above), beside the main one: $CTBENCH_CROCODDYL_VENV, default
 # <venv>-crocoddyl.
 croc_venv="${CTBENCH_CROCODDYL_VENV:-$venv-crocoddyl}"
+# mim-solvers (SolverCSQP: Crocoddyl's shooting problem with hard constraints, issue 26) is
+# built against the same crocoddyl 3.2.1 and pin 4.0.0; its module needs pinocchio or
+# crocoddyl imported first.
 croc_requirements="pin==4.0.0
 crocoddyl==3.2.1
+mim-solvers==0.3.0
 numpy"
 croc_stamp="$croc_venv/.ctbench-requirements"
 if ! [[ -x "$croc_venv/bin/python" && -f "$croc_stamp" && "$(cat "$croc_stamp")" == "$croc_requirements" ]]; then
@@ -72,7 +76,7 @@ if ! [[ -x "$croc_venv/bin/python" && -f "$croc_stamp" && "$(cat "$croc_stamp")"
     "${PYTHON:-python3}" -m venv "$croc_venv"
     # shellcheck disable=SC2086
     "$croc_venv/bin/python" -m pip install --disable-pip-version-check --quiet $croc_requirements >&2
-    "$croc_venv/bin/python" -c "import crocoddyl, pinocchio" >&2
+    "$croc_venv/bin/python" -c "import pinocchio, crocoddyl, mim_solvers" >&2
     printf '%s' "$croc_requirements" >"$croc_stamp"
 fi
 

@@ -68,8 +68,10 @@ done
 # the unsharded runs' statuses and counters.
 "$python" scripts/sweep_cluster.py experiments/ci/*.yaml --workers 2 --out "$cluster" \
   --ctbench "$ctbench" --allow-failures --same-counters-as "$out" >/dev/null
-# The recorded segments checked with Pinocchio, independently of the Rust code (issue 12).
-"$python" scripts/check_trajectory_pinocchio.py --ctbench "$ctbench" "$out"/valkyrie_segment_ci/runs/*/ "$out"/valkyrie_reach_ci/runs/*/ "$out"/draco_segment_ci/runs/*/
+# The recorded segments checked with Pinocchio, independently of the Rust code (issue 12), and
+# their yardstick recomputed from trajectory.parquet against the nlp stage's (issue 26).
+"$python" scripts/check_trajectory_pinocchio.py --ctbench "$ctbench" "$out"/valkyrie_segment_ci/runs/*/ "$out"/valkyrie_reach_ci/runs/*/ "$out"/draco_segment_ci/runs/*/ \
+  "$out"/draco_staged_ci/runs/*/ "$out"/peers_ci/runs/*/
 "$python" scripts/test_check_trajectory.py --ctbench "$ctbench" "$out"/valkyrie_segment_ci/runs/*/ "$out"/draco_segment_ci/runs/*/
 # The replay gates (issue 21): the CI Draco segment, the CI staged Draco plan and the CI
 # Valkyrie reach, in MuJoCo, nominal and at +-10 % mass and friction; `verify` exits 3 when a

@@ -6,6 +6,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use algorithms::nlp::{InteriorPoint, NlpProblem, NlpStatus, Restart};
+use algorithms::trajopt::yardstick;
 use algorithms::trajopt::{
     balanced_start, check_start, initial_guess, shifted_guess, solve_segment, solve_segment_from,
     solve_single, solve_staged, verify, BalanceSettings, ContactRule, EndCondition, InitialGuess,
@@ -1143,5 +1144,59 @@ fn a_restart_out_of_range_is_refused() {
             .with_restart(restart)
             .unwrap_err();
         assert!(e.to_string().contains("restart barrier"), "{e}");
+    }
+}
+
+#[test]
+fn the_yardstick_of_a_segment_is_its_own_cost_and_of_two_halves_their_join() {
+    let d = draco();
+    let x0 = balanced(&d);
+    let y0 = d.output.value(&d.model, &x0.rows(0, 6).into_owned());
+    let target = &y0 + DVector::from_vec(vec![0.0, 0.02]);
+    let settings = rest_settings(16);
+    let r = solve(&d, &[], &x0, &target, &settings);
+    assert_eq!(r.status, NlpStatus::Converged);
+    let y = yardstick(
+        &d.model,
+        &d.contacts,
+        std::slice::from_ref(&r),
+        &x0,
+        &target,
+        &settings,
+    );
+    // Posed without the Q_v and wrench-rate terms, the NLP's cost is eqs. 34-35 itself.
+    assert!(
+        (y.objective - r.cost).abs() <= 1e-9 * r.cost.abs().max(1.0),
+        "yardstick {} cost {}",
+        y.objective,
+        r.cost
+    );
+    assert!((y.duration - 0.16).abs() < 1e-12);
+    let straight = (r.outputs.last().unwrap() - &y0).norm();
+    assert!(y.path_length >= straight - 1e-12 && y.path_length > 0.0);
+    let effort: f64 = r.u[..16].iter().map(|u| u.norm_squared() * 0.01).sum();
+    assert!((y.effort - effort).abs() <= 1e-12 * effort);
+    // The same trajectory cut in two at knot 8 (the join counted once) has the same yardstick.
+    let cut = |range: std::ops::Range<usize>, tail: bool| {
+        let take = |v: &Vec<DVector<f64>>| {
+            let end = if tail { v.len() } else { range.end + 1 };
+            v[range.start..end].to_vec()
+        };
+        SegmentResult {
+            q: take(&r.q),
+            qd: take(&r.qd),
+            u: take(&r.u),
+            f: take(&r.f),
+            outputs: take(&r.outputs),
+            ..r.clone()
+        }
+    };
+    let halves = [cut(0..8, false), cut(8..16, true)];
+    let joined = yardstick(&d.model, &d.contacts, &halves, &x0, &target, &settings);
+    for ((name, a), (_, b)) in y.entries().iter().zip(joined.entries()) {
+        assert!(
+            (a - b).abs() <= 1e-12 * a.abs().max(1.0),
+            "{name}: {a} vs {b}"
+        );
     }
 }

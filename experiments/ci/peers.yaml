@@ -40,8 +40,9 @@ stages:
         joint_position: 0.02
         torque_use: 0.9
   peers:
-    solvers: [casadi, crocoddyl]
+    solvers: [casadi, csqp, crocoddyl]
     repeats: 1
+    timeout_s: 120
 seeds: [0]
 provenance:
   robot.name:
@@ -88,7 +89,10 @@ provenance:
     note: "Terminal output box of 1 mm beside the final cost (issue 6)"
   stages.peers.solvers:
     source: chosen
-    note: "Issue 15: CasADi + IPOPT on the same NLP, Crocoddyl on the same reach"
+    note: "Issue 15: CasADi + IPOPT on the same NLP, Crocoddyl (Box-FDDP) on the same reach; issue 26: Crocoddyl's shooting problem with the constraints hard, solved by mim-solvers' CSQP"
+  stages.peers.timeout_s:
+    source: chosen
+    note: "CI-sized: a peer's process is killed after 2 minutes (each takes about a second here)"
   stages.peers.repeats:
     source: chosen
     note: "CI-sized: one solve each; CI checks presence and convergence, not timing"

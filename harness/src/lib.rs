@@ -24,3 +24,4 @@ pub mod stages;
 pub mod table;
 pub mod table1;
 pub mod validate;
+pub mod yardstick_table;

@@ -7,8 +7,9 @@
 //! eqs. 34-35 evaluated on its trajectory), the solver's own NLP violation (Crocoddyl: its
 //! dynamics gaps), the independent check's largest hard residual (`check_max`: dynamics defect,
 //! contact pose, CWC, limits, obstacle depth, and with a rest end the end speed and hold
-//! residual), whether the solver converged and the check passed (`ok/runs`), and the solve time
-//! over ctbench's.
+//! residual), whether the solver converged and the check passed (`ok/runs`), the solve time
+//! over ctbench's, the slowest solve (`worst s`), and the yardstick of issue 26
+//! (`crate::yardstick_table`): every trajectory on one scale.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -17,7 +18,7 @@ use std::path::PathBuf;
 use crate::records::RunRecord;
 use crate::report::stats;
 
-const SOLVERS: [&str; 3] = ["ctbench", "casadi", "crocoddyl"];
+const SOLVERS: [&str; 4] = ["ctbench", "casadi", "csqp", "crocoddyl"];
 
 fn spread(mut v: Vec<f64>, fmt: &dyn Fn(f64) -> String) -> String {
     v.retain(|x| x.is_finite());
@@ -54,10 +55,11 @@ pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
     if groups.is_empty() {
         return None;
     }
-    let mut out = String::from(
+    let (yard, yard_rule) = crate::yardstick_table::header();
+    let mut out = format!(
         "\n### Peers: the same problems solved by other tools, in the same runs\n\n\
-         | problem | solver | setup s | solve s | iterations | s / iteration | cost | NLP violation | check max | ok/runs | solve / ctbench |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|\n",
+         | problem | solver | setup s | solve s | worst s | iterations | s / iteration | own cost | NLP violation | check max | ok/runs | solve / ctbench | {yard} |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|{yard_rule}|\n",
     );
     for ((experiment, plan), stages) in &groups {
         for solver in SOLVERS {
@@ -83,9 +85,10 @@ pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
             let secs = |x: f64| format!("{x:.4}");
             let _ = writeln!(
                 out,
-                "| {experiment} / {plan} | {solver} | {} | {} | {} | {} | {} | {} | {} | {ok}/{} | {} |",
+                "| {experiment} / {plan} | {solver} | {} | {} | {} | {} | {} | {} | {} | {} | {ok}/{} | {} | {} |",
                 spread(metric("setup_seconds"), &secs),
                 spread(metric("seconds"), &secs),
+                spread(metric("worst_seconds"), &secs),
                 spread(counter("iterations"), &|x| format!("{x:.0}")),
                 spread(metric("per_iteration_seconds"), &|x| format!("{x:.5}")),
                 spread(counter("cost"), &|x| format!("{x:.9}")),
@@ -97,6 +100,7 @@ pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
                 } else {
                     spread(metric("over_ctbench"), &|x| format!("{x:.2}"))
                 },
+                crate::yardstick_table::cells(&counter),
             );
         }
     }
@@ -104,7 +108,11 @@ pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
         "\nSolve seconds: median over the stage's interleaved repeats (ctbench's includes its \
          problem setup and start check). CasADi's setup (expressions and solver, paid once per \
          problem) is apart. check max: the independent feasibility check \
-         (`algorithms::trajopt::verify`) on each solver's trajectory.\n",
+         (`algorithms::trajopt::verify`) on each solver's trajectory. own cost: the solver's \
+         own objective (Crocoddyl's and CSQP's: ctbench's eqs. 34-35 evaluated on their \
+         trajectory); the yardstick columns (eq. 34 to goal ... joint-limit dist.) score every \
+         trajectory alike (`algorithms::trajopt::yardstick`). crocoddyl: Box-FDDP; csqp: \
+         mim-solvers' SolverCSQP; a peer that returned no trajectory counts as a failed run.\n",
     );
     Some(out)
 }

@@ -8,7 +8,10 @@
 //! 11 reachability segments + 11 optimal control segments (44.351 + 232.001 + 562.672). Ours: wall seconds of each stage (2 threads), median [min, max]
 //! over the seeds of one configuration; the staged total is SRS + POMDP + reachability + the
 //! staged NLPs, the single NLP's total is its own solve. Each NLP row carries its plan's cost and
-//! whether it converged *and* passed the independent feasibility check.
+//! whether it converged *and* passed the independent feasibility check. Below the table, both
+//! plans on one yardstick (issue 26, `crate::yardstick_table`): their own costs are not on one
+//! scale (each staged segment tracks its waypoint, the single NLP pays `Q_y |y - goal|^2` over
+//! the whole horizon), the single NLP's objective evaluated on each whole trajectory is.
 //!
 //! Table 1 is the paper's Draco experiment (Section 8.1). For another robot (Valkyrie, Section
 //! 8.2, whose times the paper does not report) the same rows are printed without the paper's
@@ -225,6 +228,7 @@ pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
                 "| {label} |{paper} {wall} | {n} | {our_total} | {cost} | {conv} |"
             );
         }
+        yardstick_rows(&mut out, &runs);
         if !papers_robot {
             let _ = writeln!(
                 out,
@@ -250,6 +254,30 @@ pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
     Some(out)
 }
 
+/// The staged plan and the single NLP on one yardstick (issue 26): the single NLP's objective
+/// toward the goal on each whole trajectory, effort, duration, path length and margins (the
+/// `cost` column above is each plan's own objective: the staged segments' track their
+/// waypoints).
+fn yardstick_rows(out: &mut String, runs: &[&RunRecord]) {
+    let (header, rule) = crate::yardstick_table::header();
+    let _ = writeln!(
+        out,
+        "\nOne yardstick for both plans:\n\n| plan | {header} |\n|---|{rule}|"
+    );
+    for plan in ["staged", "single"] {
+        let values = |suffix: &str| -> Vec<f64> {
+            runs.iter()
+                .filter_map(|r| counter(r, "nlp", &format!("{plan}_{suffix}")))
+                .collect()
+        };
+        let _ = writeln!(
+            out,
+            "| {plan} | {} |",
+            crate::yardstick_table::cells(&values)
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -269,6 +297,8 @@ mod tests {
             ("single_segments".to_string(), 1.0),
             ("staged_cost".to_string(), 100.0),
             ("single_cost".to_string(), 120.0),
+            ("staged_yardstick_objective".to_string(), 1500.0),
+            ("single_yardstick_objective".to_string(), 1166.25),
         ]);
         let metrics = BTreeMap::from([
             ("staged_seconds".to_string(), 2.0),
@@ -311,5 +341,8 @@ mod tests {
         // The rows are ours all the same: the single NLP's time and cost, and the ratio 10 / 2.
         assert!(valkyrie.contains("| Single NLP | 10.000 |"), "{valkyrie}");
         assert!(valkyrie.contains("NLPs alone 5.000"), "{valkyrie}");
+        // Both plans on the yardstick, the figures absent from the record as `-`.
+        assert!(draco.contains("| staged | 1500.0000 | - |"), "{draco}");
+        assert!(draco.contains("| single | 1166.2500 | - |"), "{draco}");
     }
 }

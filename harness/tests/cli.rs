@@ -931,7 +931,7 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
         ),
         (
             "solver.yaml",
-            good.replace("[casadi, crocoddyl]", "[casadi, acados]"),
+            good.replace("[casadi, csqp, crocoddyl]", "[casadi, acados]"),
             "acados",
         ),
         (
@@ -974,6 +974,33 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
     let msg = peers.message.as_deref().unwrap();
     assert!(
         msg.contains("/nonexistent/python") && !msg.contains('\n'),
+        "{msg}"
+    );
+    // A peer of the Crocoddyl family whose process ends without a result (here an interpreter
+    // that exits 1 at once) is a failed row, stated, and the stage goes on (issue 26).
+    let body = good.replace("[casadi, csqp, crocoddyl]", "[csqp]").replace(
+        "    repeats: 1\n",
+        "    repeats: 1\n    crocoddyl_python: /bin/false\n",
+    );
+    let file = write(dir.path(), "crashed.yaml", &body);
+    let out = dir.path().join("crashed");
+    let o = run(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--no-progress",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let record = records(&out).into_values().next().unwrap();
+    let peers = record.stages.iter().find(|s| s.stage == "peers").unwrap();
+    assert_eq!(peers.status.as_str(), "ok");
+    assert_eq!(peers.counters["csqp_segment_failed"], 1.0);
+    assert_eq!(peers.counters["csqp_segment_converged"], 0.0);
+    assert_eq!(peers.counters["ctbench_segment_converged"], 1.0);
+    let msg = peers.message.as_deref().unwrap();
+    assert!(
+        msg.contains("csqp/segment: crocoddyl_csqp.py ended with"),
         "{msg}"
     );
 }

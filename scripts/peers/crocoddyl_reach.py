@@ -70,91 +70,155 @@ def weight(w, n: int) -> np.ndarray:
     return np.full(n, float(w)) if np.isscalar(w) else np.asarray(w, dtype=float)
 
 
-def build(prob: dict, plan: dict):
-    model = load_model(prob["robot"])
-    s = plan["settings"]
-    if len(prob["contacts"]) != 1 or prob["contacts"][0]["cone"] != "planar":
-        raise SystemExit("crocoddyl peer: one planar contact only (the one-leg Draco)")
-    contact = prob["contacts"][0]
-    if prob["obstacles"] and s["obstacles"]["enabled"]:
-        raise SystemExit("crocoddyl peer: obstacles are not posed (segment reach only)")
-    nv, n, dt = model.nv, s["knots"], s["dt"]
-    robot = prob["robot"]
-    actuated = robot["actuated"]
-    x0 = np.asarray(plan["x0"], dtype=float)
-    data = model.createData()
-    pin.forwardKinematics(model, data, x0[:nv])
-    pin.updateFramePlacements(model, data)
-    sole = model.getFrameId(contact["frame"])
-    rot = data.oMf[sole].rotation
-    d = contact["half_length"]
-    # The sole's ends: the toe and heel points at +-d_x along the sole's x axis, as frames.
-    ends = []
-    for name, sign in (("peer_toe", 1.0), ("peer_heel", -1.0)):
-        f = model.frames[sole]
-        placement = f.placement * pin.SE3(np.eye(3), np.array([sign * d, 0.0, 0.0]))
-        ends.append(model.addFrame(pin.Frame(name, f.parentJoint, f.parentFrame, placement, pin.FrameType.OP_FRAME)))
-    data = model.createData()
-    pin.forwardKinematics(model, data, x0[:nv])
-    pin.updateFramePlacements(model, data)
+class Scene:
+    """The robot, contacts, output and weights of a plan as Crocoddyl poses them (shared with
+    the CSQP peer, crocoddyl_csqp.py)."""
 
-    state = crocoddyl.StateMultibody(model)
-    actuation = crocoddyl.ActuationModelFull(state)
-    nu = actuation.nu
-    ry = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # its z axis is world x
-    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    gains = np.array([KP, KD])
+    def __init__(self, prob: dict, plan: dict, inset: float = 0.0):
+        """`inset`: the toe and heel points sit at `+-(d_x - inset)` (the CSQP peer's CoP margin)."""
+        self.model = model = load_model(prob["robot"])
+        s = self.settings = plan["settings"]
+        if len(prob["contacts"]) != 1 or prob["contacts"][0]["cone"] != "planar":
+            raise SystemExit("crocoddyl peer: one planar contact only (the one-leg Draco)")
+        self.contact = contact = prob["contacts"][0]
+        nv, self.n, self.dt = model.nv, s["knots"], s["dt"]
+        self.robot = prob["robot"]
+        self.actuated = self.robot["actuated"]
+        self.x0 = x0 = np.asarray(plan["x0"], dtype=float)
+        data = model.createData()
+        pin.forwardKinematics(model, data, x0[:nv])
+        pin.updateFramePlacements(model, data)
+        self.sole = sole = model.getFrameId(contact["frame"])
+        d = contact["half_length"] - inset
+        # The sole's ends: the toe and heel points at +-d_x along the sole's x axis, as frames.
+        self.ends = []
+        for name, sign in (("peer_toe", 1.0), ("peer_heel", -1.0)):
+            f = model.frames[sole]
+            placement = f.placement * pin.SE3(np.eye(3), np.array([sign * d, 0.0, 0.0]))
+            self.ends.append(model.addFrame(pin.Frame(name, f.parentJoint, f.parentFrame, placement, pin.FrameType.OP_FRAME)))
+        self.data = data = model.createData()
+        pin.forwardKinematics(model, data, x0[:nv])
+        pin.updateFramePlacements(model, data)
+        self.state = crocoddyl.StateMultibody(model)
+        self.actuation = crocoddyl.ActuationModelFull(self.state)
+        self.nu = self.actuation.nu
+        self.out_frame = model.getFrameId(prob["output"]["frame"])
+        self.axes = axes = prob["output"]["axes"]
+        self.target3 = data.oMf[self.out_frame].translation.copy()
+        for i, a in enumerate(axes):
+            self.target3[a] = plan["target"][i]
+        qy = weight(s["q_y"], len(axes))
+        self.wy = np.zeros(3)
+        for i, a in enumerate(axes):
+            self.wy[a] = qy[i]
+        self.qx, self.qc = weight(s["q_x"], 2 * nv), weight(s["q_c"], 3)
 
-    def contacts():
+    def contacts(self):
+        """The sole as three 1-D contacts: toe and heel vertical, sole centre horizontal."""
+        state, nu, data = self.state, self.nu, self.data
+        ry = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # its z axis is world x
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        gains = np.array([KP, KD])
         cm = crocoddyl.ContactModelMultiple(state, nu)
-        for fid, name in zip(ends, ("toe_z", "heel_z")):
+        for fid, name in zip(self.ends, ("toe_z", "heel_z")):
             cm.addContact(name, crocoddyl.ContactModel1D(state, fid, data.oMf[fid].translation[2], lwa, np.eye(3), nu, gains))
-        cm.addContact("sole_x", crocoddyl.ContactModel1D(state, sole, data.oMf[sole].translation[0], lwa, ry, nu, gains))
+        cm.addContact("sole_x", crocoddyl.ContactModel1D(state, self.sole, data.oMf[self.sole].translation[0], lwa, ry, nu, gains))
         return cm
 
-    out_frame = model.getFrameId(prob["output"]["frame"])
-    axes = prob["output"]["axes"]
-    target3 = data.oMf[out_frame].translation.copy()
-    for i, a in enumerate(axes):
-        target3[a] = plan["target"][i]
-    qy = weight(s["q_y"], len(axes))
-    wy = np.zeros(3)
-    for i, a in enumerate(axes):
-        wy[a] = qy[i]
-    qx, qc = weight(s["q_x"], 2 * nv), weight(s["q_c"], 3)
+    def force(self, name: str):
+        """The 1-D force of contact `name` as a residual."""
+        fid = {"toe_z": self.ends[0], "heel_z": self.ends[1], "sole_x": self.sole}[name]
+        return crocoddyl.ResidualModelContactForce(self.state, fid, pin.Force.Zero(), 1, self.nu)
 
-    def output_cost(costs, w, scale):
-        r = crocoddyl.ResidualModelFrameTranslation(state, out_frame, target3, nu)
-        costs.addCost("output", crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelWeightedQuad(2.0 * w * scale), r), 1.0)
+    def output_cost(self, costs, w, scale):
+        r = crocoddyl.ResidualModelFrameTranslation(self.state, self.out_frame, self.target3, self.nu)
+        costs.addCost("output", crocoddyl.CostModelResidual(self.state, crocoddyl.ActivationModelWeightedQuad(2.0 * w * scale), r), 1.0)
 
+    def running_costs(self):
+        """eqs. 34-35's running terms (divided by dt: Crocoddyl integrates `l dt`)."""
+        state, nu, dt = self.state, self.nu, self.dt
+        costs = crocoddyl.CostModelSum(state, nu)
+        self.output_cost(costs, self.wy, 1.0 / dt)
+        xr = crocoddyl.ResidualModelState(state, self.x0, nu)
+        costs.addCost("state", crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelWeightedQuad(2.0 * self.qx / dt), xr), 1.0)
+        for name in ("toe_z", "heel_z", "sole_x"):
+            w = crocoddyl.ActivationModelWeightedQuad(np.full(1, 2.0 * self.qc[1] / dt))
+            costs.addCost(name + "_force", crocoddyl.CostModelResidual(state, w, self.force(name)), 1.0)
+        return costs
+
+    def effort(self):
+        """The effort limits per velocity coordinate (0 for the unactuated ones)."""
+        eff = np.zeros(self.nu)
+        for j in self.actuated:
+            eff[j] = self.robot["effort"][j]
+        return eff
+
+    def initial_guess(self, plan):
+        """ctbench's initial guess as Crocoddyl's xs, us."""
+        nv, n, nu = self.model.nv, self.n, len(self.actuated)
+        stride = 2 * nv + nu + 3
+        guess = np.asarray(plan["guess"])
+        xs0 = [guess[k * stride:k * stride + 2 * nv].copy() for k in range(n + 1)]
+        us0 = []
+        for k in range(n):
+            u = np.zeros(nv)
+            u[self.actuated] = guess[k * stride + 2 * nv:k * stride + 2 * nv + nu]
+            us0.append(u)
+        return xs0, us0
+
+    def knots(self, plan, xs, us):
+        """The result's `cost` (ctbench's eqs. 34-35), wrench fit residual and `knots` of a
+        solution: the sole-centre wrench of each interval, J_c^T F = M qdd + b - u (least
+        squares)."""
+        model, nv, dt = self.model, self.model.nv, self.dt
+        data = model.createData()
+        fs, lsq = [], 0.0
+        for k in range(self.n):
+            q, qd, qd1 = xs[k][:nv], xs[k][nv:], xs[k + 1][nv:]
+            tau_c = pin.rnea(model, data, q, qd, (qd1 - qd) / dt) - us[k]
+            pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacements(model, data)
+            jc = pin.getFrameJacobian(model, data, self.sole, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[[0, 2, 4], :]
+            f, *_ = np.linalg.lstsq(jc.T, tau_c, rcond=None)
+            lsq = max(lsq, float(np.max(np.abs(jc.T @ f - tau_c))))
+            fs.append(f)
+        return {
+            "cost": ctbench_cost(model, plan, xs, fs, self.out_frame, self.axes),
+            "wrench_fit_residual": lsq,
+            "dt": dt,
+            "knots": {
+                "q": [x[:nv].tolist() for x in xs],
+                "qd": [x[nv:].tolist() for x in xs],
+                "u": [u[self.actuated].tolist() for u in us],
+                "f": [f.tolist() for f in fs],
+            },
+        }
+
+
+def build(prob: dict, plan: dict):
+    sc = Scene(prob, plan)
+    s = sc.settings
+    if prob["obstacles"] and s["obstacles"]["enabled"]:
+        raise SystemExit("crocoddyl peer: obstacles are not posed (segment reach only)")
+    state, nu, n, dt, nv, x0 = sc.state, sc.nu, sc.n, sc.dt, sc.model.nv, sc.x0
+    actuation, contacts = sc.actuation, sc.contacts
     running = []
     for _ in range(n):
-        costs = crocoddyl.CostModelSum(state, nu)
-        output_cost(costs, wy, 1.0 / dt)
-        xr = crocoddyl.ResidualModelState(state, x0, nu)
-        costs.addCost("state", crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelWeightedQuad(2.0 * qx / dt), xr), 1.0)
-        for name, fid in (("toe_z", ends[0]), ("heel_z", ends[1])):
-            fr = crocoddyl.ResidualModelContactForce(state, fid, pin.Force.Zero(), 1, nu)
+        costs = sc.running_costs()
+        for name in ("toe_z", "heel_z"):
             barrier = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(np.zeros(1), np.full(1, np.inf)))
-            costs.addCost(name + "_cop", crocoddyl.CostModelResidual(state, barrier, fr), W_CONE / dt)
-        for name, fid in (("toe_z", ends[0]), ("heel_z", ends[1]), ("sole_x", sole)):
-            fr = crocoddyl.ResidualModelContactForce(state, fid, pin.Force.Zero(), 1, nu)
-            costs.addCost(name + "_force", crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelWeightedQuad(np.full(1, 2.0 * qc[1] / dt)), fr), 1.0)
+            costs.addCost(name + "_cop", crocoddyl.CostModelResidual(state, barrier, sc.force(name)), W_CONE / dt)
         dam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, actuation, contacts(), costs, 0.0, True)
         m = crocoddyl.IntegratedActionModelEuler(dam, dt)
-        eff = np.zeros(nu)
-        for j in actuated:
-            eff[j] = robot["effort"][j]
-        m.u_lb, m.u_ub = -eff, eff
+        m.u_lb, m.u_ub = -sc.effort(), sc.effort()
         running.append(m)
     tcosts = crocoddyl.CostModelSum(state, nu)
-    output_cost(tcosts, wy + W_GOAL * (wy > 0), 1.0)
+    sc.output_cost(tcosts, sc.wy + W_GOAL * (sc.wy > 0), 1.0)
     wv = np.concatenate([np.zeros(nv), np.full(nv, 2.0 * W_REST)])
     tcosts.addCost("rest", crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelWeightedQuad(wv), crocoddyl.ResidualModelState(state, x0, nu)), 1.0)
     tdam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, actuation, contacts(), tcosts, 0.0, True)
     terminal = crocoddyl.IntegratedActionModelEuler(tdam, 0.0)
-    problem = crocoddyl.ShootingProblem(x0, running, terminal)
-    return model, problem, actuated, out_frame, axes, sole
+    return sc, crocoddyl.ShootingProblem(x0, running, terminal)
 
 
 def ctbench_cost(model, plan, xs, fs, out_frame, axes):
@@ -183,20 +247,11 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
     if plan is None:
         raise SystemExit(f"crocoddyl peer: no plan '{plan_name}' in the problem file")
     t0 = time.perf_counter()
-    model, problem, actuated, out_frame, axes, sole = build(prob, plan)
+    sc, problem = build(prob, plan)
     solver = crocoddyl.SolverBoxFDDP(problem)
     solver.th_stop = TH_STOP
     setup = time.perf_counter() - t0
-    nv, n = model.nv, problem.T
-    nu = len(actuated)
-    stride = 2 * nv + nu + 3
-    guess = np.asarray(plan["guess"])
-    xs0 = [guess[k * stride:k * stride + 2 * nv].copy() for k in range(n + 1)]
-    us0 = []
-    for k in range(n):
-        u = np.zeros(nv)
-        u[actuated] = guess[k * stride + 2 * nv:k * stride + 2 * nv + nu]
-        us0.append(u)
+    xs0, us0 = sc.initial_guess(plan)
     times = []
     for _ in range(repeats):
         t1 = time.perf_counter()
@@ -204,19 +259,6 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
         times.append(time.perf_counter() - t1)
     xs = [np.asarray(x) for x in solver.xs]
     us = [np.asarray(u) for u in solver.us]
-    # The sole-centre wrench of each interval: J_c^T F = M qdd + b - u (least squares).
-    data = model.createData()
-    dt = plan["settings"]["dt"]
-    fs, lsq = [], 0.0
-    for k in range(n):
-        q, qd, qd1 = xs[k][:nv], xs[k][nv:], xs[k + 1][nv:]
-        tau_c = pin.rnea(model, data, q, qd, (qd1 - qd) / dt) - us[k]
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        jc = pin.getFrameJacobian(model, data, sole, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[[0, 2, 4], :]
-        f, *_ = np.linalg.lstsq(jc.T, tau_c, rcond=None)
-        lsq = max(lsq, float(np.max(np.abs(jc.T @ f - tau_c))))
-        fs.append(f)
     return {
         "solver": "crocoddyl_boxfddp",
         "plan": plan_name,
@@ -224,19 +266,11 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
         "status": "converged" if converged else f"stopped (stop criterion {solver.stop:.3e})",
         "converged": bool(converged),
         "iterations": int(solver.iter),
-        "cost": ctbench_cost(model, plan, xs, fs, out_frame, axes),
         "own_cost": float(solver.cost),
         "constraint_violation": float(max(solver.ffeas, solver.dfeas if hasattr(solver, "dfeas") else 0.0)),
-        "wrench_fit_residual": lsq,
         "setup_seconds": setup,
         "solve_seconds": times,
-        "dt": dt,
-        "knots": {
-            "q": [x[:nv].tolist() for x in xs],
-            "qd": [x[nv:].tolist() for x in xs],
-            "u": [u[actuated].tolist() for u in us],
-            "f": [f.tolist() for f in fs],
-        },
+        **sc.knots(plan, xs, us),
     }
 
 

@@ -190,6 +190,7 @@ mod obstacles;
 mod problem;
 mod start;
 mod verify;
+mod yardstick;
 
 use std::time::{Duration, Instant};
 
@@ -210,6 +211,7 @@ pub use start::{
     BalancedStart, StartCheck, StartTolerances, WrenchSplit,
 };
 pub use verify::{sole_corners, verify, SupportRegion, Verification, VerifyTolerances};
+pub use yardstick::{yardstick, Yardstick};
 
 use crate::nlp::{
     solve_with, DerivativeStrategy, Derivatives, FiniteDifferenceSettings, HessianMode, NlpError,

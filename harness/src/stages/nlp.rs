@@ -31,7 +31,10 @@
 //! segment's target (`*_final_output_error`) and against the goal (`*_goal_error`), and the
 //! verify maxima `*_defect_max`, `*_phi_max`, `*_cone_max`, `*_limits_max`,
 //! `*_obstacle_penetration`, `*_end_speed`, `*_hold_residual`, and `*_com_margin` (the COM's
-//! smallest signed distance inside the support polygon over the knots); metrics: solve seconds per plan
+//! smallest signed distance inside the support polygon over the knots), and the plan's
+//! yardstick `*_yardstick_*` (issue 26, `algorithms::trajopt::yardstick`: the single NLP's
+//! objective toward the goal on the whole trajectory, effort, duration, path length, CoP
+//! distance, friction ratio, joint-limit distance; one scale for staged and single); metrics: solve seconds per plan
 //! and `single_over_staged`. Outputs beside the recording: `trajectory.parquet` (one row per
 //! knot of every plan that ran: `plan`, `segment`, `knot`, `t`, `q.<joint>`, `qd.<joint>`,
 //! `u.<joint>`, `f.<i>`, `y.<i>`; `u` and `f` at a segment's last knot are its holding torque
@@ -55,9 +58,9 @@ use crate::table::{write_columns, Column};
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::srs;
 use algorithms::trajopt::{
-    solve_segment, solve_single, solve_staged, verify, EndCondition, GoalShape, Handover,
-    MultiResult, OutputMap, SegmentResult, TrajoptError, TrajoptSettings, Verification,
-    VerifyTolerances,
+    solve_segment, solve_single, solve_staged, verify, yardstick, EndCondition, GoalShape,
+    Handover, MultiResult, OutputMap, SegmentResult, TrajoptError, TrajoptSettings, Verification,
+    VerifyTolerances, Yardstick,
 };
 use algorithms::waypoints;
 
@@ -317,6 +320,16 @@ fn summarise(
     report
 }
 
+/// The counters `<prefix>_yardstick_*` of a plan's yardstick (`algorithms::trajopt::yardstick`:
+/// the single NLP's objective toward the final goal, effort, duration, path length, margins),
+/// the same in the `nlp` and the `peers` stage.
+pub fn yardstick_counters(mut report: StageReport, prefix: &str, y: &Yardstick) -> StageReport {
+    for (name, value) in y.entries() {
+        report = report.counter(&format!("{prefix}_{name}"), value);
+    }
+    report
+}
+
 /// Why a plan failed, in one line.
 fn failure(prefix: &str, r: &MultiResult) -> Option<String> {
     let bad = r
@@ -486,6 +499,10 @@ impl Stage for NlpStage {
         };
         for ((prefix, r), v) in runs.iter().zip(&checks) {
             report = summarise(report, prefix, r, v);
+            if let Some(goal) = &goal_of {
+                let y = yardstick(model, &ctx.contacts, &r.segments, &x0, goal, s);
+                report = yardstick_counters(report, prefix, &y);
+            }
         }
         report = report.counter("iterations", runs[0].1.total_iterations as f64);
         if let [(_, staged), (_, single)] = runs.as_slice() {

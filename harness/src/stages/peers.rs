@@ -13,7 +13,16 @@
 //!   solved by IPOPT with ctbench's tolerances;
 //! - `crocoddyl`: `scripts/peers/crocoddyl_reach.py`, the same reach (robot, start, horizon,
 //!   `dt`, contact, limits, target) as Crocoddyl poses it: contact forward dynamics, a different
-//!   NLP (see the script), so its cost is its own and its feasibility is what counts.
+//!   NLP (see the script), solved by Box-FDDP with the cone as penalties;
+//! - `csqp` (issue 26): `scripts/peers/crocoddyl_csqp.py`, the same Crocoddyl shooting problem
+//!   with ctbench's constraints hard (cone with its margins, torque, joint and velocity limits,
+//!   rest end, terminal output set) as `ConstraintModelResidual` rows, solved by mim-solvers'
+//!   `SolverCSQP`.
+//!
+//! Every peer runs in its own process, killed after `timeout_s` (an infeasible CSQP instance
+//! can end its process): a peer that returns no trajectory is a row with `S_P_failed = 1` and
+//! its reason in the stage's message. A failure of ctbench or of the CasADi peer (which solve
+//! the same NLP) fails the stage; the Crocoddyl family's rows report theirs.
 //!
 //! The CasADi peer's Python is `python:` if set, else `$CTBENCH_PYTHON`, else the project venv
 //! (`<repo>/.venv/bin/python`, `scripts/setup_venv.sh`); the Crocoddyl peer's is
@@ -22,14 +31,17 @@
 //! knot (`q`, `qd`, `u`, `F`); the stage recomputes the outputs and runs the **same independent
 //! check** as the `nlp` stage (`algorithms::trajopt::verify`, same tolerances) on it.
 //!
-//! Counters, per solver `S` (`ctbench`, `casadi`, `crocoddyl`) and plan `P`: `S_P_converged`
+//! Counters, per solver `S` (`ctbench`, `casadi`, `crocoddyl`, `csqp`) and plan `P`: `S_P_converged`
 //! (the solver's own status **and** verify), `S_P_verified`, `S_P_iterations`, `S_P_cost`,
 //! `S_P_violation` (the solver's NLP violation), `S_P_check_max` (the largest excess of verify's
 //! hard residuals: dynamics defect, contact pose, CWC, limits, obstacle depth, end speed and
 //! hold residual with a rest end), the verify maxima `S_P_defect_max`, `S_P_phi_max`,
 //! `S_P_cone_max`, `S_P_limits_max`, `S_P_goal_error`, and for the CasADi peer `casadi_P_cost_gap`
-//! (`|J_casadi - J_ctbench| / max(1, |J_ctbench|)`). Metrics (median over the repeats):
-//! `S_P_seconds` (one solve; ctbench's includes its problem setup and start check, a few ms),
+//! (`|J_casadi - J_ctbench| / max(1, |J_ctbench|)`), and every row's yardstick `S_P_yardstick_*`
+//! (`algorithms::trajopt::yardstick`: eqs. 34-35 toward the plan's target on the trajectory,
+//! effort, duration, output path length, CoP distance, friction ratio, joint-limit distance; the
+//! numbers that score every solver's trajectory alike). Metrics (median over the repeats):
+//! `S_P_seconds` (one solve; `S_P_worst_seconds` the slowest of the repeats; ctbench's includes its problem setup and start check, a few ms),
 //! `S_P_setup_seconds` (CasADi: building the expressions and the solver, paid once),
 //! `casadi_P_callback_seconds` (the part of a solve in CasADi's function evaluations; the rest
 //! is IPOPT's own), `S_P_jacobian_eval_seconds` and `S_P_hessian_eval_seconds` (ctbench and
@@ -41,7 +53,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::Instant;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use nalgebra::DVector;
@@ -54,8 +67,8 @@ use crate::records::StageStatus;
 use algorithms::nlp::NlpProblem;
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::trajopt::{
-    holding_wrench, initial_guess, solve_segment, verify, EndCondition, MultiResult, OutputMap,
-    SegmentProblem, SegmentResult, Verification, VerifyTolerances,
+    holding_wrench, initial_guess, solve_segment, verify, yardstick, EndCondition, MultiResult,
+    OutputMap, SegmentProblem, SegmentResult, Verification, VerifyTolerances,
 };
 use algorithms::waypoints::Obstacle;
 use robots::contact::WrenchCone;
@@ -66,8 +79,10 @@ use robots::contact::WrenchCone;
 pub enum Peer {
     /// CasADi + IPOPT on the same NLP.
     Casadi,
-    /// Crocoddyl on the same reach.
+    /// Crocoddyl (Box-FDDP) on the same reach.
     Crocoddyl,
+    /// Crocoddyl's shooting problem with hard constraints, solved by mim-solvers' SolverCSQP.
+    Csqp,
 }
 
 impl Peer {
@@ -75,6 +90,7 @@ impl Peer {
         match self {
             Peer::Casadi => "casadi",
             Peer::Crocoddyl => "crocoddyl",
+            Peer::Csqp => "csqp",
         }
     }
 
@@ -82,7 +98,14 @@ impl Peer {
         match self {
             Peer::Casadi => "casadi_transcription.py",
             Peer::Crocoddyl => "crocoddyl_reach.py",
+            Peer::Csqp => "crocoddyl_csqp.py",
         }
+    }
+
+    /// Whether the peer solves ctbench's own NLP (its failure fails the stage) rather than its
+    /// own transcription of the reach (the Crocoddyl family: its failure is a row).
+    fn same_nlp(self) -> bool {
+        self == Peer::Casadi
     }
 }
 
@@ -92,6 +115,10 @@ fn default_solvers() -> Vec<Peer> {
 
 fn default_repeats() -> usize {
     3
+}
+
+fn default_timeout() -> f64 {
+    600.0
 }
 
 /// `stages.peers`.
@@ -111,6 +138,11 @@ pub struct PeersConfig {
     /// crocoddyl venv, `.venv-crocoddyl`: its wheels need pin 4.0.0, see setup_venv.sh).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub crocoddyl_python: Option<String>,
+    /// Seconds a peer's process may take for one plan (all its repeats); past it the process
+    /// is killed and the row records the failure (an infeasible CSQP instance can also end its
+    /// process).
+    #[serde(default = "default_timeout")]
+    pub timeout_s: f64,
 }
 
 impl Default for PeersConfig {
@@ -120,6 +152,7 @@ impl Default for PeersConfig {
             repeats: default_repeats(),
             python: None,
             crocoddyl_python: None,
+            timeout_s: default_timeout(),
         }
     }
 }
@@ -132,6 +165,12 @@ impl PeersConfig {
         }
         if !(1..=100).contains(&self.repeats) {
             return Err(("repeats".into(), "expected 1..=100".into()));
+        }
+        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0) {
+            return Err((
+                "timeout_s".into(),
+                "expected a positive number of seconds".into(),
+            ));
         }
         Ok(())
     }
@@ -160,7 +199,7 @@ fn repo_root() -> PathBuf {
 fn python(config: &PeersConfig, peer: Peer) -> PathBuf {
     let (setting, var, venv) = match peer {
         Peer::Casadi => (&config.python, "CTBENCH_PYTHON", ".venv"),
-        Peer::Crocoddyl => (
+        Peer::Crocoddyl | Peer::Csqp => (
             &config.crocoddyl_python,
             "CTBENCH_CROCODDYL_PYTHON",
             ".venv-crocoddyl",
@@ -320,23 +359,34 @@ struct PeerKnots {
     f: Vec<Vec<f64>>,
 }
 
+/// Runs `peer` on `plan` in its own process, killed after `timeout` (its stderr goes to
+/// `<out>.stderr`). An interpreter that cannot be started is an error; a process that crashes,
+/// times out or writes no result is the peer's failure on that plan (the inner `Err`, one
+/// line).
 fn run_peer(
     python: &Path,
     peer: Peer,
     problem: &Path,
     plan: &str,
     out: &Path,
-) -> Result<PeerResult> {
+    timeout: Duration,
+) -> Result<std::result::Result<PeerResult, String>> {
     let script = repo_root()
         .join("scripts")
         .join("peers")
         .join(peer.script());
-    let output = Command::new(python)
+    let stderr_path = out.with_extension("stderr");
+    let stderr = std::fs::File::create(&stderr_path)
+        .with_context(|| format!("creating {}", stderr_path.display()))?;
+    let _ = std::fs::remove_file(out);
+    let mut child = Command::new(python)
         .arg(&script)
         .arg(problem)
         .args(["--plan", plan, "--out"])
         .arg(out)
-        .output()
+        .stdout(Stdio::null())
+        .stderr(stderr)
+        .spawn()
         .with_context(|| {
             format!(
                 "stages.peers: cannot run {} (set stages.peers.python or CTBENCH_PYTHON, or run \
@@ -344,14 +394,35 @@ fn run_peer(
                 python.display()
             )
         })?;
-    if !output.status.success() {
-        let err = String::from_utf8_lossy(&output.stderr);
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break status;
+        }
+        if t0.elapsed() > timeout {
+            child.kill()?;
+            child.wait()?;
+            return Ok(Err(format!(
+                "timed out after {:.0} s",
+                timeout.as_secs_f64()
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    if !status.success() {
+        let err = std::fs::read_to_string(&stderr_path).unwrap_or_default();
         let last = err.lines().last().unwrap_or("").trim();
-        bail!("{} failed on plan {plan}: {last}", peer.script());
+        return Ok(Err(format!(
+            "{} ended with {status} on plan {plan}: {last}",
+            peer.script()
+        )));
     }
-    let text =
-        std::fs::read_to_string(out).with_context(|| format!("reading {}", out.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", out.display()))
+    let parsed = std::fs::read_to_string(out)
+        .map_err(|e| format!("reading {}: {e}", out.display()))
+        .and_then(|text| {
+            serde_json::from_str(&text).map_err(|e| format!("parsing {}: {e}", out.display()))
+        });
+    Ok(parsed)
 }
 
 /// The peer's trajectory as one [`SegmentResult`] (outputs and velocity residual recomputed).
@@ -406,8 +477,16 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
-/// A peer's last result and its solve, setup and callback times over the repeats.
-type PeerRuns = (Peer, Option<PeerResult>, Vec<f64>, Vec<f64>, Vec<f64>);
+/// A peer's runs on one plan: its last result (or why it failed) and its solve, setup and
+/// callback times over the repeats.
+struct PeerRuns {
+    peer: Peer,
+    last: Option<PeerResult>,
+    error: Option<String>,
+    solve: Vec<f64>,
+    setup: Vec<f64>,
+    callbacks: Vec<f64>,
+}
 
 /// One solver's row for one plan.
 struct Row {
@@ -418,6 +497,13 @@ struct Row {
     setup_seconds: Vec<f64>,
     callback_seconds: Vec<f64>,
     evals: Option<EvalSeconds>,
+}
+
+/// A peer that returned no trajectory on a plan (crashed, timed out or refused it).
+struct FailedRow {
+    peer: Peer,
+    plan: &'static str,
+    message: String,
 }
 
 /// Evaluations per derivative callback timed at the solution.
@@ -491,6 +577,203 @@ fn check_max(v: &Verification, rest: bool) -> f64 {
     m
 }
 
+/// The run's robot, contacts, output map and obstacles.
+struct Scene<'a> {
+    model: &'a robots::Model,
+    contacts: &'a [robots::Contact],
+    output: &'a OutputMap,
+    obstacles: &'a [Obstacle],
+}
+
+impl PeersStage {
+    /// `repeats` times in turn: ctbench's solve of `p`, then each peer's. Returns ctbench's
+    /// row and every peer's runs; a peer that fails once is not run again on `p`.
+    fn solve_interleaved(
+        &self,
+        scene: &Scene,
+        p: &PosedNlp,
+        problem: &Path,
+        dir: &Path,
+    ) -> Result<(Row, Vec<PeerRuns>)> {
+        let mut ours: Option<SegmentResult> = None;
+        let mut ours_t = Vec::new();
+        let mut theirs: Vec<PeerRuns> = self
+            .settings
+            .solvers
+            .iter()
+            .map(|&peer| PeerRuns {
+                peer,
+                last: None,
+                error: None,
+                solve: Vec::new(),
+                setup: Vec::new(),
+                callbacks: Vec::new(),
+            })
+            .collect();
+        let timeout = Duration::from_secs_f64(self.settings.timeout_s);
+        for _ in 0..self.settings.repeats {
+            let mut solver: Box<dyn NlpSolver> = match p.backend {
+                Backend::InteriorPoint => Box::new(InteriorPoint::new(p.settings.nlp.clone())?),
+                #[cfg(feature = "ipopt")]
+                Backend::Ipopt => Box::new(algorithms::nlp::Ipopt::new(p.settings.nlp.clone())?),
+                #[cfg(not(feature = "ipopt"))]
+                Backend::Ipopt => bail!("stages.nlp.backend: ipopt needs --features ipopt"),
+            };
+            let t0 = Instant::now();
+            let seg = solve_segment(
+                scene.model,
+                scene.contacts,
+                scene.output,
+                scene.obstacles,
+                &p.start,
+                &p.target,
+                &p.settings,
+                solver.as_mut(),
+            )?;
+            ours_t.push(t0.elapsed().as_secs_f64());
+            ours = Some(seg);
+            for r in theirs.iter_mut().filter(|r| r.error.is_none()) {
+                let out = dir.join(format!("{}_{}.json", r.peer.name(), p.plan));
+                let py = python(&self.settings, r.peer);
+                match run_peer(&py, r.peer, problem, p.plan, &out, timeout)? {
+                    Ok(result) => {
+                        r.solve.extend(&result.solve_seconds);
+                        r.setup.push(result.setup_seconds);
+                        r.callbacks.extend(&result.callback_seconds);
+                        r.last = Some(result);
+                    }
+                    Err(e) => r.error = Some(e),
+                }
+            }
+        }
+        let ours = ours.expect("repeats >= 1");
+        let evals = time_callbacks(
+            scene.model,
+            scene.contacts,
+            scene.output,
+            scene.obstacles,
+            p,
+            &ours,
+        )?;
+        let row = Row {
+            solver: "ctbench",
+            plan: p.plan,
+            segment: ours,
+            solve_seconds: ours_t,
+            setup_seconds: Vec::new(),
+            callback_seconds: Vec::new(),
+            evals: Some(evals),
+        };
+        Ok((row, theirs))
+    }
+}
+
+/// The counters and metrics of one row: its status, verify's check of its trajectory, its
+/// yardstick, and its times against ctbench's. A row of a peer that solves ctbench's own NLP
+/// (or of ctbench) that does not converge and verify is a failure of the stage.
+#[allow(clippy::too_many_arguments)]
+fn row_report(
+    mut report: StageReport,
+    failures: &mut Vec<String>,
+    ctx: &RunContext,
+    output: &OutputMap,
+    obstacles: &[Obstacle],
+    p: &PosedNlp,
+    row: &Row,
+    rows: &[Row],
+) -> StageReport {
+    let model = ctx.model.as_ref().expect("the peers stage has a model");
+    let ctbench = rows
+        .iter()
+        .find(|r| r.solver == "ctbench" && r.plan == row.plan);
+    let rest = p.settings.end == EndCondition::Rest;
+    let tol = VerifyTolerances {
+        goal: p.settings.terminal_tolerance.unwrap_or(nlp::GOAL_TOLERANCE) + 1e-8,
+        require_rest: rest,
+        require_final_rest: rest,
+        ..VerifyTolerances::default()
+    };
+    let segments = std::slice::from_ref(&row.segment);
+    let v = verify(
+        model,
+        &ctx.contacts,
+        output,
+        segments,
+        obstacles,
+        Some(&p.target),
+        &tol,
+    );
+    let prefix = format!("{}_{}", row.solver, row.plan);
+    let key = |k: &str| format!("{prefix}_{k}");
+    let solved = row.segment.status == NlpStatus::Converged;
+    let held_to_it = row.solver == "ctbench" || row.solver == Peer::Casadi.name();
+    if held_to_it && !(solved && v.passed()) {
+        failures.push(format!(
+            "{}/{}: {} ({})",
+            row.solver,
+            row.plan,
+            row.segment.message,
+            v.failures.join(", ")
+        ));
+    }
+    let s = &row.segment;
+    report = report
+        .counter(&key("converged"), f64::from(u8::from(solved && v.passed())))
+        .counter(&key("solver_converged"), f64::from(u8::from(solved)))
+        .counter(&key("verified"), f64::from(u8::from(v.passed())))
+        .counter(&key("iterations"), s.iterations as f64)
+        .counter(&key("cost"), s.cost)
+        .counter(&key("violation"), s.constraint_violation)
+        .counter(&key("check_max"), check_max(&v, rest))
+        .counter(&key("defect_max"), v.dynamics_defect)
+        .counter(&key("phi_max"), v.contact_error)
+        .counter(&key("cone_max"), v.cone_violation)
+        .counter(&key("limits_max"), v.limit_violation)
+        .counter(&key("end_speed"), v.end_speed)
+        .counter(&key("goal_error"), v.goal_error.unwrap_or(f64::NAN));
+    let y = yardstick(
+        model,
+        &ctx.contacts,
+        segments,
+        &p.start,
+        &p.target,
+        &p.settings,
+    );
+    report = nlp::yardstick_counters(report, &prefix, &y);
+    if row.solver == Peer::Casadi.name() {
+        if let Some(c) = ctbench.map(|r| r.segment.cost) {
+            report = report.counter(&key("cost_gap"), (s.cost - c).abs() / c.abs().max(1.0));
+        }
+    }
+    let t = median(&row.solve_seconds);
+    let metrics = &mut report.metrics;
+    metrics.insert(key("seconds"), t);
+    metrics.insert(
+        key("worst_seconds"),
+        row.solve_seconds.iter().copied().fold(f64::NAN, f64::max),
+    );
+    metrics.insert(
+        key("per_iteration_seconds"),
+        t / (s.iterations.max(1) as f64),
+    );
+    if let Some(e) = row.evals {
+        metrics.insert(key("jacobian_eval_seconds"), e.jacobian);
+        metrics.insert(key("hessian_eval_seconds"), e.hessian);
+    }
+    if !row.callback_seconds.is_empty() {
+        metrics.insert(key("callback_seconds"), median(&row.callback_seconds));
+    }
+    if !row.setup_seconds.is_empty() {
+        metrics.insert(key("setup_seconds"), median(&row.setup_seconds));
+    }
+    if row.solver != "ctbench" {
+        if let Some(c) = ctbench.map(|r| median(&r.solve_seconds)) {
+            metrics.insert(key("over_ctbench"), t / c.max(1e-12));
+        }
+    }
+    report
+}
+
 impl Stage for PeersStage {
     fn name(&self) -> &'static str {
         "peers"
@@ -527,162 +810,64 @@ impl Stage for PeersStage {
             serde_json::to_string_pretty(&problem_json(ctx, &output, &obstacles, &posed)?)?,
         )?;
         let mut rows: Vec<Row> = Vec::new();
+        let mut failed: Vec<FailedRow> = Vec::new();
         for p in &posed {
-            let mut ours: Option<SegmentResult> = None;
-            let mut ours_t = Vec::new();
-            let mut theirs: Vec<PeerRuns> = self
-                .settings
-                .solvers
-                .iter()
-                .map(|&s| (s, None, Vec::new(), Vec::new(), Vec::new()))
-                .collect();
-            for _ in 0..self.settings.repeats {
-                let mut solver: Box<dyn NlpSolver> = match p.backend {
-                    Backend::InteriorPoint => Box::new(InteriorPoint::new(p.settings.nlp.clone())?),
-                    #[cfg(feature = "ipopt")]
-                    Backend::Ipopt => {
-                        Box::new(algorithms::nlp::Ipopt::new(p.settings.nlp.clone())?)
-                    }
-                    #[cfg(not(feature = "ipopt"))]
-                    Backend::Ipopt => bail!("stages.nlp.backend: ipopt needs --features ipopt"),
-                };
-                let t0 = Instant::now();
-                let seg = solve_segment(
-                    model,
-                    &ctx.contacts,
-                    &output,
-                    &obstacles,
-                    &p.start,
-                    &p.target,
-                    &p.settings,
-                    solver.as_mut(),
-                )?;
-                ours_t.push(t0.elapsed().as_secs_f64());
-                ours = Some(seg);
-                for (peer, last, solve, setup, callbacks) in theirs.iter_mut() {
-                    let out = dir.join(format!("{}_{}.json", peer.name(), p.plan));
-                    let py = python(&self.settings, *peer);
-                    let r = run_peer(&py, *peer, &problem, p.plan, &out)?;
-                    solve.extend(&r.solve_seconds);
-                    setup.push(r.setup_seconds);
-                    callbacks.extend(&r.callback_seconds);
-                    *last = Some(r);
+            let scene = Scene {
+                model,
+                contacts: &ctx.contacts,
+                output: &output,
+                obstacles: &obstacles,
+            };
+            let (ours, theirs) = self.solve_interleaved(&scene, p, &problem, &dir)?;
+            rows.push(ours);
+            for r in theirs {
+                match (r.last, r.error) {
+                    (Some(last), None) => rows.push(Row {
+                        solver: r.peer.name(),
+                        plan: p.plan,
+                        segment: segment_of(model, &ctx.contacts, &output, &last)?,
+                        solve_seconds: r.solve,
+                        setup_seconds: r.setup,
+                        callback_seconds: r.callbacks,
+                        evals: last.eval_seconds,
+                    }),
+                    (_, error) => failed.push(FailedRow {
+                        peer: r.peer,
+                        plan: p.plan,
+                        message: error.unwrap_or_default(),
+                    }),
                 }
-            }
-            let ours = ours.expect("repeats >= 1");
-            let evals = time_callbacks(model, &ctx.contacts, &output, &obstacles, p, &ours)?;
-            rows.push(Row {
-                solver: "ctbench",
-                plan: p.plan,
-                segment: ours,
-                solve_seconds: ours_t,
-                setup_seconds: Vec::new(),
-                callback_seconds: Vec::new(),
-                evals: Some(evals),
-            });
-            for (peer, last, solve, setup, callbacks) in theirs {
-                let r = last.expect("repeats >= 1");
-                rows.push(Row {
-                    solver: peer.name(),
-                    plan: p.plan,
-                    segment: segment_of(model, &ctx.contacts, &output, &r)?,
-                    solve_seconds: solve,
-                    setup_seconds: setup,
-                    callback_seconds: callbacks,
-                    evals: r.eval_seconds,
-                });
             }
         }
         let mut report = StageReport::ok();
         let mut failures = Vec::new();
-        let ctbench_time = |plan: &str, rows: &[Row]| {
-            rows.iter()
-                .find(|r| r.solver == "ctbench" && r.plan == plan)
-                .map(|r| median(&r.solve_seconds))
-        };
-        let ctbench_cost = |plan: &str, rows: &[Row]| {
-            rows.iter()
-                .find(|r| r.solver == "ctbench" && r.plan == plan)
-                .map(|r| r.segment.cost)
-        };
         for row in &rows {
             let p = posed.iter().find(|p| p.plan == row.plan).expect("posed");
-            let rest = p.settings.end == EndCondition::Rest;
-            let tol = VerifyTolerances {
-                goal: p.settings.terminal_tolerance.unwrap_or(nlp::GOAL_TOLERANCE) + 1e-8,
-                require_rest: rest,
-                require_final_rest: rest,
-                ..VerifyTolerances::default()
-            };
-            let v = verify(
-                model,
-                &ctx.contacts,
+            report = row_report(
+                report,
+                &mut failures,
+                ctx,
                 &output,
-                std::slice::from_ref(&row.segment),
                 &obstacles,
-                Some(&p.target),
-                &tol,
+                p,
+                row,
+                &rows,
             );
-            let key = |k: &str| format!("{}_{}_{k}", row.solver, row.plan);
-            let solved = row.segment.status == NlpStatus::Converged;
-            if row.solver != "crocoddyl" && !(solved && v.passed()) {
-                failures.push(format!(
-                    "{}/{}: {} ({})",
-                    row.solver,
-                    row.plan,
-                    row.segment.message,
-                    v.failures.join(", ")
-                ));
+        }
+        for f in &failed {
+            let key = |k: &str| format!("{}_{}_{k}", f.peer.name(), f.plan);
+            for k in ["converged", "solver_converged", "verified"] {
+                report = report.counter(&key(k), 0.0);
             }
-            let s = &row.segment;
-            report = report
-                .counter(&key("converged"), f64::from(u8::from(solved && v.passed())))
-                .counter(&key("solver_converged"), f64::from(u8::from(solved)))
-                .counter(&key("verified"), f64::from(u8::from(v.passed())))
-                .counter(&key("iterations"), s.iterations as f64)
-                .counter(&key("cost"), s.cost)
-                .counter(&key("violation"), s.constraint_violation)
-                .counter(&key("check_max"), check_max(&v, rest))
-                .counter(&key("defect_max"), v.dynamics_defect)
-                .counter(&key("phi_max"), v.contact_error)
-                .counter(&key("cone_max"), v.cone_violation)
-                .counter(&key("limits_max"), v.limit_violation)
-                .counter(&key("end_speed"), v.end_speed)
-                .counter(&key("goal_error"), v.goal_error.unwrap_or(f64::NAN));
-            if row.solver == "casadi" {
-                if let Some(c) = ctbench_cost(row.plan, &rows) {
-                    report =
-                        report.counter(&key("cost_gap"), (s.cost - c).abs() / c.abs().max(1.0));
-                }
-            }
-            let t = median(&row.solve_seconds);
-            report.metrics.insert(key("seconds"), t);
-            report.metrics.insert(
-                key("per_iteration_seconds"),
-                t / (s.iterations.max(1) as f64),
-            );
-            if let Some(e) = row.evals {
-                report
-                    .metrics
-                    .insert(key("jacobian_eval_seconds"), e.jacobian);
-                report
-                    .metrics
-                    .insert(key("hessian_eval_seconds"), e.hessian);
-            }
-            if !row.callback_seconds.is_empty() {
-                report
-                    .metrics
-                    .insert(key("callback_seconds"), median(&row.callback_seconds));
-            }
-            if !row.setup_seconds.is_empty() {
-                report
-                    .metrics
-                    .insert(key("setup_seconds"), median(&row.setup_seconds));
-            }
-            if row.solver != "ctbench" {
-                if let Some(c) = ctbench_time(row.plan, &rows) {
-                    report.metrics.insert(key("over_ctbench"), t / c.max(1e-12));
-                }
+            report = report.counter(&key("failed"), 1.0);
+            let line = format!("{}/{}: {}", f.peer.name(), f.plan, f.message);
+            if f.peer.same_nlp() {
+                failures.push(line);
+            } else {
+                report.message = Some(match report.message.take() {
+                    Some(m) => format!("{m}; {line}"),
+                    None => line,
+                });
             }
         }
         let joint_names: Vec<String> = model.joints.iter().map(|j| j.name.clone()).collect();
@@ -708,10 +893,10 @@ impl Stage for PeersStage {
             nlp::write_table(ctx, &tables, &joint_names, "peers_trajectory.parquet")?;
         }
         if !failures.is_empty() {
-            let mut failed = StageReport::failed(StageStatus::SolverFailure, failures.join("; "));
-            failed.counters = report.counters;
-            failed.metrics = report.metrics;
-            return Ok(failed);
+            let mut stage = StageReport::failed(StageStatus::SolverFailure, failures.join("; "));
+            stage.counters = report.counters;
+            stage.metrics = report.metrics;
+            return Ok(stage);
         }
         Ok(report)
     }

@@ -1,0 +1,216 @@
+#!/usr/bin/env python3
+"""Peer baseline (issue 26): the Draco reach with hard constraints, Crocoddyl's shooting problem
+solved by mim-solvers' constrained SQP (`SolverCSQP`).
+
+The scene is the Box-FDDP peer's (crocoddyl_reach.py: the same robot, start, horizon, `dt`,
+contact forward dynamics with the sole held by three 1-D contacts, symplectic Euler, and the
+running costs of eqs. 34-35 with ctbench's weights), but every constraint of ctbench's NLP that
+a stagewise residual can state is a hard `ConstraintModelResidual` row, with ctbench's margins
+(`settings.margins`) as ctbench poses them:
+
+- **CoP and minimum normal force**: the toe and heel points sit at `+-(d_x - m)` (`m` the CoP
+  margin) and each carries at least `f_min / 2` (`ResidualModelContactForce`, lb = `f_min / 2`):
+  with `F = [f_x, f_toe + f_heel, (d_x - m)(f_toe - f_heel)]` this is exactly ctbench's shrunk
+  cone row `|tau_y| <= (d_x - m)(f_z - f_min)` (margins.rs);
+- **friction**: `|f_x| <= s mu (f_toe + f_heel - f_min)` (`s` the friction scale) as two rows of
+  a residual written here (`FrictionResidual`: a linear combination of the three shipped
+  contact-force residuals and their derivatives; Crocoddyl ships no residual that couples 1-D
+  contacts);
+- **torques**: `|u| <= r u_max` (`r` the torque use) on the actuated joints and `u = 0` on the
+  virtual ones (lb = ub), as a `ResidualModelControl` row;
+- **joint limits**: positions inside the limits moved inward by the joint margin (never past
+  the start, as ctbench) and `|qd| <=` the velocity limit, at every knot `k >= 1`
+  (`ResidualModelState`);
+- **the end**: with `end: rest`, `qd_N = 0` (lb = ub); the terminal output set as a box on the
+  output frame's translation, of half-size `tol / sqrt(n_y)` for ctbench's ball (the box lies
+  inside the ball) and `tol` for a box.
+
+Not posed (the problem is Crocoddyl's own, so its cost is not ctbench's and the yardstick is
+what compares): the wrench-rate term (it couples consecutive knots; no stagewise residual holds
+it), the final holding wrench (the terminal node has no control; ctbench's check then requires
+the final state's static split to lie in the cone), obstacles (the reach has none), and the
+contact's position level (Crocoddyl imposes the contact acceleration with a Baumgarte velocity
+gain; the independent check measures the drift).
+
+Solver settings (chosen): the termination tolerance is ctbench's NLP tolerance
+(`settings.nlp.tolerance`), at most `MAX_ITER` SQP iterations, filter line search, and the
+inner ADMM QP's defaults except `max_qp_iters`.
+
+`import mim_solvers` comes after pinocchio and crocoddyl: it needs their Python types
+registered. An infeasible instance can end the process; the harness runs this script in a
+subprocess with a timeout and records that as the peer's failure.
+
+Usage: python crocoddyl_csqp.py PROBLEM.json --plan segment --out RESULT.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import crocoddyl
+import numpy as np
+import pinocchio as pin
+
+import mim_solvers  # noqa: E402,I001  (after pinocchio and crocoddyl)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from crocoddyl_reach import Scene  # noqa: E402
+
+MAX_ITER = 200  # SQP iterations (chosen)
+MAX_QP_ITERS = 1000  # ADMM iterations of each QP (chosen; mim-solvers' default is 1000)
+
+
+class FrictionResidual(crocoddyl.ResidualModelAbstract):
+    """`[s mu (f_toe + f_heel) - f_x, s mu (f_toe + f_heel) + f_x]` (both >= `s mu f_min`)."""
+
+    def __init__(self, sc: Scene, mu: float):
+        crocoddyl.ResidualModelAbstract.__init__(self, sc.state, 2, sc.nu, True, True, True)
+        self.parts = [sc.force(n) for n in ("toe_z", "heel_z", "sole_x")]
+        self.mu = mu
+
+    def calc(self, data, x, u=None):
+        for m, d in zip(self.parts, data.parts):
+            m.calc(d, x, u)
+        ft, fh, fx = (float(d.r[0]) for d in data.parts)
+        data.r[0] = self.mu * (ft + fh) - fx
+        data.r[1] = self.mu * (ft + fh) + fx
+
+    def calcDiff(self, data, x, u=None):
+        for m, d in zip(self.parts, data.parts):
+            m.calcDiff(d, x, u)
+        t, h, s = data.parts
+        normal_x, normal_u = self.mu * (t.Rx[0] + h.Rx[0]), self.mu * (t.Ru[0] + h.Ru[0])
+        data.Rx[0, :] = normal_x - s.Rx[0]
+        data.Rx[1, :] = normal_x + s.Rx[0]
+        data.Ru[0, :] = normal_u - s.Ru[0]
+        data.Ru[1, :] = normal_u + s.Ru[0]
+
+    def createData(self, collector):
+        return FrictionData(self, collector)
+
+
+class FrictionData(crocoddyl.ResidualDataAbstract):
+    def __init__(self, model, collector):
+        crocoddyl.ResidualDataAbstract.__init__(self, model, collector)
+        self.parts = [m.createData(collector) for m in model.parts]
+
+
+def joint_bounds(sc: Scene, margin: float):
+    """ctbench's state bounds at the knots k >= 1 (margins.rs `joint_bounds`), as `x` bounds."""
+    robot, x0, nv = sc.robot, sc.x0, sc.model.nv
+    lo, hi = np.full(2 * nv, -np.inf), np.full(2 * nv, np.inf)
+    for j in range(nv):
+        lower, upper, q0 = robot["lower"][j], robot["upper"][j], x0[j]
+        if lower is not None and math.isfinite(lower):
+            lo[j] = max(min(lower + margin, q0), lower)
+        if upper is not None and math.isfinite(upper):
+            hi[j] = min(max(upper - margin, q0), upper)
+        vel = robot["velocity"][j]
+        if vel is not None and math.isfinite(vel):
+            lo[nv + j], hi[nv + j] = -vel, vel
+    return lo, hi
+
+
+def build(prob: dict, plan: dict):
+    s = plan["settings"]
+    if prob["obstacles"] and s["obstacles"]["enabled"]:
+        raise SystemExit("csqp peer: obstacles are not posed (segment reach only)")
+    margins = s.get("margins") or {}
+    cop = margins.get("cop", 0.0)
+    f_min = margins.get("min_normal_force", 0.0)
+    sc = Scene(prob, plan, inset=cop)
+    state, nu, nv = sc.state, sc.nu, sc.model.nv
+    mu = margins.get("friction_scale", 1.0) * sc.contact["friction"]
+    effort = sc.effort() * margins.get("torque_use", 1.0)
+    x_lo, x_hi = joint_bounds(sc, margins.get("joint_position", 0.0))
+    inf1 = np.full(1, np.inf)
+
+    def constraints(first: bool):
+        cm = crocoddyl.ConstraintModelManager(state, nu)
+        cm.addConstraint("u", crocoddyl.ConstraintModelResidual(state, crocoddyl.ResidualModelControl(state, nu), -effort, effort))
+        for name in ("toe_z", "heel_z"):
+            cm.addConstraint(name + "_cop", crocoddyl.ConstraintModelResidual(state, sc.force(name), np.full(1, f_min / 2), inf1))
+        cm.addConstraint("friction", crocoddyl.ConstraintModelResidual(state, FrictionResidual(sc, mu), np.full(2, mu * f_min), np.full(2, np.inf)))
+        if not first:
+            cm.addConstraint("limits", crocoddyl.ConstraintModelResidual(state, crocoddyl.ResidualModelState(state, np.zeros(2 * nv), nu), x_lo, x_hi))
+        return cm
+
+    running = []
+    for k in range(sc.n):
+        dam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, sc.actuation, sc.contacts(), sc.running_costs(), constraints(k == 0), 0.0, True)
+        running.append(crocoddyl.IntegratedActionModelEuler(dam, sc.dt))
+    tcosts = crocoddyl.CostModelSum(state, nu)
+    sc.output_cost(tcosts, sc.wy, 1.0)
+    tcons = crocoddyl.ConstraintModelManager(state, nu)
+    t_lo, t_hi = x_lo.copy(), x_hi.copy()
+    if s["end"] == "rest":
+        t_lo[nv:], t_hi[nv:] = 0.0, 0.0
+    tcons.addConstraint("limits_end", crocoddyl.ConstraintModelResidual(state, crocoddyl.ResidualModelState(state, np.zeros(2 * nv), nu), t_lo, t_hi))
+    tol = s.get("terminal_tolerance")
+    if tol is not None:
+        half = tol if s.get("goal_shape") == "box" else tol / math.sqrt(len(sc.axes))
+        box = np.full(3, np.inf)
+        box[sc.axes] = half
+        goal = crocoddyl.ResidualModelFrameTranslation(state, sc.out_frame, sc.target3, nu)
+        tcons.addConstraint("goal", crocoddyl.ConstraintModelResidual(state, goal, -box, box))
+    tdam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, sc.actuation, sc.contacts(), tcosts, tcons, 0.0, True)
+    terminal = crocoddyl.IntegratedActionModelEuler(tdam, 0.0)
+    return sc, crocoddyl.ShootingProblem(sc.x0, running, terminal)
+
+
+def solve(prob: dict, plan_name: str, repeats: int) -> dict:
+    plan = next((p for p in prob["problems"] if p["plan"] == plan_name), None)
+    if plan is None:
+        raise SystemExit(f"csqp peer: no plan '{plan_name}' in the problem file")
+    t0 = time.perf_counter()
+    sc, problem = build(prob, plan)
+    solver = mim_solvers.SolverCSQP(problem)
+    solver.termination_tolerance = plan["settings"]["nlp"]["tolerance"]
+    solver.max_qp_iters = MAX_QP_ITERS
+    solver.use_filter_line_search = True
+    solver.with_callbacks = False
+    setup = time.perf_counter() - t0
+    xs0, us0 = sc.initial_guess(plan)
+    times = []
+    for _ in range(repeats):
+        t1 = time.perf_counter()
+        converged = solver.solve(xs0, us0, MAX_ITER, False)
+        times.append(time.perf_counter() - t1)
+    xs = [np.asarray(x) for x in solver.xs]
+    us = [np.asarray(u) for u in solver.us]
+    status = "converged" if converged else (
+        f"stopped after {solver.iter} iterations (KKT {solver.KKT:.3e}, constraints "
+        f"{solver.constraint_norm:.3e}, gaps {solver.gap_norm:.3e})")
+    return {
+        "solver": "mim_solvers_csqp",
+        "plan": plan_name,
+        "versions": {"crocoddyl": crocoddyl.__version__, "pinocchio": pin.__version__},
+        "status": status,
+        "converged": bool(converged),
+        "iterations": int(solver.iter),
+        "own_cost": float(solver.cost),
+        "constraint_violation": float(max(solver.constraint_norm, solver.gap_norm)),
+        "setup_seconds": setup,
+        "solve_seconds": times,
+        **sc.knots(plan, xs, us),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("problem", type=Path)
+    ap.add_argument("--plan", default="segment")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--repeats", type=int, default=1)
+    a = ap.parse_args()
+    prob = json.loads(a.problem.read_text())
+    a.out.write_text(json.dumps(solve(prob, a.plan, max(1, a.repeats))))
+
+
+if __name__ == "__main__":
+    main()
