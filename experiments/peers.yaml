@@ -7,7 +7,8 @@
 experiment: peers
 description: >
   Peer baselines on the one-leg Draco segment: ctbench's interior point, CasADi + IPOPT on the
-  same NLP, and Crocoddyl (Box-FDDP, contact forward dynamics) on the same reach.
+  same NLP, and Crocoddyl (contact forward dynamics) on the same reach: Box-FDDP with the cone
+  as penalties, and mim-solvers' CSQP with it hard.
 robot:
   name: draco_one_leg
   q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
@@ -34,7 +35,7 @@ stages:
       q_x: 1.0
       terminal_tolerance: 1.0e-3
   peers:
-    solvers: [casadi, crocoddyl]
+    solvers: [casadi, csqp, crocoddyl]
     repeats: 5
 seeds: [0]
 provenance:
@@ -79,7 +80,7 @@ provenance:
     note: "Terminal output box of 1 mm beside the final cost (issue 6)"
   stages.peers.solvers:
     source: chosen
-    note: "Issue 15: CasADi + IPOPT (the paper's kind of stack) and Crocoddyl (DDP family), the tools a user would otherwise pick"
+    note: "Issue 15: CasADi + IPOPT (the paper's kind of stack) and Crocoddyl (DDP family), the tools a user would otherwise pick; issue 26: Crocoddyl's shooting problem with the constraints hard, solved by mim-solvers' CSQP"
   stages.peers.repeats:
     source: chosen
     note: "Five interleaved solves per solver (ctbench, then each peer), medians reported: the machine is shared"

@@ -43,7 +43,7 @@ stages:
       dt: 0.01
   peers:
     solvers: [casadi]
-    repeats: 2
+    repeats: 5
 seeds: [0]
 provenance:
   robot.q_init:
@@ -66,10 +66,10 @@ provenance:
     note: "Fig. 6: discretisation step 0.01 s"
   stages.peers.solvers:
     source: chosen
-    note: "CasADi + IPOPT on the same NLP; the Crocoddyl peer does not pose obstacles"
+    note: "CasADi + IPOPT on the same NLP; the Crocoddyl peers (Box-FDDP, CSQP) do not pose obstacles and refuse this problem"
   stages.peers.repeats:
     source: chosen
-    note: "Two interleaved solves per solver (each takes tens of seconds)"
+    note: "Five interleaved solves per solver (issue 26: the benchmark's repeats), medians and worst reported"
   seeds:
     source: chosen
     note: "Deterministic; one seed"

@@ -151,6 +151,22 @@ def test_run(ctbench, run_dir):
                f"{run_dir}: f.0 pushed out of the friction cone at row {k} fails "
                f"(cone {p['cone']:.3g} N, dynamics {p['dynamics_rel']:.1e})")
 
+        # The yardstick (issue 26): ctbench's counter moved by 1e-6 relative is caught, and
+        # only by the yardstick check.
+        plan = table["plan"].iloc[0]
+        dst = pathlib.Path(tmp) / "yardstick"
+        shutil.copytree(run_dir, dst)
+        record = json.loads((dst / "record.json").read_text())
+        nlp = next(s for s in record["stages"] if s["stage"] == "nlp")
+        nlp["counters"][f"{plan}_yardstick_effort"] *= 1 + 1e-6
+        (dst / "record.json").write_text(json.dumps(record))
+        code, plans = run_check(ctbench, dst, tmp)
+        p = plans[0]
+        failed = [name for name, ok in p["checks"].items() if not ok]
+        expect(code == 1 and failed == ["yardstick"],
+               f"{run_dir}: the record's effort x (1 + 1e-6) fails the yardstick alone "
+               f"(failed {failed}, difference {p['yardstick_difference']:.1e})")
+
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
