@@ -71,24 +71,21 @@ class FrictionResidual(crocoddyl.ResidualModelAbstract):
     def __init__(self, sc: Scene, mu: float):
         crocoddyl.ResidualModelAbstract.__init__(self, sc.state, 2, sc.nu, True, True, True)
         self.parts = [sc.force(n) for n in ("toe_z", "heel_z", "sole_x")]
-        self.mu = mu
+        # The rows over [f_toe, f_heel, f_x].
+        self.rows = np.array([[mu, mu, -1.0], [mu, mu, 1.0]])
 
     def calc(self, data, x, u=None):
         for m, d in zip(self.parts, data.parts):
             m.calc(d, x, u)
-        ft, fh, fx = (float(d.r[0]) for d in data.parts)
-        data.r[0] = self.mu * (ft + fh) - fx
-        data.r[1] = self.mu * (ft + fh) + fx
+        f = np.array([float(d.r[0]) for d in data.parts])
+        data.r = self.rows @ f
 
     def calcDiff(self, data, x, u=None):
         for m, d in zip(self.parts, data.parts):
             m.calcDiff(d, x, u)
-        t, h, s = data.parts
-        normal_x, normal_u = self.mu * (t.Rx[0] + h.Rx[0]), self.mu * (t.Ru[0] + h.Ru[0])
-        data.Rx[0, :] = normal_x - s.Rx[0]
-        data.Rx[1, :] = normal_x + s.Rx[0]
-        data.Ru[0, :] = normal_u - s.Ru[0]
-        data.Ru[1, :] = normal_u + s.Ru[0]
+        # (The bindings hand a one-row Jacobian over as a vector.)
+        data.Rx = self.rows @ np.vstack([np.reshape(d.Rx, (1, -1)) for d in data.parts])
+        data.Ru = self.rows @ np.vstack([np.reshape(d.Ru, (1, -1)) for d in data.parts])
 
     def createData(self, collector):
         return FrictionData(self, collector)
