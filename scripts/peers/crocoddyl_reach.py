@@ -40,6 +40,10 @@ on Crocoddyl's trajectory (with `F_f = F_{N-1}`), so the two costs are on one sc
 written per knot is the sole-centre wrench `F = [f_x, f_z, tau_y]` that the three 1-D forces
 make (`J_c^T F = sum_i J_i^T lambda_i`).
 
+The scene (model, contacts, costs, initial guess, the result's knots) is the class `Scene`,
+shared with the CSQP peer (crocoddyl_csqp.py), which poses the same reach with hard
+constraints.
+
 Usage: python crocoddyl_reach.py PROBLEM.json --plan segment --out RESULT.json
 """
 
