@@ -10,6 +10,11 @@
 //! form and size of one eq. 11 block as `run_srs` solves it, with the same `H` as the previous
 //! solve).
 //!
+//! **The Draco SRS per sample** (Section 4.1, Fig. 4; `experiments/draco_srs.yaml`'s settings
+//! with the default holdability on): `run_srs` over 2000 samples of the paper's distribution,
+//! seed 7, on one thread: the projections (eqs. 9-12), the eq. 14 checks, the holdability of
+//! the kept states and the statistics. Divide by 2000 for the instructions per sample.
+//!
 //! **One interior-point iteration** of the Draco 50-knot segment NLP (Section 7, eq. 36; the
 //! fixture of `benches/trajopt.rs`): the pure-Rust solver run with `max_iterations = 1` from
 //! the initial guess. That is the unit of a solve: the problem read and reformulated, the KKT
@@ -38,6 +43,7 @@ use std::hint::black_box;
 use algorithms::nlp::{InteriorPoint, NlpSettings, NlpSolution, NlpSolver, NlpStatus};
 use algorithms::qp::{ClarabelQp, GoldfarbIdnani, QpProblem, QpSolver};
 use algorithms::reachability::{propagate, ReachResult, ReachabilitySettings};
+use algorithms::srs::{run_srs, SrsCounts, SrsSettings};
 use algorithms::trajopt::SegmentProblem;
 use gungraun::{
     library_benchmark, library_benchmark_group, main, Callgrind, LibraryBenchmarkConfig,
@@ -157,6 +163,28 @@ fn reachability_step(input: (&'static common::DracoReach, ReachabilitySettings))
     r
 }
 
+/// Draco's SRS problem (leaked, as above) and the settings of 2000 samples.
+fn draco_srs_2000() -> (&'static common::DracoSrs, SrsSettings) {
+    common::single_thread();
+    let srs: &'static common::DracoSrs = Box::leak(Box::new(common::DracoSrs::new()));
+    let settings = SrsSettings {
+        samples: 2000,
+        ..Default::default()
+    };
+    (srs, settings)
+}
+
+#[library_benchmark]
+#[bench::draco_2000(draco_srs_2000())]
+fn srs_samples(input: (&'static common::DracoSrs, SrsSettings)) -> SrsCounts {
+    let (srs, settings) = input;
+    let counts = run_srs(&srs.problem(), &settings, 7).unwrap().counts;
+    assert_eq!(counts.samples, 2000);
+    black_box(counts)
+}
+
+library_benchmark_group!(name = srs, benchmarks = [srs_samples]);
+
 library_benchmark_group!(name = nlp, benchmarks = [interior_point_iteration]);
 
 library_benchmark_group!(name = reachability, benchmarks = [reachability_step]);
@@ -164,5 +192,5 @@ library_benchmark_group!(name = reachability, benchmarks = [reachability_step]);
 main!(
     // Only instructions are compared; the cache simulation would double the run time.
     config = LibraryBenchmarkConfig::default().tool(Callgrind::with_args(["--cache-sim=no"]));
-    library_benchmark_groups = qp_solves, nlp, reachability
+    library_benchmark_groups = qp_solves, srs, nlp, reachability
 );

@@ -117,6 +117,23 @@ pub fn draco_problem<'a>(model: &'a Model, contacts: &'a [Contact]) -> SrsProble
     }
 }
 
+/// Draco and its contact, owned, for the SRS problem of [`draco_problem`].
+pub struct DracoSrs {
+    pub model: Model,
+    pub contacts: Vec<Contact>,
+}
+
+impl DracoSrs {
+    pub fn new() -> Self {
+        let (model, contacts) = draco();
+        Self { model, contacts }
+    }
+
+    pub fn problem(&self) -> SrsProblem<'_> {
+        draco_problem(&self.model, &self.contacts)
+    }
+}
+
 /// `count` real Draco QPs of each kind: eq. 11 at drawn samples clamped into the limits, eq. 14
 /// at kept SRS states (as `run_srs` builds them).
 pub fn draco_srs_qps(count: usize) -> (Vec<QpProblem>, Vec<QpProblem>) {
