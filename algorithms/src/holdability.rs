@@ -64,7 +64,10 @@ use robots::contact::{contact_dim, contact_terms_into, ContactTerms};
 use robots::dynamics::{frame_placement, rnea};
 use robots::{Contact, Data, Model, WrenchCone};
 
-use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpProblem, QpSolution, QpStatus};
+use crate::qp::{
+    rows_at, GoldfarbIdnani, GoldfarbIdnaniSettings, QpProblem, QpSolution, QpStatus, RowsAt,
+};
+use crate::small_linalg::cholesky_solve_upper;
 
 /// Weights of the least-norm split.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -154,6 +157,11 @@ pub struct Holdability {
     relaxed_solution: QpSolution,
     /// Which split `u()` and `f()` read: the full QP's (true) or the relaxed one's.
     last_full: bool,
+    /// The only equilibrium split when `[S^T J_c^T]` is square (see [`Holdability::check`]).
+    unique: DVector<f64>,
+    /// `A_eq^T A_eq` (upper triangle, row-major), factorised in place.
+    normal: Vec<f64>,
+    feas_tol: f64,
 }
 
 impl Holdability {
@@ -212,6 +220,7 @@ impl Holdability {
         )
         .expect("the relaxed holdability QP template is valid");
         let gi = GoldfarbIdnaniSettings::default();
+        let gi_tol = gi.feas_tol;
         Self {
             settings,
             nu,
@@ -233,6 +242,9 @@ impl Holdability {
             relaxed_solver: GoldfarbIdnani::with_dims(gi, n, nv, relaxed_rows),
             relaxed_solution: QpSolution::with_dims(n, nv, relaxed_rows),
             last_full: true,
+            unique: DVector::zeros(n),
+            normal: vec![0.0; n * n],
+            feas_tol: gi_tol,
         }
     }
 
@@ -284,28 +296,19 @@ impl Holdability {
         if !ok {
             return numerical;
         }
-        let status = match self.solver.solve_into(&self.qp, &mut self.solution) {
-            Ok(()) => match self.solution.status {
-                QpStatus::Optimal => HoldStatus::Holdable,
-                QpStatus::Infeasible => HoldStatus::NotHoldable,
-                _ => HoldStatus::Numerical,
+        let status = match self.square_verdict() {
+            Some(status) => status,
+            None => match self.qp_verdict() {
+                Some(status) => status,
+                None => {
+                    return HoldVerdict {
+                        status: HoldStatus::NotHoldable,
+                        ..numerical
+                    }
+                }
             },
-            Err(_) => HoldStatus::Numerical,
         };
-        self.last_full = status == HoldStatus::Holdable;
-        if status == HoldStatus::NotHoldable {
-            let relaxed_ok = matches!(
-                self.relaxed_solver
-                    .solve_into(&self.relaxed, &mut self.relaxed_solution),
-                Ok(()) if self.relaxed_solution.status == QpStatus::Optimal
-            );
-            if !relaxed_ok {
-                return HoldVerdict {
-                    status,
-                    ..numerical
-                };
-            }
-        } else if status == HoldStatus::Numerical {
+        if status == HoldStatus::Numerical {
             return numerical;
         }
         let y = if self.last_full {
@@ -331,6 +334,82 @@ impl Holdability {
             friction_margin,
             torque_margin,
             residual,
+        }
+    }
+
+    /// The verdict by the QPs (full, then the relaxed one when not holdable), with
+    /// `self.last_full` set; `None` when not holdable and the relaxed QP has no solution.
+    fn qp_verdict(&mut self) -> Option<HoldStatus> {
+        let status = match self.solver.solve_into(&self.qp, &mut self.solution) {
+            Ok(()) => match self.solution.status {
+                QpStatus::Optimal => HoldStatus::Holdable,
+                QpStatus::Infeasible => HoldStatus::NotHoldable,
+                _ => HoldStatus::Numerical,
+            },
+            Err(_) => HoldStatus::Numerical,
+        };
+        self.last_full = status == HoldStatus::Holdable;
+        if status == HoldStatus::NotHoldable {
+            let relaxed_ok = matches!(
+                self.relaxed_solver
+                    .solve_into(&self.relaxed, &mut self.relaxed_solution),
+                Ok(()) if self.relaxed_solution.status == QpStatus::Optimal
+            );
+            if !relaxed_ok {
+                return None;
+            }
+        }
+        Some(status)
+    }
+
+    /// Without the QPs when `[S^T J_c^T]` is square (`n_u + n_c = n_v`, the one-leg Draco):
+    /// the equilibrium then has one solution `y`, which is both QPs' only feasible point, so
+    /// each QP is solved exactly when `y` meets its inequality rows, infeasible otherwise (the
+    /// Goldfarb-Idnani solver adds the equalities, which fix `y`, and then finds a violated row
+    /// or none). `y` is solved by LU and its rows are judged with the solver's tolerance
+    /// ([`rows_at`]). `None` (the QPs decide): not square, singular or inaccurate, a row too
+    /// close to the tolerance, or a relaxed QP that would be infeasible (which the caller
+    /// reports with NaN margins through [`Holdability::qp_verdict`]).
+    fn square_verdict(&mut self) -> Option<HoldStatus> {
+        let n = self.nu + self.nc;
+        if self.a_eq.nrows() != n {
+            return None;
+        }
+        // The normal equations `A^T A y = A^T g` (allocation-free; their squared condition
+        // number is checked by the residual below, and the QPs decide if it is too large).
+        let (a, g) = (&self.a_eq, &self.data.tau);
+        for r in 0..n {
+            for c in r..n {
+                self.normal[r * n + c] = a.column(r).dot(&a.column(c));
+            }
+            self.unique[r] = a.column(r).dot(g);
+        }
+        if !cholesky_solve_upper(&mut self.normal, n, self.unique.as_mut_slice()) {
+            return None;
+        }
+        let (y, g) = (&self.unique, &self.data.tau);
+        let residual = (0..n)
+            .map(|i| (self.a_eq.row(i).tr_dot(y) - g[i]).abs())
+            .fold(0.0, f64::max);
+        if !y.iter().all(|v| v.is_finite()) || residual > 1e-9 * (1.0 + g.amax()) {
+            return None;
+        }
+        let tol = self.feas_tol;
+        match rows_at(&self.a_in, self.qp.b_in().as_slice(), y, tol) {
+            RowsAt::Hold => {
+                self.solution.x.copy_from(y);
+                self.last_full = true;
+                Some(HoldStatus::Holdable)
+            }
+            RowsAt::Violated => {
+                let relaxed = rows_at(&self.a_relaxed, self.relaxed.b_in().as_slice(), y, tol);
+                (relaxed == RowsAt::Hold).then(|| {
+                    self.relaxed_solution.x.copy_from(y);
+                    self.last_full = false;
+                    HoldStatus::NotHoldable
+                })
+            }
+            RowsAt::Unclear => None,
         }
     }
 
@@ -438,4 +517,63 @@ pub fn holdable_states(
         )
         .flatten_iter()
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    //! The square shortcut ([`Holdability::square_verdict`]) against the QPs it stands in for
+    //! ([`Holdability::qp_verdict`]) on the one-leg Draco (`n_u + n_c = n_v`).
+
+    use nalgebra::DVector;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use robots::dynamics::{forward_kinematics, frame_placement};
+    use robots::{load_robot, Contact, Data, RobotRequest, WrenchCone};
+
+    use super::{HoldSettings, HoldStatus, Holdability};
+
+    #[test]
+    fn square_shortcut_matches_the_qps() {
+        let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
+        let q0 = DVector::from_row_slice(&[0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
+        let cone = WrenchCone::Planar {
+            friction: 0.4,
+            half_length: 0.1,
+        };
+        let contact = Contact::at_configuration(&model, "foot_sole", cone, &q0).unwrap();
+        let contacts = vec![contact];
+        let mut shortcut = Holdability::new(&model, &contacts, HoldSettings::default());
+        let mut reference = Holdability::new(&model, &contacts, HoldSettings::default());
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut data = Data::new(&model);
+        let (mut decided, mut holdable) = (0, 0);
+        for _ in 0..300 {
+            // Hip, knee and ankle over their limits, the foot flat on its planned pose.
+            let mut q = DVector::zeros(6);
+            for j in 3..6 {
+                let (lo, hi) = (model.joints[j].lower, model.joints[j].upper);
+                q[j] = rng.random_range(lo..hi);
+            }
+            q[2] = -(q[3] + q[4] + q[5]);
+            forward_kinematics(&model, &mut data, &q);
+            let p = frame_placement(&model, &data, contacts[0].frame).translation;
+            q[0] = contacts[0].target.translation.x - p.x;
+            q[1] = contacts[0].target.translation.z - p.z;
+            let fast = shortcut.check(&model, &contacts, &q);
+            // The reference worker runs the same set-up, then the QPs themselves.
+            reference.check(&model, &contacts, &q);
+            let Some(status) = reference.qp_verdict() else {
+                continue;
+            };
+            assert_eq!(fast.status, status, "at {q}");
+            let split = (shortcut.split() - reference.split()).amax();
+            assert!(
+                split < 1e-8 * (1.0 + reference.split().amax()),
+                "split differs by {split}"
+            );
+            decided += 1;
+            holdable += usize::from(status == HoldStatus::Holdable);
+        }
+        assert!(decided > 200 && holdable > 20 && holdable < decided - 20);
+    }
 }

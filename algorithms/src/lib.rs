@@ -20,6 +20,7 @@ pub mod nlp;
 pub mod pomdp;
 pub mod qp;
 pub mod reachability;
+mod small_linalg;
 pub mod srs;
 pub mod trajopt;
 pub mod waypoints;

@@ -99,6 +99,8 @@
 //! step 1 and `d = J^T n`) then cost one multiplication instead of `n`. The result is the same
 //! number as the dense dot product (see `Workspace::row_dot`), so this changes speed only.
 
+use nalgebra::{DMatrix, DVector};
+
 use super::{objective_of, QpError, QpProblem, QpSolution, QpSolver, QpStatus};
 
 /// Tolerances and limits of [`GoldfarbIdnani`].
@@ -847,4 +849,44 @@ impl QpSolver for GoldfarbIdnani {
     fn name(&self) -> &'static str {
         "goldfarb-idnani"
     }
+}
+
+/// How the rows `a y <= b` stand at a point, judged with the Goldfarb-Idnani solver's own test
+/// (step 1 of the module docs: a row is violated when its normalised slack
+/// `(b - a y) / |a| < -feas_tol (1 + |b| / |a| + |y|_inf)`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum RowsAt {
+    /// Every row holds with room to spare.
+    Hold,
+    /// A row is violated by far more than the tolerance.
+    Violated,
+    /// Too close to the tolerance to call without the solver.
+    Unclear,
+}
+
+/// Relative band around the solver's threshold in which [`rows_at`] defers to the solver (its
+/// own rounding of `y` is of the order of 1e-15 relative). Callers use it to skip a solve
+/// whose outcome a point already decides.
+const UNCLEAR_BAND: f64 = 1e-7;
+
+pub(crate) fn rows_at(a: &DMatrix<f64>, b: &[f64], y: &DVector<f64>, feas_tol: f64) -> RowsAt {
+    let yinf = y.amax();
+    let mut verdict = RowsAt::Hold;
+    for (i, &bi) in b.iter().enumerate().take(a.nrows()) {
+        let row = a.row(i);
+        let norm = row.norm();
+        let (slack, scale) = if norm == 0.0 {
+            (bi, 1.0)
+        } else {
+            ((bi - row.tr_dot(y)) / norm, 1.0 + bi.abs() / norm + yinf)
+        };
+        let threshold = -feas_tol * scale;
+        if slack < threshold - UNCLEAR_BAND * scale {
+            return RowsAt::Violated;
+        }
+        if slack < threshold + UNCLEAR_BAND * scale {
+            verdict = RowsAt::Unclear;
+        }
+    }
+    verdict
 }

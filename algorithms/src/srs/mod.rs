@@ -87,6 +87,16 @@
 //!   identical to the coupled solve's; the states differ in the last bits.
 //!   [`projection_qp`] still returns the coupled QP (for benchmarks); `projection_qps` counts
 //!   eq. 11 QPs, one per iteration, however many blocks.
+//! - **Eq. 11 without the generic solver.** Each block is a bound-constrained least squares,
+//!   solved by a primal active-set method on `m x m` systems (`m` = 3 for Draco;
+//!   [`Block::box_least_squares`]), warm-started from the block's previous active set; the
+//!   Goldfarb-Idnani solver remains the fallback (a start outside the box, as with the literal
+//!   rule). The steps are the QP's optimum, more accurately than the solver's `n x n` solve of
+//!   the nearly singular `H` (`rho` = 1e-8), so the iterates move in the last digits and a few
+//!   samples change outcome: on 10^5 Draco samples 544 482 projection iterations instead of
+//!   546 079, 72 751 kept instead of 72 758. With the holdability shortcut
+//!   (`crate::holdability`: `[S^T J_c^T]` is square for Draco, so no QP) a sample costs
+//!   about 156 k instructions (206 k before; the gate's `srs_samples/draco_2000`).
 //! - **Solver side** (`crate::qp`): the box rows have one non-zero each, so their slacks and
 //!   `J^T n` cost one product (same numbers as the dense dot products); unchanged constraint
 //!   matrices keep their normals; the eq. 14 `H` is constant, so its factor is reused.
@@ -99,6 +109,8 @@
 //! bit-identical for any number of threads.
 
 mod settings;
+#[cfg(test)]
+mod tests;
 
 pub use settings::{LimitTarget, ProjectionJacobian, SettingsError, SrsSettings, StepRule};
 
@@ -117,6 +129,7 @@ use robots::{Contact, Data, FrameId, Model, WrenchCone};
 
 use crate::holdability::{holdable_states, HoldSettings};
 use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpError, QpProblem, QpSolution, QpStatus};
+use crate::small_linalg::cholesky_solve_upper;
 
 /// The output map `f_y` (a function of `q` only).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -526,7 +539,14 @@ pub fn projection_qp(
     shrunk_box_rows(&limits, z, &mut b_in);
     let mut qp = box_qp(nx);
     let mut block = Block::new(0..constraint.he.len(), 0..nx, false);
-    block.assemble(&constraint, &b_in, settings.step_regularisation, &mut qp)?;
+    block.load_jacobian(&constraint);
+    block.assemble(
+        &constraint,
+        &b_in,
+        settings.step_regularisation,
+        false,
+        &mut qp,
+    )?;
     Ok(qp)
 }
 
@@ -635,12 +655,21 @@ impl Constraint {
 struct Block {
     rows: std::ops::Range<usize>,
     cols: std::ops::Range<usize>,
-    /// `J_e[rows, cols]` equals the previous block's, so the block shares its QP and `H`.
+    /// `J_e[rows, cols]` equals the previous block's, so the block can share its QP and `H`.
     same_h: bool,
     solution: QpSolution,
     warm: Vec<usize>,
     /// `J_e[rows, cols]`, column-major.
     jb: Vec<f64>,
+    /// `J_F J_F^T + rho I` over the free coordinates (`m x m` row-major upper triangle,
+    /// `m` = rows), factorised in place.
+    gram: Vec<f64>,
+    /// `(J_F J_F^T + rho I)^-1 r`, then the residual `J x + h`.
+    v: Vec<f64>,
+    /// Per coordinate: held at its upper bound (1), its lower bound (-1), or free (0).
+    held: Vec<i8>,
+    /// The minimiser over the free coordinates.
+    target: DVector<f64>,
     h: DMatrix<f64>,
     f: DVector<f64>,
     b_in: DVector<f64>,
@@ -665,6 +694,10 @@ fn box_qp(n: usize) -> QpProblem {
     .expect("the eq. 11 QP template is valid")
 }
 
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
 impl Block {
     fn new(rows: std::ops::Range<usize>, cols: std::ops::Range<usize>, same_h: bool) -> Self {
         let (n, m) = (cols.len(), rows.len());
@@ -675,35 +708,207 @@ impl Block {
             solution: QpSolution::with_dims(n, 0, 2 * n),
             warm: Vec::with_capacity(2 * n),
             jb: vec![0.0; n * m],
+            gram: vec![0.0; m * m],
+            v: vec![0.0; m],
+            held: vec![0; n],
+            target: DVector::zeros(n),
             h: DMatrix::zeros(n, n),
             f: DVector::zeros(n),
             b_in: DVector::zeros(2 * n),
         }
     }
 
-    /// Writes the block QP into `qp`: `H = 2 (J^T J + rho I)` (unless `same_h`: then `qp` holds
-    /// it already) and `f = 2 J^T h_e` with `J = J_e[rows, cols]`, and `b_in` from the full
+    /// Copies `J = J_e[rows, cols]` (column-major, contiguous) into `self.jb`.
+    fn load_jacobian(&mut self, con: &Constraint) {
+        let nr = con.je.nrows();
+        let je = con.je.as_slice();
+        let (m, c0) = (self.rows.len(), self.cols.start);
+        for (i, dst) in self.jb.chunks_exact_mut(m).enumerate() {
+            let start = (c0 + i) * nr + self.rows.start;
+            dst.copy_from_slice(&je[start..start + m]);
+        }
+    }
+
+    /// Solves the block QP itself, without the Goldfarb-Idnani solver, into `self.solution`
+    /// (`x`, `status`, and `active_set` in the QP's row numbering: `i` for `Delta_i <= up_i`,
+    /// `n + i` for `-Delta_i <= lo_i`). The QP is a bound-constrained least squares,
+    ///
+    /// ```text
+    ///     minimise ||J Delta + h||^2 + rho ||Delta||^2   subject to  -lo <= Delta <= up,
+    /// ```
+    ///
+    /// solved by the primal active-set method (Nocedal and Wright, Algorithm 16.3) over the set
+    /// `W` of coordinates held at a bound, from the previous active set when `warm` (then the
+    /// held coordinates start at their bounds and the others at 0: feasible, as `lo, up >= 0`).
+    /// Each step minimises over the free coordinates `F`, by the push-through identity
+    /// `Delta_F = -J_F^T (J_F J_F^T + rho I)^-1 r` with `r = h + J_W Delta_W`: an `m x m`
+    /// system (`m` = 3 rows for Draco) instead of the solver's `n x n` one, whose
+    /// `H = 2 (J^T J + rho I)` is nearly singular at `rho` = 1e-8. If that point leaves the box, the step stops
+    /// at the first bound, which joins `W`; if not, a held coordinate whose multiplier has the
+    /// wrong sign (its gradient pushes it back inside) leaves `W`; with none, the point is the
+    /// optimum (the QP is strictly convex, so it is the solver's optimum up to rounding). Bounds
+    /// are held to the solver's test (violated when the slack is below
+    /// `-feas_tol (1 + |b| + |x|_inf)`).
+    ///
+    /// `false` (the caller solves the QP instead): a bound below 0 (the start is not feasible:
+    /// the literal eq. 12 rule), a singular system, or more than `4 n + 4` steps. Written here
+    /// because the generic solver's fixed cost (its `n x n` factorisation and `J = L^-T`
+    /// set-up, about 6 k instructions) is the whole cost of these 6-variable problems, and no
+    /// library offers an allocation-free solver of this size.
+    fn box_least_squares(
+        &mut self,
+        he: &[f64],
+        b_full: &DVector<f64>,
+        rho: f64,
+        feas_tol: f64,
+        warm: bool,
+    ) -> bool {
+        let (n, m, c0) = (self.cols.len(), self.rows.len(), self.cols.start);
+        let nx = b_full.len() / 2;
+        let up = |i: usize| b_full[c0 + i];
+        let lo = |i: usize| b_full[nx + c0 + i];
+        if (0..n).any(|i| !(up(i) >= 0.0 && lo(i) >= 0.0)) {
+            return false;
+        }
+        // held[i]: 0 free, 1 at the upper bound, -1 at the lower one.
+        let held = &mut self.held;
+        held.fill(0);
+        if warm {
+            for &row in &self.solution.active_set {
+                held[row % n] = if row < n { 1 } else { -1 };
+            }
+        }
+        let x = &mut self.solution.x;
+        for i in 0..n {
+            x[i] = match held[i] {
+                1 => up(i),
+                -1 => -lo(i),
+                _ => 0.0,
+            };
+        }
+        let jb = &self.jb;
+        let scale = jb.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for _ in 0..4 * n + 4 {
+            // r = h + J_W Delta_W, then the free minimiser into `target`.
+            self.v.copy_from_slice(he);
+            for (i, col) in jb.chunks_exact(m).enumerate() {
+                if held[i] != 0 {
+                    for (v, a) in self.v.iter_mut().zip(col) {
+                        *v += a * x[i];
+                    }
+                }
+            }
+            let g = &mut self.gram;
+            g.fill(0.0);
+            for r in 0..m {
+                g[r * m + r] = rho;
+            }
+            for (k, col) in jb.chunks_exact(m).enumerate() {
+                if held[k] == 0 {
+                    for r in 0..m {
+                        for c in r..m {
+                            g[r * m + c] += col[r] * col[c];
+                        }
+                    }
+                }
+            }
+            if !cholesky_solve_upper(g, m, &mut self.v) {
+                return false;
+            }
+            let target = &mut self.target;
+            for (i, col) in jb.chunks_exact(m).enumerate() {
+                target[i] = if held[i] == 0 {
+                    -dot(col, &self.v)
+                } else {
+                    x[i]
+                };
+            }
+            let tinf = target.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let beyond = |i: usize, t: f64| -> Option<i8> {
+                if up(i) - t < -feas_tol * (1.0 + up(i).abs() + tinf) {
+                    Some(1)
+                } else if lo(i) + t < -feas_tol * (1.0 + lo(i).abs() + tinf) {
+                    Some(-1)
+                } else {
+                    None
+                }
+            };
+            // The longest step toward `target` that keeps the box, and the bound that stops it.
+            let mut step = (1.0, usize::MAX, 0i8);
+            for i in (0..n).filter(|&i| held[i] == 0) {
+                if let Some(side) = beyond(i, target[i]) {
+                    let bound = if side == 1 { up(i) } else { -lo(i) };
+                    let t = ((bound - x[i]) / (target[i] - x[i])).clamp(0.0, 1.0);
+                    if t < step.0 {
+                        step = (t, i, side);
+                    }
+                }
+            }
+            if step.1 != usize::MAX {
+                let (t, i, side) = step;
+                for k in (0..n).filter(|&k| held[k] == 0) {
+                    x[k] += t * (target[k] - x[k]);
+                }
+                held[i] = side;
+                x[i] = if side == 1 { up(i) } else { -lo(i) };
+                continue;
+            }
+            x.copy_from(target);
+            // Multipliers of the held bounds: the gradient J^T (J x + h) + rho x (halved).
+            for (v, &h) in self.v.iter_mut().zip(he) {
+                *v = h;
+            }
+            for (i, col) in jb.chunks_exact(m).enumerate() {
+                for (v, a) in self.v.iter_mut().zip(col) {
+                    *v += a * x[i];
+                }
+            }
+            let mut release = (0.0, usize::MAX);
+            for (i, col) in jb.chunks_exact(m).enumerate() {
+                if held[i] != 0 {
+                    let grad = dot(col, &self.v) + rho * x[i];
+                    let wrong = grad * held[i] as f64;
+                    if wrong > release.0 {
+                        release = (wrong, i);
+                    }
+                }
+            }
+            let residual = self.v.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if release.1 != usize::MAX && release.0 > 1e-12 * (1.0 + scale * residual) {
+                held[release.1] = 0;
+                continue;
+            }
+            self.solution.status = QpStatus::Optimal;
+            self.solution.active_set.clear();
+            for (i, &side) in held.iter().enumerate() {
+                match side {
+                    1 => self.solution.active_set.push(i),
+                    -1 => self.solution.active_set.push(n + i),
+                    _ => {}
+                }
+            }
+            return true;
+        }
+        false
+    }
+
+    /// Writes the block QP into `qp`: `H = 2 (J^T J + rho I)` (unless `h_loaded`: then `qp`
+    /// holds it already) and `f = 2 J^T h_e` with `J = self.jb`, and `b_in` from the full
     /// `[upper rows; lower rows]` vector `b_full`.
     fn assemble(
         &mut self,
         con: &Constraint,
         b_full: &DVector<f64>,
         rho: f64,
+        h_loaded: bool,
         qp: &mut QpProblem,
     ) -> Result<(), QpError> {
-        let nr = con.je.nrows();
-        let (je, he) = (con.je.as_slice(), &con.he.as_slice()[self.rows.clone()]);
+        let he = &con.he.as_slice()[self.rows.clone()];
         let (n, m, c0) = (self.cols.len(), self.rows.len(), self.cols.start);
         let nx = b_full.len() / 2;
-        // J = J_e[rows, cols], column-major and contiguous.
-        for (i, dst) in self.jb.chunks_exact_mut(m).enumerate() {
-            let start = (c0 + i) * nr + self.rows.start;
-            dst.copy_from_slice(&je[start..start + m]);
-        }
-        let dot = |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| x * y).sum() };
         let (h, f) = (self.h.as_mut_slice(), self.f.as_mut_slice());
         for (i, ci) in self.jb.chunks_exact(m).enumerate() {
-            if !self.same_h {
+            if !h_loaded {
                 for (j, cj) in self.jb.chunks_exact(m).enumerate().skip(i) {
                     let mut v = dot(ci, cj);
                     if i == j {
@@ -717,7 +922,7 @@ impl Block {
         }
         self.b_in.rows_mut(0, n).copy_from(&b_full.rows(c0, n));
         self.b_in.rows_mut(n, n).copy_from(&b_full.rows(nx + c0, n));
-        if !self.same_h {
+        if !h_loaded {
             qp.set_h(&self.h)?;
         }
         qp.set_f(self.f.as_slice())?;
@@ -739,6 +944,8 @@ struct Projection {
     /// The QP the blocks share (they have the same size).
     qp: QpProblem,
     solver: GoldfarbIdnani,
+    /// The solver's feasibility tolerance, which the unconstrained steps are held to.
+    feas_tol: f64,
     /// `Delta z`, gathered from the blocks.
     dz: DVector<f64>,
     /// `b_in` of the full QP, `[upper rows; lower rows]`.
@@ -772,6 +979,7 @@ impl Projection {
                 .collect(),
             qp: box_qp(nb),
             solver: GoldfarbIdnani::with_dims(GoldfarbIdnaniSettings::default(), nb, 0, 2 * nb),
+            feas_tol: GoldfarbIdnaniSettings::default().feas_tol,
             dz: DVector::zeros(nx),
             b_in: DVector::zeros(2 * nx),
             z: DVector::zeros(nx),
@@ -802,24 +1010,38 @@ impl Projection {
 
     /// Solves eq. 11 at the current constraint values into `self.dz`, block by block, each
     /// warm-started from its previous active set when `warm` (within one sample only, so that
-    /// the result does not depend on which worker ran the previous sample). `false` when a
-    /// block QP is invalid or not solved to optimality.
+    /// the result does not depend on which worker ran the previous sample): by
+    /// [`Block::box_least_squares`], or by the Goldfarb-Idnani solver where that declines.
+    /// `false` when a block QP is invalid or not solved to optimality.
     fn solve(&mut self, con: &Constraint, rho: f64, warm: bool) -> bool {
+        let feas_tol = self.feas_tol;
+        // Whether `self.qp` holds the `H` of the previous block (built in this call).
+        let mut h_of_previous = false;
         for b in &mut self.blocks {
-            if b.assemble(con, &self.b_in, rho, &mut self.qp).is_err() {
-                return false;
-            }
-            b.warm.clear();
-            if warm {
-                b.warm.extend_from_slice(&b.solution.active_set);
-            }
-            if self
-                .solver
-                .solve_warm_into(&self.qp, &b.warm, &mut b.solution)
-                .is_err()
-                || b.solution.status != QpStatus::Optimal
-            {
-                return false;
+            b.load_jacobian(con);
+            let he = &con.he.as_slice()[b.rows.clone()];
+            if !b.box_least_squares(he, &self.b_in, rho, feas_tol, warm) {
+                let h_loaded = b.same_h && h_of_previous;
+                if b.assemble(con, &self.b_in, rho, h_loaded, &mut self.qp)
+                    .is_err()
+                {
+                    return false;
+                }
+                h_of_previous = true;
+                b.warm.clear();
+                if warm {
+                    b.warm.extend_from_slice(&b.solution.active_set);
+                }
+                if self
+                    .solver
+                    .solve_warm_into(&self.qp, &b.warm, &mut b.solution)
+                    .is_err()
+                    || b.solution.status != QpStatus::Optimal
+                {
+                    return false;
+                }
+            } else {
+                h_of_previous = false;
             }
             self.dz
                 .rows_mut(b.cols.start, b.cols.len())

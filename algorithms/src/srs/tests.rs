@@ -1,0 +1,92 @@
+//! The bound-constrained least squares of the eq. 11 blocks ([`Block::box_least_squares`])
+//! against the Goldfarb-Idnani solver on the same QP, cold and warm-started.
+
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::{box_qp, Block};
+use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpSolver, QpStatus};
+
+/// A random block (`m` rows, `n` columns) with bounds `up, lo >= 0` of which about a third
+/// are 0 (a coordinate at its limit, as after the clamp of eq. 12) and `h` large enough that
+/// many bounds bind.
+fn random_block(rng: &mut ChaCha8Rng, m: usize, n: usize) -> (Block, Vec<f64>, DVector<f64>) {
+    let mut b = Block::new(0..m, 0..n, false);
+    for v in b.jb.iter_mut() {
+        *v = rng.random_range(-1.0..1.0);
+    }
+    let he: Vec<f64> = (0..m).map(|_| rng.random_range(-2.0..2.0)).collect();
+    let bound = |rng: &mut ChaCha8Rng| {
+        if rng.random_bool(0.3) {
+            0.0
+        } else {
+            rng.random_range(0.0..0.5)
+        }
+    };
+    let b_full = DVector::from_fn(2 * n, |_, _| bound(rng));
+    (b, he, b_full)
+}
+
+/// The same QP for the solver: `H = 2 (J^T J + rho I)`, `f = 2 J^T h`.
+fn solver_optimum(b: &mut Block, he: &[f64], b_full: &DVector<f64>, rho: f64) -> DVector<f64> {
+    let (m, n) = (b.rows.len(), b.cols.len());
+    let j = DMatrix::from_column_slice(m, n, &b.jb);
+    let mut qp = box_qp(n);
+    qp.set_h(&((j.transpose() * &j + DMatrix::identity(n, n) * rho) * 2.0))
+        .unwrap();
+    qp.set_f((j.transpose() * DVector::from_column_slice(he) * 2.0).as_slice())
+        .unwrap();
+    qp.set_b_in(b_full.as_slice()).unwrap();
+    let mut gi = GoldfarbIdnani::new(GoldfarbIdnaniSettings::default());
+    let sol = gi.solve(&qp).unwrap();
+    assert_eq!(sol.status, QpStatus::Optimal);
+    sol.x
+}
+
+#[test]
+fn box_least_squares_matches_the_qp_solver() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let tol = GoldfarbIdnaniSettings::default().feas_tol;
+    let mut with_active_bounds = 0;
+    for trial in 0..400 {
+        let (m, n) = if trial % 2 == 0 { (3, 6) } else { (6, 12) };
+        let (mut b, he, b_full) = random_block(&mut rng, m, n);
+        // rho well above the SRS's 1e-8 so that the solver's own n x n solve is accurate.
+        let rho = 1e-3;
+        let reference = solver_optimum(&mut b, &he, &b_full, rho);
+        assert!(
+            b.box_least_squares(&he, &b_full, rho, tol, false),
+            "trial {trial}"
+        );
+        let cold = b.solution.x.clone();
+        let err = (&cold - &reference).amax();
+        assert!(err < 1e-9, "trial {trial}: cold start differs by {err}");
+        with_active_bounds += usize::from(!b.solution.active_set.is_empty());
+        // Warm from the optimum's own active set: the same point.
+        assert!(b.box_least_squares(&he, &b_full, rho, tol, true));
+        let err = (&b.solution.x - &cold).amax();
+        assert!(err < 1e-12, "trial {trial}: warm start differs by {err}");
+        // Warm from a wrong active set (every coordinate at its upper bound).
+        b.solution.active_set = (0..n).collect();
+        assert!(b.box_least_squares(&he, &b_full, rho, tol, true));
+        let err = (&b.solution.x - &cold).amax();
+        assert!(
+            err < 1e-9,
+            "trial {trial}: a wrong warm start ends {err} away"
+        );
+    }
+    assert!(
+        with_active_bounds > 200,
+        "{with_active_bounds} of 400 had bounds active"
+    );
+}
+
+#[test]
+fn box_least_squares_declines_an_infeasible_start() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (mut b, he, mut b_full) = random_block(&mut rng, 3, 6);
+    b_full[2] = -0.1;
+    let tol = GoldfarbIdnaniSettings::default().feas_tol;
+    assert!(!b.box_least_squares(&he, &b_full, 1e-8, tol, false));
+}
