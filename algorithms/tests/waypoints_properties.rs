@@ -554,3 +554,44 @@ fn plans_are_deterministic_for_a_seed() {
     check_rows(&m1);
     check_path(&m1, &p1);
 }
+
+/// The reach tests run one cell per parallel task: the model (reach fractions, test count and
+/// the POMDP's observation table) is the same on one and two threads.
+#[test]
+fn reach_fractions_do_not_depend_on_the_thread_count() {
+    let eps = 0.05;
+    let mut samples = vec![];
+    for i in 0..4 {
+        for j in 0..4 {
+            lattice([i, j], eps, 5, &mut samples);
+        }
+    }
+    // A sample-dependent oracle, so that the fractions lie strictly between 0 and 1.
+    let oracle = |k: usize, d: &[f64]| (k % 7) as f64 / 7.0 < 0.5 + 0.5 * d[0];
+    let scene = WaypointScene {
+        start: centre([0, 1], eps),
+        goal: centre([3, 2], eps),
+        obstacles: vec![],
+    };
+    let build = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                WaypointModel::build(&samples, &oracle, &scene, &grid_settings(eps, 4, 4)).unwrap()
+            })
+    };
+    let (one, two) = (build(1), build(2));
+    assert_eq!(one.reach, two.reach);
+    assert_eq!(one.timings.reach_tests, two.timings.reach_tests);
+    assert!(one.reach.iter().flatten().any(|&f| f > 0.0 && f < 1.0));
+    for a in 0..one.n_actions() {
+        for s in 0..one.n_nodes() {
+            assert_eq!(
+                one.pomdp.observation(a, s, OBS_ARRIVED),
+                two.pomdp.observation(a, s, OBS_ARRIVED)
+            );
+        }
+    }
+}

@@ -119,6 +119,14 @@ fn short_horizon_reach_matches_the_eq14_linear_programme() {
         [0.0, -1.0],
         [s, -s],
     ];
+    // All directions at once (one set of maps per sample) decide as one at a time.
+    let all: Vec<&[f64]> = directions.iter().map(|d| d.as_slice()).collect();
+    let mut each = Vec::new();
+    for i in 0..40 {
+        oracle.can_reach_each(i, &all, &mut each);
+        let one_by_one: Vec<bool> = all.iter().map(|d| oracle.can_reach(i, d)).collect();
+        assert_eq!(each, one_by_one, "state {i}");
+    }
     let (mut compared, mut reachable, mut unreachable) = (0, 0, 0);
     for (i, x) in srs.states.iter().enumerate().take(150) {
         for d in &directions {

@@ -1,6 +1,7 @@
 //! The waypoint POMDP of eqs. 18-26 (with the fixes listed in the module docs).
 
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::HashMap;
 use std::time::Instant;
@@ -11,12 +12,20 @@ use crate::pomdp::PomdpModel;
 
 /// The "can reach" test of eq. 23: whether sample `sample` (an index into the sample set given
 /// to [`WaypointModel::build`]) can give the output a velocity component along `direction`
-/// (a unit vector from its cell towards a neighbour cell).
-pub trait ReachOracle {
+/// (a unit vector from its cell towards a neighbour cell). `Sync`: the model tests the cells
+/// in parallel.
+pub trait ReachOracle: Sync {
     fn can_reach(&self, sample: usize, direction: &[f64]) -> bool;
+
+    /// [`ReachOracle::can_reach`] along each of `directions`, into `out` (cleared first, same
+    /// order). Oracles whose per-sample work can serve every direction override it.
+    fn can_reach_each(&self, sample: usize, directions: &[&[f64]], out: &mut Vec<bool>) {
+        out.clear();
+        out.extend(directions.iter().map(|d| self.can_reach(sample, d)));
+    }
 }
 
-impl<F: Fn(usize, &[f64]) -> bool> ReachOracle for F {
+impl<F: Fn(usize, &[f64]) -> bool + Sync> ReachOracle for F {
     fn can_reach(&self, sample: usize, direction: &[f64]) -> bool {
         self(sample, direction)
     }
@@ -138,6 +147,41 @@ fn offsets(dim: usize) -> Vec<Vec<i64>> {
 fn action_name(o: &[i64]) -> String {
     let parts: Vec<String> = o.iter().map(|k| format!("{k:+}")).collect();
     format!("m{}", parts.join(","))
+}
+
+/// Eq. 23 for one cell: per action, the fraction of the cell's tested samples (all of
+/// `members`, or `max_reach_tests_per_cell` of them evenly spread) that can reach the
+/// neighbour `targets[a]` (0 when there is none), and the number of tests. Each sample is
+/// tested along every open action at once ([`ReachOracle::can_reach_each`]).
+fn reach_fractions(
+    oracle: &dyn ReachOracle,
+    members: &[usize],
+    targets: &[Option<usize>],
+    action_vectors: &[Vec<f64>],
+    settings: &WaypointSettings,
+) -> (Vec<f64>, usize) {
+    let tested: Vec<usize> = match settings.max_reach_tests_per_cell {
+        0 => members.to_vec(),
+        m if members.len() <= m => members.to_vec(),
+        m => (0..m).map(|j| members[j * members.len() / m]).collect(),
+    };
+    let open: Vec<usize> = (0..targets.len())
+        .filter(|&a| targets[a].is_some())
+        .collect();
+    let directions: Vec<&[f64]> = open.iter().map(|&a| action_vectors[a].as_slice()).collect();
+    let mut reached = vec![0usize; open.len()];
+    let mut out = Vec::with_capacity(open.len());
+    for &k in &tested {
+        oracle.can_reach_each(k, &directions, &mut out);
+        for (count, &ok) in reached.iter_mut().zip(&out) {
+            *count += usize::from(ok);
+        }
+    }
+    let mut fractions = vec![0.0; targets.len()];
+    for (&a, &count) in open.iter().zip(&reached) {
+        fractions[a] = count as f64 / tested.len() as f64;
+    }
+    (fractions, tested.len() * open.len())
 }
 
 impl WaypointModel {
@@ -323,28 +367,18 @@ impl WaypointModel {
             })
             .collect();
 
-        // Eq. 23: reach tests.
+        // Eq. 23: reach tests, one cell per parallel task (each cell's fractions are counts
+        // over its own samples, so they do not depend on the thread count).
         let tr = Instant::now();
-        let mut reach_tests = 0;
-        let mut reach = vec![vec![0.0; na]; ns];
-        for (s, (_, members)) in cells.iter().enumerate() {
-            let tested: Vec<usize> = match settings.max_reach_tests_per_cell {
-                0 => members.clone(),
-                m if members.len() <= m => members.clone(),
-                m => (0..m).map(|j| members[j * members.len() / m]).collect(),
-            };
-            for a in 0..na {
-                if target[s][a].is_none() {
-                    continue;
-                }
-                let ok = tested
-                    .iter()
-                    .filter(|&&k| oracle.can_reach(k, &action_vectors[a]))
-                    .count();
-                reach_tests += tested.len();
-                reach[s][a] = ok as f64 / tested.len() as f64;
-            }
-        }
+        let per_cell: Vec<(Vec<f64>, usize)> = cells
+            .par_iter()
+            .enumerate()
+            .map(|(s, (_, members))| {
+                reach_fractions(oracle, members, &target[s], &action_vectors, settings)
+            })
+            .collect();
+        let reach_tests = per_cell.iter().map(|c| c.1).sum();
+        let reach: Vec<Vec<f64>> = per_cell.into_iter().map(|c| c.0).collect();
         let reach_seconds = tr.elapsed().as_secs_f64();
 
         let start_node = cell_of(&scene.start).and_then(|c| index.get(&c).copied());

@@ -22,12 +22,11 @@
 //! degenerates into the sign of the sampled output velocity (the `VelocityOracle`), which is
 //! what DESIGN.md warns against; `h` is a setting.
 //!
-//! The per-state maps are computed once per sample and reused for every direction. A state
-//! whose `J_c M^-1 J_c^T` is singular (redundant contacts) cannot be tested and counts as not
-//! reaching.
-
-use std::cell::RefCell;
-use std::collections::HashMap;
+//! The per-state maps are computed once per sample and serve every direction of that sample
+//! ([`ReachOracle::can_reach_each`], which the waypoint model calls per sample, cells in
+//! parallel); nothing is kept between samples, so memory does not grow with the sample count.
+//! A state whose `J_c M^-1 J_c^T` is singular (redundant contacts) cannot be tested and counts
+//! as not reaching.
 
 use nalgebra::{DMatrix, DVector};
 use num_dual::Dual64;
@@ -55,8 +54,6 @@ pub struct ShortHorizonOracle<'a> {
     output: &'a OutputMap,
     states: &'a [DVector<f64>],
     horizon: f64,
-    cache: RefCell<HashMap<usize, Option<StateMaps>>>,
-    solver: RefCell<GoldfarbIdnani>,
 }
 
 impl<'a> ShortHorizonOracle<'a> {
@@ -74,8 +71,6 @@ impl<'a> ShortHorizonOracle<'a> {
             output,
             states,
             horizon,
-            cache: RefCell::new(HashMap::new()),
-            solver: RefCell::new(GoldfarbIdnani::new(GoldfarbIdnaniSettings::default())),
         }
     }
 
@@ -137,44 +132,57 @@ impl<'a> ShortHorizonOracle<'a> {
     /// `max_u d . J_y (qd + h qdd(u))` for sample `sample` (`None`: not testable, or the
     /// constraints admit no input).
     pub fn best_progress(&self, sample: usize, direction: &[f64]) -> Option<f64> {
-        let mut cache = self.cache.borrow_mut();
-        let maps = cache
-            .entry(sample)
-            .or_insert_with(|| self.maps(&self.states[sample]))
-            .as_ref()?;
-        let d = DVector::from_column_slice(direction);
-        let grad = maps.a.transpose() * &d;
-        let offset = d.dot(&maps.a0);
-        let nu = grad.len();
-        let u_max = (0..nu)
-            .map(|k| maps.c0[2 * k])
-            .fold(0.0, f64::max)
-            .max(1e-12);
-        let scale = grad.norm();
-        if scale == 0.0 {
-            // The input does not move the output: only the drift counts (if inputs exist).
-            return Some(offset);
-        }
-        let eps = 1e-6 * scale / u_max;
-        let problem = QpProblem::with_inequalities(
-            DMatrix::identity(nu, nu) * eps,
-            -&grad,
-            maps.c.clone(),
-            maps.c0.clone(),
-        )
-        .ok()?;
-        let mut sol = QpSolution::with_dims(nu, 0, maps.c.nrows());
-        self.solver
-            .borrow_mut()
-            .solve_into(&problem, &mut sol)
-            .ok()?;
-        (sol.status == QpStatus::Optimal).then(|| grad.dot(&sol.x) + offset)
+        let maps = self.maps(&self.states[sample])?;
+        let mut solver = GoldfarbIdnani::new(GoldfarbIdnaniSettings::default());
+        best_progress(&maps, direction, &mut solver)
     }
+}
+
+/// `max_u d . (A u + a)` subject to `C u <= c` for the maps of one state (module docs).
+fn best_progress(maps: &StateMaps, direction: &[f64], solver: &mut GoldfarbIdnani) -> Option<f64> {
+    let d = DVector::from_column_slice(direction);
+    let grad = maps.a.transpose() * &d;
+    let offset = d.dot(&maps.a0);
+    let nu = grad.len();
+    let u_max = (0..nu)
+        .map(|k| maps.c0[2 * k])
+        .fold(0.0, f64::max)
+        .max(1e-12);
+    let scale = grad.norm();
+    if scale == 0.0 {
+        // The input does not move the output: only the drift counts (if inputs exist).
+        return Some(offset);
+    }
+    let eps = 1e-6 * scale / u_max;
+    let problem = QpProblem::with_inequalities(
+        DMatrix::identity(nu, nu) * eps,
+        -&grad,
+        maps.c.clone(),
+        maps.c0.clone(),
+    )
+    .ok()?;
+    let mut sol = QpSolution::with_dims(nu, 0, maps.c.nrows());
+    solver.solve_into(&problem, &mut sol).ok()?;
+    (sol.status == QpStatus::Optimal).then(|| grad.dot(&sol.x) + offset)
 }
 
 impl ReachOracle for ShortHorizonOracle<'_> {
     fn can_reach(&self, sample: usize, direction: &[f64]) -> bool {
         self.best_progress(sample, direction)
             .is_some_and(|v| v > 0.0)
+    }
+
+    fn can_reach_each(&self, sample: usize, directions: &[&[f64]], out: &mut Vec<bool>) {
+        out.clear();
+        let Some(maps) = self.maps(&self.states[sample]) else {
+            out.resize(directions.len(), false);
+            return;
+        };
+        let mut solver = GoldfarbIdnani::new(GoldfarbIdnaniSettings::default());
+        out.extend(
+            directions
+                .iter()
+                .map(|d| best_progress(&maps, d, &mut solver).is_some_and(|v| v > 0.0)),
+        );
     }
 }
