@@ -96,7 +96,7 @@
 //!   samples change outcome: on 10^5 Draco samples 544 482 projection iterations instead of
 //!   546 079, 72 751 kept instead of 72 758. With the holdability shortcut
 //!   (`crate::holdability`: `[S^T J_c^T]` is square for Draco, so no QP) a sample costs
-//!   about 156 k instructions (206 k before; the gate's `srs_samples/draco_2000`).
+//!   about 153 k instructions (206 k before; the gate's `srs_samples/draco_2000`).
 //! - **Solver side** (`crate::qp`): the box rows have one non-zero each, so their slacks and
 //!   `J^T n` cost one product (same numbers as the dense dot products); unchanged constraint
 //!   matrices keep their normals; the eq. 14 `H` is constant, so its factor is reused.
