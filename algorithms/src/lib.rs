@@ -21,6 +21,7 @@ pub mod pomdp;
 pub mod qp;
 pub mod reachability;
 pub mod settings;
+mod small_linalg;
 pub mod srs;
 pub mod trajopt;
 pub mod waypoints;
