@@ -16,8 +16,8 @@
 //! never active here.
 
 use algorithms::reachability::{
-    propagate, sequential, BoundarySet, InputMean, Mode, ReachProblem, ReachResult, ReachStatus,
-    ReachabilitySettings,
+    propagate, sequential, BoundarySet, InputMean, InputSampler, Mode, ReachProblem, ReachResult,
+    ReachStatus, ReachabilitySettings,
 };
 use algorithms::srs::OutputMap;
 use nalgebra::DVector;
@@ -99,6 +99,7 @@ fn the_holding_input_is_the_gravity_force_and_corner_inputs_reach_the_exact_corn
             steps: 12,
             dt: 0.01,
             inputs_per_state: 1,
+            input_sampler: InputSampler::Gaussian,
             input_mean: InputMean::Values(vec![sx * FORCE, sz * FORCE]),
             input_std: Some(vec![0.0, 0.0]),
             ..ReachabilitySettings::default()
@@ -378,4 +379,51 @@ fn queries_and_sequential_reachability() {
     let far = vec![vec![p0[0], p0[1]], vec![p0[0] + 1.0, p0[1]]];
     let seq = sequential(&p, &p0, &far, 0.01, &s, 8).unwrap();
     assert_eq!(seq.unreachable, Some(0));
+}
+
+/// The reachability settings of the CI experiment (`experiments/ci/draco_fig6.yaml`), read
+/// from the file so that the test checks the project's own settings.
+fn ci_settings() -> ReachabilitySettings {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/ci/draco_fig6.yaml"
+    );
+    let text = std::fs::read_to_string(path).unwrap();
+    let doc: serde_yaml_ng::Value = serde_yaml_ng::from_str(&text).unwrap();
+    serde_yaml_ng::from_value(doc["stages"]["reachability"].clone()).unwrap()
+}
+
+#[test]
+fn at_the_ci_settings_every_mode_covers_the_exact_set_and_stays_inside_it() {
+    let m = model();
+    let p = problem(&m);
+    let ci = ci_settings();
+    assert_eq!(ci.input_sampler, InputSampler::Feasible);
+    let mut lines = Vec::new();
+    let mut worst: f64 = 1.0;
+    for mode in [Mode::Full, Mode::Boundary, Mode::Randup] {
+        let s = ReachabilitySettings { mode, ..ci.clone() };
+        let r = propagate(&p, &[start()], &s, 0, None).unwrap();
+        assert_inside_exact(&r, s.dt);
+        let k = r.last_step();
+        assert!(k >= 2, "{mode:?}: {:?}", r.status);
+        let c = coverage(&r, k);
+        let infeasible: u64 = r.stats.iter().map(|s| s.infeasible).sum();
+        lines.push(format!(
+            "{mode:?}: step {k} coverage {c:.4} ({infeasible} infeasible)"
+        ));
+        worst = worst.min(c);
+    }
+    // The Gaussian sampler at the CI experiment's former spread, for comparison (issue 27: 4.5 %).
+    let gaussian = ReachabilitySettings {
+        input_sampler: InputSampler::Gaussian,
+        input_std_fraction: 0.1,
+        ..ci
+    };
+    let r = propagate(&p, &[start()], &gaussian, 0, None).unwrap();
+    let cg = coverage(&r, r.last_step());
+    lines.push(format!("Gaussian 10 %, boundary: coverage {cg:.4}"));
+    println!("{}", lines.join("\n"));
+    assert!(worst >= 0.9, "{}", lines.join("\n"));
+    assert!(cg < worst, "{}", lines.join("\n"));
 }

@@ -24,8 +24,9 @@ stages:
     dt: 0.01
     inputs_per_state: 200
     max_propagations_per_step: 2000
+    input_sampler: feasible
+    extreme_directions: 16
     input_mean: hold
-    input_std_fraction: 0.1
     memory_budget_mib: 16
     boundary_set: cumulative
     concavity: 2.0
@@ -66,12 +67,15 @@ provenance:
   stages.reachability.max_propagations_per_step:
     source: chosen
     note: "CI-sized: 2000 propagations per boundary step"
+  stages.reachability.input_sampler:
+    source: chosen
+    note: "Inputs from the feasible set of each step (issue 27): the paper samples u without saying from what; a Gaussian of 10 % around the holding torques covered 4.5 % of the point mass's exact set at these settings"
+  stages.reachability.extreme_directions:
+    source: chosen
+    note: "16 output directions whose extreme feasible inputs every state gets first"
   stages.reachability.input_mean:
     source: chosen
-    note: "The torques that hold the start (the paper gives no mu_u)"
-  stages.reachability.input_std_fraction:
-    source: chosen
-    note: "20 N m, a tenth of the torque limit (the paper gives no Sigma_u)"
+    note: "The torques that hold the start, projected onto each step's feasible set as the sampler's centre (the paper gives no mu_u)"
   stages.reachability.memory_budget_mib:
     source: chosen
     note: "16 MiB: step 2 (4e4 states, 5.6 MB) fits, step 3 (8e6 states, 1.1 GB) does not"

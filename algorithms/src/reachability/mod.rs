@@ -94,11 +94,14 @@
 //! the hand-over uses reached outputs.
 
 pub mod hull;
+pub mod sampler;
 mod settings;
 pub mod step;
 
 pub use hull::OutputHull;
-pub use settings::{BoundarySet, Handover, InputMean, Mode, ReachabilitySettings, SettingsError};
+pub use settings::{
+    BoundarySet, Handover, InputMean, InputSampler, Mode, ReachabilitySettings, SettingsError,
+};
 
 use std::time::Instant;
 
@@ -110,6 +113,7 @@ use rayon::prelude::*;
 use robots::{Contact, Data, Model};
 
 use crate::srs::OutputMap;
+use sampler::{FeasibleInputs, SamplerBuilder};
 use step::{MapBuilder, StateMap};
 
 /// The system: model, planned contacts (possibly none) and output map `f_y`.
@@ -436,25 +440,63 @@ struct Scratch {
     x: Vec<f64>,
 }
 
+/// What a frontier state's inputs are drawn from: its map, and with the feasible sampler its
+/// centre and extremes (`None`: no input is feasible).
+struct StateInputs {
+    map: StateMap,
+    feasible: Option<FeasibleInputs>,
+}
+
+/// How one unit draws its inputs.
+struct Draw<'a> {
+    sampler: InputSampler,
+    retries: usize,
+    mean: &'a DVector<f64>,
+    std: &'a DVector<f64>,
+    effort: &'a DVector<f64>,
+    /// The index of the first input for the feasible sampler's extremes (the particle's index
+    /// in RandUP mode, 0 otherwise) and the rotation of the extremes (see
+    /// [`FeasibleInputs::draw`]).
+    extreme_index: (usize, usize),
+}
+
+impl Draw<'_> {
+    /// Input `input` into `u`; `false`: drawn but infeasible.
+    fn input<R: Rng>(&self, state: &StateInputs, input: usize, rng: &mut R, u: &mut [f64]) -> bool {
+        match (self.sampler, &state.feasible) {
+            (InputSampler::Gaussian, _) => {
+                for (k, uk) in u.iter_mut().enumerate() {
+                    let n: f64 = rng.sample(StandardNormal);
+                    *uk = (self.mean[k] + self.std[k] * n).clamp(-self.effort[k], self.effort[k]);
+                }
+                state.map.admissible(u)
+            }
+            (InputSampler::Feasible, Some(f)) => {
+                let (first, offset) = self.extreme_index;
+                f.draw(&state.map, first + input, offset, self.effort, rng, u)
+            }
+            (InputSampler::Feasible, None) => false,
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run_unit(
     problem: &ReachProblem,
-    map: &StateMap,
+    state: &StateInputs,
     sc: &mut Scratch,
     rng_seed: u64,
     parent: (u64, usize),
     chunk: (usize, usize, usize),
-    retries: usize,
-    mean: &DVector<f64>,
-    std: &DVector<f64>,
-    effort: &DVector<f64>,
+    draw: &Draw,
     dt: f64,
     next_step: u32,
     want_audit: bool,
 ) -> UnitOut {
     let m = problem.model;
-    let (nv, nu) = (m.nv(), m.nu());
+    let nv = m.nv();
     let ny = problem.output.dim();
+    let map = &state.map;
     let mut out = UnitOut {
         states: StateSet::new(2 * nv, ny),
         infeasible: 0,
@@ -467,12 +509,8 @@ fn run_unit(
     rng.set_stream(chunk as u64);
     for i in 0..count {
         let input = first_input + i;
-        for _attempt in 0..=retries {
-            for k in 0..nu {
-                let n: f64 = rng.sample(StandardNormal);
-                sc.u[k] = (mean[k] + std[k] * n).clamp(-effort[k], effort[k]);
-            }
-            if !map.admissible(&sc.u) {
+        for _attempt in 0..=draw.retries {
+            if !draw.input(state, input, &mut rng, &mut sc.u) {
                 out.infeasible += 1;
                 continue;
             }
@@ -627,12 +665,36 @@ pub fn propagate(
             };
             break;
         }
-        // One map per frontier state (factorised once).
-        let maps: Vec<Option<StateMap>> = (0..n)
+        // One map per frontier state (factorised once), and the feasible sampler's centre and
+        // extremes.
+        let states: Vec<Option<StateInputs>> = (0..n)
             .into_par_iter()
             .map_init(
-                || MapBuilder::new(m, problem.contacts, s.dt, baumgarte, s.constraint_tolerance),
-                |b, j| b.build(&DVector::from_column_slice(frontier.state(j))).ok(),
+                || {
+                    (
+                        MapBuilder::new(
+                            m,
+                            problem.contacts,
+                            s.dt,
+                            baumgarte,
+                            s.constraint_tolerance,
+                        ),
+                        SamplerBuilder::new(&effort, ny, s.extreme_directions),
+                        Data::<f64>::new(m),
+                    )
+                },
+                |(b, sb, data), j| {
+                    let map = b
+                        .build(&DVector::from_column_slice(frontier.state(j)))
+                        .ok()?;
+                    let feasible = match s.input_sampler {
+                        InputSampler::Feasible => {
+                            sb.build(&map, m, &problem.output, data, &mean, s.dt)
+                        }
+                        InputSampler::Gaussian => None,
+                    };
+                    Some(StateInputs { map, feasible })
+                },
             )
             .collect();
         let chunks = per_state.div_ceil(s.chunk_size);
@@ -656,24 +718,34 @@ pub fn propagate(
                 },
                 |sc, &(j, c)| {
                     let count = (per_state - c * s.chunk_size).min(s.chunk_size);
-                    let Some(map) = &maps[j] else {
+                    let Some(state) = &states[j] else {
                         return UnitOut {
                             states: StateSet::new(nx, ny),
                             infeasible: count as u64,
                             audit: None,
                         };
                     };
+                    let id = frontier.id[j];
+                    let draw = Draw {
+                        sampler: s.input_sampler,
+                        retries,
+                        mean: &mean,
+                        std: &std,
+                        effort: &effort,
+                        extreme_index: if s.mode == Mode::Randup {
+                            (j, 0)
+                        } else {
+                            (0, (id % s.extreme_directions.max(1) as u64) as usize)
+                        },
+                    };
                     run_unit(
                         problem,
-                        map,
+                        state,
                         sc,
-                        stream_seed(seed, it, frontier.id[j]),
-                        (frontier.id[j], it),
+                        stream_seed(seed, it, id),
+                        (id, it),
                         (c, c * s.chunk_size, count),
-                        retries,
-                        &mean,
-                        &std,
-                        &effort,
+                        &draw,
                         s.dt,
                         frontier.step[j] + 1,
                         s.audit_per_step > 0,

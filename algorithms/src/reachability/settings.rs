@@ -53,6 +53,31 @@ pub enum InputMean {
     Values(Vec<f64>),
 }
 
+/// How the inputs of a propagated state are drawn.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputSampler {
+    /// From the feasible set of the step (issue 27, [`super::sampler`]): the first
+    /// `extreme_directions` inputs of a state are the feasible inputs that push the next
+    /// output furthest in evenly spread directions (small QPs), the others uniform candidates
+    /// from the torque box pulled toward a feasible centre until every check holds. Every input
+    /// is feasible when the state has any feasible input.
+    #[default]
+    Feasible,
+    /// `u ~ N(mu_u, Sigma_u)` clipped to the torque limits (`input_mean`, `input_std_fraction`,
+    /// `input_std`); an input that fails a check is counted infeasible and dropped.
+    Gaussian,
+}
+
+impl InputSampler {
+    pub fn name(&self) -> &'static str {
+        match self {
+            InputSampler::Feasible => "feasible",
+            InputSampler::Gaussian => "gaussian",
+        }
+    }
+}
+
 /// What a segment of [`super::sequential`] hands to the next.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -84,8 +109,14 @@ pub struct ReachabilitySettings {
     /// it (every state gets `N_u` inputs: that is what makes it full); RandUP propagates
     /// `N_u` particles once per step.
     pub max_propagations_per_step: usize,
+    /// How inputs are drawn (default: from the feasible set).
+    pub input_sampler: InputSampler,
+    /// Feasible sampler: output directions whose extreme inputs each state gets first.
+    pub extreme_directions: usize,
+    /// The Gaussian's mean, and the feasible sampler's centre (projected onto the feasible set).
     pub input_mean: InputMean,
-    /// `Sigma_u = diag((input_std_fraction * effort_limit)^2)` unless `input_std` is given.
+    /// Gaussian sampler: `Sigma_u = diag((input_std_fraction * effort_limit)^2)` unless
+    /// `input_std` is given.
     pub input_std_fraction: f64,
     /// Standard deviations of the inputs, one per actuated joint (overrides the fraction).
     pub input_std: Option<Vec<f64>>,
@@ -136,6 +167,8 @@ impl Default for ReachabilitySettings {
             dt: 1e-3,
             inputs_per_state: 1000,
             max_propagations_per_step: 100_000,
+            input_sampler: InputSampler::Feasible,
+            extreme_directions: 16,
             input_mean: InputMean::Hold,
             input_std_fraction: 1.0,
             input_std: None,

@@ -1,0 +1,304 @@
+//! The feasible-set input sampler (issue 27): every input it returns passes the step's checks.
+//!
+//! # What the step admits
+//!
+//! Once `u` is fixed, the contact constraint at the next state fixes `F_c = G u + f0` (module
+//! docs of [`super`]), so projecting a pair `(u, F_c)` onto "torque limits, CWC `W_c F_c <= 0`,
+//! contact constraint" is projecting `u` onto the polytope `P = { u : K u <= k0 }` of the
+//! [`StateMap`] (the torque rows, the CWC rows through `G`, the next-state joint limits). The
+//! metric is `W = diag(1 / effort^2)`, so that every joint counts in units of its own limit.
+//!
+//! # Per state (once, before its inputs)
+//!
+//! - **Centre** `u_c`: the projection of the input mean `mu_u` (the holding torques by default)
+//!   onto `P` shrunk by `CENTRE_MARGIN` (a distance in the scaled metric, per row), then onto
+//!   `P` itself if the shrunk set is empty. `P` empty: the state has no feasible input.
+//! - **Extremes**: for `n_d` output directions `d_j` (`extreme_directions`, evenly spread: a
+//!   circle in 2-D, a Fibonacci sphere in 3-D, the axes otherwise), the input that maximises
+//!   the first-order change of the next output, `c_j^T u` with `c_j = B^T d_j` and
+//!   `B = J_y(q_k) dt^2 Q_u` (`dy_{k+1}/du`, with `J_y` by central differences). It is the
+//!   projection of `u_c + R W^-1 c_j / |c_j|_{W^-1}` (`R = EXTREME_REACH` limits away) onto
+//!   `P`: for `R` this large the projection is the linear programme's maximiser up to
+//!   `O(1/R)`. Held step after step from the state that is extreme in `d_j`, these are the
+//!   inputs that push the output furthest in `d_j` (the extremes of the reachable set in the
+//!   paper's Fig. 5 come from such inputs, which a Gaussian around the holding torques almost
+//!   never draws).
+//!
+//! Both are the small dense QPs of the SRS's eq. 11 projection, solved by the same
+//! Goldfarb-Idnani solver ([`crate::qp::GoldfarbIdnani`]).
+//!
+//! # Per input (the cost of one check)
+//!
+//! A candidate `v` is drawn from the torque box `|v| <= effort`, each coordinate uniform on its
+//! interval except with probability `FACE_SHARE` on one of its two faces (as clipping a wide
+//! Gaussian does: the corners of a sum of inputs need inputs at their limits), and pulled toward
+//! the centre until it is feasible: `u = u_c + t (v - u_c)` with the largest `t <= 1` that keeps
+//! every row, `t = min(1, min_{a_r > 0} (k0_r - K_r u_c) / a_r)`, `a = K (v - u_c)`. That is one
+//! `m x n_u` product, as the Gaussian sampler's check. Candidates inside `P` are kept as they
+//! are; the others land on its boundary, so the faces of the feasible set are sampled densely.
+//! The acceptance rate is 1 whenever `P` is non-empty (no input is drawn twice).
+
+use nalgebra::{DMatrix, DVector};
+use rand::Rng;
+use robots::{Data, Model};
+
+use super::step::StateMap;
+use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpProblem, QpSolution, QpStatus};
+use crate::srs::OutputMap;
+
+/// Shrink of the polytope for the centre, in the scaled metric (a fraction of the limits).
+const CENTRE_MARGIN: f64 = 0.02;
+/// Distance (in limits) of the far point projected for an extreme input.
+const EXTREME_REACH: f64 = 100.0;
+/// The probability that a candidate's coordinate lies on a face of the torque box (each side
+/// gets half): sums of such inputs over the steps fill the corners of the reachable set.
+const FACE_SHARE: f64 = 0.3;
+/// Extremes closer than this (a fraction of each limit) count as one.
+const DUPLICATE: f64 = 1e-9;
+/// Central-difference step of the output Jacobian (rad or m).
+const JACOBIAN_STEP: f64 = 1e-6;
+
+/// The feasible inputs of one state.
+#[derive(Debug, Clone)]
+pub struct FeasibleInputs {
+    /// `u_c`, inside `P`.
+    pub centre: Vec<f64>,
+    /// `k0_r - K_r u_c` (>= 0), per row.
+    slack: Vec<f64>,
+    /// One maximiser per output direction (directions with `c_j = 0` are left out).
+    pub extremes: Vec<Vec<f64>>,
+}
+
+/// Builds [`FeasibleInputs`] (one per worker: the QP workspace is reused).
+pub struct SamplerBuilder {
+    solver: GoldfarbIdnani,
+    solution: QpSolution,
+    effort: DVector<f64>,
+    h: DMatrix<f64>,
+    directions: Vec<Vec<f64>>,
+}
+
+impl SamplerBuilder {
+    pub fn new(effort: &DVector<f64>, ny: usize, n_directions: usize) -> Self {
+        let nu = effort.len();
+        Self {
+            solver: GoldfarbIdnani::new(GoldfarbIdnaniSettings::default()),
+            solution: QpSolution::with_dims(nu, 0, 0),
+            effort: effort.clone(),
+            h: DMatrix::from_diagonal(&effort.map(|e| 1.0 / (e * e))),
+            directions: output_directions(ny, n_directions),
+        }
+    }
+
+    /// The centre and extremes of `map` (`None`: no input is feasible).
+    pub fn build(
+        &mut self,
+        map: &StateMap,
+        model: &Model,
+        output: &OutputMap,
+        data: &mut Data<f64>,
+        mean: &DVector<f64>,
+        dt: f64,
+    ) -> Option<FeasibleInputs> {
+        let rows: Vec<usize> = (0..map.k.nrows())
+            .filter(|&r| map.k0[r].is_finite())
+            .collect();
+        let k = map.k.select_rows(&rows);
+        let bound = DVector::from_iterator(rows.len(), rows.iter().map(|&r| map.k0[r]));
+        // Row norms in the scaled metric: |K_r diag(effort)|.
+        let norms = DVector::from_iterator(
+            rows.len(),
+            (0..rows.len()).map(|i| {
+                k.row(i)
+                    .iter()
+                    .zip(self.effort.iter())
+                    .map(|(a, e)| (a * e).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            }),
+        );
+        let shrunk = &bound - &norms * CENTRE_MARGIN;
+        let centre = self
+            .project(&k, &shrunk, mean)
+            .or_else(|| self.project(&k, &bound, mean))?;
+        let mut inputs = FeasibleInputs {
+            slack: (0..map.k.nrows())
+                .map(|r| {
+                    let kr: f64 = (0..centre.len()).map(|c| map.k[(r, c)] * centre[c]).sum();
+                    (map.k0[r] - kr).max(0.0)
+                })
+                .collect(),
+            centre,
+            extremes: Vec::with_capacity(self.directions.len()),
+        };
+        let b = input_output_matrix(map, model, output, data, dt);
+        let w_inv = self.effort.map(|e| e * e);
+        let uc = DVector::from_column_slice(&inputs.centre);
+        for j in 0..self.directions.len() {
+            let c = b.tr_mul(&DVector::from_column_slice(&self.directions[j]));
+            let wc = c.component_mul(&w_inv);
+            let scale = c.dot(&wc).sqrt();
+            if !(scale.is_finite() && scale > 0.0) {
+                continue;
+            }
+            let far = &uc + wc * (EXTREME_REACH / scale);
+            let Some(mut u) = self.project(&k, &bound, &far) else {
+                continue;
+            };
+            // The QP's answer holds the rows to its own tolerance; the pull toward the centre
+            // makes it hold them to rounding, as every other input does.
+            for (uk, ck) in u.iter_mut().zip(&inputs.centre) {
+                *uk -= ck;
+            }
+            inputs.pull(map, &mut u);
+            let duplicate = inputs.extremes.iter().any(|e| {
+                e.iter()
+                    .zip(&u)
+                    .zip(self.effort.iter())
+                    .all(|((a, b), l)| (a - b).abs() <= DUPLICATE * l)
+            });
+            if !duplicate {
+                inputs.extremes.push(u);
+            }
+        }
+        Some(inputs)
+    }
+
+    /// `argmin |u - target|_W^2` s.t. `k u <= bound` (`None`: infeasible or failed).
+    fn project(
+        &mut self,
+        k: &DMatrix<f64>,
+        bound: &DVector<f64>,
+        target: &DVector<f64>,
+    ) -> Option<Vec<f64>> {
+        let f = -(&self.h * target);
+        let qp = QpProblem::with_inequalities(self.h.clone(), f, k.clone(), bound.clone()).ok()?;
+        self.solver.solve_into(&qp, &mut self.solution).ok()?;
+        (self.solution.status == QpStatus::Optimal).then(|| self.solution.x.as_slice().to_vec())
+    }
+}
+
+/// `B = dy_{k+1}/du = J_y(q_k) dt^2 Q_u` (`J_y` by central differences).
+fn input_output_matrix(
+    map: &StateMap,
+    model: &Model,
+    output: &OutputMap,
+    data: &mut Data<f64>,
+    dt: f64,
+) -> DMatrix<f64> {
+    let nv = map.q.len();
+    let mut jy = DMatrix::zeros(output.dim(), nv);
+    let mut q = map.q.clone();
+    for j in 0..nv {
+        q[j] = map.q[j] + JACOBIAN_STEP;
+        let plus = output.eval(model, data, &q);
+        q[j] = map.q[j] - JACOBIAN_STEP;
+        let minus = output.eval(model, data, &q);
+        q[j] = map.q[j];
+        jy.set_column(j, &((plus - minus) / (2.0 * JACOBIAN_STEP)));
+    }
+    jy * &map.qdd_u * (dt * dt)
+}
+
+/// `n` unit directions spread over the output space: evenly on the circle (`n_y = 2`), a
+/// Fibonacci sphere (`n_y = 3`), `+-` the axes otherwise (the first `n`).
+pub fn output_directions(ny: usize, n: usize) -> Vec<Vec<f64>> {
+    match ny {
+        2 => (0..n)
+            .map(|j| {
+                let a = std::f64::consts::TAU * j as f64 / n as f64;
+                vec![a.cos(), a.sin()]
+            })
+            .collect(),
+        3 => {
+            let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+            (0..n)
+                .map(|j| {
+                    let z = 1.0 - 2.0 * (j as f64 + 0.5) / n as f64;
+                    let r = (1.0 - z * z).sqrt();
+                    let a = golden * j as f64;
+                    vec![r * a.cos(), r * a.sin(), z]
+                })
+                .collect()
+        }
+        _ => (0..n.min(2 * ny))
+            .map(|j| {
+                let mut d = vec![0.0; ny];
+                d[j / 2] = if j % 2 == 0 { 1.0 } else { -1.0 };
+                d
+            })
+            .collect(),
+    }
+}
+
+impl FeasibleInputs {
+    /// Input `index` of the state into `u`: the extreme `(index + offset) mod n_d` for the
+    /// first `n_d` indices, a radially pulled uniform candidate otherwise. Returns whether `u`
+    /// is admissible (`false` only for a non-finite row).
+    #[inline]
+    pub fn draw<R: Rng>(
+        &self,
+        map: &StateMap,
+        index: usize,
+        offset: usize,
+        effort: &DVector<f64>,
+        rng: &mut R,
+        u: &mut [f64],
+    ) -> bool {
+        let ne = self.extremes.len();
+        if index < ne {
+            u.copy_from_slice(&self.extremes[(index + offset) % ne]);
+            return true;
+        }
+        for (k, uk) in u.iter_mut().enumerate() {
+            let r: f64 = rng.random_range(-1.0..=1.0);
+            // The outer FACE_SHARE of [-1, 1] on each side maps to the face itself.
+            let v = (r / (1.0 - FACE_SHARE)).clamp(-1.0, 1.0);
+            *uk = v * effort[k] - self.centre[k];
+        }
+        self.pull(map, u)
+    }
+
+    /// `u` holds `v - u_c`; replaces it by `u_c + t (v - u_c)` with the largest `t <= 1` that
+    /// keeps every row (`K u <= k0`). `false` for a non-finite row.
+    #[inline]
+    fn pull(&self, map: &StateMap, u: &mut [f64]) -> bool {
+        let (m, ks) = (map.k.nrows(), map.k.as_slice());
+        let mut t = 1.0f64;
+        for r in 0..m {
+            let mut a = 0.0;
+            for (c, dc) in u.iter().enumerate() {
+                a += ks[c * m + r] * dc;
+            }
+            if a > 0.0 {
+                t = t.min(self.slack[r] / a);
+            }
+        }
+        for (k, uk) in u.iter_mut().enumerate() {
+            *uk = self.centre[k] + t * *uk;
+        }
+        t.is_finite()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::output_directions;
+
+    #[test]
+    fn output_directions_are_unit_and_spread() {
+        for (ny, n) in [(2, 16), (3, 16), (1, 4)] {
+            let d = output_directions(ny, n);
+            assert!(!d.is_empty());
+            for v in &d {
+                let norm: f64 = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                assert!((norm - 1.0).abs() < 1e-12, "{v:?}");
+            }
+            // Spread: the mean direction is near zero.
+            let mean: Vec<f64> = (0..ny)
+                .map(|i| d.iter().map(|v| v[i]).sum::<f64>() / d.len() as f64)
+                .collect();
+            assert!(mean.iter().all(|m| m.abs() < 0.1), "{ny}: {mean:?}");
+        }
+    }
+}
