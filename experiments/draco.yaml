@@ -56,7 +56,8 @@ stages:
     handover: rest
     inputs_per_state: 100000
     max_propagations_per_step: 20000
-    input_std_fraction: 0.1
+    input_sampler: feasible
+    extreme_directions: 16
     keep_outputs_per_step: 1000
   nlp:
     backend: interior_point
@@ -143,9 +144,12 @@ provenance:
   stages.reachability.max_propagations_per_step:
     source: chosen
     note: "At most 2e4 propagations per step (N_u / N_b inputs per boundary state), to keep the main job short"
-  stages.reachability.input_std_fraction:
+  stages.reachability.input_sampler:
     source: chosen
-    note: "The paper gives no Sigma_u: 20 N m around the holding torques, clipped"
+    note: "The paper samples u without saying from what. Inputs from each step's feasible set (issue 27): the extreme feasible inputs of 16 output directions first, then box candidates pulled into the feasible set; a Gaussian of 20 N m around the holding torques (the former setting) reached an unknown part of the set, and half its inputs broke the CWC"
+  stages.reachability.extreme_directions:
+    source: chosen
+    note: "16 output directions, as the NLP inner bound's (algorithms/tests/reachability_inner_bound.rs)"
   stages.reachability.keep_outputs_per_step:
     source: chosen
     note: "1000 outputs recorded per step (all boundary ones)"

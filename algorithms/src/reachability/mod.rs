@@ -31,19 +31,26 @@
 //!
 //! # Inputs
 //!
-//! `u ~ N(mu_u, Sigma_u)`, clipped to the torque limits `|u| <= effort` (so the torque rows
-//! always hold; clipping puts probability mass on the faces and corners of the input box, which
-//! is where the extremes of the reachable set come from). The paper gives neither moment:
-//! `mu_u` defaults to the torques that hold the start state ([`InputMean::Hold`]: the static
-//! wrench split, `crate::trajopt::wrench_split`, at the segment's first start state) and
-//! `Sigma_u = diag((input_std_fraction * effort)^2)`. The default fraction 1 (a choice) puts
-//! about 16 % of each coordinate on each face of the input box, which the point mass needs to
-//! reach its corners (coverage 0.87 at fraction 0.5 with N_u = 1000, 0.998 at 1); on Draco a
-//! spread of the whole 200 N m limit puts ~96 % of the inputs outside the CWC, and its
-//! experiments use 0.1 (20 N m, ~50 % feasible). Every input has its
-//! own random stream: `ChaCha8` seeded with a hash of `(seed, step, state index)`, stream = the
-//! input chunk's index, so the result does not depend on the number of threads (work units are
-//! `(state, input chunk)` pairs, collected in order).
+//! Two samplers (`input_sampler`):
+//!
+//! - **feasible** (default, issue 27, [`sampler`]): each state's inputs come from its feasible
+//!   set `K u <= k0` (torque limits, the CWC through `F_c(u)`, the next-state joint limits).
+//!   The first `extreme_directions` inputs are the feasible inputs that push the next output
+//!   furthest in evenly spread directions (small Goldfarb-Idnani QPs, as the SRS's eq. 11
+//!   projection), the others box candidates pulled toward a feasible centre (the projection of
+//!   `mu_u`) until every row holds. Every input is feasible when the state has any.
+//! - **gaussian** (kept for comparison): `u ~ N(mu_u, Sigma_u)`, clipped to the torque limits
+//!   `|u| <= effort`; an input that fails a check is counted infeasible. The paper gives
+//!   neither moment: `mu_u` defaults to the torques that hold the start state
+//!   ([`InputMean::Hold`]: the static wrench split, `crate::trajopt::wrench_split`, at the
+//!   segment's first start state) and `Sigma_u = diag((input_std_fraction * effort)^2)`. On
+//!   Draco a spread of the whole 200 N m limit puts ~96 % of the inputs outside the CWC; at
+//!   0.1 (~50 % feasible) the point mass's boundary mode covers 4.3 % of its exact set at the
+//!   CI experiment's settings (the feasible sampler: 99.9 %).
+//!
+//! Every input has its own random stream: `ChaCha8` seeded with a hash of `(seed, step, state
+//! index)`, stream = the input chunk's index, so the result does not depend on the number of
+//! threads (work units are `(state, input chunk)` pairs, collected in order).
 //!
 //! # Modes
 //!
@@ -94,6 +101,7 @@
 //! the hand-over uses reached outputs.
 
 pub mod hull;
+pub mod inner_bound;
 pub mod sampler;
 mod settings;
 pub mod step;
@@ -110,6 +118,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
+use robots::dynamics::{frame_placement, place_frame_chain};
 use robots::{Contact, Data, Model};
 
 use crate::srs::OutputMap;
@@ -235,6 +244,16 @@ impl StateSet {
             nx,
             ny,
             ..Self::default()
+        }
+    }
+    fn with_capacity(nx: usize, ny: usize, n: usize) -> Self {
+        Self {
+            nx,
+            ny,
+            x: Vec::with_capacity(n * nx),
+            y: Vec::with_capacity(n * ny),
+            step: Vec::with_capacity(n),
+            id: Vec::with_capacity(n),
         }
     }
     pub fn len(&self) -> usize {
@@ -438,6 +457,27 @@ struct Scratch {
     q: DVector<f64>,
     qd: Vec<f64>,
     x: Vec<f64>,
+    y: Vec<f64>,
+}
+
+/// `f_y(q)` into `y` without allocating: a frame position places the frame's chain only.
+fn output_into(
+    output: &OutputMap,
+    m: &Model,
+    data: &mut Data<f64>,
+    q: &DVector<f64>,
+    y: &mut [f64],
+) {
+    match output {
+        OutputMap::FramePosition { frame, axes } => {
+            place_frame_chain(m, data, q, *frame);
+            let p = frame_placement(m, data, *frame).translation;
+            for (yi, &a) in y.iter_mut().zip(axes) {
+                *yi = p[a];
+            }
+        }
+        OutputMap::Com { .. } => y.copy_from_slice(output.eval(m, data, q).as_slice()),
+    }
 }
 
 /// What a frontier state's inputs are drawn from: its map, and with the feasible sampler its
@@ -473,7 +513,7 @@ impl Draw<'_> {
             }
             (InputSampler::Feasible, Some(f)) => {
                 let (first, offset) = self.extreme_index;
-                f.draw(&state.map, first + input, offset, self.effort, rng, u)
+                f.draw(first + input, offset, self.effort, rng, u)
             }
             (InputSampler::Feasible, None) => false,
         }
@@ -497,14 +537,14 @@ fn run_unit(
     let nv = m.nv();
     let ny = problem.output.dim();
     let map = &state.map;
+    // (chunk index, index of its first input, inputs in it)
+    let (chunk, first_input, count) = chunk;
     let mut out = UnitOut {
-        states: StateSet::new(2 * nv, ny),
+        states: StateSet::with_capacity(2 * nv, ny, count),
         infeasible: 0,
         audit: None,
     };
     let (parent_id, step) = parent;
-    // (chunk index, index of its first input, inputs in it)
-    let (chunk, first_input, count) = chunk;
     let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
     rng.set_stream(chunk as u64);
     for i in 0..count {
@@ -517,13 +557,9 @@ fn run_unit(
             map.next_state(&sc.u, dt, &mut sc.q, &mut sc.qd);
             sc.x[..nv].copy_from_slice(sc.q.as_slice());
             sc.x[nv..].copy_from_slice(&sc.qd);
-            let y = problem.output.eval(m, &mut sc.data, &sc.q);
-            out.states.push(
-                &sc.x,
-                y.as_slice(),
-                next_step,
-                child_id(parent_id, step, input),
-            );
+            output_into(&problem.output, m, &mut sc.data, &sc.q, &mut sc.y);
+            out.states
+                .push(&sc.x, &sc.y, next_step, child_id(parent_id, step, input));
             if want_audit && out.audit.is_none() {
                 let mut x = DVector::zeros(2 * nv);
                 x.rows_mut(0, nv).copy_from(&map.q);
@@ -715,6 +751,7 @@ pub fn propagate(
                     q: DVector::zeros(nv),
                     qd: vec![0.0; nv],
                     x: vec![0.0; nx],
+                    y: vec![0.0; ny],
                 },
                 |sc, &(j, c)| {
                     let count = (per_state - c * s.chunk_size).min(s.chunk_size);
@@ -854,20 +891,25 @@ fn select(
         }
         Mode::Boundary => {
             // Candidates: the previous cumulative boundary (first), then the new states.
-            let (cand, offset) = match s.boundary_set {
-                BoundarySet::Step => (next.clone(), 0),
-                BoundarySet::Cumulative => {
-                    let mut c = cumulative.clone();
-                    c.extend(next);
-                    (c, cumulative.len())
-                }
+            let offset = match s.boundary_set {
+                BoundarySet::Step => 0,
+                BoundarySet::Cumulative => cumulative.len(),
             };
-            let pts: Vec<&[f64]> = (0..cand.len()).map(|i| cand.output(i)).collect();
+            let pts: Vec<&[f64]> = (0..offset)
+                .map(|i| cumulative.output(i))
+                .chain((0..next.len()).map(|i| next.output(i)))
+                .collect();
             let (idx, _) = hull::boundary(&pts, s.concavity, s.boundary_grid);
-            for &i in idx.iter().filter(|&&i| i >= offset) {
-                mask[i - offset] = true;
+            let mut frontier = StateSet::with_capacity(next.nx, next.ny, idx.len());
+            for &i in &idx {
+                let (set, j) = if i < offset {
+                    (&*cumulative, i)
+                } else {
+                    mask[i - offset] = true;
+                    (next, i - offset)
+                };
+                frontier.push(set.state(j), set.output(j), set.step[j], set.id[j]);
             }
-            let frontier = cand.select(&idx);
             if s.boundary_set == BoundarySet::Cumulative {
                 *cumulative = frontier.clone();
             }

@@ -63,7 +63,11 @@ const JACOBIAN_STEP: f64 = 1e-6;
 pub struct FeasibleInputs {
     /// `u_c`, inside `P`.
     pub centre: Vec<f64>,
-    /// `k0_r - K_r u_c` (>= 0), per row.
+    /// The rows that can bind, row-major (`n_u` entries each): the rows with a finite bound
+    /// that the torque box does not imply (`sum_c |K_rc| effort_c > k0_r`). `u_c` and every
+    /// candidate lie in the box, so the others hold on every pulled input.
+    rows: Vec<f64>,
+    /// `k0_r - K_r u_c` (>= 0) of those rows.
     slack: Vec<f64>,
     /// One maximiser per output direction (directions with `c_j = 0` are left out).
     pub extremes: Vec<Vec<f64>>,
@@ -122,15 +126,25 @@ impl SamplerBuilder {
             .project(&k, &shrunk, mean)
             .or_else(|| self.project(&k, &bound, mean))?;
         let mut inputs = FeasibleInputs {
-            slack: (0..map.k.nrows())
-                .map(|r| {
-                    let kr: f64 = (0..centre.len()).map(|c| map.k[(r, c)] * centre[c]).sum();
-                    (map.k0[r] - kr).max(0.0)
-                })
-                .collect(),
+            rows: Vec::new(),
+            slack: Vec::new(),
             centre,
             extremes: Vec::with_capacity(self.directions.len()),
         };
+        for r in 0..map.k.nrows() {
+            let row = map.k.row(r);
+            let box_max: f64 = row
+                .iter()
+                .zip(self.effort.iter())
+                .map(|(a, e)| a.abs() * e)
+                .sum();
+            if !map.k0[r].is_finite() || box_max <= map.k0[r] {
+                continue;
+            }
+            let kr: f64 = row.iter().zip(&inputs.centre).map(|(a, c)| a * c).sum();
+            inputs.rows.extend(row.iter());
+            inputs.slack.push((map.k0[r] - kr).max(0.0));
+        }
         let b = input_output_matrix(map, model, output, data, dt);
         let w_inv = self.effort.map(|e| e * e);
         let uc = DVector::from_column_slice(&inputs.centre);
@@ -145,12 +159,12 @@ impl SamplerBuilder {
             let Some(mut u) = self.project(&k, &bound, &far) else {
                 continue;
             };
-            // The QP's answer holds the rows to its own tolerance; the pull toward the centre
-            // makes it hold them to rounding, as every other input does.
-            for (uk, ck) in u.iter_mut().zip(&inputs.centre) {
-                *uk -= ck;
+            // The QP's answer holds the rows to its own tolerance; clamped into the torque box
+            // and pulled toward the centre, it holds them to rounding, as every other input.
+            for ((uk, ck), e) in u.iter_mut().zip(&inputs.centre).zip(self.effort.iter()) {
+                *uk = uk.clamp(-e, *e) - ck;
             }
-            inputs.pull(map, &mut u);
+            inputs.pull(&mut u);
             let duplicate = inputs.extremes.iter().any(|e| {
                 e.iter()
                     .zip(&u)
@@ -238,7 +252,6 @@ impl FeasibleInputs {
     #[inline]
     pub fn draw<R: Rng>(
         &self,
-        map: &StateMap,
         index: usize,
         offset: usize,
         effort: &DVector<f64>,
@@ -256,26 +269,23 @@ impl FeasibleInputs {
             let v = (r / (1.0 - FACE_SHARE)).clamp(-1.0, 1.0);
             *uk = v * effort[k] - self.centre[k];
         }
-        self.pull(map, u)
+        self.pull(u)
     }
 
     /// `u` holds `v - u_c`; replaces it by `u_c + t (v - u_c)` with the largest `t <= 1` that
     /// keeps every row (`K u <= k0`). `false` for a non-finite row.
     #[inline]
-    fn pull(&self, map: &StateMap, u: &mut [f64]) -> bool {
-        let (m, ks) = (map.k.nrows(), map.k.as_slice());
+    fn pull(&self, u: &mut [f64]) -> bool {
+        let nu = u.len();
         let mut t = 1.0f64;
-        for r in 0..m {
-            let mut a = 0.0;
-            for (c, dc) in u.iter().enumerate() {
-                a += ks[c * m + r] * dc;
-            }
+        for (row, slack) in self.rows.chunks_exact(nu).zip(&self.slack) {
+            let a: f64 = row.iter().zip(u.iter()).map(|(k, d)| k * d).sum();
             if a > 0.0 {
-                t = t.min(self.slack[r] / a);
+                t = t.min(slack / a);
             }
         }
-        for (k, uk) in u.iter_mut().enumerate() {
-            *uk = self.centre[k] + t * *uk;
+        for (uk, ck) in u.iter_mut().zip(&self.centre) {
+            *uk = ck + t * *uk;
         }
         t.is_finite()
     }
