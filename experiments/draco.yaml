@@ -56,8 +56,8 @@ stages:
     handover: rest
     inputs_per_state: 100000
     max_propagations_per_step: 20000
-    input_sampler: feasible
-    extreme_directions: 16
+    input_sampler: gaussian
+    input_std_fraction: 0.1
     keep_outputs_per_step: 1000
   nlp:
     backend: interior_point
@@ -146,10 +146,10 @@ provenance:
     note: "At most 2e4 propagations per step (N_u / N_b inputs per boundary state), to keep the main job short"
   stages.reachability.input_sampler:
     source: chosen
-    note: "The paper samples u without saying from what. Inputs from each step's feasible set (issue 27): the extreme feasible inputs of 16 output directions first, then box candidates pulled into the feasible set; a Gaussian of 20 N m around the holding torques (the former setting) reached an unknown part of the set, and half its inputs broke the CWC"
-  stages.reachability.extreme_directions:
+    note: "The Gaussian sampler, kept here (issue 27): with the feasible sampler (the default) this sequence's segment 6 (waypoint 6 -> 7) is not reached within 30 steps (measured 2026-12-20, seed 0; also when half the candidates were moved a uniform fraction toward the centre, a variant dropped because it lowered the step-30 coverage of algorithms/tests/reachability_inner_bound.rs to 0.09), while segments 0-4 are reached in 4 steps instead of 6-7; the Gaussian reaches all 12. algorithms/tests/reachability_inner_bound.rs measures both samplers' coverage of this start against the NLP inner bound"
+  stages.reachability.input_std_fraction:
     source: chosen
-    note: "16 output directions, as the NLP inner bound's (algorithms/tests/reachability_inner_bound.rs)"
+    note: "The paper gives no Sigma_u: 20 N m around the holding torques, clipped"
   stages.reachability.keep_outputs_per_step:
     source: chosen
     note: "1000 outputs recorded per step (all boundary ones)"

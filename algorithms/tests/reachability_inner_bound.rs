@@ -1,7 +1,8 @@
 //! Coverage of Draco's sampled reachable set against an independent inner bound (issue 27):
 //! the trajectory NLP's extreme points (`algorithms::reachability::inner_bound`) in 16 output
 //! directions at steps 5, 15 and 30 of the main job's first segment (`experiments/draco.yaml`:
-//! its start, contact, output and `stages.reachability` settings, read from the file; the
+//! its start, contact, output and `stages.reachability` settings, read from the file, with the
+//! feasible sampler in place of the main job's Gaussian; the
 //! segment is propagated over its 30 steps without stopping at the first waypoint cell, and
 //! every output is kept). Every audited transition of that propagation is checked with
 //! `robots`' own step.
@@ -13,7 +14,9 @@
 
 use algorithms::reachability::inner_bound::{nlp_support_points, sampled_support};
 use algorithms::reachability::sampler::output_directions;
-use algorithms::reachability::{propagate, ReachProblem, ReachStatus, ReachabilitySettings};
+use algorithms::reachability::{
+    propagate, InputSampler, ReachProblem, ReachStatus, ReachabilitySettings,
+};
 use algorithms::srs::OutputMap;
 use nalgebra::DVector;
 use robots::discrete::step_with_wrench;
@@ -46,7 +49,10 @@ fn the_sampled_set_covers_the_nlp_extremes_of_the_main_jobs_first_segment() {
     x0.rows_mut(0, 6).copy_from(&q);
     let job_settings: ReachabilitySettings =
         serde_yaml_ng::from_value(job["stages"]["reachability"].clone()).unwrap();
+    // The main job keeps the Gaussian sampler (see its provenance); its other settings with
+    // the feasible sampler.
     let settings = ReachabilitySettings {
+        input_sampler: InputSampler::Feasible,
         keep_outputs_per_step: 0,
         audit_per_step: 4,
         ..job_settings

@@ -59,6 +59,17 @@ stages:
   pomdp:
     eps_y: 0.015
     window: !around_start_goal {margin: 0.03}
+  reachability:
+    mode: boundary
+    steps: 10
+    dt: 0.01
+    handover: rest
+    inputs_per_state: 100000
+    max_propagations_per_step: 2000
+    input_sampler: feasible
+    extreme_directions: 16
+    boundary_grid: 16
+    keep_outputs_per_step: 1000
   nlp:
     backend: interior_point
     plan: staged
@@ -157,3 +168,33 @@ provenance:
   stages.nlp.trajopt.margins:
     source: chosen
     note: "Not the paper's: the main job's margins (experiments/draco.yaml, issue 21): CoP 3 cm inside each 0.135 x 0.08 m half-sole, friction 0.7 mu, 20 N over the four corners, joints 0.02 rad inside their limits, torques at most 85 % of the effort limit"
+  stages.reachability.mode:
+    source: paper
+    note: "Section 6.5: sequential boundary-state reachability (Algorithm 1) between consecutive POMDP waypoint cells (issue 27)"
+  stages.reachability.steps:
+    source: chosen
+    note: "10 steps of 0.01 s per segment: the NLP segment's horizon (trajopt knots x dt)"
+  stages.reachability.dt:
+    source: paper
+    note: "Fig. 6: discretisation step 0.01 s, the NLP's"
+  stages.reachability.handover:
+    source: chosen
+    note: "Each segment starts from the configurations that reached the previous cell, at rest, as the Draco main job"
+  stages.reachability.inputs_per_state:
+    source: paper
+    note: "Section 8.1: 1e5 input samples"
+  stages.reachability.max_propagations_per_step:
+    source: chosen
+    note: "At most 2000 propagations per step (CI-sized)"
+  stages.reachability.input_sampler:
+    source: chosen
+    note: "Inputs from each step's feasible set (issue 27); random torques around the holding ones reached 3 of the 4 waypoint cells, 49 % of them leaving a cone or a limit"
+  stages.reachability.extreme_directions:
+    source: chosen
+    note: "16 output directions (a Fibonacci sphere in 3-D) whose extreme feasible inputs every state gets first"
+  stages.reachability.boundary_grid:
+    source: chosen
+    note: "A 16-cell voxel grid for the 3-D boundary rule"
+  stages.reachability.keep_outputs_per_step:
+    source: chosen
+    note: "1000 outputs recorded per step (all boundary ones)"

@@ -9,7 +9,7 @@ pub mod bump;
 use std::f64::consts::PI;
 
 use algorithms::qp::QpProblem;
-use algorithms::reachability::{ReachProblem, ReachabilitySettings};
+use algorithms::reachability::{InputSampler, ReachProblem, ReachabilitySettings};
 use algorithms::srs::{feasibility_qp, projection_qp, run_srs, OutputMap, SrsProblem, SrsSettings};
 use algorithms::trajopt::{
     balanced_start, initial_guess, BalanceSettings, SegmentProblem, TrajoptSettings,
@@ -270,6 +270,9 @@ pub fn fig6_settings(inputs_per_state: usize, steps: usize) -> ReachabilitySetti
         dt: 0.01,
         inputs_per_state,
         max_propagations_per_step: 100_000,
+        // The instruction gate's kernel: the Gaussian sampler it was recorded with (issue 27
+        // made the feasible sampler the default; its kernel would be a new one).
+        input_sampler: InputSampler::Gaussian,
         input_std_fraction: 0.1,
         memory_budget_mib: 2048.0,
         keep_outputs_per_step: 5000,

@@ -24,8 +24,9 @@
 //!   `t` of the step plus the segment's offset) and `/reachability/boundary` (the hull's ring of
 //!   each step as a `foxglove.SceneUpdate` line; 2-D outputs only, drawn at z = 0).
 //! - Counters: totals over the segments (states, boundary states, propagations, infeasible,
-//!   steps), the peak of the stored memory, segments and reached segments. Metrics: seconds
-//!   in all and per step.
+//!   steps), the acceptance rate (drawn inputs that pass the checks), the peak of the stored
+//!   memory, segments and reached segments. Metrics: seconds in all, per step and per
+//!   propagation.
 
 use anyhow::{Context, Result};
 use nalgebra::DVector;
@@ -189,6 +190,17 @@ impl Stage for ReachabilityStage {
         report.metrics.insert(
             "seconds_per_step".into(),
             sum(&|t| t.seconds) / steps.max(1) as f64,
+        );
+        // Issue 27: the share of drawn inputs that pass the step's checks (deterministic: a
+        // counter), and the cost of one propagation (a timing metric).
+        let propagations = sum(&|t| t.propagations as f64);
+        report = report.counter(
+            "acceptance_rate",
+            1.0 - sum(&|t| t.infeasible as f64) / propagations.max(1.0),
+        );
+        report.metrics.insert(
+            "seconds_per_propagation".into(),
+            sum(&|t| t.seconds) / propagations.max(1.0),
         );
 
         write_outputs(ctx, mode, s.dt, &segments)?;
