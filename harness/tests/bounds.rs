@@ -12,7 +12,6 @@
 //! new bound is covered when it is documented.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use serde_yaml_ng::{Mapping, Value};
 
@@ -20,12 +19,8 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-fn ctbench(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_ctbench"))
-        .args(args)
-        .output()
-        .expect("ctbench runs")
-}
+mod common;
+use common::run as ctbench;
 
 /// One settings row with a bound: its dotted path and the values that break it.
 struct Bound {

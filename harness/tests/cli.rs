@@ -2,19 +2,14 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::time::{Duration, Instant};
 
 use harness::records::RunRecord;
 use harness::table::read_parquet;
 
-fn ctbench() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ctbench"))
-}
-
-fn run(args: &[&str]) -> Output {
-    ctbench().args(args).output().expect("ctbench starts")
-}
+mod common;
+use common::{ctbench, run, write};
 
 fn text(out: &Output) -> String {
     format!(
@@ -22,12 +17,6 @@ fn text(out: &Output) -> String {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     )
-}
-
-fn write(dir: &Path, name: &str, body: &str) -> PathBuf {
-    let path = dir.join(name);
-    std::fs::write(&path, body).unwrap();
-    path
 }
 
 /// A small Draco dynamics experiment with `states` states and an optional extra section.

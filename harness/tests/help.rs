@@ -1,14 +1,10 @@
 //! Every `--help` of the real `ctbench` binary ends with examples (in the style of cli.rs).
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ctbench"))
-        .args(args)
-        .output()
-        .expect("ctbench starts")
-}
+mod common;
+use common::run;
 
 fn text(out: &Output) -> String {
     format!(

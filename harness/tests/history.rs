@@ -3,7 +3,6 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::Command;
 
 use harness::history::{self, Entry, Kind, Revision};
 use harness::html::{escape, markdown_to_html, render, HtmlOptions};
@@ -451,9 +450,8 @@ fn markdown_conversion_keeps_tables_and_escapes() {
     );
 }
 
-fn ctbench() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ctbench"))
-}
+mod common;
+use common::ctbench;
 
 #[test]
 fn bench_records_replaces_and_attributes_a_slowed_kernel() {

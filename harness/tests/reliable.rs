@@ -2,26 +2,11 @@
 //! path, interrupts. Each finding of the issue has its test here, through the real binary.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output};
+use std::process::{Child, Output};
 use std::time::{Duration, Instant};
 
-fn ctbench() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ctbench"))
-}
-
-fn run(args: &[&str]) -> Output {
-    ctbench().args(args).output().expect("ctbench starts")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn write(dir: &Path, name: &str, body: &str) -> PathBuf {
-    let path = dir.join(name);
-    std::fs::write(&path, body).unwrap();
-    path
-}
+mod common;
+use common::{ctbench, run, stderr, write};
 
 /// A Draco experiment: `robot` and `rest` replace the robot name and the lines after it.
 fn draco(robot: &str, rest: &str) -> String {
