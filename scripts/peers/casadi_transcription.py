@@ -50,8 +50,6 @@ from each solve's time, the part of each solve spent in CasADi's function evalua
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -61,7 +59,7 @@ import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from peer_model import load_model  # noqa: E402
+from peer_model import load_model, run_peer_cli  # noqa: E402
 from pinocchio_casadi import CasadiModel, check_against_pinocchio  # noqa: E402
 
 DELTA = 1e-12  # the obstacle rows' smoothing constant (obstacles.rs)
@@ -402,15 +400,7 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("problem", type=Path)
-    ap.add_argument("--plan", default="segment")
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--repeats", type=int, default=1)
-    a = ap.parse_args()
-    prob = json.loads(a.problem.read_text())
-    result = solve(prob, a.plan, max(1, a.repeats))
-    a.out.write_text(json.dumps(result))
+    run_peer_cli(__doc__, solve)
 
 
 if __name__ == "__main__":

@@ -45,8 +45,6 @@ Usage: python crocoddyl_csqp.py PROBLEM.json --plan segment --out RESULT.json
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 import time
@@ -60,6 +58,7 @@ import mim_solvers  # noqa: E402,I001  (after pinocchio and crocoddyl)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from crocoddyl_reach import Scene  # noqa: E402
+from peer_model import run_peer_cli  # noqa: E402
 
 MAX_ITER = 200  # SQP iterations (chosen)
 MAX_QP_ITERS = 1000  # ADMM iterations of each QP (chosen; mim-solvers' default is 1000)
@@ -199,14 +198,7 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("problem", type=Path)
-    ap.add_argument("--plan", default="segment")
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--repeats", type=int, default=1)
-    a = ap.parse_args()
-    prob = json.loads(a.problem.read_text())
-    a.out.write_text(json.dumps(solve(prob, a.plan, max(1, a.repeats))))
+    run_peer_cli(__doc__, solve)
 
 
 if __name__ == "__main__":

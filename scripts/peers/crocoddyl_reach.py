@@ -49,8 +49,6 @@ Usage: python crocoddyl_reach.py PROBLEM.json --plan segment --out RESULT.json
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -60,7 +58,7 @@ import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from peer_model import load_model  # noqa: E402
+from peer_model import load_model, run_peer_cli  # noqa: E402
 
 KP, KD = 0.0, 50.0  # Baumgarte gains (chosen; Crocoddyl's examples use [0, 50])
 W_CONE = 1e4  # weight of the CoP barrier (chosen)
@@ -279,14 +277,7 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("problem", type=Path)
-    ap.add_argument("--plan", default="segment")
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--repeats", type=int, default=1)
-    a = ap.parse_args()
-    prob = json.loads(a.problem.read_text())
-    a.out.write_text(json.dumps(solve(prob, a.plan, max(1, a.repeats))))
+    run_peer_cli(__doc__, solve)
 
 
 if __name__ == "__main__":
