@@ -530,16 +530,12 @@ impl<'a> SegmentProblem<'a> {
                 e += 1;
             }
         }
-        for i in 0..nw {
-            for j in 0..nv {
-                values[e] = cone[(i, j)];
-                e += 1;
-            }
-            for j in 0..nc {
-                values[e] = w[(i, j)];
-                e += 1;
-            }
-        }
+        e += cone_entries(
+            cone.view((0, 0), (nw, nv)),
+            &w,
+            (nw, nv, nc),
+            &mut values[e..],
+        );
         e += self.knot_jacobian_entries(ws, x, k, &mut values[e..]);
         debug_assert_eq!(e, values.len());
     }

@@ -43,6 +43,7 @@ use kinematics::*;
 pub(crate) use kinematics::{contact_kinematics, output_value};
 pub(crate) use layout::Layout;
 use layout::*;
+use sparsity::cone_entries;
 use workspace::*;
 
 /// One segment of eq. 36: from the fixed start `x_0` toward the output target `y^f`.

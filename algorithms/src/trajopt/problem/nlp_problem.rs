@@ -230,16 +230,8 @@ impl NlpProblem for SegmentProblem<'_> {
                     e += 1;
                 }
             }
-            for i in 0..l.nw {
-                for j in 0..nv {
-                    values[e] = jz[(nv + i, j)];
-                    e += 1;
-                }
-                for j in 0..nc {
-                    values[e] = w[(i, j)];
-                    e += 1;
-                }
-            }
+            let dims = (l.nw, nv, nc);
+            e += cone_entries(jz.view((nv, 0), (l.nw, nv)), &w, dims, &mut values[e..]);
         }
         for (m, t) in &self.output_sets {
             jacobian_columns(

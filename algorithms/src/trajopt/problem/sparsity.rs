@@ -3,6 +3,31 @@
 
 use super::*;
 
+/// The Jacobian entries of `nw` cone rows in the pattern's order
+/// ([`SegmentProblem::build_pattern`]): per row, its `nv` entries in `q` (`dq`, `nw x nv`),
+/// then its `nc` entries in the wrench, `W_c` (the rows are linear in it). Returns the number
+/// written.
+#[inline]
+pub(super) fn cone_entries(
+    dq: nalgebra::DMatrixView<f64>,
+    w: &DMatrix<f64>,
+    (nw, nv, nc): (usize, usize, usize),
+    values: &mut [f64],
+) -> usize {
+    let mut e = 0;
+    for i in 0..nw {
+        for j in 0..nv {
+            values[e] = dq[(i, j)];
+            e += 1;
+        }
+        for j in 0..nc {
+            values[e] = w[(i, j)];
+            e += 1;
+        }
+    }
+    e
+}
+
 impl<'a> SegmentProblem<'a> {
     /// The Jacobian entries of interval `k`.
     pub(super) fn jac_len(&self, k: usize) -> usize {
