@@ -40,6 +40,15 @@ use crate::runner::{run_sweep, RunOptions, GIT_REV};
 /// Stages faster than this are not compared on time.
 const MIN_TIMED_SECONDS: f64 = 2e-3;
 
+/// A stage's CPU time regresses when it exceeds `threshold x baseline` plus this allowance
+/// (seconds of CPU, converted to calibration units with the current run's calibration): the
+/// usual relative-plus-absolute tolerance. A stage of a few milliseconds pays one-off costs
+/// that do not scale with its work (the first read of a robot model into the page cache,
+/// the first touch of fresh heap pages); on a fresh clone in CI, 2026-12-21, Valkyrie's
+/// 6.4 ms `model` stage took 20.7 ms of CPU (ratio 3.23), while every stage over 50 ms
+/// stayed below 1.8.
+const CPU_ALLOWANCE_SECONDS: f64 = 0.025;
+
 /// A stage's timing metrics (`*_seconds`, `*_per_second`: wall clock, normalised by the CPU
 /// calibration) regress beyond this multiple of the CPU-time threshold. Wall time also counts
 /// the time a shared machine takes a core away, which process CPU time does not: measured on
@@ -230,10 +239,11 @@ pub fn compare(current: &Baseline, baseline: &Baseline, threshold: f64) -> Vec<F
             }
             if base.cpu_s >= MIN_TIMED_SECONDS {
                 let ratio = cur.normalized_cpu / base.normalized_cpu;
+                let allowance = CPU_ALLOWANCE_SECONDS / current.calibration_s;
                 push(
                     loc.clone(),
                     format!("cpu time ratio {ratio:.2} (threshold {threshold:.2})"),
-                    ratio > threshold,
+                    cur.normalized_cpu > threshold * base.normalized_cpu + allowance,
                     id(CPU),
                     Some((Kind::NormalizedCpu, cur.normalized_cpu, base.normalized_cpu)),
                 );
@@ -613,5 +623,23 @@ mod tests {
         assert!(what[0].starts_with("cpu time ratio 2.00"), "{what:?}");
         let slow_machine = baseline_of(&[srs_record(2.0, 500.0)], 0.02);
         assert!(flagged(&slow_machine, &baseline).is_empty());
+    }
+
+    /// A stage of a few milliseconds at 3.3x its baseline is within the CPU allowance; the
+    /// same ratio on a 50 ms stage is flagged (regression test: Valkyrie's 6.4 ms model stage
+    /// failed CI at ratio 3.23 on a fresh clone).
+    #[test]
+    fn a_millisecond_stage_is_judged_with_an_allowance() {
+        let flagged_at_3_3x = |cpu_s: f64| {
+            let mut before = srs_record(cpu_s, 1000.0);
+            before.stages[0].metrics.clear();
+            let mut after = before.clone();
+            after.stages[0].cpu_s = 3.3 * cpu_s;
+            flagged(&baseline_of(&[after], 0.01), &baseline_of(&[before], 0.01))
+        };
+        assert!(flagged_at_3_3x(0.0064).is_empty());
+        let what = flagged_at_3_3x(0.05);
+        assert_eq!(what.len(), 1, "{what:?}");
+        assert!(what[0].starts_with("cpu time ratio 3.30"), "{what:?}");
     }
 }

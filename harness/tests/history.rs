@@ -554,7 +554,7 @@ seeds: [0]
     write_columns(columns, &path).unwrap();
     let o = ctbench()
         .args(args(&["--history", hist.to_str().unwrap()]))
-        .env("CTBENCH_INJECT_SLOWDOWN", "8")
+        .env("CTBENCH_INJECT_SLOWDOWN", "32")
         .output()
         .unwrap();
     let text = out(&o);
