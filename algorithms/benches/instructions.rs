@@ -56,13 +56,13 @@ static ALLOCATOR: common::bump::Bump = common::bump::Bump;
 
 fn problem() -> QpProblem {
     common::single_thread();
-    common::seeded_problem(12, 6, 20)
+    fixtures::qp::seeded_problem(12, 6, 20)
 }
 
 /// Draco's first eq. 11 QP (`eq11 = true`) or eq. 14 QP.
 fn draco_qp(eq11: bool) -> QpProblem {
     common::single_thread();
-    let (mut a, mut b) = common::draco_srs_qps(1);
+    let (mut a, mut b) = fixtures::draco::srs_qps(1);
     if eq11 {
         a.remove(0)
     } else {
@@ -72,7 +72,7 @@ fn draco_qp(eq11: bool) -> QpProblem {
 
 fn box_problem() -> QpProblem {
     common::single_thread();
-    common::seeded_box_problem(6)
+    fixtures::qp::seeded_box_problem(6)
 }
 
 /// A solver that has already solved the problem once (so its `H` factorisation is cached). The
@@ -120,7 +120,7 @@ library_benchmark_group!(
 /// solver limited to one iteration.
 fn segment_one_iteration() -> (SegmentProblem<'static>, InteriorPoint) {
     common::single_thread();
-    let seg: &'static common::DracoSegment = Box::leak(Box::new(common::draco_segment(50)));
+    let seg: &'static fixtures::draco::Segment = Box::leak(Box::new(fixtures::draco::segment(50)));
     let settings = NlpSettings {
         max_iterations: 1,
         ..seg.settings.nlp.clone()
@@ -141,15 +141,17 @@ fn interior_point_iteration(
 }
 
 /// The Fig. 6 reachability problem (leaked, as above) and one step's settings.
-fn fig6_one_step() -> (&'static common::DracoReach, ReachabilitySettings) {
+fn fig6_one_step() -> (&'static fixtures::draco::Reach, ReachabilitySettings) {
     common::single_thread();
-    let reach: &'static common::DracoReach = Box::leak(Box::new(common::draco_reach()));
-    (reach, common::fig6_settings(2000, 1))
+    let reach: &'static fixtures::draco::Reach = Box::leak(Box::new(fixtures::draco::reach()));
+    (reach, fixtures::draco::fig6_settings(2000, 1))
 }
 
 #[library_benchmark]
 #[bench::draco_fig6(fig6_one_step())]
-fn reachability_step(input: (&'static common::DracoReach, ReachabilitySettings)) -> ReachResult {
+fn reachability_step(
+    input: (&'static fixtures::draco::Reach, ReachabilitySettings),
+) -> ReachResult {
     let (reach, s) = input;
     let r = propagate(
         &reach.problem(),
@@ -164,9 +166,9 @@ fn reachability_step(input: (&'static common::DracoReach, ReachabilitySettings))
 }
 
 /// Draco's SRS problem (leaked, as above) and the settings of 2000 samples.
-fn draco_srs_2000() -> (&'static common::DracoSrs, SrsSettings) {
+fn draco_srs_2000() -> (&'static fixtures::draco::Srs, SrsSettings) {
     common::single_thread();
-    let srs: &'static common::DracoSrs = Box::leak(Box::new(common::DracoSrs::new()));
+    let srs: &'static fixtures::draco::Srs = Box::leak(Box::new(fixtures::draco::Srs::new()));
     let settings = SrsSettings {
         samples: 2000,
         ..Default::default()
@@ -176,7 +178,7 @@ fn draco_srs_2000() -> (&'static common::DracoSrs, SrsSettings) {
 
 #[library_benchmark]
 #[bench::draco_2000(draco_srs_2000())]
-fn srs_samples(input: (&'static common::DracoSrs, SrsSettings)) -> SrsCounts {
+fn srs_samples(input: (&'static fixtures::draco::Srs, SrsSettings)) -> SrsCounts {
     let (srs, settings) = input;
     let counts = run_srs(&srs.problem(), &settings, 7).unwrap().counts;
     assert_eq!(counts.samples, 2000);

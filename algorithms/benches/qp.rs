@@ -17,8 +17,7 @@ use rand_distr::StandardNormal;
 use std::hint::black_box;
 use std::time::Duration;
 
-mod common;
-use common::{random_h, random_problem};
+use fixtures::qp::{random_h, random_problem};
 
 const POOL: usize = 64;
 

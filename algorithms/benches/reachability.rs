@@ -11,10 +11,8 @@ use std::time::Duration;
 use algorithms::reachability::{propagate, InputSampler, Mode, ReachabilitySettings};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
-mod common;
-
 fn bench_segment(c: &mut Criterion) {
-    let reach = common::draco_reach();
+    let reach = fixtures::draco::reach();
     let p = reach.problem();
     let x0 = &reach.x0;
     let base = ReachabilitySettings {

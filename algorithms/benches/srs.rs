@@ -10,8 +10,7 @@ use algorithms::qp::{
 use algorithms::srs::{run_srs, SrsSettings};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
-mod common;
-use common::{draco, draco_problem, draco_srs_qps};
+use fixtures::draco::{scene as draco, srs_problem as draco_problem, srs_qps as draco_srs_qps};
 
 fn bench_qps(c: &mut Criterion) {
     let (eq11, eq14) = draco_srs_qps(64);

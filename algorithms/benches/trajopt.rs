@@ -7,14 +7,12 @@
 
 use std::hint::black_box;
 
-mod common;
-
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::trajopt::solve_segment;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn bench(c: &mut Criterion) {
-    let seg = common::draco_segment(50);
+    let seg = fixtures::draco::segment(50);
     let settings = &seg.settings;
     let mut solvers: Vec<(&str, Box<dyn NlpSolver>)> = vec![(
         "pure_rust",

@@ -4,8 +4,6 @@
 //! job's `eps_y` and obstacles) with the robot's short-horizon eq. 14 reach test, a fresh oracle
 //! (no cached state maps) per iteration: the whole stage as `ctbench run` executes it.
 
-mod common;
-
 use algorithms::srs::{run_srs, SrsSettings};
 use algorithms::waypoints::synthetic::{draco_like_scene, draco_like_settings};
 use algorithms::waypoints::{
@@ -13,7 +11,6 @@ use algorithms::waypoints::{
     WaypointSolver,
 };
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::DVector;
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
@@ -40,10 +37,10 @@ fn bench(c: &mut Criterion) {
 }
 
 fn bench_real_srs(c: &mut Criterion) {
-    let (model, contacts) = common::draco();
-    let problem = common::draco_problem(&model, &contacts);
+    let (model, contacts) = fixtures::draco::scene();
+    let problem = fixtures::draco::srs_problem(&model, &contacts);
     let output = problem.output.clone();
-    let q_init = DVector::from_row_slice(&common::DRACO_Q_INIT);
+    let q_init = fixtures::draco::q_init();
     let srs_settings = SrsSettings {
         samples: 100_000,
         ..SrsSettings::default()

@@ -9,11 +9,6 @@
 //! inside its limits (a plan posed with `margins.joint_position` starts there with room).
 
 use algorithms::balance::{static_balance, CurveSettings};
-use algorithms::srs::OutputMap;
-use nalgebra::DVector;
-use robots::{load_robot, Contact, RobotRequest, WrenchCone};
-
-const PAPER_Q_INIT: [f64; 6] = [0.352, 0.348, 0.0, -0.95, 2.2, -1.25];
 
 fn main() {
     let usage = "usage: draco_holdable_start X Z [JOINT_MARGIN]";
@@ -27,24 +22,17 @@ fn main() {
     } else {
         0.0
     };
-    let mut model = load_robot(&RobotRequest::named("draco_one_leg")).expect("draco loads");
+    let mut model = fixtures::draco::model();
     for &j in &model.actuated.clone() {
         model.joints[j].lower += joint_margin;
         model.joints[j].upper -= joint_margin;
     }
-    let q_init = DVector::from_row_slice(&PAPER_Q_INIT);
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: 0.1,
-    };
-    let contact = Contact::at_configuration(&model, "foot_sole", cone, &q_init).expect("sole");
-    let output = OutputMap::FramePosition {
-        frame: model.frame_id("body").expect("body frame"),
-        axes: vec![0, 2],
-    };
+    let q_init = fixtures::draco::q_init();
+    let contacts = fixtures::draco::sole_at(&model, &q_init);
+    let output = fixtures::draco::srs_body_output(&model);
     let m = static_balance(
         &model,
-        &[contact],
+        &contacts,
         &output,
         &args,
         &q_init,

@@ -21,10 +21,6 @@ use std::time::{Duration, Instant};
 use algorithms::nlp::{InteriorPoint, NlpProblem, NlpSolver, NlpStatus, SparsityPattern};
 use algorithms::trajopt::DynamicsDerivatives;
 
-// The Draco segment fixture of the benchmarks.
-#[path = "../benches/common/mod.rs"]
-mod common;
-
 /// Accumulated wall time per callback.
 #[derive(Default, Clone, Copy)]
 struct Times {
@@ -123,7 +119,7 @@ fn main() {
         .build_global()
         .unwrap();
 
-    let mut seg = common::draco_segment(knots);
+    let mut seg = fixtures::draco::segment(knots);
     seg.settings.dynamics_derivatives = derivatives;
     // The fixture's target is the body origin 2 cm forward; --offset moves it (0.0,0.03 is
     // the peers segment, 18 iterations).

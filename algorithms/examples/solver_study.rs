@@ -54,11 +54,11 @@ use algorithms::nlp::{
     HessianMode, InteriorPoint, NlpProblem, NlpSolver, PatternMode,
 };
 use algorithms::trajopt::{
-    balanced_start, initial_guess, solve_single, solve_staged, BalanceSettings, MultiResult,
-    OutputMap, SegmentProblem, TrajoptSettings,
+    initial_guess, solve_single, solve_staged, MultiResult, OutputMap, SegmentProblem,
+    TrajoptSettings,
 };
 use nalgebra::DVector;
-use robots::{load_robot, Contact, Model, RobotRequest, WrenchCone};
+use robots::{Contact, Model};
 
 const STRATEGIES: [&str; 8] = [
     "exact",
@@ -212,22 +212,10 @@ struct Scene {
 }
 
 fn scene() -> Scene {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let q_init = DVector::from_vec(vec![0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: 0.1,
-    };
-    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q_init).unwrap()];
-    let output = OutputMap {
-        frame: model.frame_id("body").unwrap(),
-        axes: vec![0, 2],
-    };
-    let q = balanced_start(&model, &contacts, &q_init, &BalanceSettings::default())
-        .unwrap()
-        .q;
-    let mut x0 = DVector::zeros(12);
-    x0.rows_mut(0, 6).copy_from(&q);
+    let (model, contacts) = fixtures::draco::scene();
+    let output = fixtures::draco::body_output(&model);
+    let q = fixtures::draco::balanced_q(&model, &contacts);
+    let x0 = fixtures::draco::at_rest(&q);
     let y0 = output.value(&model, &q);
     Scene {
         model,

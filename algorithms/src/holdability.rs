@@ -535,7 +535,7 @@ mod tests {
     #[test]
     fn square_shortcut_matches_the_qps() {
         let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-        let q0 = DVector::from_row_slice(&[0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
+        let q0 = DVector::from_row_slice(&fixtures::draco::Q_INIT);
         let cone = WrenchCone::Planar {
             friction: 0.4,
             half_length: 0.1,

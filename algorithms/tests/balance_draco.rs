@@ -6,26 +6,15 @@
 use algorithms::balance::{static_balance, CurveSettings};
 use algorithms::srs::OutputMap;
 use algorithms::trajopt::{balanced_start, BalanceSettings};
+use fixtures::draco::{HALF_LENGTH as DX, Q_INIT};
 use nalgebra::DVector;
 use robots::dynamics::{center_of_mass, forward_kinematics, frame_placement};
-use robots::{load_robot, Contact, Data, Model, RobotRequest, WrenchCone};
-
-const DX: f64 = 0.1;
-const Q_INIT: [f64; 6] = [0.352, 0.348, 0.0, -0.95, 2.2, -1.25];
+use robots::{Contact, Data, Model};
 
 fn draco() -> (Model, Vec<Contact>, OutputMap) {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: DX,
-    };
-    let q0 = DVector::from_row_slice(&Q_INIT);
-    let contact = Contact::at_configuration(&model, "foot_sole", cone, &q0).unwrap();
-    let output = OutputMap::FramePosition {
-        frame: model.frame_id("body").unwrap(),
-        axes: vec![0, 2],
-    };
-    (model, vec![contact], output)
+    let (model, contacts) = fixtures::draco::scene();
+    let output = fixtures::draco::srs_body_output(&model);
+    (model, contacts, output)
 }
 
 /// `|x_com - x_sole|` and the output of `q`, recomputed.

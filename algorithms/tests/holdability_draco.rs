@@ -6,27 +6,13 @@
 
 use algorithms::holdability::{holdable_states, HoldSettings, HoldStatus, Holdability};
 use algorithms::qp::{ClarabelQp, ClarabelQpSettings, QpProblem, QpSolver, QpStatus};
+use fixtures::draco::{scene as draco, FRICTION as MU, HALF_LENGTH as DX};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robots::contact::contact_terms;
 use robots::dynamics::{center_of_mass, forward_kinematics, frame_placement, gravity};
-use robots::{load_robot, Contact, Data, Model, RobotRequest, WrenchCone};
-
-const MU: f64 = 0.4;
-const DX: f64 = 0.1;
-const Q_INIT: [f64; 6] = [0.352, 0.348, 0.0, -0.95, 2.2, -1.25];
-
-fn draco() -> (Model, Vec<Contact>) {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let cone = WrenchCone::Planar {
-        friction: MU,
-        half_length: DX,
-    };
-    let q0 = DVector::from_row_slice(&Q_INIT);
-    let contact = Contact::at_configuration(&model, "foot_sole", cone, &q0).unwrap();
-    (model, vec![contact])
-}
+use robots::{Contact, Data, Model};
 
 /// A random configuration with the foot flat on its planned sole pose: hip, knee and ankle
 /// drawn over their limits widened by `widen`, pitch = -(hip + knee + ankle), and the body

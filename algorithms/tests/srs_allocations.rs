@@ -3,12 +3,9 @@
 //! and the per-chunk summaries, counted here with a counting global allocator.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::f64::consts::PI;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use algorithms::srs::{run_srs, OutputMap, SrsProblem, SrsSettings};
-use nalgebra::DVector;
-use robots::{load_robot, Contact, RobotRequest, WrenchCone};
+use algorithms::srs::{run_srs, SrsSettings};
 
 struct Counting;
 
@@ -30,25 +27,8 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn only_kept_samples_allocate() {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let q0 = DVector::from_row_slice(&[0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: 0.1,
-    };
-    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q0).unwrap()];
-    let mut mean = DVector::zeros(12);
-    mean.rows_mut(0, 6).copy_from(&q0);
-    let problem = SrsProblem {
-        model: &model,
-        contacts: &contacts,
-        mean,
-        variance: DVector::from_fn(12, |i, _| if i < 6 { PI } else { 2.0 * PI }),
-        output: OutputMap::FramePosition {
-            frame: model.frame_id("body").unwrap(),
-            axes: vec![0, 2],
-        },
-    };
+    let (model, contacts) = fixtures::draco::scene();
+    let problem = fixtures::draco::srs_problem(&model, &contacts);
     // The paper's settings (most samples kept), then a projection cut short (most rejected):
     // doubling the samples may add allocations only for the extra kept states.
     for max_iterations in [100, 2] {

@@ -1,46 +1,17 @@
 //! Properties of the Draco SRS (paper Section 4.1, DESIGN.md 2.5).
 
-use std::f64::consts::PI;
 use std::time::Instant;
 
 use algorithms::qp::{ClarabelQp, ClarabelQpSettings, QpSolver, QpStatus};
 use algorithms::srs::{
-    feasibility_qp, run_srs, LimitTarget, OutputMap, ProjectionJacobian, SrsProblem, SrsResult,
-    SrsSettings,
+    feasibility_qp, run_srs, LimitTarget, ProjectionJacobian, SrsResult, SrsSettings,
 };
 use nalgebra::DVector;
 use robots::contact::contact_terms;
 use robots::discrete::step_with_wrench;
-use robots::{load_robot, Contact, Data, Model, RobotRequest, WrenchCone};
+use robots::{Contact, Data, Model};
 
-const Q_INIT: [f64; 6] = [0.352, 0.348, 0.0, -0.95, 2.2, -1.25];
-
-fn draco() -> (Model, Vec<Contact>) {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let q0 = DVector::from_row_slice(&Q_INIT);
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: 0.1,
-    };
-    let contact = Contact::at_configuration(&model, "foot_sole", cone, &q0).unwrap();
-    (model, vec![contact])
-}
-
-fn problem<'a>(model: &'a Model, contacts: &'a [Contact]) -> SrsProblem<'a> {
-    let mut mean = DVector::zeros(12);
-    mean.rows_mut(0, 6).copy_from_slice(&Q_INIT);
-    let variance = DVector::from_fn(12, |i, _| if i < 6 { PI } else { 2.0 * PI });
-    SrsProblem {
-        model,
-        contacts,
-        mean,
-        variance,
-        output: OutputMap::FramePosition {
-            frame: model.frame_id("body").unwrap(),
-            axes: vec![0, 2],
-        },
-    }
-}
+use fixtures::draco::{scene as draco, srs_problem as problem};
 
 fn report(label: &str, r: &SrsResult, secs: f64) {
     let c = &r.counts;

@@ -12,11 +12,10 @@ use algorithms::nlp::{
     PatternMode,
 };
 use algorithms::trajopt::{
-    balanced_start, initial_guess, solve_segment, BalanceSettings, OutputMap, SegmentProblem,
-    SegmentResult, TrajoptSettings,
+    initial_guess, solve_segment, OutputMap, SegmentProblem, SegmentResult, TrajoptSettings,
 };
 use nalgebra::DVector;
-use robots::{load_robot, Contact, Model, RobotRequest, WrenchCone};
+use robots::{Contact, Model};
 
 struct Draco {
     model: Model,
@@ -27,23 +26,14 @@ struct Draco {
 }
 
 fn draco() -> Draco {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let q_init = DVector::from_vec(vec![0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: 0.1,
-    };
-    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q_init).unwrap()];
-    let output = OutputMap {
-        frame: model.frame_id("body").unwrap(),
-        axes: vec![0, 2],
-    };
-    let q = balanced_start(&model, &contacts, &q_init, &BalanceSettings::default())
-        .unwrap()
-        .q;
-    let mut x0 = DVector::zeros(12);
-    x0.rows_mut(0, 6).copy_from(&q);
-    let target = output.value(&model, &q) + DVector::from_vec(vec![0.0, 0.01]);
+    let fixtures::draco::Segment {
+        model,
+        contacts,
+        output,
+        x0,
+        target,
+        ..
+    } = fixtures::draco::segment_by(10, [0.0, 0.01]);
     Draco {
         model,
         contacts,
@@ -345,21 +335,10 @@ fn analytic_dynamics_derivatives_equal_autodiff() {
     use algorithms::trajopt::{DynamicsDerivatives, EndCondition};
     use algorithms::waypoints::Obstacle;
     let d = draco();
-    let valkyrie = load_robot(&RobotRequest::named("valkyrie")).unwrap();
+    let valkyrie = fixtures::valkyrie::model();
     let q_v = valkyrie.random_configuration(|lo, hi| 0.5 * (lo + hi) + 0.1 * (hi - lo));
-    let cone = WrenchCone::Rectangle {
-        friction: 0.7,
-        half_length: 0.135,
-        half_width: 0.08,
-    };
-    let v_contacts: Vec<Contact> = ["leftSole", "rightSole"]
-        .iter()
-        .map(|f| Contact::at_configuration(&valkyrie, f, cone, &q_v).unwrap())
-        .collect();
-    let v_output = OutputMap {
-        frame: valkyrie.frame_id("leftPalm").unwrap(),
-        axes: vec![0, 1, 2],
-    };
+    let v_contacts = fixtures::valkyrie::soles_at(&valkyrie, &q_v);
+    let v_output = fixtures::valkyrie::palm_output(&valkyrie);
     let mut v_x0 = DVector::zeros(2 * valkyrie.nv());
     v_x0.rows_mut(0, valkyrie.nv()).copy_from(&q_v);
     let v_target = v_output.value(&valkyrie, &q_v) + DVector::from_vec(vec![0.01, 0.0, 0.0]);

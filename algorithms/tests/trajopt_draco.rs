@@ -20,14 +20,9 @@ use rand_chacha::ChaCha8Rng;
 use robots::contact::contact_terms;
 use robots::discrete::step_with_wrench;
 use robots::dynamics::{center_of_mass, gravity};
-use robots::{load_robot, Contact, Data, Model, RobotRequest, WrenchCone};
+use robots::{Contact, Data, Model};
 
-const MU: f64 = 0.4;
-const DX: f64 = 0.1;
-
-fn q_init() -> DVector<f64> {
-    DVector::from_vec(vec![0.352, 0.348, 0.0, -0.95, 2.2, -1.25])
-}
+use fixtures::draco::{q_init, FRICTION as MU, HALF_LENGTH as DX};
 
 struct Draco {
     model: Model,
@@ -36,16 +31,8 @@ struct Draco {
 }
 
 fn draco() -> Draco {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let cone = WrenchCone::Planar {
-        friction: MU,
-        half_length: DX,
-    };
-    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q_init()).unwrap()];
-    let output = OutputMap {
-        frame: model.frame_id("body").unwrap(),
-        axes: vec![0, 2],
-    };
+    let (model, contacts) = fixtures::draco::scene();
+    let output = fixtures::draco::body_output(&model);
     Draco {
         model,
         contacts,
@@ -54,17 +41,7 @@ fn draco() -> Draco {
 }
 
 fn balanced(d: &Draco) -> DVector<f64> {
-    let q = balanced_start(
-        &d.model,
-        &d.contacts,
-        &q_init(),
-        &BalanceSettings::default(),
-    )
-    .unwrap()
-    .q;
-    let mut x = DVector::zeros(12);
-    x.rows_mut(0, 6).copy_from(&q);
-    x
+    fixtures::draco::at_rest(&fixtures::draco::balanced_q(&d.model, &d.contacts))
 }
 
 /// eq. 37 written out for a flat foot (world axes = sole axes), with a tolerance.

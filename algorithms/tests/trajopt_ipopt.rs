@@ -14,17 +14,14 @@ use algorithms::nlp::{
     InteriorPoint, Ipopt, NlpProblem, NlpSolution, NlpSolver, NlpStatus, WarmStart,
 };
 use algorithms::trajopt::{
-    balanced_start, initial_guess, solve_segment, BalanceSettings, OutputMap, SegmentProblem,
-    TrajoptSettings,
+    initial_guess, solve_segment, OutputMap, SegmentProblem, TrajoptSettings,
 };
+use fixtures::draco::{FRICTION as MU, HALF_LENGTH as DX};
 use nalgebra::DVector;
 use robots::contact::contact_terms;
 use robots::discrete::step_with_wrench;
 use robots::dynamics::{forward_kinematics, frame_placement};
-use robots::{load_robot, Contact, Data, Model, RobotRequest, WrenchCone};
-
-const MU: f64 = 0.4;
-const DX: f64 = 0.1;
+use robots::{Contact, Data, Model};
 
 struct Setup {
     model: Model,
@@ -35,22 +32,10 @@ struct Setup {
 }
 
 fn setup() -> Setup {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let q_init = DVector::from_vec(vec![0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
-    let cone = WrenchCone::Planar {
-        friction: MU,
-        half_length: DX,
-    };
-    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q_init).unwrap()];
-    let output = OutputMap {
-        frame: model.frame_id("body").unwrap(),
-        axes: vec![0, 2],
-    };
-    let q = balanced_start(&model, &contacts, &q_init, &BalanceSettings::default())
-        .unwrap()
-        .q;
-    let mut x0 = DVector::zeros(12);
-    x0.rows_mut(0, 6).copy_from(&q);
+    let (model, contacts) = fixtures::draco::scene();
+    let output = fixtures::draco::body_output(&model);
+    let q = fixtures::draco::balanced_q(&model, &contacts);
+    let x0 = fixtures::draco::at_rest(&q);
     let y0 = output.value(&model, &q);
     Setup {
         model,

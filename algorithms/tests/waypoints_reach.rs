@@ -2,17 +2,14 @@
 //! independent formulation: the full linear programme of eq. 14 in `(qdd, u, F_c)`, solved by
 //! Clarabel, on Draco's SRS states.
 
-use std::f64::consts::PI;
-
 use algorithms::qp::{ClarabelQp, ClarabelQpSettings, QpProblem, QpSolver, QpStatus};
-use algorithms::srs::{run_srs, OutputMap, SrsProblem, SrsSettings};
+use algorithms::srs::{run_srs, SrsSettings};
 use algorithms::waypoints::{ReachOracle, ShortHorizonOracle};
 use nalgebra::{DMatrix, DVector};
 use robots::contact::contact_terms;
 use robots::dynamics::{bias, crba, forward_kinematics, frame_jacobian};
-use robots::{load_robot, Contact, Data, Model, RobotRequest, WrenchCone};
+use robots::{Contact, Data, Model};
 
-const Q_INIT: [f64; 6] = [0.352, 0.348, 0.0, -0.95, 2.2, -1.25];
 const HORIZON: f64 = 0.05;
 
 /// `max d . J_y (qd + h qdd)` over `(qdd, u, F)` with the dynamics and contact rows of eq. 14 as
@@ -76,27 +73,9 @@ fn reference(
 
 #[test]
 fn short_horizon_reach_matches_the_eq14_linear_programme() {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let q0 = DVector::from_row_slice(&Q_INIT);
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: 0.1,
-    };
-    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q0).unwrap()];
-    let frame = model.frame_id("body").unwrap();
-    let output = OutputMap::FramePosition {
-        frame,
-        axes: vec![0, 2],
-    };
-    let mut mean = DVector::zeros(12);
-    mean.rows_mut(0, 6).copy_from(&q0);
-    let problem = SrsProblem {
-        model: &model,
-        contacts: &contacts,
-        mean,
-        variance: DVector::from_fn(12, |i, _| if i < 6 { PI } else { 2.0 * PI }),
-        output: output.clone(),
-    };
+    let (model, contacts) = fixtures::draco::scene();
+    let problem = fixtures::draco::srs_problem(&model, &contacts);
+    let output = problem.output.clone();
     let settings = SrsSettings {
         samples: 400,
         ..Default::default()
@@ -131,7 +110,13 @@ fn short_horizon_reach_matches_the_eq14_linear_programme() {
     for (i, x) in srs.states.iter().enumerate().take(150) {
         for d in &directions {
             let ours = oracle.best_progress(i, d);
-            let theirs = reference(&model, &contacts, frame, x, d);
+            let theirs = reference(
+                &model,
+                &contacts,
+                model.frame_id(fixtures::draco::BODY).unwrap(),
+                x,
+                d,
+            );
             let (Some(a), Some(b)) = (ours, theirs) else {
                 panic!("state {i}, direction {d:?}: ours {ours:?}, Clarabel {theirs:?}");
             };

@@ -23,19 +23,12 @@ fn text(out: &Output) -> String {
 fn experiment(name: &str, states: usize, seeds: &str, extra: &str) -> String {
     format!(
         "experiment: {name}
-robot:
-  name: draco_one_leg
-  q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
-contacts:
-  - frame: foot_sole
-    cone: planar
-    friction: 0.4
-    half_length: 0.1
-stages:
+{}stages:
   dynamics_benchmark:
     states: {states}
 seeds: {seeds}
-{extra}"
+{extra}",
+        fixtures::draco::yaml_robot_and_contacts()
     )
 }
 

@@ -460,16 +460,14 @@ fn bench_records_replaces_and_attributes_a_slowed_kernel() {
     std::fs::create_dir(&suite).unwrap();
     std::fs::write(
         suite.join("b.yaml"),
-        "experiment: hist
-robot:
-  name: draco_one_leg
-  q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
-contacts:
-  - {frame: foot_sole, cone: planar, friction: 0.4, half_length: 0.1}
-stages:
-  dynamics_benchmark: {states: 20000}
+        format!(
+            "experiment: hist
+{}stages:
+  dynamics_benchmark: {{states: 20000}}
 seeds: [0]
 ",
+            fixtures::draco::yaml_robot_and_contacts()
+        ),
     )
     .unwrap();
     let (baselines, hist) = (dir.path().join("baselines"), dir.path().join("history"));

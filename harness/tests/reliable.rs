@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 mod common;
 use common::{ctbench, run, stderr, write};
+use fixtures::draco::Q_INIT;
 
 /// A Draco experiment: `robot` and `rest` replace the robot name and the lines after it.
 fn draco(robot: &str, rest: &str) -> String {
@@ -19,17 +20,24 @@ robot:
     )
 }
 
-const GOOD_TAIL: &str = "  q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
-contacts:
-  - frame: foot_sole
-    cone: planar
-    friction: 0.4
-    half_length: 0.1
-output: {kind: frame_position, frame: body, axes: [x, z]}
+/// Draco's `q_init` with joint `index` moved to `value`.
+fn q_init_with(index: usize, value: f64) -> [f64; 6] {
+    let mut q = Q_INIT;
+    q[index] = value;
+    q
+}
+
+/// The lines after the robot's name of a valid Draco dynamics experiment.
+fn good_tail() -> String {
+    use fixtures::draco::{yaml_contacts, yaml_q_init};
+    yaml_q_init()
+        + &yaml_contacts()
+        + "output: {kind: frame_position, frame: body, axes: [x, z]}
 stages:
   dynamics_benchmark:
     states: 10
-";
+"
+}
 
 /// Asserts that `o` failed with exit 2 and that its stderr has exactly these problem lines
 /// (each `file:line:col: field: message`, by prefix), and that nothing was written to `out`.
@@ -117,7 +125,7 @@ stages:
     let unknown = write(
         dir.path(),
         "unknown.yaml",
-        &draco("no_such_robot", GOOD_TAIL),
+        &draco("no_such_robot", &good_tail()),
     );
     let o = run(&["validate", unknown.to_str().unwrap()]);
     assert_invalid(
@@ -150,8 +158,12 @@ stages:
     let varied = write(
         dir.path(),
         "varied.yaml",
-        &(draco("draco_one_leg", GOOD_TAIL)
-            + "vary:\n  robot.q_init: [[0.352, 0.348, 0.0, -0.95, 2.2, -1.25], [0.352, 0.348, 0.0, -3.0, 2.2, -1.25]]\n"),
+        &(draco("draco_one_leg", &good_tail())
+            + &format!(
+                "vary:\n  robot.q_init: [{:?}, {:?}]\n",
+                Q_INIT,
+                q_init_with(3, -3.0)
+            )),
     );
     let o = run(&["validate", varied.to_str().unwrap()]);
     assert_invalid(
@@ -161,7 +173,11 @@ stages:
         &out,
     );
     // Several files: each valid one says ok, every problem of the others is listed.
-    let good = write(dir.path(), "good.yaml", &draco("draco_one_leg", GOOD_TAIL));
+    let good = write(
+        dir.path(),
+        "good.yaml",
+        &draco("draco_one_leg", &good_tail()),
+    );
     let o = run(&[
         "validate",
         good.to_str().unwrap(),
@@ -228,7 +244,7 @@ fn half_failing(dir: &Path) -> PathBuf {
     write(
         dir,
         "half.yaml",
-        &(draco("draco_one_leg", GOOD_TAIL)
+        &(draco("draco_one_leg", &good_tail())
             + "goal: [0.51, 0.52]\nvary:\n  stages.balance.unholdable_goal: [fatal, warn]\n"),
     )
 }
@@ -322,7 +338,11 @@ fn a_missing_pomdp_file_is_reported_once_with_its_path() {
 #[test]
 fn an_output_directory_that_cannot_be_created_is_named() {
     let dir = tempfile::tempdir().unwrap();
-    let file = write(dir.path(), "good.yaml", &draco("draco_one_leg", GOOD_TAIL));
+    let file = write(
+        dir.path(),
+        "good.yaml",
+        &draco("draco_one_leg", &good_tail()),
+    );
     let blocker = write(dir.path(), "a_file", "");
     let out = blocker.join("out");
     let o = run(&[
@@ -347,7 +367,7 @@ fn slow_sweep(dir: &Path) -> PathBuf {
         "slow.yaml",
         &draco(
             "draco_one_leg",
-            &GOOD_TAIL.replace("states: 10", "states: 150000"),
+            &good_tail().replace("states: 10", "states: 150000"),
         )
         .replace("seeds: [0]", "seeds: [0, 1, 2, 3]")
         .replace("experiment: checks", "experiment: slow"),
@@ -546,13 +566,7 @@ fn validate_finds_margins_that_leave_no_sole_and_out_of_range_margins() {
         draco(
             "draco_one_leg",
             &format!(
-                "  q_init: [0.352, 0.348, 0.0, -0.95, 2.2, -1.25]
-contacts:
-  - frame: foot_sole
-    cone: planar
-    friction: 0.4
-    half_length: 0.1
-output: {{kind: frame_position, frame: body, axes: [x, z]}}
+                "{}{}output: {{kind: frame_position, frame: body, axes: [x, z]}}
 start: balanced
 stages:
   nlp:
@@ -560,7 +574,9 @@ stages:
     target_offset: [0.0, 0.03]
     trajopt:
       margins: {margins}
-"
+",
+                fixtures::draco::yaml_q_init(),
+                fixtures::draco::yaml_contacts()
             ),
         )
     };

@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use robots::analytic::{self, DerivativeData};
 use robots::discrete::{step, Baumgarte};
 use robots::dynamics::{self, Data};
-use robots::{load_robot, Contact, Model, RobotRequest, WrenchCone};
+use robots::{load_robot, Contact, Model, RobotRequest};
 use std::hint::black_box;
 
 /// (robot, frame for the Jacobian: the same frames as scripts/pinocchio_bench).
@@ -29,22 +29,10 @@ fn random_state(model: &Model, rng: &mut ChaCha8Rng) -> (DVector<f64>, DVector<f
 }
 
 fn contacts(model: &Model, q: &DVector<f64>) -> Vec<Contact> {
-    if model.name == "draco_one_leg" {
-        let cone = WrenchCone::Planar {
-            friction: 0.4,
-            half_length: 0.1,
-        };
-        vec![Contact::at_configuration(model, "foot_sole", cone, q).unwrap()]
+    if model.name == fixtures::draco::NAME {
+        fixtures::draco::sole_at(model, q)
     } else {
-        let cone = WrenchCone::Rectangle {
-            friction: 0.7,
-            half_length: 0.135,
-            half_width: 0.08,
-        };
-        ["leftSole", "rightSole"]
-            .iter()
-            .map(|f| Contact::at_configuration(model, f, cone, q).unwrap())
-            .collect()
+        fixtures::valkyrie::soles_at(model, q)
     }
 }
 

@@ -1,9 +1,7 @@
 //! The analytic derivatives of `robots::analytic` checked against forward-mode autodiff of the
 //! dynamics they differentiate, at random states with nonzero velocities and accelerations.
 
-mod common;
-
-use common::{random_q, random_vector, rel_err, rng, robot};
+use fixtures::random::{random_q, random_vector, rel_err, rng, robot};
 use nalgebra::{DMatrix, DVector};
 use num_dual::Dual64;
 use robots::analytic::{
@@ -11,7 +9,7 @@ use robots::analytic::{
 };
 use robots::derivatives::{jacobian, rnea_derivatives as autodiff_rnea_derivatives};
 use robots::dynamics::{self, frame_jacobian, frame_placement, Data};
-use robots::{load_robot, BaseKind, Contact, Model, RobotRequest, WrenchCone};
+use robots::{load_robot, BaseKind, Contact, Model, RobotRequest};
 
 /// Draco (its own prismatic and revolute virtual joints), Valkyrie on its spatial base (six
 /// chained joints) and on a planar base: every joint kind and base of the crate.
@@ -103,21 +101,11 @@ fn analytic_derivatives_run_on_dual_numbers() {
 
 /// A contact of each cone kind at a random configuration, with its rows of the frame wrench.
 fn contacts(model: &Model, q: &DVector<f64>) -> Vec<Contact> {
-    let cones = [
-        WrenchCone::Planar {
-            friction: 0.4,
-            half_length: 0.1,
-        },
-        WrenchCone::Rectangle {
-            friction: 0.7,
-            half_length: 0.135,
-            half_width: 0.08,
-        },
-    ];
+    let cones = [fixtures::draco::cone(), fixtures::valkyrie::cone()];
     let frame = if model.name.contains("draco") {
-        "foot_sole"
+        fixtures::draco::SOLE
     } else {
-        "leftSole"
+        fixtures::valkyrie::SOLES[0]
     };
     cones
         .iter()

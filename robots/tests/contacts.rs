@@ -1,13 +1,11 @@
 //! Contact wrench cones against the cones that friction forces at the foot's vertices generate,
 //! and the contact consistency of the discrete dynamics `f_D`.
 
-mod common;
-
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
 };
-use common::{random_vector, rng, robot};
+use fixtures::random::{random_vector, rng, robot};
 use nalgebra::{DVector, Matrix3, Vector3};
 use rand::Rng;
 use robots::discrete::{step, Baumgarte};
@@ -222,19 +220,8 @@ fn world_cones_contain_wrenches_of_rotated_feet() {
 }
 
 fn draco_setup() -> (Model, Vec<Contact>, DVector<f64>) {
-    let model = robot("draco_one_leg");
-    let q = DVector::from_vec(vec![0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
-    let sole = Contact::at_configuration(
-        &model,
-        "foot_sole",
-        WrenchCone::Planar {
-            friction: 0.4,
-            half_length: 0.1,
-        },
-        &q,
-    )
-    .unwrap();
-    (model, vec![sole], q)
+    let (model, contacts) = fixtures::draco::scene();
+    (model, contacts, fixtures::draco::q_init())
 }
 
 fn valkyrie_setup() -> (Model, Vec<Contact>, DVector<f64>) {
@@ -430,7 +417,7 @@ fn autodiff_of_f_d_agrees_with_central_differences() {
             let values = n.q.iter().chain(n.qd.iter()).chain(n.wrench.iter());
             DVector::from_iterator(2 * nv + n.wrench.len(), values.copied())
         });
-        let e = common::rel_err(exact.as_slice(), fd.as_slice());
+        let e = fixtures::random::rel_err(exact.as_slice(), fd.as_slice());
         assert!(e < 1e-6, "{}: autodiff vs FD of f_D: {e:e}", model.name);
     }
 }

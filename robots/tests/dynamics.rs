@@ -1,8 +1,6 @@
 //! Dynamics checked one algorithm against another, and autodiff against finite differences.
 
-mod common;
-
-use common::{random_q, random_vector, rel_err, rng, robot};
+use fixtures::random::{random_q, random_vector, rel_err, rng, robot};
 use nalgebra::{DMatrix, DVector};
 use num_dual::Dual64;
 use robots::derivatives::{

@@ -331,7 +331,7 @@ mod tests {
     fn f64_constraints_equal_the_generic_rows() {
         let draco = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
         let valkyrie = load_robot(&RobotRequest::named("valkyrie")).unwrap();
-        let q_d = DVector::from_vec(vec![0.352, 0.348, 0.0, -0.95, 2.2, -1.25]);
+        let q_d = DVector::from_row_slice(&fixtures::draco::Q_INIT);
         let q_v = valkyrie.random_configuration(|lo, hi| 0.5 * (lo + hi) + 0.1 * (hi - lo));
         let planar = WrenchCone::Planar {
             friction: 0.4,
