@@ -184,6 +184,187 @@ fn reach_fractions(
     (fractions, tested.len() * open.len())
 }
 
+/// The samples, the start, the goal and the obstacles all have `dim` coordinates.
+fn check_dimensions(dim: usize, flat: &[f64], scene: &WaypointScene) -> Result<(), WaypointError> {
+    let mismatch = |what, got| WaypointError::Dimension {
+        what,
+        expected: dim,
+        got,
+    };
+    if dim == 0 || flat.len() / dim * dim != flat.len() {
+        return Err(mismatch("samples", flat.len()));
+    }
+    for (what, v) in [("start", &scene.start), ("goal", &scene.goal)] {
+        if v.len() != dim {
+            return Err(mismatch(what, v.len()));
+        }
+    }
+    match scene.obstacles.iter().find(|ob| ob.dim() != dim) {
+        Some(ob) => Err(mismatch("obstacle", ob.dim())),
+        None => Ok(()),
+    }
+}
+
+/// The grid of eqs. 18-20: cells of side `2 eps_y` over the window `[min, max]`.
+struct Grid {
+    min: Vec<f64>,
+    max: Vec<f64>,
+    side: f64,
+    shape: Vec<i64>,
+}
+
+impl Grid {
+    fn new(
+        dim: usize,
+        scene: &WaypointScene,
+        settings: &WaypointSettings,
+    ) -> Result<Self, WaypointError> {
+        let (min, max) = match &settings.window {
+            GridWindow::Explicit { min, max } => {
+                if min.len() != dim {
+                    return Err(WaypointError::Dimension {
+                        what: "window",
+                        expected: dim,
+                        got: min.len(),
+                    });
+                }
+                (min.clone(), max.clone())
+            }
+            GridWindow::AroundStartGoal { margin } => (
+                (0..dim)
+                    .map(|i| scene.start[i].min(scene.goal[i]) - margin)
+                    .collect(),
+                (0..dim)
+                    .map(|i| scene.start[i].max(scene.goal[i]) + margin)
+                    .collect::<Vec<f64>>(),
+            ),
+        };
+        let side = 2.0 * settings.eps_y;
+        let shape = (0..dim)
+            .map(|i| (((max[i] - min[i]) / side).ceil() as i64).max(1))
+            .collect();
+        Ok(Self {
+            min,
+            max,
+            side,
+            shape,
+        })
+    }
+
+    /// The cell holding `y`, if it is inside the window.
+    fn cell_of(&self, y: &[f64]) -> Option<Vec<i64>> {
+        let mut c = Vec::with_capacity(self.min.len());
+        for i in 0..self.min.len() {
+            if !(y[i] >= self.min[i] && y[i] <= self.max[i]) {
+                return None;
+            }
+            c.push((((y[i] - self.min[i]) / self.side).floor() as i64).min(self.shape[i] - 1));
+        }
+        Some(c)
+    }
+
+    /// Eqs. 18-20: the cells holding at least `min_samples` of the samples in `flat` (sorted
+    /// by cell, each with the indices of its samples), and the number of samples in the window.
+    fn bin(&self, flat: &[f64], min_samples: usize) -> (Vec<(Vec<i64>, Vec<usize>)>, usize) {
+        let dim = self.min.len();
+        let mut bins: HashMap<Vec<i64>, Vec<usize>> = HashMap::new();
+        let mut in_window = 0;
+        for k in 0..flat.len() / dim {
+            if let Some(c) = self.cell_of(&flat[k * dim..(k + 1) * dim]) {
+                bins.entry(c).or_default().push(k);
+                in_window += 1;
+            }
+        }
+        let mut cells: Vec<(Vec<i64>, Vec<usize>)> = bins
+            .into_iter()
+            .filter(|(_, v)| v.len() >= min_samples)
+            .collect();
+        cells.sort_by(|a, b| a.0.cmp(&b.0));
+        (cells, in_window)
+    }
+}
+
+/// Eq. 21: a node's centre, its samples' principal singular vector and singular-value ratio
+/// (deterministic when too few samples or too round), and whether an obstacle overlaps it.
+fn node_info(
+    grid: &Grid,
+    cell: &[i64],
+    members: &[usize],
+    flat: &[f64],
+    scene: &WaypointScene,
+    settings: &WaypointSettings,
+) -> NodeInfo {
+    let dim = grid.min.len();
+    let centre: Vec<f64> = (0..dim)
+        .map(|i| grid.min[i] + (cell[i] as f64 + 0.5) * grid.side)
+        .collect();
+    let lo: Vec<f64> = centre.iter().map(|x| x - settings.eps_y).collect();
+    let hi: Vec<f64> = centre.iter().map(|x| x + settings.eps_y).collect();
+    let n = members.len() as f64;
+    let mut mean = vec![0.0; dim];
+    for &k in members {
+        for i in 0..dim {
+            mean[i] += flat[k * dim + i] / n;
+        }
+    }
+    let mut cov = DMatrix::<f64>::zeros(dim, dim);
+    for &k in members {
+        for i in 0..dim {
+            for j in 0..dim {
+                cov[(i, j)] += (flat[k * dim + i] - mean[i]) * (flat[k * dim + j] - mean[j]) / n;
+            }
+        }
+    }
+    let eig = cov.symmetric_eigen();
+    let mut order: Vec<usize> = (0..dim).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let singular_values: Vec<f64> = order.iter().map(|&k| eig.eigenvalues[k].max(0.0)).collect();
+    let psv: Vec<f64> = (0..dim).map(|i| eig.eigenvectors[(i, order[0])]).collect();
+    let s1 = singular_values[0];
+    let s2 = if dim > 1 { singular_values[1] } else { s1 };
+    let ratio = if s1 <= 1e-300 {
+        1.0
+    } else {
+        (s2 / s1).min(1.0)
+    };
+    let deterministic =
+        members.len() < settings.min_psv_samples || ratio >= settings.deterministic_ratio;
+    NodeInfo {
+        cell: cell.to_vec(),
+        centre,
+        samples: members.len(),
+        psv,
+        singular_values,
+        ratio,
+        deterministic,
+        obstacle: scene.obstacles.iter().any(|o| o.overlaps_cell(&lo, &hi)),
+    }
+}
+
+/// The POMDP of the nodes (named after their cells) and actions (named after their offsets),
+/// with the two observations, before its tables are filled.
+fn empty_pomdp(
+    nodes: &[NodeInfo],
+    action_offsets: &[Vec<i64>],
+    settings: &WaypointSettings,
+) -> Result<PomdpModel, WaypointError> {
+    let states: Vec<String> = nodes
+        .iter()
+        .map(|n| {
+            let parts: Vec<String> = n.cell.iter().map(|k| k.to_string()).collect();
+            format!("c{}", parts.join("_"))
+        })
+        .collect();
+    let actions: Vec<String> = action_offsets.iter().map(|o| action_name(o)).collect();
+    let observations = vec!["arrived".to_string(), "not_arrived".to_string()];
+    Ok(PomdpModel::new(
+        states,
+        actions,
+        observations,
+        settings.discount,
+    )?)
+}
+
 impl WaypointModel {
     /// Builds the model from sample outputs `samples`, the reach oracle, the scene and the
     /// settings.
@@ -208,81 +389,9 @@ impl WaypointModel {
     ) -> Result<Self, WaypointError> {
         let t0 = Instant::now();
         settings.validate()?;
-        if dim == 0 || flat.len() / dim * dim != flat.len() {
-            return Err(WaypointError::Dimension {
-                what: "samples",
-                expected: dim,
-                got: flat.len(),
-            });
-        }
-        for (what, v) in [("start", &scene.start), ("goal", &scene.goal)] {
-            if v.len() != dim {
-                return Err(WaypointError::Dimension {
-                    what,
-                    expected: dim,
-                    got: v.len(),
-                });
-            }
-        }
-        for ob in &scene.obstacles {
-            if ob.dim() != dim {
-                return Err(WaypointError::Dimension {
-                    what: "obstacle",
-                    expected: dim,
-                    got: ob.dim(),
-                });
-            }
-        }
-        let (wmin, wmax) = match &settings.window {
-            GridWindow::Explicit { min, max } => {
-                if min.len() != dim {
-                    return Err(WaypointError::Dimension {
-                        what: "window",
-                        expected: dim,
-                        got: min.len(),
-                    });
-                }
-                (min.clone(), max.clone())
-            }
-            GridWindow::AroundStartGoal { margin } => (
-                (0..dim)
-                    .map(|i| scene.start[i].min(scene.goal[i]) - margin)
-                    .collect(),
-                (0..dim)
-                    .map(|i| scene.start[i].max(scene.goal[i]) + margin)
-                    .collect::<Vec<f64>>(),
-            ),
-        };
-        let side = 2.0 * settings.eps_y;
-        let shape: Vec<i64> = (0..dim)
-            .map(|i| (((wmax[i] - wmin[i]) / side).ceil() as i64).max(1))
-            .collect();
-        let cell_of = |y: &[f64]| -> Option<Vec<i64>> {
-            let mut c = Vec::with_capacity(dim);
-            for i in 0..dim {
-                if !(y[i] >= wmin[i] && y[i] <= wmax[i]) {
-                    return None;
-                }
-                c.push((((y[i] - wmin[i]) / side).floor() as i64).min(shape[i] - 1));
-            }
-            Some(c)
-        };
-
-        // Eqs. 18-20: bin the samples; nodes are the cells with enough samples.
-        let n_samples = flat.len() / dim;
-        let mut bins: HashMap<Vec<i64>, Vec<usize>> = HashMap::new();
-        let mut in_window = 0;
-        for k in 0..n_samples {
-            if let Some(c) = cell_of(&flat[k * dim..(k + 1) * dim]) {
-                bins.entry(c).or_default().push(k);
-                in_window += 1;
-            }
-        }
-        let mut cells: Vec<(Vec<i64>, Vec<usize>)> = bins
-            .into_iter()
-            .filter(|(_, v)| v.len() >= settings.min_samples_per_node)
-            .collect();
-        cells.sort_by(|a, b| a.0.cmp(&b.0));
+        check_dimensions(dim, flat, scene)?;
+        let grid = Grid::new(dim, scene, settings)?;
+        let (cells, in_window) = grid.bin(flat, settings.min_samples_per_node);
         if cells.is_empty() {
             return Err(WaypointError::NoNodes);
         }
@@ -291,60 +400,10 @@ impl WaypointModel {
             .enumerate()
             .map(|(i, (c, _))| (c.clone(), i))
             .collect();
-        let ns = cells.len();
-
-        // Eq. 21: principal singular vector of each node's centred outputs.
-        let mut nodes = Vec::with_capacity(ns);
-        for (c, members) in &cells {
-            let centre: Vec<f64> = (0..dim)
-                .map(|i| wmin[i] + (c[i] as f64 + 0.5) * side)
-                .collect();
-            let lo: Vec<f64> = centre.iter().map(|x| x - settings.eps_y).collect();
-            let hi: Vec<f64> = centre.iter().map(|x| x + settings.eps_y).collect();
-            let n = members.len() as f64;
-            let mut mean = vec![0.0; dim];
-            for &k in members {
-                for i in 0..dim {
-                    mean[i] += flat[k * dim + i] / n;
-                }
-            }
-            let mut cov = DMatrix::<f64>::zeros(dim, dim);
-            for &k in members {
-                for i in 0..dim {
-                    for j in 0..dim {
-                        cov[(i, j)] +=
-                            (flat[k * dim + i] - mean[i]) * (flat[k * dim + j] - mean[j]) / n;
-                    }
-                }
-            }
-            let eig = cov.symmetric_eigen();
-            let mut order: Vec<usize> = (0..dim).collect();
-            order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-            let singular_values: Vec<f64> =
-                order.iter().map(|&k| eig.eigenvalues[k].max(0.0)).collect();
-            let psv: Vec<f64> = (0..dim).map(|i| eig.eigenvectors[(i, order[0])]).collect();
-            let s1 = singular_values[0];
-            let s2 = if dim > 1 { singular_values[1] } else { s1 };
-            let ratio = if s1 <= 1e-300 {
-                1.0
-            } else {
-                (s2 / s1).min(1.0)
-            };
-            let deterministic =
-                members.len() < settings.min_psv_samples || ratio >= settings.deterministic_ratio;
-            let obstacle = scene.obstacles.iter().any(|o| o.overlaps_cell(&lo, &hi));
-            nodes.push(NodeInfo {
-                cell: c.clone(),
-                centre,
-                samples: members.len(),
-                psv,
-                singular_values,
-                ratio,
-                deterministic,
-                obstacle,
-            });
-        }
-
+        let nodes: Vec<NodeInfo> = cells
+            .iter()
+            .map(|(c, members)| node_info(&grid, c, members, flat, scene, settings))
+            .collect();
         let action_offsets = offsets(dim);
         let action_vectors: Vec<Vec<f64>> = action_offsets
             .iter()
@@ -353,7 +412,6 @@ impl WaypointModel {
                 o.iter().map(|&k| k as f64 / n).collect()
             })
             .collect();
-        let na = action_offsets.len();
         let target: Vec<Vec<Option<usize>>> = cells
             .iter()
             .map(|(c, _)| {
@@ -381,82 +439,19 @@ impl WaypointModel {
         let reach: Vec<Vec<f64>> = per_cell.into_iter().map(|c| c.0).collect();
         let reach_seconds = tr.elapsed().as_secs_f64();
 
-        let start_node = cell_of(&scene.start).and_then(|c| index.get(&c).copied());
-        let goal_node = cell_of(&scene.goal).and_then(|c| index.get(&c).copied());
-
-        let states: Vec<String> = nodes
-            .iter()
-            .map(|n| {
-                let parts: Vec<String> = n.cell.iter().map(|k| k.to_string()).collect();
-                format!("c{}", parts.join("_"))
-            })
-            .collect();
-        let actions: Vec<String> = action_offsets.iter().map(|o| action_name(o)).collect();
-        let observations = vec!["arrived".to_string(), "not_arrived".to_string()];
-        let mut pomdp = PomdpModel::new(states, actions, observations, settings.discount)?;
-
-        // Eq. 26 (fixed): T(. | s, a) over {target, s}.
-        for s in 0..ns {
-            for a in 0..na {
-                let row = pomdp.transition_row_mut(a, s);
-                match target[s][a] {
-                    Some(t) if Some(s) != goal_node => {
-                        let p = success_probability(&nodes[s], &action_vectors[a], settings);
-                        row[t] = p;
-                        row[s] += 1.0 - p;
-                    }
-                    _ => row[s] = 1.0,
-                }
-            }
-        }
-        // Eq. 24 (fixed): Z(arrived | s', a) = reach fraction of the cell that a leads into s'
-        // from.
-        for (s2, node) in nodes.iter().enumerate() {
-            for (a, off) in action_offsets.iter().enumerate() {
-                let pred: Vec<i64> = node.cell.iter().zip(off).map(|(c, o)| c - o).collect();
-                let z = index.get(&pred).map_or(0.0, |&p| reach[p][a]);
-                pomdp.set_observation(a, s2, OBS_ARRIVED, z);
-                pomdp.set_observation(a, s2, OBS_NOT_ARRIVED, 1.0 - z);
-            }
-        }
-        // Eq. 25 (with the documented reading).
-        for s in 0..ns {
-            for a in 0..na {
-                let r = if Some(s) == goal_node {
-                    0.0
-                } else {
-                    let row = pomdp.transition_row(a, s);
-                    let p_goal = goal_node.map_or(0.0, |g| row[g]);
-                    let p_enter_obstacle: f64 = (0..ns)
-                        .filter(|&k| k != s && nodes[k].obstacle)
-                        .map(|k| row[k])
-                        .sum();
-                    let here = if nodes[s].obstacle {
-                        settings.obstacle_penalty
-                    } else {
-                        0.0
-                    };
-                    settings.density_gain * nodes[s].samples as f64 / in_window as f64
-                        + settings.goal_reward * p_goal
-                        - settings.obstacle_penalty * p_enter_obstacle
-                        - here
-                        - settings.step_cost
-                };
-                pomdp.set_reward(s, a, r);
-            }
-        }
-        if let Some(s0) = start_node {
-            let mut b = vec![0.0; ns];
-            b[s0] = 1.0;
-            pomdp.set_initial_belief(b)?;
-        }
-        pomdp.validate()?;
-        Ok(Self {
+        let start_node = grid
+            .cell_of(&scene.start)
+            .and_then(|c| index.get(&c).copied());
+        let goal_node = grid
+            .cell_of(&scene.goal)
+            .and_then(|c| index.get(&c).copied());
+        let mut model = Self {
             dim,
             eps_y: settings.eps_y,
-            window_min: wmin,
-            window_max: wmax,
-            grid_shape: shape,
+            window_min: grid.min,
+            window_max: grid.max,
+            grid_shape: grid.shape,
+            pomdp: empty_pomdp(&nodes, &action_offsets, settings)?,
             nodes,
             action_offsets,
             action_vectors,
@@ -465,13 +460,86 @@ impl WaypointModel {
             start_node,
             goal_node,
             samples_in_window: in_window,
-            pomdp,
-            timings: BuildTimings {
-                build_seconds: t0.elapsed().as_secs_f64(),
-                reach_seconds,
-                reach_tests,
-            },
-        })
+            timings: BuildTimings::default(),
+        };
+        model.fill_transitions(settings);
+        model.fill_observations(&index);
+        model.fill_rewards(settings);
+        if let Some(s0) = start_node {
+            let mut b = vec![0.0; model.nodes.len()];
+            b[s0] = 1.0;
+            model.pomdp.set_initial_belief(b)?;
+        }
+        model.pomdp.validate()?;
+        model.timings = BuildTimings {
+            build_seconds: t0.elapsed().as_secs_f64(),
+            reach_seconds,
+            reach_tests,
+        };
+        Ok(model)
+    }
+
+    /// Eq. 26 (fixed): `T(. | s, a)` over `{target, s}`.
+    fn fill_transitions(&mut self, settings: &WaypointSettings) {
+        for s in 0..self.nodes.len() {
+            for a in 0..self.action_offsets.len() {
+                let row = self.pomdp.transition_row_mut(a, s);
+                match self.target[s][a] {
+                    Some(t) if Some(s) != self.goal_node => {
+                        let p =
+                            success_probability(&self.nodes[s], &self.action_vectors[a], settings);
+                        row[t] = p;
+                        row[s] += 1.0 - p;
+                    }
+                    _ => row[s] = 1.0,
+                }
+            }
+        }
+    }
+
+    /// Eq. 24 (fixed): `Z(arrived | s', a)` = the reach fraction of the cell that `a` leads
+    /// into `s'` from.
+    fn fill_observations(&mut self, index: &HashMap<Vec<i64>, usize>) {
+        for (s2, node) in self.nodes.iter().enumerate() {
+            for (a, off) in self.action_offsets.iter().enumerate() {
+                let pred: Vec<i64> = node.cell.iter().zip(off).map(|(c, o)| c - o).collect();
+                let z = index.get(&pred).map_or(0.0, |&p| self.reach[p][a]);
+                self.pomdp.set_observation(a, s2, OBS_ARRIVED, z);
+                self.pomdp.set_observation(a, s2, OBS_NOT_ARRIVED, 1.0 - z);
+            }
+        }
+    }
+
+    /// Eq. 25 (with the documented reading): density, goal reward, obstacle penalties and a
+    /// step cost, 0 at the goal.
+    fn fill_rewards(&mut self, settings: &WaypointSettings) {
+        let ns = self.nodes.len();
+        for s in 0..ns {
+            for a in 0..self.action_offsets.len() {
+                let r = if Some(s) == self.goal_node {
+                    0.0
+                } else {
+                    let row = self.pomdp.transition_row(a, s);
+                    let p_goal = self.goal_node.map_or(0.0, |g| row[g]);
+                    let p_enter_obstacle: f64 = (0..ns)
+                        .filter(|&k| k != s && self.nodes[k].obstacle)
+                        .map(|k| row[k])
+                        .sum();
+                    let here = if self.nodes[s].obstacle {
+                        settings.obstacle_penalty
+                    } else {
+                        0.0
+                    };
+                    settings.density_gain * self.nodes[s].samples as f64
+                        / self.samples_in_window as f64
+                        + settings.goal_reward * p_goal
+                        - settings.obstacle_penalty * p_enter_obstacle
+                        - here
+                        - settings.step_cost
+                };
+                self.pomdp.set_reward(s, a, r);
+            }
+        }
     }
 
     pub fn n_nodes(&self) -> usize {
