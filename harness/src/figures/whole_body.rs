@@ -59,13 +59,18 @@ fn plans(traj: &Trajectory) -> Vec<Plan<'_>> {
         .collect()
 }
 
+/// plotters' 3-D axes are (x, y, z) = (output x, output z, output y): z up.
+fn up(p: Point3) -> Point3 {
+    (p.0, p.2, p.1)
+}
+
 /// The twelve edges of the box `[lo, hi]`.
-fn box_edges(lo: &[f64], hi: &[f64]) -> Vec<[Point3; 2]> {
+fn box_edges(lo: Point3, hi: Point3) -> Vec<[Point3; 2]> {
     let corner = |i: usize| {
         (
-            if i & 1 == 0 { lo[0] } else { hi[0] },
-            if i & 2 == 0 { lo[1] } else { hi[1] },
-            if i & 4 == 0 { lo[2] } else { hi[2] },
+            if i & 1 == 0 { lo.0 } else { hi.0 },
+            if i & 2 == 0 { lo.1 } else { hi.1 },
+            if i & 4 == 0 { lo.2 } else { hi.2 },
         )
     };
     let mut edges = Vec::with_capacity(12);
@@ -79,7 +84,61 @@ fn box_edges(lo: &[f64], hi: &[f64]) -> Vec<[Point3; 2]> {
     edges
 }
 
-/// Fig. 8 from the `nlp` (and `pomdp`) stages.
+/// The edges of the box `[lo, hi]` as paths in plotters' axes ([`up`]).
+fn box_paths(lo: Point3, hi: Point3, style: ShapeStyle) -> Vec<PathElement<Point3>> {
+    box_edges(lo, hi)
+        .into_iter()
+        .map(|[a, b]| PathElement::new(vec![up(a), up(b)], style))
+        .collect()
+}
+
+/// What Fig. 8(a) draws: every plan's output path, the segment targets, the goal and the
+/// box obstacles (3-D outputs only).
+struct PathScene {
+    paths: Vec<Vec<Point3>>,
+    targets: Vec<Point3>,
+    goal: Option<Point3>,
+    boxes: Vec<(Point3, Point3)>,
+}
+
+impl PathScene {
+    fn of(ctx: &RunContext, traj: &Trajectory, plans: &[Plan]) -> Self {
+        let paths = plans
+            .iter()
+            .map(|(_, segs, _)| {
+                segs.iter()
+                    .flat_map(|s| s.outputs.iter().map(point3))
+                    .collect()
+            })
+            .collect();
+        let corner = |v: &[f64]| (v[0], v[1], v[2]);
+        let boxes = ctx
+            .experiment
+            .obstacles
+            .iter()
+            .filter_map(|o| match o {
+                Obstacle::Box { min, max, .. } if min.len() == 3 => {
+                    Some((corner(min), corner(max)))
+                }
+                _ => None,
+            })
+            .collect();
+        Self {
+            paths,
+            targets: traj.targets.iter().map(point3).collect(),
+            goal: ctx
+                .experiment
+                .goal
+                .as_deref()
+                .filter(|g| g.len() == 3)
+                .map(corner),
+            boxes,
+        }
+    }
+}
+
+/// Fig. 8 from the `nlp` (and `pomdp`) stages: (a) the 3-D output path of every plan, (b) the
+/// output over time, (c) the plan's joints over time.
 pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
     let Some(traj) = ctx.products.find::<Trajectory>() else {
         return Ok(());
@@ -88,43 +147,38 @@ pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Resul
     let root = BitMapBackend::new(path, (1700, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let (left, right) = root.split_horizontally(850);
+    let (middle, right) = right.split_horizontally(425);
+    output_path_panel(&left, ctx, traj, &plans, start)?;
+    output_in_time_panel(&middle, ctx, traj, &plans)?;
+    joints_in_time_panel(&right, traj)?;
+    root.present().map_err(err)
+}
 
-    // (a) The 3-D output path.
-    let paths: Vec<Vec<Point3>> = plans
-        .iter()
-        .map(|(_, segs, _)| {
-            segs.iter()
-                .flat_map(|s| s.outputs.iter().map(point3))
-                .collect()
-        })
-        .collect();
-    let targets: Vec<Point3> = traj.targets.iter().map(point3).collect();
-    let goal = ctx.experiment.goal.as_ref().filter(|g| g.len() == 3);
-    let boxes: Vec<(&[f64], &[f64])> = ctx
-        .experiment
-        .obstacles
-        .iter()
-        .filter_map(|o| match o {
-            Obstacle::Box { min, max, .. } if min.len() == 3 => {
-                Some((min.as_slice(), max.as_slice()))
-            }
-            _ => None,
-        })
-        .collect();
+/// Fig. 8(a): the 3-D output path of every plan, with the segment targets, the start, the
+/// goal, the obstacles and the waypoint cells.
+fn output_path_panel(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    ctx: &RunContext,
+    traj: &Trajectory,
+    plans: &[Plan],
+    start: &DVector<f64>,
+) -> Result<()> {
+    let PathScene {
+        paths,
+        targets,
+        goal,
+        boxes,
+    } = PathScene::of(ctx, traj, plans);
     let e = cell_half_size(ctx);
     let all: Vec<Point3> = paths
         .iter()
         .flatten()
         .copied()
         .chain(targets.iter().copied())
-        .chain(goal.map(|g| (g[0], g[1], g[2])))
-        .chain(
-            boxes
-                .iter()
-                .flat_map(|(lo, hi)| [(lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2])]),
-        )
+        .chain(goal)
+        .chain(boxes.iter().flat_map(|(lo, hi)| [*lo, *hi]))
         .collect();
-    let mut chart = ChartBuilder::on(&left)
+    let mut chart = ChartBuilder::on(area)
         .caption(
             format!(
                 "(a) {} path, every plan (m; x right, y into the page, z up)",
@@ -152,27 +206,19 @@ pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Resul
         .max_light_lines(3)
         .draw()
         .map_err(err)?;
-    // plotters' 3-D axes are (x, y, z) = (output x, output z, output y): z up.
-    let up = |p: Point3| (p.0, p.2, p.1);
     for (lo, hi) in &boxes {
         chart
-            .draw_series(
-                box_edges(lo, hi)
-                    .into_iter()
-                    .map(|[a, b]| PathElement::new(vec![up(a), up(b)], OBSTACLE.stroke_width(2))),
-            )
+            .draw_series(box_paths(*lo, *hi, OBSTACLE.stroke_width(2)))
             .map_err(err)?;
     }
     if e > 0.0 {
         for c in waypoints(ctx) {
-            let lo: Vec<f64> = c.iter().map(|v| v - e).collect();
-            let hi: Vec<f64> = c.iter().map(|v| v + e).collect();
+            let (lo, hi) = (
+                (c[0] - e, c[1] - e, c[2] - e),
+                (c[0] + e, c[1] + e, c[2] + e),
+            );
             chart
-                .draw_series(
-                    box_edges(&lo, &hi)
-                        .into_iter()
-                        .map(|[a, b]| PathElement::new(vec![up(a), up(b)], PATH.mix(0.35))),
-                )
+                .draw_series(box_paths(lo, hi, PATH.mix(0.35).into()))
                 .map_err(err)?;
         }
     }
@@ -209,11 +255,7 @@ pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Resul
         .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK.stroke_width(3)));
     if let Some(g) = goal {
         chart
-            .draw_series(std::iter::once(Cross::new(
-                up((g[0], g[1], g[2])),
-                8,
-                PATH.stroke_width(3),
-            )))
+            .draw_series(std::iter::once(Cross::new(up(g), 8, PATH.stroke_width(3))))
             .map_err(err)?
             .label("goal")
             .legend(|(x, y)| Cross::new((x + 10, y), 6, PATH.stroke_width(3)));
@@ -226,9 +268,16 @@ pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Resul
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], OBSTACLE.stroke_width(2)));
     }
     legend(&mut chart)?;
+    Ok(())
+}
 
-    // (b) The output over time, as displacements from the start, every plan.
-    let (middle, right) = right.split_horizontally(425);
+/// Fig. 8(b): the output over time, as displacements from the start, every plan.
+fn output_in_time_panel(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    ctx: &RunContext,
+    traj: &Trajectory,
+    plans: &[Plan],
+) -> Result<()> {
     let axis_colors = [
         RGBColor(210, 50, 50),
         RGBColor(30, 150, 60),
@@ -253,16 +302,22 @@ pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Resul
         }
     }
     lines_panel(
-        &middle,
+        area,
         "(b) output in time",
         "f_y(q_k) - f_y(q_0) (m)",
         &lines,
     )?;
+    Ok(())
+}
 
-    // (c) The joint trajectories of the plan, as displacements, the joints that move.
+/// Fig. 8(c): the plan's joint trajectories, as displacements, the joints that move.
+fn joints_in_time_panel(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    traj: &Trajectory,
+) -> Result<()> {
     let samples = over_time(&traj.segments, traj.dt, |s, k| s.q[k].clone());
     let Some((_, q0)) = samples.first() else {
-        return root.present().map_err(err);
+        return Ok(());
     };
     let lines: Vec<Line> = (0..q0.len())
         .filter(|&j| {
@@ -278,12 +333,12 @@ pub(super) fn fig8(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Resul
         })
         .collect();
     lines_panel(
-        &right,
+        area,
         &format!("(c) joints in time, {} plan", traj.plan),
         "q_k - q_0 (rad or m)",
         &lines,
     )?;
-    root.present().map_err(err)
+    Ok(())
 }
 
 /// `f(segment, k)` at every knot of `segments` laid end to end, with its time.
@@ -647,7 +702,7 @@ mod tests {
 
     #[test]
     fn a_box_has_twelve_distinct_unit_edges() {
-        let edges = box_edges(&[0.0, 0.0, 0.0], &[1.0, 2.0, 3.0]);
+        let edges = box_edges((0.0, 0.0, 0.0), (1.0, 2.0, 3.0));
         assert_eq!(edges.len(), 12);
         // Four edges along each axis, of that axis's length.
         let mut lengths: Vec<f64> = edges
