@@ -415,25 +415,7 @@ pub fn bench(options: &BenchOptions) -> Result<bool> {
         ),
     };
     let (calib_before, noise_before) = calibrate();
-    let mut summaries = Vec::new();
-    for file in &parsed {
-        let runs = expand(file, &Selection::default())?;
-        let run_options = RunOptions {
-            out: out.clone(),
-            jobs: 1,
-            resume: false,
-            progress: false,
-            shard: None,
-        };
-        let summary = run_sweep(&runs, &run_options)?;
-        if let Some(signal) = summary.interrupted {
-            bail!(
-                "interrupted by {}: no comparison",
-                crate::runner::signal_name(signal)
-            );
-        }
-        summaries.push(summary);
-    }
+    let summaries = run_suite(&parsed, &out)?;
     let (calib_after, noise_after) = calibrate();
     let calibration_s = 0.5 * (calib_before + calib_after);
     let drift = (calib_before - calib_after).abs() / calibration_s;
@@ -450,19 +432,7 @@ pub fn bench(options: &BenchOptions) -> Result<bool> {
     let revision = Revision::current();
     // Read before this run is recorded, so that a history in the same directory as --record
     // attributes against earlier revisions only.
-    let history = match &options.history {
-        Some(dir) if dir.join(crate::history::FILE).exists() || dir.is_file() => {
-            crate::history::read(dir)?
-        }
-        Some(dir) => {
-            eprintln!(
-                "{}: no history yet: regressions are attributed from this run's noise only",
-                dir.display()
-            );
-            Vec::new()
-        }
-        None => Vec::new(),
-    };
+    let history = read_history(options.history.as_deref())?;
     let mut entries = vec![Entry {
         experiment: "calibration".into(),
         run: "-".into(),
@@ -540,31 +510,84 @@ pub fn bench(options: &BenchOptions) -> Result<bool> {
         println!("attribution  {a}");
     }
     if let Some(dir) = &options.record {
-        if let Some(file) = &options.instructions {
-            if file.exists() {
-                entries.extend(crate::history::instruction_entries(
-                    file,
-                    Some(&options.baselines.join("instructions.json")),
-                )?);
-            } else {
-                eprintln!("{}: no instruction counts to record", file.display());
-            }
-        }
-        let appended = crate::history::append(dir, &revision, &entries)?;
-        eprintln!(
-            "history {}: {} rows of {} on {} ({} replaced), {} in all",
-            appended.path.display(),
-            appended.rows,
-            revision.git_rev,
-            revision.machine,
-            appended.replaced,
-            appended.total
-        );
+        record_history(dir, options, &revision, entries)?;
     }
     if temporary {
         let _ = std::fs::remove_dir_all(&out);
     }
     Ok(regressed)
+}
+
+/// Runs every experiment of the suite, one job at a time, into `out`.
+fn run_suite(parsed: &[ExperimentFile], out: &Path) -> Result<Vec<crate::runner::SweepSummary>> {
+    let mut summaries = Vec::new();
+    for file in parsed {
+        let runs = expand(file, &Selection::default())?;
+        let run_options = RunOptions {
+            out: out.to_path_buf(),
+            jobs: 1,
+            resume: false,
+            progress: false,
+            shard: None,
+        };
+        let summary = run_sweep(&runs, &run_options)?;
+        if let Some(signal) = summary.interrupted {
+            bail!(
+                "interrupted by {}: no comparison",
+                crate::runner::signal_name(signal)
+            );
+        }
+        summaries.push(summary);
+    }
+    Ok(summaries)
+}
+
+/// The history that regressions are attributed against (empty without one).
+fn read_history(dir: Option<&Path>) -> Result<Vec<crate::history::Row>> {
+    Ok(match dir {
+        Some(dir) if dir.join(crate::history::FILE).exists() || dir.is_file() => {
+            crate::history::read(dir)?
+        }
+        Some(dir) => {
+            eprintln!(
+                "{}: no history yet: regressions are attributed from this run's noise only",
+                dir.display()
+            );
+            Vec::new()
+        }
+        None => Vec::new(),
+    })
+}
+
+/// Appends this run's entries, with the instruction counts when there are some, to the
+/// history in `dir`.
+fn record_history(
+    dir: &Path,
+    options: &BenchOptions,
+    revision: &Revision,
+    mut entries: Vec<Entry>,
+) -> Result<()> {
+    if let Some(file) = &options.instructions {
+        if file.exists() {
+            entries.extend(crate::history::instruction_entries(
+                file,
+                Some(&options.baselines.join("instructions.json")),
+            )?);
+        } else {
+            eprintln!("{}: no instruction counts to record", file.display());
+        }
+    }
+    let appended = crate::history::append(dir, revision, &entries)?;
+    eprintln!(
+        "history {}: {} rows of {} on {} ({} replaced), {} in all",
+        appended.path.display(),
+        appended.rows,
+        revision.git_rev,
+        revision.machine,
+        appended.replaced,
+        appended.total
+    );
+    Ok(())
 }
 
 #[cfg(test)]

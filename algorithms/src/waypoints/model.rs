@@ -205,6 +205,9 @@ fn check_dimensions(dim: usize, flat: &[f64], scene: &WaypointScene) -> Result<(
     }
 }
 
+/// Grid cells, each with the indices of its samples.
+type Cells = Vec<(Vec<i64>, Vec<usize>)>;
+
 /// The grid of eqs. 18-20: cells of side `2 eps_y` over the window `[min, max]`.
 struct Grid {
     min: Vec<f64>,
@@ -253,19 +256,18 @@ impl Grid {
 
     /// The cell holding `y`, if it is inside the window.
     fn cell_of(&self, y: &[f64]) -> Option<Vec<i64>> {
-        let mut c = Vec::with_capacity(self.min.len());
-        for i in 0..self.min.len() {
-            if !(y[i] >= self.min[i] && y[i] <= self.max[i]) {
-                return None;
-            }
-            c.push((((y[i] - self.min[i]) / self.side).floor() as i64).min(self.shape[i] - 1));
-        }
-        Some(c)
+        let bounds = self.min.iter().zip(&self.max).zip(&self.shape);
+        y.iter()
+            .zip(bounds)
+            .map(|(&v, ((&lo, &hi), &n))| {
+                (v >= lo && v <= hi).then(|| (((v - lo) / self.side).floor() as i64).min(n - 1))
+            })
+            .collect()
     }
 
     /// Eqs. 18-20: the cells holding at least `min_samples` of the samples in `flat` (sorted
     /// by cell, each with the indices of its samples), and the number of samples in the window.
-    fn bin(&self, flat: &[f64], min_samples: usize) -> (Vec<(Vec<i64>, Vec<usize>)>, usize) {
+    fn bin(&self, flat: &[f64], min_samples: usize) -> (Cells, usize) {
         let dim = self.min.len();
         let mut bins: HashMap<Vec<i64>, Vec<usize>> = HashMap::new();
         let mut in_window = 0;
@@ -275,7 +277,7 @@ impl Grid {
                 in_window += 1;
             }
         }
-        let mut cells: Vec<(Vec<i64>, Vec<usize>)> = bins
+        let mut cells: Cells = bins
             .into_iter()
             .filter(|(_, v)| v.len() >= min_samples)
             .collect();
