@@ -323,14 +323,15 @@ pub fn verify(
         v.failures.push("no segments".into());
         return v;
     }
-    let mut data = Data::<f64>::new(model);
-    let nv = model.nv();
-    let zero = DVector::zeros(nv);
-    let support = SupportRegion::of(contacts);
-    let fail = |v: &mut Verification, s: String| v.failures.push(s);
+    let mut check = Checker {
+        model,
+        contacts,
+        data: Data::<f64>::new(model),
+        zero: DVector::zeros(model.nv()),
+        support: SupportRegion::of(contacts),
+    };
     let mut previous: Option<&SegmentResult> = None;
     for (si, seg) in segments.iter().enumerate() {
-        let n = seg.intervals();
         if let Some(p) = previous {
             let gap = (&seg.q[0] - p.q.last().expect("knots"))
                 .amax()
@@ -338,10 +339,53 @@ pub fn verify(
             v.chain_gap = v.chain_gap.max(gap);
         }
         previous = Some(seg);
-        // Dynamics, one step per interval.
-        for k in 0..n {
+        check.dynamics(&mut v, si, seg);
+        let ys = check.knots(&mut v, output, seg);
+        for o in obstacles {
+            check_obstacle(&mut v, o, &ys, tol);
+        }
+        check.end(&mut v, si, seg, si + 1 == segments.len(), tol);
+    }
+    if v.cone_violation == f64::NEG_INFINITY {
+        v.cone_violation = 0.0;
+    }
+    if let Some(goal) = goal {
+        let q = segments.last().expect("segments").q.last().expect("knots");
+        let y = check.output_at(output, q);
+        let e = y
+            .iter()
+            .zip(goal.iter())
+            .map(|(p, g)| (p - g).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        v.goal_error = Some(e);
+    }
+    judge(&mut v, tol);
+    v
+}
+
+/// What every check of [`verify`] reads: the model and contacts, with their buffers.
+struct Checker<'a> {
+    model: &'a Model,
+    contacts: &'a [Contact],
+    data: Data<f64>,
+    zero: DVector<f64>,
+    support: SupportRegion,
+}
+
+impl Checker<'_> {
+    /// The dynamics, one `step_with_wrench` per interval of segment `si`.
+    fn dynamics(&mut self, v: &mut Verification, si: usize, seg: &SegmentResult) {
+        for k in 0..seg.intervals() {
             match step_with_wrench(
-                model, &mut data, contacts, &seg.q[k], &seg.qd[k], &seg.u[k], &seg.f[k], seg.dt,
+                self.model,
+                &mut self.data,
+                self.contacts,
+                &seg.q[k],
+                &seg.qd[k],
+                &seg.u[k],
+                &seg.f[k],
+                seg.dt,
             ) {
                 Ok((q1, qd1)) => {
                     let d = (&q1 - &seg.q[k + 1])
@@ -349,15 +393,32 @@ pub fn verify(
                         .max((&qd1 - &seg.qd[k + 1]).amax() * seg.dt);
                     v.dynamics_defect = v.dynamics_defect.max(d);
                 }
-                Err(e) => fail(&mut v, format!("segment {si}, interval {k}: {e}")),
+                Err(e) => v.failures.push(format!("segment {si}, interval {k}: {e}")),
             }
         }
-        // Knots: contact, limits, outputs; wrenches: cone, torques.
-        let mut ys: Vec<Vec<f64>> = Vec::with_capacity(n + 1);
-        for k in 0..=n {
-            let com = center_of_mass(model, &mut data, &seg.q[k]);
-            v.com_margin = v.com_margin.min(support.margin(com.x, com.y));
-            let terms = contact_terms(model, &mut data, contacts, &seg.q[k], &zero);
+    }
+
+    /// The output of `output` at `q`, from the frame placement.
+    fn output_at(&mut self, output: &OutputMap, q: &DVector<f64>) -> Vec<f64> {
+        forward_kinematics(self.model, &mut self.data, q);
+        let p = frame_placement(self.model, &self.data, output.frame).translation;
+        output.axes.iter().map(|&a| p[a]).collect()
+    }
+
+    /// The knots: the COM margin, the contact pose, the joint limits, the cone and the
+    /// torques of their wrenches and inputs, and the outputs, which it returns.
+    fn knots(
+        &mut self,
+        v: &mut Verification,
+        output: &OutputMap,
+        seg: &SegmentResult,
+    ) -> Vec<Vec<f64>> {
+        let model = self.model;
+        let mut ys: Vec<Vec<f64>> = Vec::with_capacity(seg.intervals() + 1);
+        for k in 0..=seg.intervals() {
+            let com = center_of_mass(model, &mut self.data, &seg.q[k]);
+            v.com_margin = v.com_margin.min(self.support.margin(com.x, com.y));
+            let terms = contact_terms(model, &mut self.data, self.contacts, &seg.q[k], &self.zero);
             v.contact_error = v.contact_error.max(terms.pose_error.amax());
             for (j, joint) in model.joints.iter().enumerate() {
                 let (q, qd) = (seg.q[k][j], seg.qd[k][j]);
@@ -375,11 +436,8 @@ pub fn verify(
                     v.limit_violation = v.limit_violation.max(excess);
                 }
             }
-            forward_kinematics(model, &mut data, &seg.q[k]);
-            let p = frame_placement(model, &data, output.frame).translation;
-            let y: Vec<f64> = output.axes.iter().map(|&a| p[a]).collect();
-            let recorded = seg.outputs.get(k);
-            let mismatch = recorded.map_or(f64::INFINITY, |r| {
+            let y = self.output_at(output, &seg.q[k]);
+            let mismatch = seg.outputs.get(k).map_or(f64::INFINITY, |r| {
                 (0..y.len())
                     .map(|i| (r[i] - y[i]).abs())
                     .fold(0.0, f64::max)
@@ -387,25 +445,20 @@ pub fn verify(
             v.output_mismatch = v.output_mismatch.max(mismatch);
             ys.push(y);
         }
-        // Obstacles at the knots and on the chords between them.
-        for o in obstacles {
-            for k in 0..=n {
-                let d = depth_at(o, &ys[k]);
-                if d > tol.obstacle {
-                    v.knots_in_obstacles += 1;
-                }
-                v.obstacle_penetration = v.obstacle_penetration.max(d);
-            }
-            for k in 0..n {
-                let d = chord_depth(o, &ys[k], &ys[k + 1]);
-                if d > tol.obstacle {
-                    v.chords_in_obstacles += 1;
-                }
-                v.obstacle_penetration = v.obstacle_penetration.max(d);
-            }
-        }
-        // The end.
-        let last = si + 1 == segments.len();
+        ys
+    }
+
+    /// The end of segment `si`: its speed (at a hand-over or at the end), its statics
+    /// residual, and rest where it is required.
+    fn end(
+        &mut self,
+        v: &mut Verification,
+        si: usize,
+        seg: &SegmentResult,
+        last: bool,
+        tol: &VerifyTolerances,
+    ) {
+        let (model, contacts, n) = (self.model, self.contacts, seg.intervals());
         let speed = seg.qd[n].amax();
         if last {
             v.end_speed = speed;
@@ -413,54 +466,54 @@ pub fn verify(
             v.hand_over_speed = v.hand_over_speed.max(speed);
             v.stops += usize::from(speed <= tol.rest_speed);
         }
-        if tol.require_rest || last {
-            let hold = if seg.u.len() > n {
-                let terms = contact_terms(model, &mut data, contacts, &seg.q[n], &zero);
-                let g = gravity(model, &mut data, &seg.q[n]).clone();
-                (actuation(model, &seg.u[n]) + terms.jacobian.transpose() * &seg.f[n] - g).amax()
-            } else {
-                wrench_split(model, contacts, &seg.q[n], &zero, false).residual
-            };
-            v.hold_residual = v.hold_residual.max(hold);
-            if tol.require_rest || (last && tol.require_final_rest) {
-                if speed > tol.rest_speed {
-                    fail(
-                        &mut v,
-                        format!(
-                            "segment {si} ends moving: |qd_N| = {speed:.3e} > {:.1e}",
-                            tol.rest_speed
-                        ),
-                    );
-                }
-                if hold > tol.hold {
-                    fail(
-                        &mut v,
-                        format!(
-                            "segment {si} ends unholdable: statics residual {hold:.3e} > {:.1e}",
-                            tol.hold
-                        ),
-                    );
-                }
+        if !(tol.require_rest || last) {
+            return;
+        }
+        let hold = if seg.u.len() > n {
+            let terms = contact_terms(model, &mut self.data, contacts, &seg.q[n], &self.zero);
+            let g = gravity(model, &mut self.data, &seg.q[n]).clone();
+            (actuation(model, &seg.u[n]) + terms.jacobian.transpose() * &seg.f[n] - g).amax()
+        } else {
+            wrench_split(model, contacts, &seg.q[n], &self.zero, false).residual
+        };
+        v.hold_residual = v.hold_residual.max(hold);
+        if tol.require_rest || (last && tol.require_final_rest) {
+            if speed > tol.rest_speed {
+                v.failures.push(format!(
+                    "segment {si} ends moving: |qd_N| = {speed:.3e} > {:.1e}",
+                    tol.rest_speed
+                ));
+            }
+            if hold > tol.hold {
+                v.failures.push(format!(
+                    "segment {si} ends unholdable: statics residual {hold:.3e} > {:.1e}",
+                    tol.hold
+                ));
             }
         }
     }
-    if v.cone_violation == f64::NEG_INFINITY {
-        v.cone_violation = 0.0;
+}
+
+/// Obstacle `o` at the knots' outputs `ys` and on the chords between them.
+fn check_obstacle(v: &mut Verification, o: &Obstacle, ys: &[Vec<f64>], tol: &VerifyTolerances) {
+    for y in ys {
+        let d = depth_at(o, y);
+        if d > tol.obstacle {
+            v.knots_in_obstacles += 1;
+        }
+        v.obstacle_penetration = v.obstacle_penetration.max(d);
     }
-    if let Some(goal) = goal {
-        let y = &segments.last().expect("segments").q;
-        let q = y.last().expect("knots");
-        forward_kinematics(model, &mut data, q);
-        let p = frame_placement(model, &data, output.frame).translation;
-        let e = output
-            .axes
-            .iter()
-            .enumerate()
-            .map(|(i, &a)| (p[a] - goal[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        v.goal_error = Some(e);
+    for pair in ys.windows(2) {
+        let d = chord_depth(o, &pair[0], &pair[1]);
+        if d > tol.obstacle {
+            v.chords_in_obstacles += 1;
+        }
+        v.obstacle_penetration = v.obstacle_penetration.max(d);
     }
+}
+
+/// Every measured violation against its tolerance (NaN fails too), and the obstacle counts.
+fn judge(v: &mut Verification, tol: &VerifyTolerances) {
     let checks = [
         ("dynamics defect", v.dynamics_defect, tol.dynamics),
         ("chain gap", v.chain_gap, tol.chain),
@@ -472,19 +525,16 @@ pub fn verify(
         ("goal error", v.goal_error.unwrap_or(0.0), tol.goal),
     ];
     for (what, value, bound) in checks {
-        // NaN fails too.
         if value.is_nan() || value > bound {
-            fail(&mut v, format!("{what} {value:.3e} > {bound:.1e}"));
+            v.failures.push(format!("{what} {value:.3e} > {bound:.1e}"));
         }
     }
     let (knots, chords) = (v.knots_in_obstacles, v.chords_in_obstacles);
     if knots + chords > 0 {
-        fail(
-            &mut v,
-            format!("{knots} knots and {chords} chords inside obstacles"),
-        );
+        v.failures.push(format!(
+            "{knots} knots and {chords} chords inside obstacles"
+        ));
     }
-    v
 }
 
 #[cfg(test)]
