@@ -249,6 +249,93 @@ fn size_and_colours(sc: &Scene, s: &TrajoptSettings, n: usize) -> (usize, usize,
     (nv, m, colours)
 }
 
+/// A solve of each kind, outside the measurements (thread pool, allocator).
+fn warm_up(sc: &Scene) {
+    let s = strategy("exact", 10, 10);
+    let mut solver = InteriorPoint::new(s.nlp.clone()).unwrap();
+    let wp = [&sc.y0 + DVector::from_vec(vec![0.005, 0.0])];
+    let _ = solve_staged(
+        &sc.model,
+        &sc.contacts,
+        &sc.output,
+        &[],
+        &sc.x0,
+        &wp,
+        &s,
+        &mut solver,
+    );
+}
+
+/// The `staged` plan through `waypoints`, or the `single` NLP of `n` intervals to the last.
+fn solve_plan(
+    sc: &Scene,
+    backend: &str,
+    s: &TrajoptSettings,
+    plan: &str,
+    waypoints: &[DVector<f64>],
+    n: usize,
+) -> Result<MultiResult, algorithms::trajopt::TrajoptError> {
+    let mut solver = solver(backend, s);
+    if plan == "staged" {
+        solve_staged(
+            &sc.model,
+            &sc.contacts,
+            &sc.output,
+            &[],
+            &sc.x0,
+            waypoints,
+            s,
+            solver.as_mut(),
+        )
+    } else {
+        let goal = waypoints.last().expect("n_w >= 1");
+        solve_single(
+            &sc.model,
+            &sc.contacts,
+            &sc.output,
+            &[],
+            &sc.x0,
+            goal,
+            n,
+            s,
+            solver.as_mut(),
+        )
+    }
+}
+
+/// Prints one plan's result and returns its CSV row.
+fn report_plan(
+    r: &MultiResult,
+    (name, backend, plan, n, n_w): (&str, &str, &str, usize, usize),
+    (pv, pm, pc): (usize, usize, usize),
+) -> String {
+    let secs = r.total_time.as_secs_f64();
+    let last = r.segments.last().expect("a segment");
+    let l = load();
+    eprintln!(
+        "{name:15} {backend:14} {plan:6} N = {n:4} ({n_w} wp): {secs:9.3} s \
+         {:5} it cost {:.6e} {} {:?} | load {l}",
+        r.total_iterations,
+        r.total_cost,
+        if r.converged {
+            "converged"
+        } else {
+            "NOT converged"
+        },
+        last.status
+    );
+    format!(
+        "{name},{backend},{plan},{n},{n_w},{secs:.6},{},{:.12e},{},{:?},{:.6},\
+         {pv},{pm},{pc},{}",
+        r.total_iterations,
+        r.total_cost,
+        r.converged,
+        last.status,
+        secs / r.total_iterations.max(1) as f64,
+        l
+    )
+}
+
 fn main() {
     let args = parse_args();
     let sc = scene();
@@ -264,28 +351,12 @@ fn main() {
         "strategy,backend,plan,knots,waypoints,seconds,iterations,cost,converged,status,\
          seconds_per_iteration,variables,constraints,colours,load\n",
     );
-    // Warm-up (thread pool, allocator) outside the measurements.
-    {
-        let s = strategy("exact", 10, 10);
-        let mut solver = InteriorPoint::new(s.nlp.clone()).unwrap();
-        let wp = [&sc.y0 + DVector::from_vec(vec![0.005, 0.0])];
-        let _ = solve_staged(
-            &sc.model,
-            &sc.contacts,
-            &sc.output,
-            &[],
-            &sc.x0,
-            &wp,
-            &s,
-            &mut solver,
-        );
-    }
+    warm_up(&sc);
     let mut over_budget: Vec<(String, String)> = Vec::new();
     let t_all = Instant::now();
     for &n in &args.knots {
         let n_w = n / args.segment_knots;
         let waypoints: Vec<DVector<f64>> = (1..=n_w).map(|i| &sc.y0 + &step * i as f64).collect();
-        let goal = waypoints.last().expect("n_w >= 1").clone();
         for name in &args.strategies {
             let s = strategy(name, args.segment_knots, args.lbfgs_max_iterations);
             let (nv, m, colours) = size_and_colours(&sc, &s, n);
@@ -296,84 +367,29 @@ fn main() {
                     );
                     continue;
                 }
-                let run = |plan: &str| -> Option<MultiResult> {
-                    let mut solver = solver(backend, &s);
-                    let r = if plan == "staged" {
-                        solve_staged(
-                            &sc.model,
-                            &sc.contacts,
-                            &sc.output,
-                            &[],
-                            &sc.x0,
-                            &waypoints,
-                            &s,
-                            solver.as_mut(),
-                        )
-                    } else {
-                        solve_single(
-                            &sc.model,
-                            &sc.contacts,
-                            &sc.output,
-                            &[],
-                            &sc.x0,
-                            &goal,
-                            n,
-                            &s,
-                            solver.as_mut(),
-                        )
-                    };
-                    match r {
-                        Ok(r) => Some(r),
-                        Err(e) => {
-                            eprintln!("{name:15} {backend:14} {plan:6} N = {n:4}: error: {e}");
-                            None
-                        }
-                    }
-                };
                 let mut worst: f64 = 0.0;
                 for plan in ["staged", "single"] {
-                    let Some(r) = run(plan) else {
-                        writeln!(
-                            csv,
-                            "{name},{backend},{plan},{n},{n_w},,,,false,Error,,,,,{}",
-                            load()
-                        )
-                        .unwrap();
-                        continue;
+                    let (w, row) = match solve_plan(&sc, backend, &s, plan, &waypoints, n) {
+                        Ok(r) => {
+                            let sizes = if plan == "single" {
+                                (nv, m, colours)
+                            } else {
+                                size_and_colours(&sc, &s, args.segment_knots)
+                            };
+                            let secs = r.total_time.as_secs_f64();
+                            (secs, report_plan(&r, (name, backend, plan, n, n_w), sizes))
+                        }
+                        Err(e) => {
+                            eprintln!("{name:15} {backend:14} {plan:6} N = {n:4}: error: {e}");
+                            let l = load();
+                            (
+                                0.0,
+                                format!("{name},{backend},{plan},{n},{n_w},,,,false,Error,,,,,{l}"),
+                            )
+                        }
                     };
-                    let secs = r.total_time.as_secs_f64();
-                    worst = worst.max(secs);
-                    let last = r.segments.last().expect("a segment");
-                    let (pv, pm, pc) = if plan == "single" {
-                        (nv, m, colours)
-                    } else {
-                        size_and_colours(&sc, &s, args.segment_knots)
-                    };
-                    let l = load();
-                    eprintln!(
-                        "{name:15} {backend:14} {plan:6} N = {n:4} ({n_w} wp): {secs:9.3} s \
-                         {:5} it cost {:.6e} {} {:?} | load {l}",
-                        r.total_iterations,
-                        r.total_cost,
-                        if r.converged {
-                            "converged"
-                        } else {
-                            "NOT converged"
-                        },
-                        last.status
-                    );
-                    writeln!(
-                        csv,
-                        "{name},{backend},{plan},{n},{n_w},{secs:.6},{},{:.12e},{},{:?},{:.6},\
-                         {pv},{pm},{pc},{}",
-                        r.total_iterations,
-                        r.total_cost,
-                        r.converged,
-                        last.status,
-                        secs / r.total_iterations.max(1) as f64,
-                        l
-                    )
-                    .unwrap();
+                    worst = worst.max(w);
+                    writeln!(csv, "{row}").unwrap();
                 }
                 if worst > args.budget {
                     over_budget.push((name.clone(), backend.clone()));
