@@ -644,3 +644,41 @@ fn validate_finds_a_missing_input_stage_and_reachability_settings_out_of_range()
         assert!(err.contains(words), "expected '{words}': {err}");
     }
 }
+
+/// Issue 25: a stage's settings report every problem, not only the first (the SRS, waypoint
+/// and PBVI settings used to stop at one).
+#[test]
+fn validate_reports_every_bad_setting_of_a_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let ci = concat!(env!("CARGO_MANIFEST_DIR"), "/../experiments/ci/pomdp_draco.yaml");
+    let text = std::fs::read_to_string(ci).unwrap();
+    let bad_text = text
+        .replace(
+            "    eps: 1.0e-7\n    max_iterations: 100\n",
+            "    eps: -1.0\n    max_iterations: 0\n",
+        )
+        .replace(
+            "    eps_y: 0.019\n",
+            "    eps_y: 0.0\n    discount: 2.0\n    pbvi: {max_beliefs: 0}\n",
+        );
+    assert_ne!(bad_text, text);
+    let bad = write(dir.path(), "bad.yaml", &bad_text);
+    let o = run(&["validate", bad.to_str().unwrap()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    let problems: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with(bad.to_str().unwrap()))
+        .collect();
+    let fields = [
+        "stages.srs.eps:",
+        "stages.srs.max_iterations:",
+        "stages.pomdp.eps_y:",
+        "stages.pomdp.discount:",
+        "stages.pomdp.pbvi.max_beliefs:",
+    ];
+    assert_eq!(problems.len(), fields.len(), "{err}");
+    for field in fields {
+        assert!(problems.iter().any(|l| l.contains(field)), "{field}: {err}");
+    }
+}

@@ -95,32 +95,34 @@ impl Default for PbviSettings {
 }
 
 impl PbviSettings {
+    /// The first problem of [`PbviSettings::problems`].
     pub fn validate(&self) -> Result<(), SettingsError> {
-        if self.horizon == Some(0) {
-            return Err(SettingsError::new("horizon", "expected at least 1 step"));
-        }
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
-            return Err(SettingsError::new(
-                "tolerance",
-                "expected a positive number",
-            ));
-        }
-        if self.max_iterations == 0 {
-            return Err(SettingsError::new("max_iterations", "expected at least 1"));
-        }
-        if self.max_beliefs == 0 {
-            return Err(SettingsError::new("max_beliefs", "expected at least 1"));
-        }
-        if !(self.belief_resolution.is_finite()
-            && self.belief_resolution > 0.0
-            && self.belief_resolution < 1.0)
-        {
-            return Err(SettingsError::new(
-                "belief_resolution",
-                "expected a number in (0, 1)",
-            ));
-        }
-        Ok(())
+        crate::settings::first(self.problems())
+    }
+
+    /// Every setting out of range.
+    pub fn problems(&self) -> Vec<SettingsError> {
+        let mut c = crate::settings::Checks::default();
+        c.require(
+            self.horizon != Some(0),
+            "horizon",
+            "expected at least 1 step",
+        );
+        c.positive("tolerance", self.tolerance, "expected a positive number");
+        c.require(
+            self.max_iterations > 0,
+            "max_iterations",
+            "expected at least 1",
+        );
+        c.require(self.max_beliefs > 0, "max_beliefs", "expected at least 1");
+        c.require(
+            self.belief_resolution.is_finite()
+                && self.belief_resolution > 0.0
+                && self.belief_resolution < 1.0,
+            "belief_resolution",
+            "expected a number in (0, 1)",
+        );
+        c.into_problems()
     }
 }
 

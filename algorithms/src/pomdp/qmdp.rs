@@ -34,20 +34,21 @@ impl Default for QmdpSettings {
 }
 
 impl QmdpSettings {
+    /// The first setting out of range.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        if self.horizon == Some(0) {
-            return Err(SettingsError::new("horizon", "expected at least 1 step"));
-        }
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
-            return Err(SettingsError::new(
-                "tolerance",
-                "expected a positive number",
-            ));
-        }
-        if self.max_iterations == 0 {
-            return Err(SettingsError::new("max_iterations", "expected at least 1"));
-        }
-        Ok(())
+        let mut c = crate::settings::Checks::default();
+        c.require(
+            self.horizon != Some(0),
+            "horizon",
+            "expected at least 1 step",
+        );
+        c.positive("tolerance", self.tolerance, "expected a positive number");
+        c.require(
+            self.max_iterations > 0,
+            "max_iterations",
+            "expected at least 1",
+        );
+        crate::settings::first(c.into_problems())
     }
 }
 

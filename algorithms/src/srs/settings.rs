@@ -113,54 +113,35 @@ impl Default for SrsSettings {
 pub use crate::settings::SettingsError;
 
 impl SrsSettings {
-    /// Checks ranges: `alpha < 0`, `eps > 0`, positive weights, `dt > 0`, non-zero counts.
+    /// Checks ranges: `alpha < 0`, `eps > 0`, positive weights, `dt > 0`, non-zero counts;
+    /// the first problem ([`SrsSettings::problems`] lists them all).
     pub fn validate(&self) -> Result<(), SettingsError> {
-        let fail = |field, reason: &str| {
-            Err(SettingsError {
-                field,
-                reason: reason.to_string(),
-            })
-        };
-        let finite_pos = |v: f64| v.is_finite() && v > 0.0;
-        if self.samples == 0 {
-            return fail("samples", "must be >= 1");
-        }
-        if !(self.alpha.is_finite() && self.alpha < 0.0) {
-            return fail("alpha", "must be finite and < 0");
-        }
-        if !finite_pos(self.eps) {
-            return fail("eps", "must be finite and > 0");
-        }
-        if self.max_iterations == 0 {
-            return fail("max_iterations", "must be >= 1");
-        }
-        if !finite_pos(self.step_regularisation) {
-            return fail(
-                "step_regularisation",
-                "must be > 0 (eq. 11 is degenerate without it)",
-            );
-        }
-        if !finite_pos(self.q_c) {
-            return fail("q_c", "must be > 0");
-        }
-        if !finite_pos(self.q_u) {
-            return fail("q_u", "must be > 0");
-        }
-        if !finite_pos(self.dt) {
-            return fail("dt", "must be > 0");
-        }
-        if self.chunk_size == 0 {
-            return fail("chunk_size", "must be >= 1");
-        }
-        if !(self.baumgarte_omega.is_finite() && self.baumgarte_omega >= 0.0) {
-            return fail("baumgarte_omega", "must be >= 0");
-        }
-        if !(self.baumgarte_zeta.is_finite() && self.baumgarte_zeta >= 0.0) {
-            return fail("baumgarte_zeta", "must be >= 0");
-        }
-        if self.histogram_bins == 0 {
-            return fail("histogram_bins", "must be >= 1");
-        }
-        Ok(())
+        crate::settings::first(self.problems())
+    }
+
+    /// Every setting out of range.
+    pub fn problems(&self) -> Vec<SettingsError> {
+        let mut c = crate::settings::Checks::default();
+        c.require(self.samples > 0, "samples", "must be >= 1");
+        c.require(
+            self.alpha.is_finite() && self.alpha < 0.0,
+            "alpha",
+            "must be finite and < 0",
+        );
+        c.positive("eps", self.eps, "must be finite and > 0");
+        c.require(self.max_iterations > 0, "max_iterations", "must be >= 1");
+        c.positive(
+            "step_regularisation",
+            self.step_regularisation,
+            "must be > 0 (eq. 11 is degenerate without it)",
+        );
+        c.positive("q_c", self.q_c, "must be > 0");
+        c.positive("q_u", self.q_u, "must be > 0");
+        c.positive("dt", self.dt, "must be > 0");
+        c.require(self.chunk_size > 0, "chunk_size", "must be >= 1");
+        c.non_negative("baumgarte_omega", self.baumgarte_omega, "must be >= 0");
+        c.non_negative("baumgarte_zeta", self.baumgarte_zeta, "must be >= 0");
+        c.require(self.histogram_bins > 0, "histogram_bins", "must be >= 1");
+        c.into_problems()
     }
 }

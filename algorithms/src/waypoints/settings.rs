@@ -129,93 +129,88 @@ impl Default for WaypointSettings {
     }
 }
 
-fn positive(field: &'static str, x: f64) -> Result<(), SettingsError> {
-    if x.is_finite() && x > 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(field, "expected a positive number"))
-    }
-}
-
-fn non_negative(field: &'static str, x: f64) -> Result<(), SettingsError> {
-    if x.is_finite() && x >= 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(field, "expected a finite number >= 0"))
-    }
-}
-
-/// A PBVI setting's error, at its field inside the `pbvi` section.
-fn in_pbvi(e: SettingsError) -> SettingsError {
-    let field = match e.field {
+/// A PBVI setting's field, inside the `pbvi` section.
+fn in_pbvi(field: &'static str) -> &'static str {
+    match field {
         "horizon" => "pbvi.horizon",
         "tolerance" => "pbvi.tolerance",
         "max_iterations" => "pbvi.max_iterations",
         "max_beliefs" => "pbvi.max_beliefs",
         "belief_resolution" => "pbvi.belief_resolution",
         other => other,
-    };
-    SettingsError { field, ..e }
+    }
 }
 
 impl WaypointSettings {
     pub fn validate(&self) -> Result<(), SettingsError> {
-        positive("eps_y", self.eps_y)?;
+        crate::settings::first(self.problems())
+    }
+
+    /// Every setting out of range.
+    pub fn problems(&self) -> Vec<SettingsError> {
+        const POSITIVE: &str = "expected a positive number";
+        const NON_NEGATIVE: &str = "expected a finite number >= 0";
+        let mut c = crate::settings::Checks::default();
+        c.positive("eps_y", self.eps_y, POSITIVE);
         match &self.window {
             GridWindow::Explicit { min, max } => {
-                if min.is_empty() || min.len() != max.len() {
-                    return Err(SettingsError::new(
-                        "window",
-                        "min and max need the same, non-zero, length",
-                    ));
-                }
-                if min
-                    .iter()
-                    .zip(max)
-                    .any(|(a, b)| !(a.is_finite() && b.is_finite() && a < b))
-                {
-                    return Err(SettingsError::new("window", "expected min < max"));
-                }
+                let same = !min.is_empty() && min.len() == max.len();
+                c.require(
+                    same,
+                    "window",
+                    "min and max need the same, non-zero, length",
+                );
+                c.require(
+                    !same
+                        || min
+                            .iter()
+                            .zip(max)
+                            .all(|(a, b)| a.is_finite() && b.is_finite() && a < b),
+                    "window",
+                    "expected min < max",
+                );
             }
-            GridWindow::AroundStartGoal { margin } => non_negative("window.margin", *margin)?,
+            GridWindow::AroundStartGoal { margin } => {
+                c.non_negative("window.margin", *margin, NON_NEGATIVE)
+            }
         }
         if let ReachTest::ShortHorizon { horizon } = self.reach {
-            positive("reach.horizon", horizon)?;
+            c.positive("reach.horizon", horizon, POSITIVE);
         }
-        if self.min_samples_per_node == 0 {
-            return Err(SettingsError::new("min_samples_per_node", "expected >= 1"));
-        }
-        positive("goal_reward", self.goal_reward)?;
-        non_negative("obstacle_penalty", self.obstacle_penalty)?;
-        non_negative("step_cost", self.step_cost)?;
-        non_negative("density_gain", self.density_gain)?;
-        if !(self.discount > 0.0 && self.discount <= 1.0) {
-            return Err(SettingsError::new(
-                "discount",
-                "expected a number in (0, 1]",
-            ));
-        }
-        if self.horizon == 0 {
-            return Err(SettingsError::new("horizon", "expected at least 1 step"));
-        }
-        if !(0.0..=1.0).contains(&self.deterministic_ratio) {
-            return Err(SettingsError::new(
-                "deterministic_ratio",
-                "expected a number in [0, 1]",
-            ));
-        }
-        if !(self.min_success > 0.0 && self.min_success <= 1.0) {
-            return Err(SettingsError::new(
-                "min_success",
-                "expected a number in (0, 1]",
-            ));
-        }
-        if self.min_psv_samples < 2 {
-            return Err(SettingsError::new("min_psv_samples", "expected >= 2"));
-        }
+        c.require(
+            self.min_samples_per_node > 0,
+            "min_samples_per_node",
+            "expected >= 1",
+        );
+        c.positive("goal_reward", self.goal_reward, POSITIVE);
+        c.non_negative("obstacle_penalty", self.obstacle_penalty, NON_NEGATIVE);
+        c.non_negative("step_cost", self.step_cost, NON_NEGATIVE);
+        c.non_negative("density_gain", self.density_gain, NON_NEGATIVE);
+        c.require(
+            self.discount > 0.0 && self.discount <= 1.0,
+            "discount",
+            "expected a number in (0, 1]",
+        );
+        c.require(self.horizon > 0, "horizon", "expected at least 1 step");
+        c.require(
+            (0.0..=1.0).contains(&self.deterministic_ratio),
+            "deterministic_ratio",
+            "expected a number in [0, 1]",
+        );
+        c.require(
+            self.min_success > 0.0 && self.min_success <= 1.0,
+            "min_success",
+            "expected a number in (0, 1]",
+        );
+        c.require(
+            self.min_psv_samples >= 2,
+            "min_psv_samples",
+            "expected >= 2",
+        );
         // The solver runs with `pbvi_settings()`, which differs only in `horizon` (checked
         // above); a `pbvi.horizon` out of range is reported even though `horizon` replaces it.
-        self.pbvi.validate().map_err(in_pbvi)
+        c.nested(self.pbvi.problems(), in_pbvi);
+        c.into_problems()
     }
 
     /// The PBVI settings actually used (horizon and seed from this struct).

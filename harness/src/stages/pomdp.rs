@@ -95,7 +95,7 @@ impl StageKind for PomdpStage {
     }
 
     fn validate(settings: &WaypointSettings, experiment: &Experiment) -> Vec<SettingsError> {
-        let mut problems: Vec<SettingsError> = settings.validate().err().into_iter().collect();
+        let mut problems = settings.problems();
         let holdability = experiment.stages.srs.as_ref().is_none_or(|s| s.holdability);
         if settings.nodes == NodeSamples::Holdable && !holdability {
             problems.push(SettingsError::new(

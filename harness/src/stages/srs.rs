@@ -58,7 +58,7 @@ impl StageKind for SrsStage {
     }
 
     fn validate(settings: &SrsSettings, _experiment: &Experiment) -> Vec<SettingsError> {
-        settings.validate().err().into_iter().collect()
+        settings.problems()
     }
 
     fn build(experiment: &Experiment) -> Self {
