@@ -9,7 +9,9 @@
   converged and verified, their costs within 1e-6 (relative), a row for every other peer of its
   configuration (CSQP, Box-FDDP: converged, or not with its failure stated), every row that
   returned a trajectory with its yardstick columns (issue 26), and a `peers_trajectory.parquet` with the columns of its `trajectory.parquet`
-  and the position defects of every peer's trajectory below 1e-6 (timings are not checked).
+  and the position defects of every peer's trajectory below 1e-6; a peer's staged plan has
+  ctbench's number of segments, each starting at its previous one's last state (timings are not
+  checked).
 - Every `recording.mcap` opens with the `mcap` package: every JSON message decodes and
   validates against its channel's JSON Schema (types, properties, items), the Foxglove point
   clouds have consistent sizes, the resolved configuration is attached and the git revision is
@@ -188,7 +190,10 @@ def check_peers(run_dir, failures):
     stage = next((s for s in record["stages"] if s["stage"] == "peers"), None)
     if stage is None:
         return 0
-    resolved = yaml.safe_load((run_dir / "resolved.yaml").read_text())
+    # The resolved file's tagged values (`window: !around_start_goal`) are not read here.
+    loader = type("TagsIgnored", (yaml.SafeLoader,), {})
+    loader.add_multi_constructor("!", lambda *_: None)
+    resolved = yaml.load((run_dir / "resolved.yaml").read_text(), Loader=loader)  # noqa: S506
     solvers = resolved["stages"]["peers"].get("solvers", ["casadi", "crocoddyl"])
     c = stage["counters"]
     plans = sorted(k[len("ctbench_"):-len("_converged")] for k in c
@@ -219,7 +224,24 @@ def check_peers(run_dir, failures):
             defect = abs(qv[1:] - qv[:-1] - dt * qdv[1:]).max()
             if defect > 1e-6:
                 failures.append(f"{table}: {plan} segment {seg}: {q} position defect {defect:.2e}")
+    if "staged" in plans:
+        check_staged_handover(table, frame, ours, failures)
     return len(plans)
+
+
+def check_staged_handover(table, frame, ours, failures):
+    """A peer's staged plan (issue 26) has ctbench's segments, and each of its segments starts
+    where its own previous one ended (position and velocity: the hand-over)."""
+    expected = ours[ours["plan"] == "staged"]["segment"].nunique()
+    states = [col for col in frame.columns if col.startswith(("q.", "qd."))]
+    for plan, rows in frame[frame["plan"].str.endswith("/staged")].groupby("plan"):
+        segments = [seg.sort_values("knot") for _, seg in rows.groupby("segment")]
+        if len(segments) != expected:
+            failures.append(f"{table}: {plan} has {len(segments)} segments, ctbench's staged plan {expected}")
+        for i, (a, b) in enumerate(zip(segments, segments[1:])):
+            jump = abs(a[states].iloc[-1].to_numpy() - b[states].iloc[0].to_numpy()).max()
+            if jump > 1e-12:
+                failures.append(f"{table}: {plan} segment {i + 1} does not start where segment {i} ends ({jump:.2e})")
 
 
 def check_mcap(path, failures):

@@ -973,6 +973,68 @@ fn the_wrench_rate_cost_lowers_the_largest_wrench_jump() {
     );
 }
 
+/// How Algorithm 2 poses each segment (`staged_segment`, shared by `solve_staged` and the
+/// peers): with moving hand-overs every segment but the last is a window of twice the knots
+/// toward the next waypoint, ending in the waypoint's set at its middle knot; the window before
+/// the last ends in the goal's set, the others in a waypoint's; the chained starts get the looser
+/// velocity tolerance; with rest hand-overs there are no windows.
+#[test]
+fn staged_segments_are_posed_with_windows_and_the_chained_tolerances() {
+    use algorithms::trajopt::{staged_segment, Handover, Window};
+    let waypoints: Vec<DVector<f64>> = (1..=3)
+        .map(|i| DVector::from_vec(vec![0.1 * i as f64, 0.5]))
+        .collect();
+    let base = TrajoptSettings {
+        knots: 12,
+        terminal_tolerance: Some(1e-3),
+        waypoint_tolerance: Some(5e-3),
+        handover: Handover::Moving,
+        ..TrajoptSettings::default()
+    };
+    let posed: Vec<_> = (0..3)
+        .map(|i| staged_segment(&base, &waypoints, i))
+        .collect();
+    let window = |i: usize| Window {
+        knot: 12,
+        waypoint: &waypoints[i],
+        tolerance: 5e-3,
+    };
+    assert_eq!(posed[0].window, Some(window(0)));
+    assert_eq!(posed[1].window, Some(window(1)));
+    assert_eq!(posed[2].window, None);
+    let targets: Vec<_> = posed.iter().map(|p| p.target).collect();
+    assert_eq!(targets, vec![&waypoints[1], &waypoints[2], &waypoints[2]]);
+    let knots: Vec<_> = posed.iter().map(|p| p.settings.knots).collect();
+    assert_eq!(knots, vec![24, 24, 12]);
+    let terminal: Vec<_> = posed
+        .iter()
+        .map(|p| p.settings.terminal_tolerance)
+        .collect();
+    assert_eq!(terminal, vec![Some(5e-3), Some(1e-3), Some(1e-3)]);
+    let velocity: Vec<_> = posed
+        .iter()
+        .map(|p| p.settings.contact.velocity_tolerance)
+        .collect();
+    let chained = base.contact.chained_velocity_tolerance;
+    assert_eq!(
+        velocity,
+        vec![base.contact.velocity_tolerance, chained, chained]
+    );
+    let rest = TrajoptSettings {
+        handover: Handover::Rest,
+        ..base.clone()
+    };
+    for i in 0..3 {
+        let p = staged_segment(&rest, &waypoints, i);
+        assert_eq!(
+            (p.window, p.target, p.settings.knots),
+            (None, &waypoints[i], 12)
+        );
+        let own = if i < 2 { Some(5e-3) } else { Some(1e-3) };
+        assert_eq!(p.settings.terminal_tolerance, own, "segment {i}");
+    }
+}
+
 /// A staged plan with moving hand-overs (receding-horizon windows): it converges, hands over
 /// moving states (no stop before the goal), ends at rest and holdable, passes the independent
 /// check, and each window's hand-over knot lies in its waypoint's ball.

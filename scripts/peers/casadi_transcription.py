@@ -28,8 +28,16 @@ optima can be compared to 1e-6 in cost:
   the rest end, `F_0..F_{N-1}` and `F_{N-1}` once more with the free end) `+ sum_{k<N} (x_0 -
   x_k)^T Q_x (.) + qd_N^T Q_v qd_N`, plus the wrench rate `sum (F_{k+1} - F_k)^T Q_r (.)` over
   the consecutive wrenches, from the problem's `previous_wrench` (the start's holding wrench,
-  written by ctbench) to `F_0` first. A moving hand-over (`handover: moving`) is a staged plan's,
-  not a segment's: it is not posed here.
+  written by ctbench) to `F_0` first.
+
+The staged plan (Algorithm 2, `--plan staged`, issue 26) is solved segment by segment with
+ctbench's hand-over (algorithms/src/trajopt/mod.rs, `solve_staged`): the problem file holds each
+segment as `staged_segment` poses it (settings, target, and with `handover: moving` its window:
+knots `0..=m` aim at the waypoint, knot `m` lies in its set, the window ends at the next
+waypoint at rest, and only knots `0..=m` are kept, costed by eq. 34 toward the waypoint as a
+free-end segment); segment `i + 1` starts from this peer's own segment `i`'s last state, with its
+last wrench as the wrench-rate join. Each segment's initial guess is ctbench's (from ctbench's
+hand-over state) with its first knot set to this peer's start.
 
 The dynamics and kinematics are CasADi `SX` expressions generated from the URDF through the
 Pinocchio model tree (`pinocchio_casadi.py`: the pinned `pin` wheel has no `pinocchio.casadi`),
@@ -121,6 +129,12 @@ class Transcription:
         self.previous_wrench = plan.get("previous_wrench")
         self.x0 = np.asarray(plan["x0"], dtype=float)
         self.target = np.asarray(plan["target"], dtype=float)
+        # The output cost's target per knot; a window's hand-over set (knot, waypoint, tol).
+        self.targets = [self.target] * (n + 1)
+        self.window = plan.get("window")
+        if self.window:
+            m = self.window["knot"]
+            self.targets[:m + 1] = [np.asarray(self.window["waypoint"], dtype=float)] * (m + 1)
         self.qy = weight(s["q_y"], ny)
         self.qc = weight(s["q_c"], nc)
         self.qx = weight(s["q_x"], 2 * nv)
@@ -130,6 +144,8 @@ class Transcription:
         self.stride = 2 * nv + nu + nc
         self.nvar = n * self.stride + 2 * nv + (nu + nc if self.rest else 0)
         self.robot = robot
+        self.prob, self.plan = prob, plan
+        self.qsym = ca.SX.sym("q", self.nv)
 
     # Index helpers (problem.rs, `Layout`).
     def q(self, k):
@@ -225,30 +241,13 @@ class Transcription:
             e, c = rest_rows(qn, seg(self.u(n), nu), seg(self.f(n), nc))
             rows(e, 0.0, 0.0)
             rows(c, -np.inf, self.cone_upper)
+        # algorithms::trajopt's Terminal, then a window's hand-over set (the same rows).
         if self.terminal_tolerance is not None:
-            # algorithms::trajopt's Terminal, with its back-off: a ball (one scaled row) or a box.
-            tol = self.terminal_tolerance * (1.0 - GOAL_BACKOFF)
-            e = outf(qn) - self.target
-            if self.goal_shape == "ball":
-                rows(ca.dot(e, e) / (2.0 * self.terminal_tolerance), -np.inf, tol / 2.0)
-            else:
-                rows(e, -tol, tol)
-
-        cost = 0
-        for k in range(n + 1):
-            e = self.target - outf(seg(self.q(k), nv))
-            cost += ca.dot(self.qy * e, e)
-            fk = k if (k < n or self.rest) else n - 1
-            fv = seg(self.f(fk), nc)
-            cost += ca.dot(self.qc * fv, fv)
-            if k == n:
-                v = seg(self.qd(k), nv)
-                cost += ca.dot(self.qv * v, v)
-            if k < n:
-                ex = self.x0 - w[self.q(k):self.q(k) + 2 * nv]
-                cost += ca.dot(self.qx * ex, ex)
-        cost += self.wrench_rate_cost(w)
-
+            rows(*self.output_set(outf(qn), self.target, self.terminal_tolerance))
+        if self.window:
+            m = self.window["knot"]
+            rows(*self.output_set(outf(seg(self.q(m), nv)), self.targets[m], self.window["tolerance"]))
+        cost = self.cost(w, outf)
         lbw, ubw = np.zeros(self.nvar), np.zeros(self.nvar)
         r = self.robot
         q_lo, q_hi = joint_bounds(np.asarray(r["lower"], float), np.asarray(r["upper"], float), self.x0[:nv],
@@ -270,6 +269,44 @@ class Transcription:
             lbw[self.qd(n):self.qd(n) + nv] = 0.0
             ubw[self.qd(n):self.qd(n) + nv] = 0.0
         return w, cost, ca.vertcat(*g), np.asarray(lbg), np.asarray(ubg), lbw, ubw
+
+    def output_set(self, y, target, tolerance):
+        """`|y - target| <= tolerance (1 - 1e-3)`, as Terminal poses it: a ball (one row scaled by
+        1 / (2 tolerance)) or a max-norm box. (expression, lower, upper)."""
+        tol = tolerance * (1.0 - GOAL_BACKOFF)
+        e = y - ca.DM(target)
+        if self.goal_shape == "ball":
+            return ca.dot(e, e) / (2.0 * tolerance), -np.inf, tol / 2.0
+        return e, -tol, tol
+
+    def cost(self, w, outf):
+        """eqs. 34-35 with `Q_v` and the wrench rate (SegmentProblem::objective)."""
+        nv, nc, n = self.nv, self.nc, self.n
+        cost = 0
+        for k in range(n + 1):
+            e = self.targets[k] - outf(w[self.q(k):self.q(k) + nv])
+            cost += ca.dot(self.qy * e, e)
+            fk = k if (k < n or self.rest) else n - 1
+            fv = w[self.f(fk):self.f(fk) + nc]
+            cost += ca.dot(self.qc * fv, fv)
+            if k == n:
+                v = w[self.qd(k):self.qd(k) + nv]
+                cost += ca.dot(self.qv * v, v)
+            if k < n:
+                ex = self.x0 - w[self.q(k):self.q(k) + 2 * nv]
+                cost += ca.dot(self.qx * ex, ex)
+        return cost + self.wrench_rate_cost(w)
+
+    def kept_cost(self, x: np.ndarray) -> float:
+        """A window's kept part `x` (knots `0..=m`) costed as a free-end segment of `m` intervals
+        toward the waypoint (kept_cost in algorithms/src/trajopt/mod.rs)."""
+        m = self.window["knot"]
+        s = {**self.plan["settings"], "knots": m, "end": "free", "terminal_tolerance": None}
+        kept = Transcription(self.cm, self.prob, {**self.plan, "settings": s,
+                                                  "target": self.window["waypoint"], "window": None})
+        w = ca.SX.sym("w", kept.nvar)
+        outf = ca.Function("output", [self.qsym], [self.output(self.qsym)])
+        return float(ca.Function("kept", [w], [kept.cost(w, outf)])(x[:kept.nvar]))
 
     def wrench_rate_cost(self, w):
         """`sum (F_{k+1} - F_k)^T Q_r (F_{k+1} - F_k)` over the consecutive wrenches, and from the
@@ -328,16 +365,10 @@ def violation(g, lbg, ubg, x, lbw, ubw) -> float:
     return float(np.max(v[np.isfinite(v)]))
 
 
-def solve(prob: dict, plan_name: str, repeats: int) -> dict:
-    plan = next((p for p in prob["problems"] if p["plan"] == plan_name), None)
-    if plan is None:
-        raise SystemExit(f"casadi peer: no plan '{plan_name}' in the problem file")
-    t0 = time.perf_counter()
-    model = load_model(prob["robot"])
-    cm = CasadiModel(model)
-    tr = Transcription(cm, prob, plan)
+def ipopt_solver(tr: Transcription):
+    """The expressions of `tr` and IPOPT with ctbench's options: (solver, lbg, ubg, lbw, ubw)."""
     w, cost, g, lbg, ubg, lbw, ubw = tr.build()
-    nlp = plan["settings"]["nlp"]
+    nlp = tr.plan["settings"]["nlp"]
     hessian = {"exact": "exact", "limited_memory": "limited-memory"}[nlp["hessian"]]
     opts = {
         "ipopt.tol": nlp["tolerance"],
@@ -351,21 +382,26 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
     if hessian == "limited-memory":
         opts["ipopt.limited_memory_max_history"] = int(nlp["lbfgs_memory"])
     solver = ca.nlpsol("peer", "ipopt", {"x": w, "f": cost, "g": g}, opts)
-    setup = time.perf_counter() - t0
-    guess = np.asarray(plan["guess"], dtype=float)
-    times, callbacks = [], []
-    for _ in range(repeats):
-        t1 = time.perf_counter()
-        sol = solver(x0=guess, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
-        times.append(time.perf_counter() - t1)
-        stats = solver.stats()
-        # The time in CasADi's function evaluations (objective, rows, their derivatives, the
-        # Hessian of the Lagrangian); the rest of a solve is IPOPT's own (linear algebra).
-        callbacks.append(sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_")))
+    return solver, lbg, ubg, lbw, ubw
+
+
+def run_ipopt(built, guess: np.ndarray) -> tuple:
+    """One solve from `guess`: (solution, stats, solve seconds, callback seconds)."""
+    solver, lbg, ubg, lbw, ubw = built
+    t1 = time.perf_counter()
+    sol = solver(x0=guess, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+    seconds = time.perf_counter() - t1
+    stats = solver.stats()
+    # The time in CasADi's function evaluations (objective, rows, their derivatives, the
+    # Hessian of the Lagrangian); the rest of a solve is IPOPT's own (linear algebra).
+    callbacks = sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_"))
+    return sol, stats, seconds, callbacks
+
+
+def eval_seconds(solver, sol) -> dict:
+    """One evaluation of the constraint Jacobian (with the rows) and of the Lagrangian's Hessian
+    at the solution, median of EVALS (the harness times ctbench's callbacks the same way)."""
     x = np.asarray(sol["x"]).ravel()
-    gv = np.asarray(sol["g"]).ravel()
-    # One evaluation of the constraint Jacobian (with the rows) and of the Lagrangian's Hessian
-    # at the solution, median of EVALS (the harness times ctbench's callbacks the same way).
     jac, hess = solver.get_function("nlp_jac_g"), solver.get_function("nlp_hess_l")
     lam = np.asarray(sol["lam_g"]).ravel()
     evals = {}
@@ -376,9 +412,39 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
             call()
             ts.append(time.perf_counter() - t2)
         evals[name] = float(np.median(ts))
+    return evals
+
+
+def checked_model(prob: dict) -> CasadiModel:
+    return CasadiModel(load_model(prob["robot"]))
+
+
+def model_check(cm: CasadiModel, tr: Transcription) -> float:
     check = check_against_pinocchio(cm, tr.frames + [tr.out_frame])
     if check > 1e-9:
         raise SystemExit(f"casadi peer: the CasADi model differs from Pinocchio by {check:.3e}")
+    return check
+
+
+def solve(prob: dict, plan_name: str, repeats: int) -> dict:
+    plan = next((p for p in prob["problems"] if p["plan"] == plan_name), None)
+    if plan is None:
+        raise SystemExit(f"casadi peer: no plan '{plan_name}' in the problem file")
+    if plan.get("segments"):
+        return solve_staged(prob, plan, repeats)
+    t0 = time.perf_counter()
+    cm = checked_model(prob)
+    tr = Transcription(cm, prob, plan)
+    built = ipopt_solver(tr)
+    setup = time.perf_counter() - t0
+    guess = np.asarray(plan["guess"], dtype=float)
+    times, callbacks = [], []
+    for _ in range(repeats):
+        sol, stats, seconds, callback = run_ipopt(built, guess)
+        times.append(seconds)
+        callbacks.append(callback)
+    x = np.asarray(sol["x"]).ravel()
+    solver, lbg, ubg, lbw, ubw = built
     return {
         "solver": "casadi_ipopt",
         "plan": plan_name,
@@ -387,16 +453,96 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
         "converged": bool(stats["success"]),
         "iterations": int(stats["iter_count"]),
         "cost": float(sol["f"]),
-        "constraint_violation": violation(gv, lbg, ubg, x, lbw, ubw),
+        "constraint_violation": violation(np.asarray(sol["g"]).ravel(), lbg, ubg, x, lbw, ubw),
         "setup_seconds": setup,
         "solve_seconds": times,
         "callback_seconds": callbacks,
-        "eval_seconds": evals,
-        "size": [int(tr.nvar), int(g.shape[0])],
-        "model_check_error": check,
+        "eval_seconds": eval_seconds(solver, sol),
+        "size": [int(tr.nvar), len(lbg)],
+        "model_check_error": model_check(cm, tr),
         "dt": tr.dt,
         "knots": tr.knots(x),
     }
+
+
+def solve_staged(prob: dict, plan: dict, repeats: int) -> dict:
+    """The staged plan segment by segment with ctbench's hand-over (see the module's docs):
+    each repeat solves the whole chain; setup is the expressions and solvers of its segments."""
+    t0 = time.perf_counter()
+    cm = checked_model(prob)
+    setup = time.perf_counter() - t0
+    totals, callbacks = [], []
+    for rep in range(repeats):
+        segments, total, callback = staged_chain(cm, prob, plan)
+        if rep == 0:
+            setup += sum(s.pop("setup_seconds") for s in segments)
+            first = segments
+        else:
+            for s, t in zip(first, segments):
+                s["solve_seconds"] += t["solve_seconds"]
+        totals.append(total)
+        callbacks.append(callback)
+    segments = first
+    failed = next((s for s in segments if not s["converged"]), None)
+    return {
+        "solver": "casadi_ipopt",
+        "plan": plan["plan"],
+        "versions": {"casadi": ca.__version__, "pinocchio": pin.__version__},
+        "status": (failed or segments[-1])["status"],
+        "converged": failed is None and len(segments) == len(plan["segments"]),
+        "iterations": sum(s["iterations"] for s in segments),
+        "cost": sum(s["cost"] for s in segments),
+        "constraint_violation": max(s["constraint_violation"] for s in segments),
+        "setup_seconds": setup,
+        "solve_seconds": totals,
+        "callback_seconds": callbacks,
+        "model_check_error": model_check(cm, Transcription(cm, prob, {**plan, **plan["segments"][0]})),
+        "dt": plan["settings"]["dt"],
+        "segments": segments,
+    }
+
+
+def staged_chain(cm: CasadiModel, prob: dict, plan: dict) -> tuple:
+    """One pass through the staged plan's segments: (segments, total solve s, callback s). Stops
+    after the first segment that does not converge, as `solve_staged` does."""
+    nv = cm.nv
+    x0, previous = np.asarray(plan["x0"], dtype=float), plan.get("previous_wrench")
+    out, total, callbacks = [], 0.0, 0.0
+    for posed in plan["segments"]:
+        t0 = time.perf_counter()
+        tr = Transcription(cm, prob, {**posed, "x0": x0.tolist(), "previous_wrench": previous})
+        built = ipopt_solver(tr)
+        setup = time.perf_counter() - t0
+        guess = np.asarray(posed["guess"], dtype=float)
+        guess[:2 * nv] = x0
+        sol, stats, seconds, callback = run_ipopt(built, guess)
+        total += seconds
+        callbacks += callback
+        x = np.asarray(sol["x"]).ravel()
+        _, lbg, ubg, lbw, ubw = built
+        knots = tr.knots(x)
+        cost = float(sol["f"])
+        if tr.window:
+            # Keep the knots up to the hand-over (a free-end segment toward the waypoint).
+            m = tr.window["knot"]
+            knots = {"q": knots["q"][:m + 1], "qd": knots["qd"][:m + 1],
+                     "u": knots["u"][:m], "f": knots["f"][:m]}
+            cost = tr.kept_cost(x)
+        out.append({
+            "status": stats["return_status"],
+            "converged": bool(stats["success"]),
+            "iterations": int(stats["iter_count"]),
+            "cost": cost,
+            "constraint_violation": violation(np.asarray(sol["g"]).ravel(), lbg, ubg, x, lbw, ubw),
+            "setup_seconds": setup,
+            "solve_seconds": [seconds],
+            "knots": knots,
+        })
+        if not stats["success"]:
+            break
+        x0 = np.concatenate([knots["q"][-1], knots["qd"][-1]])
+        previous = knots["f"][-1]
+    return out, total, callbacks
 
 
 def main() -> None:

@@ -793,11 +793,60 @@ pub fn shifted_guess(
 /// A receding-horizon window of a staged plan with moving hand-overs: knot `knot` must lie in
 /// the set of `waypoint` (`|f_y - waypoint| <= tolerance`), the knots up to it aim at it, and
 /// only they are kept.
-#[derive(Clone, Copy)]
-struct Window<'a> {
-    knot: usize,
-    waypoint: &'a DVector<f64>,
-    tolerance: f64,
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Window<'a> {
+    pub knot: usize,
+    pub waypoint: &'a DVector<f64>,
+    pub tolerance: f64,
+}
+
+/// Segment `i` of a staged plan through `waypoints` as [`solve_staged`] poses it: its settings
+/// (knots, terminal set, start tolerances), its target and its window.
+#[derive(Clone, Debug)]
+pub struct StagedSegment<'a> {
+    pub settings: TrajoptSettings,
+    /// The NLP's own target: the waypoint, or with a window the next one.
+    pub target: &'a DVector<f64>,
+    pub window: Option<Window<'a>>,
+}
+
+/// How Algorithm 2 poses segment `i` (the hand-over rules of [`solve_staged`], shared with the
+/// peers that solve the staged plan segment by segment): after the first, the chained start's
+/// velocity tolerance; the intermediate segments end in their waypoint's set, the last in the
+/// goal's; with moving hand-overs every segment but the last is the first half of a window of
+/// `2 knots` intervals that ends at the next waypoint.
+pub fn staged_segment<'a>(
+    settings: &TrajoptSettings,
+    waypoints: &'a [DVector<f64>],
+    i: usize,
+) -> StagedSegment<'a> {
+    let moving = settings.handover == Handover::Moving;
+    let mut s = settings.clone();
+    if i > 0 {
+        s.contact.velocity_tolerance = settings.contact.chained_velocity_tolerance;
+    }
+    let wp = &waypoints[i];
+    let next = waypoints.get(i + 1);
+    if i + 2 < waypoints.len() || (next.is_some() && !moving) {
+        s.terminal_tolerance = settings.waypoint_tolerance;
+    }
+    let (target, window) = match next {
+        Some(next) if moving => {
+            s.knots = 2 * settings.knots;
+            let window = Window {
+                knot: settings.knots,
+                waypoint: wp,
+                tolerance: settings.waypoint_tolerance.unwrap_or_default(),
+            };
+            (next, Some(window))
+        }
+        _ => (wp, None),
+    };
+    StagedSegment {
+        settings: s,
+        target,
+        window,
+    }
 }
 
 /// [`solve_segment`] with the join term of `q_wrench_rate` to `previous_wrench`, the last
@@ -1022,28 +1071,13 @@ pub fn solve_staged(
             "handover: moving needs waypoint_tolerance (the hand-over sets)".into(),
         ));
     }
-    for (i, wp) in waypoints.iter().enumerate() {
-        let mut s = settings.clone();
-        if i > 0 {
-            s.contact.velocity_tolerance = settings.contact.chained_velocity_tolerance;
-        }
-        let next = waypoints.get(i + 1);
-        if i + 2 < waypoints.len() || (next.is_some() && !moving) {
-            s.terminal_tolerance = settings.waypoint_tolerance;
-        }
+    for i in 0..waypoints.len() {
+        let StagedSegment {
+            settings: s,
+            target,
+            window,
+        } = staged_segment(settings, waypoints, i);
         let previous = segments.last().and_then(|p: &SegmentResult| p.f.last());
-        let (target, window) = match next {
-            Some(next) if moving => {
-                s.knots = 2 * settings.knots;
-                let window = Window {
-                    knot: settings.knots,
-                    waypoint: wp,
-                    tolerance: settings.waypoint_tolerance.unwrap_or_default(),
-                };
-                (next, Some(window))
-            }
-            _ => (wp, None),
-        };
         let seg = solve_segment_with(
             model, contacts, output, obstacles, &x0, target, previous, window, None, &s, solver,
         )?;

@@ -236,6 +236,12 @@ pub struct PosedNlp {
     /// The settings of the call (`knots` the NLP's own number of intervals).
     pub settings: TrajoptSettings,
     pub backend: Backend,
+    /// A staged plan's segment targets (the last the goal, `target`); empty for a segment or
+    /// single NLP. Each segment is posed by `algorithms::trajopt::staged_segment`.
+    pub waypoints: Vec<DVector<f64>>,
+    /// The start state of each staged segment as ctbench's plan handed it over (the peers'
+    /// initial guesses are ctbench's from these); empty for a segment or single NLP.
+    pub handovers: Vec<DVector<f64>>,
 }
 
 pub struct NlpStage {
@@ -473,6 +479,8 @@ impl Stage for NlpStage {
                     target: target.clone(),
                     settings: s.clone(),
                     backend: cfg.backend,
+                    waypoints: Vec::new(),
+                    handovers: Vec::new(),
                 });
                 vec![target]
             }
@@ -480,9 +488,24 @@ impl Stage for NlpStage {
                 let targets = waypoint_targets()?;
                 if matches!(plan, Plan::Staged | Plan::Compare) {
                     let r = solve_staged(c, ctc, &output, obs, &x0, &targets, s, m);
+                    let handovers = r.as_ref().map_or(Vec::new(), |r| {
+                        std::iter::once(x0.clone())
+                            .chain(r.segments.iter().map(|seg| seg.final_state()))
+                            .take(r.segments.len())
+                            .collect()
+                    });
                     if let Some(rejected) = push("staged", r)? {
                         return Ok(rejected);
                     }
+                    posed.push(PosedNlp {
+                        plan: "staged",
+                        start: x0.clone(),
+                        target: targets.last().expect("a target").clone(),
+                        settings: s.clone(),
+                        backend: cfg.backend,
+                        waypoints: targets.clone(),
+                        handovers,
+                    });
                 }
                 if matches!(plan, Plan::Single | Plan::Compare) {
                     let goal = targets.last().expect("a target").clone();
@@ -500,6 +523,8 @@ impl Stage for NlpStage {
                             ..s.clone()
                         },
                         backend: cfg.backend,
+                        waypoints: Vec::new(),
+                        handovers: Vec::new(),
                     });
                 }
                 targets

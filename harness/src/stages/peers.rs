@@ -69,8 +69,8 @@ use crate::records::StageStatus;
 use algorithms::nlp::NlpProblem;
 use algorithms::nlp::{InteriorPoint, NlpSolver, NlpStatus};
 use algorithms::trajopt::{
-    holding_wrench, initial_guess, solve_segment, verify, yardstick, EndCondition, MultiResult,
-    OutputMap, SegmentProblem, SegmentResult, Verification, VerifyTolerances,
+    holding_wrench, initial_guess, solve_segment, solve_staged, staged_segment, verify, yardstick,
+    EndCondition, MultiResult, OutputMap, SegmentProblem, SegmentResult, Verification,
 };
 use algorithms::waypoints::Obstacle;
 use robots::contact::WrenchCone;
@@ -317,6 +317,7 @@ fn problem_json(
                 "settings": serde_json::to_value(&p.settings)?,
                 "previous_wrench": previous,
                 "guess": guess,
+                "segments": staged_segments_json(model, &robot.contacts, output, p)?,
             }))
         })
         .collect::<Result<_>>()?;
@@ -341,6 +342,47 @@ fn problem_json(
     }))
 }
 
+/// A staged plan's segments as `algorithms::trajopt::staged_segment` poses them (settings,
+/// target, window) with ctbench's initial guess from ctbench's hand-over state of each; `null`
+/// for a segment or single NLP. A peer chains its own hand-overs: segment `i + 1` starts from
+/// its segment `i`'s last state, with that segment's last wrench as the wrench-rate join.
+fn staged_segments_json(
+    model: &robots::Model,
+    contacts: &[robots::Contact],
+    output: &OutputMap,
+    p: &PosedNlp,
+) -> Result<Value> {
+    if p.waypoints.is_empty() {
+        return Ok(Value::Null);
+    }
+    if p.handovers.len() != p.waypoints.len() {
+        bail!(
+            "stages.peers: ctbench's staged plan has {} segments, its waypoints {}",
+            p.handovers.len(),
+            p.waypoints.len()
+        );
+    }
+    let segments: Vec<Value> = p
+        .handovers
+        .iter()
+        .enumerate()
+        .map(|(i, start)| {
+            let seg = staged_segment(&p.settings, &p.waypoints, i);
+            let guess = initial_guess(model, contacts, output, start, seg.target, &seg.settings);
+            let window = seg.window.map(|w| {
+                json!({"knot": w.knot, "waypoint": vector(w.waypoint), "tolerance": w.tolerance})
+            });
+            Ok(json!({
+                "target": vector(seg.target),
+                "settings": serde_json::to_value(&seg.settings)?,
+                "window": window,
+                "guess": guess,
+            }))
+        })
+        .collect::<Result<_>>()?;
+    Ok(Value::Array(segments))
+}
+
 /// What a peer reports (the JSON its script writes).
 #[derive(Clone, Debug, Deserialize)]
 struct PeerResult {
@@ -360,6 +402,25 @@ struct PeerResult {
     #[serde(default)]
     eval_seconds: Option<EvalSeconds>,
     dt: f64,
+    /// The trajectory of a segment or single NLP.
+    #[serde(default)]
+    knots: Option<PeerKnots>,
+    /// A staged plan's segments, in order (then `knots` is absent and the totals above sum
+    /// them).
+    #[serde(default)]
+    segments: Vec<PeerSegment>,
+}
+
+/// One segment of a peer's staged plan.
+#[derive(Clone, Debug, Deserialize)]
+struct PeerSegment {
+    status: String,
+    converged: bool,
+    iterations: usize,
+    cost: f64,
+    constraint_violation: f64,
+    /// Each repeat's solve of this segment.
+    solve_seconds: Vec<f64>,
     knots: PeerKnots,
 }
 
@@ -443,15 +504,67 @@ fn run_peer(
     Ok(parsed)
 }
 
-/// The peer's trajectory as one [`SegmentResult`] (outputs and velocity residual recomputed).
-fn segment_of(
+/// The peer's trajectory as [`SegmentResult`]s (outputs and velocity residual recomputed): one,
+/// or a staged plan's segments.
+fn segments_of(
     model: &robots::Model,
     contacts: &[robots::Contact],
     output: &OutputMap,
     r: &PeerResult,
+) -> Result<Vec<SegmentResult>> {
+    let one =
+        |status: &str, converged, iterations, cost, violation, seconds: &[f64], k: &PeerKnots| {
+            segment_of(model, contacts, output, r.dt, k).map(|mut seg| {
+                seg.status = if converged {
+                    NlpStatus::Converged
+                } else {
+                    NlpStatus::Stalled
+                };
+                seg.message = status.to_string();
+                seg.iterations = iterations;
+                seg.cost = cost;
+                seg.constraint_violation = violation;
+                seg.wall_time = Duration::from_secs_f64(median(seconds));
+                seg
+            })
+        };
+    match (&r.knots, r.segments.as_slice()) {
+        (Some(k), []) => Ok(vec![one(
+            &r.status,
+            r.converged,
+            r.iterations,
+            r.cost,
+            r.constraint_violation,
+            &r.solve_seconds,
+            k,
+        )?]),
+        (None, segments) if !segments.is_empty() => segments
+            .iter()
+            .map(|s| {
+                one(
+                    &s.status,
+                    s.converged,
+                    s.iterations,
+                    s.cost,
+                    s.constraint_violation,
+                    &s.solve_seconds,
+                    &s.knots,
+                )
+            })
+            .collect(),
+        _ => bail!("a peer returned neither one trajectory (knots) nor a staged plan's segments"),
+    }
+}
+
+/// One trajectory of a peer (its status and figures are set by [`segments_of`]).
+fn segment_of(
+    model: &robots::Model,
+    contacts: &[robots::Contact],
+    output: &OutputMap,
+    dt: f64,
+    k: &PeerKnots,
 ) -> Result<SegmentResult> {
     let nv = model.nv();
-    let k = &r.knots;
     if k.q.len() < 2 || k.qd.len() != k.q.len() || k.q.iter().chain(&k.qd).any(|v| v.len() != nv) {
         bail!("a peer returned a trajectory of the wrong shape");
     }
@@ -464,17 +577,13 @@ fn segment_of(
         residual = residual.max((&t.jacobian * col(qdk)).amax());
     }
     Ok(SegmentResult {
-        status: if r.converged {
-            NlpStatus::Converged
-        } else {
-            NlpStatus::Stalled
-        },
-        message: r.status.clone(),
-        iterations: r.iterations,
-        cost: r.cost,
-        constraint_violation: r.constraint_violation,
-        wall_time: std::time::Duration::from_secs_f64(median(&r.solve_seconds)),
-        dt: r.dt,
+        status: NlpStatus::Stalled,
+        message: String::new(),
+        iterations: 0,
+        cost: f64::NAN,
+        constraint_violation: f64::NAN,
+        wall_time: Duration::ZERO,
+        dt,
         outputs: q.iter().map(|qk| output.value(model, qk)).collect(),
         q,
         qd: k.qd.iter().map(col).collect(),
@@ -510,7 +619,8 @@ struct PeerRuns {
 struct Row {
     solver: &'static str,
     plan: &'static str,
-    segment: SegmentResult,
+    /// The plan's result (one segment, or a staged plan's).
+    plan_result: MultiResult,
     solve_seconds: Vec<f64>,
     setup_seconds: Vec<f64>,
     callback_seconds: Vec<f64>,
@@ -603,6 +713,47 @@ struct Scene<'a> {
     obstacles: &'a [Obstacle],
 }
 
+/// ctbench's solve of `p` as the `nlp` stage posed it: the staged plan segment by segment
+/// (`solve_staged`), else one NLP.
+fn solve_posed(scene: &Scene, p: &PosedNlp, solver: &mut dyn NlpSolver) -> Result<MultiResult> {
+    if !p.waypoints.is_empty() {
+        return Ok(solve_staged(
+            scene.model,
+            scene.contacts,
+            scene.output,
+            scene.obstacles,
+            &p.start,
+            &p.waypoints,
+            &p.settings,
+            solver,
+        )?);
+    }
+    let seg = solve_segment(
+        scene.model,
+        scene.contacts,
+        scene.output,
+        scene.obstacles,
+        &p.start,
+        &p.target,
+        &p.settings,
+        solver,
+    )?;
+    Ok(plan_of(vec![seg], 1))
+}
+
+/// The totals of a plan of `segments` that should have `expected` (converged: all there and
+/// converged).
+fn plan_of(segments: Vec<SegmentResult>, expected: usize) -> MultiResult {
+    MultiResult {
+        converged: segments.len() == expected
+            && segments.iter().all(|s| s.status == NlpStatus::Converged),
+        total_time: segments.iter().map(|s| s.wall_time).sum(),
+        total_iterations: segments.iter().map(|s| s.iterations).sum(),
+        total_cost: segments.iter().map(|s| s.cost).sum(),
+        segments,
+    }
+}
+
 impl PeersStage {
     /// `repeats` times in turn: ctbench's solve of `p`, then each peer's. Returns ctbench's
     /// row and every peer's runs; a peer that fails once is not run again on `p`.
@@ -613,7 +764,7 @@ impl PeersStage {
         problem: &Path,
         dir: &Path,
     ) -> Result<(Row, Vec<PeerRuns>)> {
-        let mut ours: Option<SegmentResult> = None;
+        let mut ours: Option<MultiResult> = None;
         let mut ours_t = Vec::new();
         let mut theirs: Vec<PeerRuns> = self
             .settings
@@ -638,18 +789,9 @@ impl PeersStage {
                 Backend::Ipopt => bail!("stages.nlp.backend: ipopt needs --features ipopt"),
             };
             let t0 = Instant::now();
-            let seg = solve_segment(
-                scene.model,
-                scene.contacts,
-                scene.output,
-                scene.obstacles,
-                &p.start,
-                &p.target,
-                &p.settings,
-                solver.as_mut(),
-            )?;
+            let result = solve_posed(scene, p, solver.as_mut())?;
             ours_t.push(t0.elapsed().as_secs_f64());
-            ours = Some(seg);
+            ours = Some(result);
             for r in theirs.iter_mut().filter(|r| r.error.is_none()) {
                 let out = dir.join(format!("{}_{}.json", r.peer.name(), p.plan));
                 let py = python(&self.settings, r.peer);
@@ -665,22 +807,26 @@ impl PeersStage {
             }
         }
         let ours = ours.expect("repeats >= 1");
-        let evals = time_callbacks(
-            scene.model,
-            scene.contacts,
-            scene.output,
-            scene.obstacles,
-            p,
-            &ours,
-        )?;
+        // A staged plan's NLPs are many: its callbacks are not timed.
+        let evals = match ours.segments.as_slice() {
+            [one] if p.waypoints.is_empty() => Some(time_callbacks(
+                scene.model,
+                scene.contacts,
+                scene.output,
+                scene.obstacles,
+                p,
+                one,
+            )?),
+            _ => None,
+        };
         let row = Row {
             solver: "ctbench",
             plan: p.plan,
-            segment: ours,
+            plan_result: ours,
             solve_seconds: ours_t,
             setup_seconds: Vec::new(),
             callback_seconds: Vec::new(),
-            evals: Some(evals),
+            evals,
         };
         Ok((row, theirs))
     }
@@ -710,13 +856,8 @@ fn row_report(
         .iter()
         .find(|r| r.solver == "ctbench" && r.plan == row.plan);
     let rest = p.settings.end == EndCondition::Rest;
-    let tol = VerifyTolerances {
-        goal: p.settings.terminal_tolerance.unwrap_or(nlp::GOAL_TOLERANCE) + 1e-8,
-        require_rest: rest,
-        require_final_rest: rest,
-        ..VerifyTolerances::default()
-    };
-    let segments = std::slice::from_ref(&row.segment);
+    let tol = nlp::plan_tolerances(&p.settings, output.axes.len());
+    let segments = &row.plan_result.segments;
     let v = verify(
         model,
         contacts,
@@ -728,25 +869,30 @@ fn row_report(
     );
     let prefix = format!("{}_{}", row.solver, row.plan);
     let key = |k: &str| format!("{prefix}_{k}");
-    let solved = row.segment.status == NlpStatus::Converged;
+    let s = &row.plan_result;
+    let solved = s.converged;
     let held_to_it = row.solver == "ctbench" || row.solver == Peer::Casadi.name();
     if held_to_it && !(solved && v.passed()) {
+        let messages: Vec<&str> = segments.iter().map(|s| s.message.as_str()).collect();
         failures.push(format!(
             "{}/{}: {} ({})",
             row.solver,
             row.plan,
-            row.segment.message,
+            messages.join(" | "),
             v.failures.join(", ")
         ));
     }
-    let s = &row.segment;
+    let violation = segments
+        .iter()
+        .map(|s| s.constraint_violation)
+        .fold(0.0, f64::max);
     report = report
         .counter(&key("converged"), f64::from(u8::from(solved && v.passed())))
         .counter(&key("solver_converged"), f64::from(u8::from(solved)))
         .counter(&key("verified"), f64::from(u8::from(v.passed())))
-        .counter(&key("iterations"), s.iterations as f64)
-        .counter(&key("cost"), s.cost)
-        .counter(&key("violation"), s.constraint_violation)
+        .counter(&key("iterations"), s.total_iterations as f64)
+        .counter(&key("cost"), s.total_cost)
+        .counter(&key("violation"), violation)
         .counter(&key("check_max"), check_max(&v, rest))
         .counter(&key("defect_max"), v.dynamics_defect)
         .counter(&key("phi_max"), v.contact_error)
@@ -757,8 +903,11 @@ fn row_report(
     let y = yardstick(model, contacts, segments, &p.start, &p.target, &p.settings);
     report = nlp::yardstick_counters(report, &prefix, &y);
     if row.solver == Peer::Casadi.name() {
-        if let Some(c) = ctbench.map(|r| r.segment.cost) {
-            report = report.counter(&key("cost_gap"), (s.cost - c).abs() / c.abs().max(1.0));
+        if let Some(c) = ctbench.map(|r| r.plan_result.total_cost) {
+            report = report.counter(
+                &key("cost_gap"),
+                (s.total_cost - c).abs() / c.abs().max(1.0),
+            );
         }
     }
     let t = median(&row.solve_seconds);
@@ -770,7 +919,7 @@ fn row_report(
     );
     metrics.insert(
         key("per_iteration_seconds"),
-        t / (s.iterations.max(1) as f64),
+        t / (s.total_iterations.max(1) as f64),
     );
     if let Some(e) = row.evals {
         metrics.insert(key("jacobian_eval_seconds"), e.jacobian);
@@ -797,7 +946,7 @@ impl Stage for PeersStage {
         } = ctx.products.get::<Robot>()?;
         let traj = ctx.products.get::<Trajectory>()?;
         if traj.posed.is_empty() {
-            bail!("stages.peers: the nlp stage posed no segment or single NLP (staged plans have no peer)");
+            bail!("stages.peers: the nlp stage posed no plan");
         }
         let output = match &ctx.products.get::<Output>()?.0 {
             algorithms::srs::OutputMap::FramePosition { frame, axes } => OutputMap {
@@ -836,7 +985,10 @@ impl Stage for PeersStage {
                     (Some(last), None) => rows.push(Row {
                         solver: r.peer.name(),
                         plan: p.plan,
-                        segment: segment_of(model, contacts, &output, &last)?,
+                        plan_result: plan_of(
+                            segments_of(model, contacts, &output, &last)?,
+                            p.waypoints.len().max(1),
+                        ),
                         solve_seconds: r.solve,
                         setup_seconds: r.setup,
                         callback_seconds: r.callbacks,
@@ -885,18 +1037,7 @@ impl Stage for PeersStage {
         let peer_runs: Vec<(String, MultiResult)> = rows
             .iter()
             .filter(|r| r.solver != "ctbench")
-            .map(|r| {
-                (
-                    format!("{}/{}", r.solver, r.plan),
-                    MultiResult {
-                        converged: r.segment.status == NlpStatus::Converged,
-                        total_time: r.segment.wall_time,
-                        total_iterations: r.segment.iterations,
-                        total_cost: r.segment.cost,
-                        segments: vec![r.segment.clone()],
-                    },
-                )
-            })
+            .map(|r| (format!("{}/{}", r.solver, r.plan), r.plan_result.clone()))
             .collect();
         if !peer_runs.is_empty() {
             let tables: Vec<(&str, &MultiResult)> =
