@@ -1,16 +1,20 @@
 //! The `peers` stage (issue 15): the NLPs of the `nlp` stage solved again by other tools, side
 //! by side with ctbench, in the same run.
 //!
-//! For every NLP the `nlp` stage posed (`segment` and `single` plans: start, target, settings;
+//! For every plan the `nlp` stage posed (`segment` and `single` NLPs: start, target, settings;
+//! the `staged` plan: start, waypoints, settings, and ctbench's hand-over states;
 //! `nlp::PosedNlp`), the stage writes `peers/problem.json` (the run's resolved problem: the
-//! robot's URDF, locked joints, joint order, limits and actuated joints, the contacts with their
-//! cones and planned poses, the output map, the obstacles, and per NLP the start state, target,
-//! `TrajoptSettings` and ctbench's initial guess `algorithms::trajopt::initial_guess`), then,
-//! `repeats` times in turn, solves each NLP with ctbench (`solve_segment`, the `nlp` stage's
-//! backend) and with each peer:
+//! robot's URDF, locked joints, joint order, limits, actuated joints and the frames it uses,
+//! the contacts with their cones and planned poses, the output map, the obstacles, and per
+//! plan the start state, target, `TrajoptSettings` and ctbench's initial guess
+//! `algorithms::trajopt::initial_guess`; for the staged plan each segment as
+//! `algorithms::trajopt::staged_segment` poses it, with ctbench's guess from ctbench's hand-over
+//! state), then, `repeats` times in turn, solves each plan with ctbench (`solve_segment`, or
+//! `solve_staged`, with the `nlp` stage's backend) and with each peer:
 //!
 //! - `casadi`: `scripts/peers/casadi_transcription.py`, the same NLP in CasADi (exact Hessian)
-//!   solved by IPOPT with ctbench's tolerances;
+//!   solved by IPOPT with ctbench's tolerances (the staged plan segment by segment, each from
+//!   the peer's own previous end state and wrench, as `solve_staged` hands over);
 //! - `crocoddyl`: `scripts/peers/crocoddyl_reach.py`, the same reach (robot, start, horizon,
 //!   `dt`, contact, limits, target) as Crocoddyl poses it: contact forward dynamics, a different
 //!   NLP (see the script), solved by Box-FDDP with the cone as penalties;
@@ -47,7 +51,10 @@
 //! is IPOPT's own), `S_P_jacobian_eval_seconds` and `S_P_hessian_eval_seconds` (ctbench and
 //! CasADi: one evaluation of the rows with their Jacobian, and of the Lagrangian's Hessian, at
 //! the solution, median of 21; ctbench's on the rayon pool, CasADi's on one thread),
-//! `S_P_per_iteration_seconds`, and `S_P_over_ctbench` (solve time ratio). The peers'
+//! `S_P_per_iteration_seconds`, and `S_P_over_ctbench` (solve time ratio). A staged plan's
+//! row is the whole plan's: iterations, cost and times summed over its segments, the violation
+//! their largest, verify and the yardstick on the joined trajectory (its callbacks are not
+//! timed). The peers'
 //! trajectories go to `peers_trajectory.parquet`, in the schema of `trajectory.parquet`, with
 //! `plan` = `S/P`.
 
@@ -235,6 +242,13 @@ fn vector(v: &DVector<f64>) -> Value {
     json!(v.as_slice())
 }
 
+/// A rotation as its rows.
+fn matrix_rows(r: &nalgebra::Matrix3<f64>) -> Value {
+    json!((0..3)
+        .map(|i| [r[(i, 0)], r[(i, 1)], r[(i, 2)]])
+        .collect::<Vec<_>>())
+}
+
 /// `peers/problem.json`: the resolved problem of every posed NLP.
 fn problem_json(
     ctx: &RunContext,
@@ -272,14 +286,13 @@ fn problem_json(
                     half_width,
                 } => ("rectangle", friction, half_length, Some(half_width)),
             };
-            let r = &c.target.rotation;
             json!({
                 "frame": model.frames[c.frame].name,
                 "cone": cone,
                 "friction": friction,
                 "half_length": half_length,
                 "half_width": half_width,
-                "target_rotation": (0..3).map(|i| vec![r[(i, 0)], r[(i, 1)], r[(i, 2)]]).collect::<Vec<_>>(),
+                "target_rotation": matrix_rows(&c.target.rotation),
                 "target_translation": c.target.translation.as_slice(),
             })
         })
@@ -322,6 +335,23 @@ fn problem_json(
         })
         .collect::<Result<_>>()?;
     let joints = &model.joints;
+    // The frames the peers use, as ctbench defines them (a link and a placement in it): a
+    // frame ctbench adds to the URDF (Valkyrie's soles) is added by the peer's loader.
+    let frames: Vec<Value> = robot
+        .contacts
+        .iter()
+        .map(|c| c.frame)
+        .chain(std::iter::once(output.frame))
+        .map(|f| {
+            let f = &model.frames[f];
+            json!({
+                "name": f.name,
+                "link": f.link,
+                "rotation": matrix_rows(&f.link_placement.rotation),
+                "translation": f.link_placement.translation.as_slice(),
+            })
+        })
+        .collect();
     Ok(json!({
         "robot": {
             "urdf": urdf,
@@ -334,6 +364,7 @@ fn problem_json(
             "velocity": joints.iter().map(|j| j.velocity_limit).collect::<Vec<_>>(),
             "effort": joints.iter().map(|j| j.effort_limit).collect::<Vec<_>>(),
             "gravity": model.gravity.as_slice(),
+            "frames": frames,
         },
         "contacts": contacts,
         "output": {"frame": model.frames[output.frame].name, "axes": output.axes},
