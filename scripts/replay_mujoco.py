@@ -143,8 +143,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ctbench_models import (GRAVITY, REPO, add_frame_site, ctbench_inspect, joint_addresses, mat_quat,  # noqa: E402
-                            mujoco_spec, parse_urdf)
+from ctbench_models import (GRAVITY, REPO, add_frame_site, cone_local_matrix, ctbench_inspect,  # noqa: E402
+                            joint_addresses, mat_quat, mujoco_spec, parse_urdf)
 from tracker_qp import QPGains, QPTracker, Reference  # noqa: E402
 
 import mujoco  # noqa: E402
@@ -301,21 +301,8 @@ CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone
 
 
 def cone_matrix(c: ContactSpec, half_width):
-    """The planned cone in the contact frame, `W_local F <= 0` (robots::contact::WrenchCone):
-    eq. 37 for a planar contact (`[f_x, f_z, tau_y]`), the 16-row rectangle cone of Caron, Pham
-    and Nakamura for `[f; tau]`."""
-    mu, x = c.friction, c.half_length
-    if c.cone == "planar":
-        return np.array([[1, -mu, 0], [-1, -mu, 0], [0, -x, 1], [0, -x, -1]], float)
-    y = half_width
-    rows = [[1, 0, -mu, 0, 0, 0], [-1, 0, -mu, 0, 0, 0], [0, 1, -mu, 0, 0, 0], [0, -1, -mu, 0, 0, 0],
-            [0, 0, -y, 1, 0, 0], [0, 0, -y, -1, 0, 0], [0, 0, -x, 0, 1, 0], [0, 0, -x, 0, -1, 0]]
-    g = -mu * (x + y)
-    for s1 in (1.0, -1.0):
-        for s2 in (1.0, -1.0):
-            rows.append([s1 * y, s2 * x, g, -s1 * mu, -s2 * mu, -1.0])
-            rows.append([s1 * y, s2 * x, g, s1 * mu, s2 * mu, 1.0])
-    return np.array(rows, float)
+    """The planned cone in the contact frame, `W_local F <= 0` (robots::contact::WrenchCone)."""
+    return cone_local_matrix(c.cone, c.friction, c.half_length, half_width)
 
 
 def urdf_path(desc):

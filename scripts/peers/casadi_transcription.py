@@ -10,7 +10,8 @@ optima can be compared to 1e-6 in cost:
   as is);
 - per interval `k = 0..N-1`: the position defect `q_{k+1} - q_k - dt qd_{k+1} = 0`; the
   impulse-form dynamics defect `dt (rnea(q_k, qd_k, (qd_{k+1} - qd_k)/dt) - S^T u_k -
-  J_c(q_k)^T F_k) = 0` (semi-implicit Euler, eq. 3); the CWC `W_c(q_k) F_k <= 0` (eq. 6, eq. 37);
+  J_c(q_k)^T F_k) = 0` (semi-implicit Euler, eq. 3); the CWC `W_c(q_k) F_k <= 0` (eq. 6: eq. 37
+  for Draco's planar sole, the 16-row rectangle cone for Valkyrie's 6-D soles);
   then the knot rows of `k + 1`: `phi(q_{k+1}) = 0` and one smooth obstacle row per obstacle,
   `g_o(f_y(q_{k+1})) >= 0` (algorithms/src/trajopt/obstacles.rs), except on the last interval of
   a rest end (there `q_N = q_{N-1}` through the defect, so they would repeat);
@@ -41,7 +42,11 @@ hand-over state) with its first knot set to this peer's start.
 
 The dynamics and kinematics are CasADi `SX` expressions generated from the URDF through the
 Pinocchio model tree (`pinocchio_casadi.py`: the pinned `pin` wheel has no `pinocchio.casadi`),
-checked against Pinocchio's numbers at every run (`model_check_error`). IPOPT (the one CasADi
+checked against Pinocchio's numbers at every run (`model_check_error`). A floating base
+(Valkyrie's `base: spatial`) is ctbench's chain of six one-DoF joints (`peer_model.load_model`),
+the expressions take `q` in ctbench's joint order, and a rectangular contact's pose error is
+`[p - p_d; log3(R R_d^T)]` as robots/src/contact.rs writes it (`rotation_error`: `log3` smooth
+near the identity). IPOPT (the one CasADi
 ships, with MUMPS) gets the exact Hessian of the Lagrangian from CasADi and ctbench's options:
 `tol`, `constr_viol_tol`, `max_iter`, `hessian_approximation`.
 
@@ -67,6 +72,8 @@ import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from ctbench_models import cone_local_matrix  # noqa: E402
 from peer_model import load_model, run_peer_cli  # noqa: E402
 from pinocchio_casadi import CasadiModel, check_against_pinocchio  # noqa: E402
 
@@ -83,11 +90,34 @@ def weight(w, n: int) -> np.ndarray:
 
 def cone_local(c: dict, margins: dict) -> np.ndarray:
     """The planning cone in the contact frame (robots/src/contact.rs, `WrenchCone::local_matrix`
-    of `shrunk(friction_scale, cop)`, algorithms/src/trajopt/margins.rs)."""
-    if c["cone"] != "planar":
-        raise SystemExit(f"casadi peer: cone '{c['cone']}' is not supported yet (planar only)")
-    mu, d = c["friction"] * margins["friction_scale"], c["half_length"] - margins["cop"]
-    return np.array([[1.0, -mu, 0.0], [-1.0, -mu, 0.0], [0.0, -d, 1.0], [0.0, -d, -1.0]])
+    of `shrunk(friction_scale, cop)`, algorithms/src/trajopt/margins.rs): the planar sole's 4
+    rows over `[f_x, f_z, tau_y]`, or the rectangular sole's 16 over `[f; tau]`."""
+    if c["cone"] not in ("planar", "rectangle"):
+        raise SystemExit(f"casadi peer: cone '{c['cone']}' is not supported")
+    half_width = c["half_width"] - margins["cop"] if c["cone"] == "rectangle" else None
+    return cone_local_matrix(c["cone"], c["friction"] * margins["friction_scale"],
+                             c["half_length"] - margins["cop"], half_width)
+
+
+def normal_axis(c: dict) -> int:
+    """The normal force's index in the local wrench (`WrenchCone::normal_axis`)."""
+    return 1 if c["cone"] == "planar" else 2
+
+
+def rotation_error(r):
+    """`log3(r)` near the identity (robots/src/spatial.rs): `vee(r - r^T) / 2` times
+    `theta / sin(theta) = asin(s) / s`, `s = sin(theta)`, by its series to `s^4` (smooth at 0,
+    where CasADi cannot differentiate `acos`; against ctbench's exact value the error is below
+    `theta^6 / 10`, and ctbench itself drops the factor below 1e-6 rad)."""
+    v = 0.5 * ca.vertcat(r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1])
+    s2 = ca.dot(v, v)
+    return v * (1.0 + s2 / 6.0 + 3.0 * s2 * s2 / 40.0)
+
+
+def limits(values: list, sign: float) -> np.ndarray:
+    """A limit list of the problem file as numbers: an unbounded entry (JSON `null`, ctbench's
+    infinite limit, as on a floating base's virtual joints) is `sign * inf`."""
+    return np.array([sign * np.inf if v is None else float(v) for v in values])
 
 
 def joint_bounds(lower, upper, q0, margin):
@@ -110,12 +140,13 @@ class Transcription:
         self.actuated = robot["actuated"]
         self.nu = nu = len(self.actuated)
         self.contacts = prob["contacts"]
-        self.nc = nc = 3 * len(self.contacts)
+        self.nc = nc = sum(3 if c["cone"] == "planar" else 6 for c in self.contacts)
         self.frames = [model.getFrameId(c["frame"]) for c in self.contacts]
         self.cones = [cone_local(c, self.margins) for c in self.contacts]
         self.nw = sum(w.shape[0] for w in self.cones)
         # The cone rows' upper bounds `W_local f_min e_z` (normal axis 1 of a planar wrench).
-        self.cone_upper = np.concatenate([w[:, 1] * self.margins["min_normal_force"] for w in self.cones])
+        self.cone_upper = np.concatenate([w[:, normal_axis(c)] * self.margins["min_normal_force"]
+                                          for c, w in zip(self.contacts, self.cones)])
         out = prob["output"]
         self.out_frame = model.getFrameId(out["frame"])
         self.axes = out["axes"]
@@ -161,7 +192,9 @@ class Transcription:
         return k * self.stride + 2 * self.nv + self.nu
 
     def contact_terms(self, q):
-        """phi(q), J_c(q), W_c(q) (robots/src/contact.rs; planar contacts: rows x, z, pitch)."""
+        """phi(q), J_c(q), W_c(q) (robots/src/contact.rs): a planar contact's rows x, z, pitch;
+        a rectangular one's position and `log3` orientation error, all six Jacobian rows (world
+        axes, linear first) and the cone over the world wrench turned into the sole's axes."""
         cm = self.cm
         phis, jacs, cones = [], [], []
         for c, fid, local in zip(self.contacts, self.frames, self.cones):
@@ -169,15 +202,20 @@ class Transcription:
             Rd = ca.DM(np.asarray(c["target_rotation"]))
             pd = ca.DM(np.asarray(c["target_translation"]))
             r = R @ Rd.T
-            phis += [p[0] - pd[0], p[2] - pd[2], ca.atan2(r[0, 2], r[0, 0])]
             jac = cm.frame_jacobian_world(q, fid)
-            jacs.append(jac[[0, 2, 4], :])
             rt = R.T
-            to_local = ca.vertcat(
-                ca.horzcat(rt[0, 0], rt[0, 2], 0),
-                ca.horzcat(rt[2, 0], rt[2, 2], 0),
-                ca.horzcat(0, 0, 1),
-            )
+            if c["cone"] == "planar":
+                phis += [p[0] - pd[0], p[2] - pd[2], ca.atan2(r[0, 2], r[0, 0])]
+                jacs.append(jac[[0, 2, 4], :])
+                to_local = ca.vertcat(
+                    ca.horzcat(rt[0, 0], rt[0, 2], 0),
+                    ca.horzcat(rt[2, 0], rt[2, 2], 0),
+                    ca.horzcat(0, 0, 1),
+                )
+            else:
+                phis += [p - pd, rotation_error(r)]
+                jacs.append(jac)
+                to_local = ca.diagcat(rt, rt)
             cones.append(ca.DM(local) @ to_local)
         return ca.vertcat(*phis), ca.vertcat(*jacs), ca.diagcat(*cones)
 
@@ -250,15 +288,15 @@ class Transcription:
         cost = self.cost(w, outf)
         lbw, ubw = np.zeros(self.nvar), np.zeros(self.nvar)
         r = self.robot
-        q_lo, q_hi = joint_bounds(np.asarray(r["lower"], float), np.asarray(r["upper"], float), self.x0[:nv],
+        q_lo, q_hi = joint_bounds(limits(r["lower"], -1.0), limits(r["upper"], 1.0), self.x0[:nv],
                                   self.margins["joint_position"])
         for k in range(n + 1):
             lbw[self.q(k):self.q(k) + nv] = q_lo
             ubw[self.q(k):self.q(k) + nv] = q_hi
-            lbw[self.qd(k):self.qd(k) + nv] = -np.asarray(r["velocity"])
-            ubw[self.qd(k):self.qd(k) + nv] = r["velocity"]
+            lbw[self.qd(k):self.qd(k) + nv] = -limits(r["velocity"], 1.0)
+            ubw[self.qd(k):self.qd(k) + nv] = limits(r["velocity"], 1.0)
             if k < n or self.rest:
-                eff = np.asarray([r["effort"][j] for j in self.actuated]) * self.margins["torque_use"]
+                eff = limits(r["effort"], 1.0)[self.actuated] * self.margins["torque_use"]
                 lbw[self.u(k):self.u(k) + nu] = -eff
                 ubw[self.u(k):self.u(k) + nu] = eff
                 lbw[self.f(k):self.f(k) + nc] = -np.inf
@@ -416,7 +454,7 @@ def eval_seconds(solver, sol) -> dict:
 
 
 def checked_model(prob: dict) -> CasadiModel:
-    return CasadiModel(load_model(prob["robot"]))
+    return CasadiModel(load_model(prob["robot"], any_order=True), prob["robot"]["joints"])
 
 
 def model_check(cm: CasadiModel, tr: Transcription) -> float:

@@ -78,10 +78,12 @@ class Scene:
 
     def __init__(self, prob: dict, plan: dict, inset: float = 0.0):
         """`inset`: the toe and heel points sit at `+-(d_x - inset)` (the CSQP peer's CoP margin)."""
-        self.model = model = load_model(prob["robot"])
-        s = self.settings = plan["settings"]
         if len(prob["contacts"]) != 1 or prob["contacts"][0]["cone"] != "planar":
             raise SystemExit("crocoddyl peer: one planar contact only (the one-leg Draco)")
+        if plan.get("segments"):
+            raise SystemExit("crocoddyl peer: a staged plan's moving hand-over windows are not posed")
+        self.model = model = load_model(prob["robot"])
+        s = self.settings = plan["settings"]
         self.contact = contact = prob["contacts"][0]
         nv, self.n, self.dt = model.nv, s["knots"], s["dt"]
         self.robot = prob["robot"]

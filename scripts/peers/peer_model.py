@@ -8,28 +8,66 @@ import json
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import pinocchio as pin
 
 
-def load_model(robot: dict) -> pin.Model:
-    """The Pinocchio model of the robot, in ctbench's joint order (checked)."""
-    if robot.get("base", "none") != "none":
-        raise SystemExit(
-            f"peer: base '{robot['base']}' is not supported (only URDFs that hold their own "
-            "virtual joints, base: none, as the one-leg Draco)"
-        )
-    model = pin.buildModelFromUrdf(robot["urdf"])
-    locked = robot.get("locked", {})
-    if locked:
-        qref = pin.neutral(model)
-        ids = []
-        for name, value in locked.items():
-            jid = model.getJointId(name)
-            qref[model.joints[jid].idx_q] = value
-            ids.append(jid)
-        model = pin.buildReducedModel(model, ids, qref)
+# A chained base's one-degree-of-freedom joints (robots/src/model.rs, `BaseKind`).
+JOINTS = {"x": pin.JointModelPX, "y": pin.JointModelPY, "z": pin.JointModelPZ,
+          "rx": pin.JointModelRX, "ry": pin.JointModelRY, "rz": pin.JointModelRZ}
+
+
+def with_base(model: pin.Model, chain: list[str]) -> pin.Model:
+    """`model` (a URDF built without a root joint) on the chain of one-degree-of-freedom joints
+    `chain` (names `base_<axis>`, massless bodies), as ctbench builds its `planar` and `spatial`
+    bases: world -> base_x -> ... -> the URDF's root link."""
+    if not chain:
+        return model
+    base = pin.Model()
+    parent = 0
+    for name in chain:
+        parent = base.addJoint(parent, JOINTS[name.removeprefix("base_")](), pin.SE3.Identity(), name)
+        base.appendBodyToJoint(parent, pin.Inertia.Zero(), pin.SE3.Identity())
+    frame = base.addFrame(pin.Frame("ctbench_base", parent, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    return pin.appendModel(base, model, frame, pin.SE3.Identity())
+
+
+def lock(model: pin.Model, locked: dict) -> pin.Model:
+    """The reduced model with `locked` joints fused at their values (ctbench's `robot.locked`)."""
+    if not locked:
+        return model
+    qref = pin.neutral(model)
+    ids = []
+    for name, value in locked.items():
+        if not model.existJointName(name):
+            raise SystemExit(f"peer: locked joint {name} is not in the URDF")
+        jid = model.getJointId(name)
+        qref[model.joints[jid].idx_q] = value
+        ids.append(jid)
+    return pin.buildReducedModel(model, ids, qref)
+
+
+def load_model(robot: dict, any_order: bool = False) -> pin.Model:
+    """The Pinocchio model of the robot, in ctbench's joint order (checked; with `any_order`
+    the same joints in Pinocchio's depth-first order, for a caller that maps them): the URDF on
+    ctbench's base chain (`base`: none, planar or spatial; the chain's joint names come first in
+    `joints`), its locked joints fused, and ctbench's own frames (`frames`: a link and a
+    placement in it, as the Valkyrie soles) added where the URDF has none of that name."""
+    base = robot.get("base", "none")
+    chain = [j for j in robot["joints"] if j.startswith("base_")] if base != "none" else []
+    expected = {"none": 0, "planar": 3, "spatial": 6}.get(base)
+    if expected is None or len(chain) != expected:
+        raise SystemExit(f"peer: base '{base}' with the base joints {chain} is not supported")
+    model = lock(with_base(pin.buildModelFromUrdf(robot["urdf"]), chain), robot.get("locked", {}))
+    for f in robot.get("frames", []):
+        if model.existFrame(f["name"]):
+            continue
+        link = model.frames[model.getFrameId(f["link"], pin.FrameType.BODY)]
+        placement = link.placement * pin.SE3(np.asarray(f["rotation"]), np.asarray(f["translation"]))
+        frame_id = model.getFrameId(f["link"], pin.FrameType.BODY)
+        model.addFrame(pin.Frame(f["name"], link.parentJoint, frame_id, placement, pin.FrameType.OP_FRAME))
     names = [model.names[i] for i in range(1, model.njoints)]
-    if names != robot["joints"]:
+    if names != robot["joints"] and not (any_order and sorted(names) == sorted(robot["joints"])):
         raise SystemExit(f"peer: joint order {names} differs from ctbench's {robot['joints']}")
     return model
 

@@ -15,7 +15,8 @@ recursions in CasADi `SX`:
   linear first), whose `qd`-Jacobian is the frame Jacobian.
 
 Only one-degree-of-freedom joints are handled (revolute and prismatic, on an axis or
-unaligned): ctbench's models are chains of them (`robots/src/model.rs`: `nq = nv`).
+unaligned): ctbench's models are chains of them (`robots/src/model.rs`: `nq = nv`, its planar
+and spatial bases too). The expressions take `q` in ctbench's joint order.
 `check_against_pinocchio` compares every function with Pinocchio's own numbers.
 """
 
@@ -51,11 +52,19 @@ def _rotation(axis: np.ndarray, angle):
 class CasadiModel:
     """The recursions of one Pinocchio model (one-degree-of-freedom joints) in CasADi."""
 
-    def __init__(self, model: pin.Model):
+    def __init__(self, model: pin.Model, order: list[str] | None = None):
+        """`order`: the joint names in the order of the expressions' `q` (ctbench's joint order,
+        which Pinocchio's depth-first one may differ from); default Pinocchio's."""
         if model.nq != model.nv:
             raise ValueError("only nq = nv models (chains of 1-DoF joints) are supported")
         self.model = model
         self.nv = model.nv
+        names = [model.names[i] for i in range(1, model.njoints)]
+        order = order or names
+        if sorted(order) != sorted(names):
+            raise ValueError(f"joint names {order} are not the model's {names}")
+        # Pinocchio's velocity index of each coordinate of the expressions' q.
+        self.pin_index = np.array([model.joints[model.getJointId(n)].idx_v for n in order])
         self.joints = []
         for i in range(1, model.njoints):
             kind, axis = _joint_kind(model.joints[i])
@@ -66,7 +75,7 @@ class CasadiModel:
                     kind=kind,
                     axis=axis,
                     parent=model.parents[i],
-                    idx=model.joints[i].idx_v,
+                    idx=order.index(model.names[i]),
                     R=ca.DM(placement.rotation),
                     p=ca.DM(placement.translation),
                     mass=float(inertia.mass),
@@ -188,16 +197,20 @@ def check_against_pinocchio(cm: CasadiModel, frames: list[int], trials: int = 5,
         outs += [ca.reshape(R, 9, 1), p, ca.reshape(cm.frame_jacobian_world(q, fid), -1, 1)]
     fun = ca.Function("check", [q, qd, qdd], outs)
     err = 0.0
+    idx = cm.pin_index
     for _ in range(trials):
         qv, qdv, qddv = (rng.uniform(-1.0, 1.0, cm.nv) for _ in range(3))
         got = fun(qv, qdv, qddv)
-        ref = [pin.rnea(model, data, qv, qdv, qddv)]
-        pin.forwardKinematics(model, data, qv)
+        # Pinocchio's coordinates of the same state.
+        qp, qdp, qddp = (np.empty(cm.nv) for _ in range(3))
+        qp[idx], qdp[idx], qddp[idx] = qv, qdv, qddv
+        ref = [pin.rnea(model, data, qp, qdp, qddp)[idx]]
+        pin.forwardKinematics(model, data, qp)
         pin.updateFramePlacements(model, data)
-        pin.computeJointJacobians(model, data, qv)
+        pin.computeJointJacobians(model, data, qp)
         for fid in frames:
             m = data.oMf[fid]
-            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:, idx]
             ref += [m.rotation.reshape(-1, order="F"), m.translation, jac.reshape(-1, order="F")]
         for g, r in zip(got, ref):
             err = max(err, float(np.max(np.abs(np.asarray(g).ravel() - np.asarray(r).ravel()))))
