@@ -34,7 +34,10 @@ gain; the independent check measures the drift).
 
 Solver settings (chosen): the termination tolerance is ctbench's NLP tolerance
 (`settings.nlp.tolerance`), at most `MAX_ITER` SQP iterations, filter line search, and the
-inner ADMM QP's defaults except `max_qp_iters`.
+inner ADMM QP's defaults except `max_qp_iters`. On the 50-interval Draco segment the solve stops
+at a KKT residual of 5.5e-3 (the terminal node's stationarity, with the ADMM duals of the rest
+end); tighter QP tolerances, other rho updates, the merit line search and ProxQP do not make it
+converge (csqp_study.py; docs/src/results/peers.md, "CSQP's stop").
 
 `import mim_solvers` comes after pinocchio and crocoddyl: it needs their Python types
 registered. An infeasible instance can end the process; the harness runs this script in a
