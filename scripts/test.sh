@@ -83,6 +83,7 @@ done
   -- --judge qp,tracking >/dev/null
 "$ctbench" verify "$out"/draco_staged_ci/runs/*/ --python "$python" >/dev/null
 "$python" scripts/check_outputs.py "$out"
+"$python" scripts/test_check_outputs.py
 "$python" scripts/plot_stage_times.py "$out" --output "$out/stage_times.png"
 "$python" scripts/plot_fig4.py "$out"/srs_draco_ci/runs/*/ --output "$out/fig4.png"
 "$python" scripts/plot_fig5a.py "$out"/pomdp_draco_ci/runs/*/ --output "$out/fig5a.png"
