@@ -650,7 +650,10 @@ fn validate_finds_a_missing_input_stage_and_reachability_settings_out_of_range()
 #[test]
 fn validate_reports_every_bad_setting_of_a_stage() {
     let dir = tempfile::tempdir().unwrap();
-    let ci = concat!(env!("CARGO_MANIFEST_DIR"), "/../experiments/ci/pomdp_draco.yaml");
+    let ci = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/ci/pomdp_draco.yaml"
+    );
     let text = std::fs::read_to_string(ci).unwrap();
     let bad_text = text
         .replace(

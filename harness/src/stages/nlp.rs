@@ -68,6 +68,7 @@ use algorithms::trajopt::{
     VerifyTolerances, Yardstick,
 };
 use algorithms::waypoints;
+use robots::{Contact, Model};
 
 /// The terminal box of the plans that aim at the goal when the experiment sets none (m).
 pub const GOAL_TOLERANCE: f64 = 1e-3;
@@ -395,60 +396,72 @@ fn failure(prefix: &str, r: &MultiResult) -> Option<String> {
     ))
 }
 
-impl Stage for NlpStage {
-    fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
-        let Robot {
-            model, contacts, ..
-        } = ctx.products.get::<Robot>()?;
-        let output = trajopt_output(&ctx.products.get::<Output>()?.0)?;
+/// What the plans are solved in: the robot, the output, the obstacles and the start state.
+struct Scene<'a> {
+    model: &'a Model,
+    contacts: &'a [Contact],
+    output: &'a OutputMap,
+    obstacles: &'a [waypoints::Obstacle],
+    x0: &'a DVector<f64>,
+}
+
+/// The plans that ran, in order, as posed for the peers stage, and the targets they aimed at
+/// (the staged plan's waypoints, the last the goal; or the one target).
+struct Solved {
+    runs: Vec<(&'static str, MultiResult)>,
+    posed: Vec<PosedNlp>,
+    targets: Vec<DVector<f64>>,
+}
+
+/// The staged plan's segment targets: the pomdp stage's waypoint centres after the start,
+/// the last replaced by the goal.
+fn waypoint_targets(
+    plan: Plan,
+    goal: Option<&DVector<f64>>,
+    waypoints: Option<&Waypoints>,
+) -> Result<Vec<DVector<f64>>> {
+    let goal = goal.cloned().context("stages.nlp needs a `goal:`")?;
+    let centres = waypoints.map_or(&[][..], |w| &w.centres[..]);
+    if centres.len() < 2 {
+        bail!("stages.nlp: the {plan:?} plan needs the waypoints of the pomdp stage")
+    }
+    let mut targets: Vec<DVector<f64>> = centres[1..]
+        .iter()
+        .map(|w| DVector::from_column_slice(w))
+        .collect();
+    *targets.last_mut().expect("at least one target") = goal;
+    Ok(targets)
+}
+
+impl NlpStage {
+    /// Solves the configured plans. A rejected start is the stage's `infeasible` report
+    /// (`Err` inside), not an error.
+    fn solve(
+        &self,
+        scene: &Scene,
+        settings: &TrajoptSettings,
+        goal: Option<&DVector<f64>>,
+        waypoints: Option<&Waypoints>,
+    ) -> Result<std::result::Result<Solved, StageReport>> {
         let cfg = &self.settings;
-        let nv = model.nv();
-        let x0 = ctx.products.get::<StartState>()?.0.clone();
-        let q0 = x0.rows(0, nv).into_owned();
-        let y0 = output.value(model, &q0);
-        let goal = ctx
-            .experiment
-            .goal
-            .as_deref()
-            .map(DVector::from_column_slice);
+        let Scene {
+            model: c,
+            contacts: ctc,
+            output,
+            obstacles: obs,
+            x0,
+        } = *scene;
+        let s = settings;
         let mut solver = solver(cfg.backend, &cfg.trajopt)?;
-        let obstacles: Vec<waypoints::Obstacle> = ctx
-            .experiment
-            .obstacles
-            .iter()
-            .map(|o| o.to_algorithms())
-            .collect();
-        let mut settings = cfg.trajopt.clone();
-        settings.terminal_tolerance.get_or_insert(GOAL_TOLERANCE);
-        let waypoints = ctx.products.find::<Waypoints>();
-        if let Some(w) = waypoints.filter(|w| w.cell_half_size > 0.0) {
-            settings.waypoint_tolerance.get_or_insert(w.cell_half_size);
-        }
-        let s = &settings;
-        let waypoint_targets = || -> Result<Vec<DVector<f64>>> {
-            let goal = goal.clone().context("stages.nlp needs a `goal:`")?;
-            let centres = waypoints.map_or(&[][..], |w| &w.centres[..]);
-            if centres.len() < 2 {
-                bail!(
-                    "stages.nlp: the {:?} plan needs the waypoints of the pomdp stage",
-                    cfg.plan
-                )
-            }
-            let mut targets: Vec<DVector<f64>> = centres[1..]
-                .iter()
-                .map(|w| DVector::from_column_slice(w))
-                .collect();
-            *targets.last_mut().expect("at least one target") = goal;
-            Ok(targets)
-        };
         let m = solver.as_mut();
-        let obs = obstacles.as_slice();
-        let (c, ctc) = (model, contacts);
-        // A rejected start is the stage's `infeasible` status, not an error.
-        let mut runs: Vec<(&'static str, MultiResult)> = Vec::new();
+        let mut solved = Solved {
+            runs: Vec::new(),
+            posed: Vec::new(),
+            targets: Vec::new(),
+        };
         let mut push = |name, r: std::result::Result<MultiResult, TrajoptError>| match r {
             Ok(r) => {
-                runs.push((name, r));
+                solved.runs.push((name, r));
                 Ok(None)
             }
             Err(TrajoptError::Start(why)) => Ok(Some(StageReport::failed(
@@ -457,37 +470,39 @@ impl Stage for NlpStage {
             ))),
             Err(e) => Err(anyhow::Error::from(e)),
         };
-        let mut posed = Vec::new();
+        let posed = |plan, target: &DVector<f64>, settings: TrajoptSettings| PosedNlp {
+            plan,
+            start: x0.clone(),
+            target: target.clone(),
+            settings,
+            backend: cfg.backend,
+            waypoints: Vec::new(),
+            handovers: Vec::new(),
+        };
+        let mut all_posed = Vec::new();
         let targets = match cfg.plan {
             Plan::Segment => {
-                let target = cfg.segment_target(&y0, goal.as_ref())?;
-                let r = solve_segment(c, ctc, &output, obs, &x0, &target, s, m).map(|seg| {
-                    MultiResult {
+                let y0 = output.value(c, &x0.rows(0, c.nv()).into_owned());
+                let target = cfg.segment_target(&y0, goal)?;
+                let r =
+                    solve_segment(c, ctc, output, obs, x0, &target, s, m).map(|seg| MultiResult {
                         converged: seg.status == NlpStatus::Converged,
                         total_time: seg.wall_time,
                         total_iterations: seg.iterations,
                         total_cost: seg.cost,
                         segments: vec![seg],
-                    }
-                });
+                    });
                 if let Some(rejected) = push("segment", r)? {
-                    return Ok(rejected);
+                    return Ok(Err(rejected));
                 }
-                posed.push(PosedNlp {
-                    plan: "segment",
-                    start: x0.clone(),
-                    target: target.clone(),
-                    settings: s.clone(),
-                    backend: cfg.backend,
-                    waypoints: Vec::new(),
-                    handovers: Vec::new(),
-                });
+                all_posed.push(posed("segment", &target, s.clone()));
                 vec![target]
             }
             plan => {
-                let targets = waypoint_targets()?;
+                let targets = waypoint_targets(plan, goal, waypoints)?;
+                let last = targets.last().expect("a target");
                 if matches!(plan, Plan::Staged | Plan::Compare) {
-                    let r = solve_staged(c, ctc, &output, obs, &x0, &targets, s, m);
+                    let r = solve_staged(c, ctc, output, obs, x0, &targets, s, m);
                     let handovers = r.as_ref().map_or(Vec::new(), |r| {
                         std::iter::once(x0.clone())
                             .chain(r.segments.iter().map(|seg| seg.final_state()))
@@ -495,103 +510,155 @@ impl Stage for NlpStage {
                             .collect()
                     });
                     if let Some(rejected) = push("staged", r)? {
-                        return Ok(rejected);
+                        return Ok(Err(rejected));
                     }
-                    posed.push(PosedNlp {
-                        plan: "staged",
-                        start: x0.clone(),
-                        target: targets.last().expect("a target").clone(),
-                        settings: s.clone(),
-                        backend: cfg.backend,
+                    all_posed.push(PosedNlp {
                         waypoints: targets.clone(),
                         handovers,
+                        ..posed("staged", last, s.clone())
                     });
                 }
                 if matches!(plan, Plan::Single | Plan::Compare) {
-                    let goal = targets.last().expect("a target").clone();
                     let n_total = s.knots * targets.len();
-                    let r = solve_single(c, ctc, &output, obs, &x0, &goal, n_total, s, m);
+                    let r = solve_single(c, ctc, output, obs, x0, last, n_total, s, m);
                     if let Some(rejected) = push("single", r)? {
-                        return Ok(rejected);
+                        return Ok(Err(rejected));
                     }
-                    posed.push(PosedNlp {
-                        plan: "single",
-                        start: x0.clone(),
-                        target: goal,
-                        settings: TrajoptSettings {
-                            knots: n_total,
-                            ..s.clone()
-                        },
-                        backend: cfg.backend,
-                        waypoints: Vec::new(),
-                        handovers: Vec::new(),
-                    });
+                    let single = TrajoptSettings {
+                        knots: n_total,
+                        ..s.clone()
+                    };
+                    all_posed.push(posed("single", last, single));
                 }
                 targets
             }
         };
-        // The independent check of every plan, against the final target of the plan.
-        let tolerances = plan_tolerances(s, output.axes.len());
-        let goal_of = targets.last().cloned();
-        let checks: Vec<Verification> = runs
-            .iter()
-            .map(|(_, r)| {
-                verify(
-                    model,
-                    contacts,
-                    &output,
-                    &r.segments,
-                    &obstacles,
-                    goal_of.as_ref(),
-                    &tolerances,
-                )
-            })
-            .collect();
-        let mut failures: Vec<String> = runs.iter().filter_map(|(p, r)| failure(p, r)).collect();
-        for ((p, r), v) in runs.iter().zip(&checks) {
-            // A plan that stopped early fails verify on its goal; that is said by `failure`.
-            if r.converged && !v.passed() {
-                failures.push(format!("{p}: verify failed: {}", v.failures.join(", ")));
-            }
+        solved.posed = all_posed;
+        solved.targets = targets;
+        Ok(Ok(solved))
+    }
+}
+
+/// The independent check of every plan against the final target, and the stage's report:
+/// failures, each plan's counters and yardstick, and the output errors.
+fn judge(scene: &Scene, solved: &Solved, s: &TrajoptSettings) -> StageReport {
+    let Scene {
+        model, contacts, ..
+    } = *scene;
+    let (runs, targets) = (&solved.runs, &solved.targets);
+    let tolerances = plan_tolerances(s, scene.output.axes.len());
+    let goal_of = targets.last();
+    let checks: Vec<Verification> = runs
+        .iter()
+        .map(|(_, r)| {
+            verify(
+                model,
+                contacts,
+                scene.output,
+                &r.segments,
+                scene.obstacles,
+                goal_of,
+                &tolerances,
+            )
+        })
+        .collect();
+    let mut failures: Vec<String> = runs.iter().filter_map(|(p, r)| failure(p, r)).collect();
+    for ((p, r), v) in runs.iter().zip(&checks) {
+        // A plan that stopped early fails verify on its goal; that is said by `failure`.
+        if r.converged && !v.passed() {
+            failures.push(format!("{p}: verify failed: {}", v.failures.join(", ")));
         }
-        let mut report = if failures.is_empty() {
-            StageReport::ok()
-        } else {
-            StageReport::failed(StageStatus::SolverFailure, failures.join("; "))
+    }
+    let mut report = if failures.is_empty() {
+        StageReport::ok()
+    } else {
+        StageReport::failed(StageStatus::SolverFailure, failures.join("; "))
+    };
+    for ((prefix, r), v) in runs.iter().zip(&checks) {
+        report = summarise(report, prefix, r, v);
+        if let Some(goal) = goal_of {
+            let y = yardstick(model, contacts, &r.segments, scene.x0, goal, s);
+            report = yardstick_counters(report, prefix, &y);
+        }
+    }
+    report = report.counter("iterations", runs[0].1.total_iterations as f64);
+    if let [(_, staged), (_, single)] = runs.as_slice() {
+        report.metrics.insert(
+            "single_over_staged".into(),
+            single.total_time.as_secs_f64() / staged.total_time.as_secs_f64().max(1e-12),
+        );
+    }
+    output_errors(report, runs, targets)
+}
+
+/// Per plan, `|f_y(q_N) - y^f|_inf` of its last segment against that segment's target, and
+/// against the final target (the goal).
+fn output_errors(
+    mut report: StageReport,
+    runs: &[(&'static str, MultiResult)],
+    targets: &[DVector<f64>],
+) -> StageReport {
+    for (prefix, r) in runs {
+        let Some(y) = r.segments.last().and_then(|s| s.outputs.last()) else {
+            continue;
         };
-        for ((prefix, r), v) in runs.iter().zip(&checks) {
-            report = summarise(report, prefix, r, v);
-            if let Some(goal) = &goal_of {
-                let y = yardstick(model, contacts, &r.segments, &x0, goal, s);
-                report = yardstick_counters(report, prefix, &y);
-            }
+        let own = if *prefix == "staged" {
+            targets.get(r.segments.len() - 1)
+        } else {
+            targets.last()
+        };
+        if let (Some(own), Some(last)) = (own, targets.last()) {
+            report = report
+                .counter(&format!("{prefix}_final_output_error"), (y - own).amax())
+                .counter(&format!("{prefix}_goal_error"), (y - last).amax());
         }
-        report = report.counter("iterations", runs[0].1.total_iterations as f64);
-        if let [(_, staged), (_, single)] = runs.as_slice() {
-            report.metrics.insert(
-                "single_over_staged".into(),
-                single.total_time.as_secs_f64() / staged.total_time.as_secs_f64().max(1e-12),
-            );
+    }
+    report
+}
+
+impl Stage for NlpStage {
+    fn run(&mut self, ctx: &mut RunContext) -> Result<StageReport> {
+        let Robot {
+            model, contacts, ..
+        } = ctx.products.get::<Robot>()?;
+        let output = trajopt_output(&ctx.products.get::<Output>()?.0)?;
+        let x0 = ctx.products.get::<StartState>()?.0.clone();
+        let goal = ctx
+            .experiment
+            .goal
+            .as_deref()
+            .map(DVector::from_column_slice);
+        let obstacles: Vec<waypoints::Obstacle> = ctx
+            .experiment
+            .obstacles
+            .iter()
+            .map(|o| o.to_algorithms())
+            .collect();
+        let mut settings = self.settings.trajopt.clone();
+        settings.terminal_tolerance.get_or_insert(GOAL_TOLERANCE);
+        let waypoints = ctx.products.find::<Waypoints>();
+        if let Some(w) = waypoints.filter(|w| w.cell_half_size > 0.0) {
+            settings.waypoint_tolerance.get_or_insert(w.cell_half_size);
         }
-        // Per plan, `|f_y(q_N) - y^f|_inf` of its last segment against that segment's target,
-        // and against the final target (the goal).
-        for (prefix, r) in &runs {
-            let Some(y) = r.segments.last().and_then(|s| s.outputs.last()) else {
-                continue;
-            };
-            let own = if *prefix == "staged" {
-                targets.get(r.segments.len() - 1)
-            } else {
-                targets.last()
-            };
-            if let (Some(own), Some(last)) = (own, targets.last()) {
-                report = report
-                    .counter(&format!("{prefix}_final_output_error"), (y - own).amax())
-                    .counter(&format!("{prefix}_goal_error"), (y - last).amax());
-            }
-        }
+        let scene = Scene {
+            model,
+            contacts,
+            output: &output,
+            obstacles: &obstacles,
+            x0: &x0,
+        };
+        let solved = match self.solve(&scene, &settings, goal.as_ref(), waypoints)? {
+            Ok(solved) => solved,
+            Err(rejected) => return Ok(rejected),
+        };
+        let report = judge(&scene, &solved, &settings);
         // The table holds every plan; the recording and the figure show the first (the staged
         // one when both ran), with the targets it aimed at.
+        let Solved {
+            runs,
+            posed,
+            targets,
+        } = solved;
         let joint_names: Vec<String> = model.joints.iter().map(|j| j.name.clone()).collect();
         let tables: Vec<(&str, &MultiResult)> = runs.iter().map(|(p, r)| (*p, r)).collect();
         write_table(ctx, &tables, &joint_names, "trajectory.parquet")?;
@@ -604,7 +671,7 @@ impl Stage for NlpStage {
         write_recording(ctx, shown, &joint_names, &shown_targets)?;
         ctx.products.put(Trajectory {
             plan,
-            dt: s.dt,
+            dt: settings.dt,
             segments: shown.segments.clone(),
             others: runs[1..]
                 .iter()
