@@ -70,7 +70,19 @@
 //!   representatives themselves (a voxel-boundary rule; [`hull::boundary`]). The grid bounds
 //!   `N_b` by its boundary cells (about `4 boundary_grid` in 2-D) whatever the number of
 //!   states: without it, a concave hull of a dense set has most of the boundary layer as
-//!   vertices, and both `N_b` and the hull's cost grow with `N_u`. [`BoundarySet::Cumulative`] (default) takes the boundary of the
+//!   vertices, and both `N_b` and the hull's cost grow with `N_u`.
+//!   **Support states** (issue 27; a departure from Algorithm 1, chosen): besides the
+//!   boundary states, each step propagates, for each of `support_directions` evenly spread
+//!   output directions `d` (default 16; 0: Algorithm 1 alone), the newest step's state that
+//!   maximises `d . y`: the support points of the step's own set `R_y(t_k)`. The boundary rule
+//!   keeps the cumulative set's outline, whose states are mostly of earlier steps, and one
+//!   representative per grid cell; the per-step extremes then fall behind as the horizon grows
+//!   (the main job's first segment, against the NLP inner bound of [`inner_bound`]: worst
+//!   direction 0.820 at step 15 without them, 0.999 with them, seed 0). At most
+//!   `support_directions` more states per step. Step 30 of that segment is still short of 0.9
+//!   (0.458): the lineages that go furthest reach joint limits at speeds the torque limits
+//!   cannot stop, and the newest step's set shrinks (`tests/reachability_inner_bound.rs`).
+//!   [`BoundarySet::Cumulative`] (default) takes the boundary of the
 //!   cumulative set as Algorithm 1 does: the candidates are the previous cumulative boundary
 //!   states plus the new ones (for a convex hull this is exactly the hull of the union; for a
 //!   concave hull it is an approximation that keeps the cost linear in the steps). A state
@@ -899,7 +911,10 @@ fn select(
                 .map(|i| cumulative.output(i))
                 .chain((0..next.len()).map(|i| next.output(i)))
                 .collect();
-            let (idx, _) = hull::boundary(&pts, s.concavity, s.boundary_grid);
+            let (mut idx, _) = hull::boundary(&pts, s.concavity, s.boundary_grid);
+            idx.extend(support_states(s, next).into_iter().map(|i| i + offset));
+            idx.sort_unstable();
+            idx.dedup();
             let mut frontier = StateSet::with_capacity(next.nx, next.ny, idx.len());
             for &i in &idx {
                 let (set, j) = if i < offset {
@@ -917,6 +932,33 @@ fn select(
             (frontier, mask, nb)
         }
     }
+}
+
+/// The support states of the new states `next` (boundary mode, see the module docs): of the
+/// newest step's states, for each of `support_directions` output directions `d`, the one that
+/// maximises `d . y` (ties: lowest index). Indices into `next`, ascending, without repeats.
+fn support_states(s: &ReachabilitySettings, next: &StateSet) -> Vec<usize> {
+    // The newest step's states only: the re-propagated boundary states of earlier steps land
+    // at their own next steps, and the cumulative boundary keeps those.
+    let newest = next.step.iter().copied().max().unwrap_or(0);
+    let candidates: Vec<usize> = (0..next.len())
+        .filter(|&i| next.step[i] == newest)
+        .collect();
+    let mut idx: Vec<usize> = sampler::output_directions(next.ny, s.support_directions)
+        .iter()
+        .filter_map(|d| {
+            let value =
+                |i: usize| -> f64 { d.iter().zip(next.output(i)).map(|(a, b)| a * b).sum() };
+            // The first maximum: a later state replaces the best only when strictly larger.
+            candidates
+                .iter()
+                .copied()
+                .reduce(|best, i| if value(i) > value(best) { i } else { best })
+        })
+        .collect();
+    idx.sort_unstable();
+    idx.dedup();
+    idx
 }
 
 /// One segment of the sequential analysis.

@@ -130,6 +130,10 @@ pub struct ReachabilitySettings {
     /// Cells along the longest axis of the occupancy grid: the 3-D voxel-boundary rule, and the
     /// 2-D pre-filter of the concave hull.
     pub boundary_grid: usize,
+    /// Boundary mode: the output directions `d` of the support states propagated besides the
+    /// boundary states (each step, the newest step's state that maximises `d . y`, for each
+    /// `d`); 0: none (the boundary of eq. 32 alone).
+    pub support_directions: usize,
     /// epsilon of epsilon-RandUP (output units, m): the padding of the convex hull.
     pub randup_epsilon: f64,
     /// RandUP: new inputs tried for a particle whose propagation is infeasible before it dies.
@@ -176,6 +180,7 @@ impl Default for ReachabilitySettings {
             boundary_set: BoundarySet::Cumulative,
             concavity: 2.0,
             boundary_grid: 64,
+            support_directions: 16,
             randup_epsilon: 1e-4,
             randup_retries: 10,
             tolerance: 1e-3,
