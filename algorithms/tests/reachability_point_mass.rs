@@ -381,6 +381,32 @@ fn queries_and_sequential_reachability() {
     assert_eq!(seq.unreachable, Some(0));
 }
 
+#[test]
+fn a_small_cell_near_the_start_is_reached_though_the_outline_passes_over_it() {
+    // A 2 mm cell 1 cm from the start, at rest: the set's outline sweeps past it within a few
+    // steps, and boundary states alone are its outline. The states nearest the target centre
+    // that every step propagates (issue 27) are actual reached states; one of them enters the
+    // cell, and it is inside the exact box.
+    let m = model();
+    let p = problem(&m);
+    let s = settings(Mode::Boundary);
+    let p0 = start();
+    let wps = vec![vec![p0[0], p0[1]], vec![p0[0] + 0.01, p0[1] + 0.005]];
+    let seq = sequential(&p, &p0, &wps, 0.002, &s, 3).unwrap();
+    assert_eq!(seq.unreachable, None);
+    let seg = &seq.segments[0];
+    let k = seg.reached_step.unwrap();
+    let b = exact_box(k, s.dt);
+    let states = &seg.result.target_states;
+    assert!(!states.is_empty());
+    for i in 0..states.len() {
+        let y = states.output(i);
+        assert!((y[0] - wps[1][0]).abs() <= 0.002 + s.tolerance, "{y:?}");
+        assert!(b[0] - 1e-12 <= y[0] && y[0] <= b[1] + 1e-12, "{y:?} {b:?}");
+        assert!(b[2] - 1e-12 <= y[1] && y[1] <= b[3] + 1e-12, "{y:?} {b:?}");
+    }
+}
+
 /// The reachability settings of the CI experiment (`experiments/ci/draco_fig6.yaml`), read
 /// from the file so that the test checks the project's own settings.
 fn ci_settings() -> ReachabilitySettings {

@@ -82,6 +82,12 @@
 //!   `support_directions` more states per step. Step 30 of that segment is still short of 0.9
 //!   (0.458): the lineages that go furthest reach joint limits at speeds the torque limits
 //!   cannot stop, and the newest step's set shrinks (`tests/reachability_inner_bound.rs`).
+//!   **Target states** (issue 27, chosen): with a target cell (the sequential analysis), each
+//!   step also propagates the `TARGET_STATES` (16) newest-step states nearest the cell's
+//!   centre. A cell inside the set is otherwise crossed by the outline between two steps
+//!   without a propagated state landing in it, and the hand-over needs a real state in the
+//!   cell: the main job with the feasible sampler left its segment 5 unreached that way (the
+//!   Gaussian, whose set grows slowly, did not), and reaches all 12 with them.
 //!   [`BoundarySet::Cumulative`] (default) takes the boundary of the
 //!   cumulative set as Algorithm 1 does: the candidates are the previous cumulative boundary
 //!   states plus the new ones (for a convex hull this is exactly the hull of the union; for a
@@ -124,6 +130,9 @@ pub use settings::{
 };
 
 use std::time::Instant;
+
+/// With a target cell: the newest step's states nearest its centre propagated each step.
+const TARGET_STATES: usize = 16;
 
 use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
@@ -668,7 +677,7 @@ pub fn propagate(
 
     // The states to propagate at the first step.
     let t_sel = Instant::now();
-    let (mut frontier, mask, _) = select(s, &current, &mut cumulative);
+    let (mut frontier, mask, _) = select(s, &current, &mut cumulative, target);
     let mut select_seconds = t_sel.elapsed().as_secs_f64();
     record(&current, &mask, &mut reached);
     if s.mode == Mode::Randup {
@@ -849,7 +858,7 @@ pub fn propagate(
             }
         }
         let t_sel = Instant::now();
-        let (f, mask, boundary_states) = select(s, &next, &mut cumulative);
+        let (f, mask, boundary_states) = select(s, &next, &mut cumulative, target);
         frontier = f;
         select_seconds = t_sel.elapsed().as_secs_f64();
         record(&next, &mask, &mut reached);
@@ -889,6 +898,7 @@ fn select(
     s: &ReachabilitySettings,
     next: &StateSet,
     cumulative: &mut StateSet,
+    target: Option<&TargetCell>,
 ) -> (StateSet, Vec<bool>, usize) {
     let mut mask = vec![false; next.len()];
     match s.mode {
@@ -912,7 +922,12 @@ fn select(
                 .chain((0..next.len()).map(|i| next.output(i)))
                 .collect();
             let (mut idx, _) = hull::boundary(&pts, s.concavity, s.boundary_grid);
-            idx.extend(support_states(s, next).into_iter().map(|i| i + offset));
+            idx.extend(
+                support_states(s, next)
+                    .into_iter()
+                    .chain(target.map_or(Vec::new(), |t| nearest_to_target(next, t)))
+                    .map(|i| i + offset),
+            );
             idx.sort_unstable();
             idx.dedup();
             let mut frontier = StateSet::with_capacity(next.nx, next.ny, idx.len());
@@ -959,6 +974,22 @@ fn support_states(s: &ReachabilitySettings, next: &StateSet) -> Vec<usize> {
     idx.sort_unstable();
     idx.dedup();
     idx
+}
+
+/// The `TARGET_STATES` newest-step states of `next` whose outputs are nearest the target
+/// cell's centre (ties: lowest index), unordered.
+fn nearest_to_target(next: &StateSet, target: &TargetCell) -> Vec<usize> {
+    let newest = next.step.iter().copied().max().unwrap_or(0);
+    let mut ranked: Vec<(f64, usize)> = (0..next.len())
+        .filter(|&i| next.step[i] == newest)
+        .map(|i| (dist(next.output(i), &target.centre), i))
+        .collect();
+    let m = TARGET_STATES.min(ranked.len());
+    if m == 0 {
+        return Vec::new();
+    }
+    ranked.select_nth_unstable_by(m - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    ranked[..m].iter().map(|&(_, i)| i).collect()
 }
 
 /// One segment of the sequential analysis.
