@@ -56,7 +56,7 @@ stages:
     handover: rest
     inputs_per_state: 100000
     max_propagations_per_step: 20000
-    input_sampler: gaussian
+    input_sampler: feasible
     input_std_fraction: 0.1
     keep_outputs_per_step: 1000
   nlp:
@@ -146,10 +146,10 @@ provenance:
     note: "At most 2e4 propagations per step (N_u / N_b inputs per boundary state), to keep the main job short"
   stages.reachability.input_sampler:
     source: chosen
-    note: "The Gaussian sampler, kept here (issue 27): with the feasible sampler (the default) this sequence's segment 6 (waypoint 6 -> 7) is not reached within 30 steps (measured 2026-12-20, seed 0; also when half the candidates were moved a uniform fraction toward the centre, a variant dropped because it lowered the step-30 coverage of algorithms/tests/reachability_inner_bound.rs to 0.09), while segments 0-4 are reached in 4 steps instead of 6-7; the Gaussian reaches all 12. algorithms/tests/reachability_inner_bound.rs measures both samplers' coverage of this start against the NLP inner bound"
+    note: "Inputs from each step's feasible set (issue 27; the paper samples u without saying from what). With it, the support states and the target states (algorithms::reachability) every segment of this sequence is reached (measured 2026-12-21, seed 0: first reached at steps 4 4 4 4 4 18 17 16 13 13 13 12; the Gaussian of 10 % around the holding torques: 6 7 6 7 7 21 18 16 15 14 13 13), acceptance 0.955 (Gaussian 0.436); the waypoints and the plans are the same (the NLPs do not read the reachable sets) and both plans verify and meet the MuJoCo replay goals. Cost: the stage takes 9.8 s wall against the Gaussian's 4.3 s, side by side on the loaded 2-core AMD EPYC. Before the target states, segment 5 was not reached with this sampler (the Gaussian stayed the main job's sampler until then). input_sampler: gaussian gives the comparison"
   stages.reachability.input_std_fraction:
     source: chosen
-    note: "The paper gives no Sigma_u: 20 N m around the holding torques, clipped"
+    note: "Read by input_sampler: gaussian only (the comparison): the paper gives no Sigma_u; 20 N m around the holding torques, clipped"
   stages.reachability.keep_outputs_per_step:
     source: chosen
     note: "1000 outputs recorded per step (all boundary ones)"

@@ -2,7 +2,7 @@
 //! the trajectory NLP's extreme points (`algorithms::reachability::inner_bound`) in 16 output
 //! directions at steps 5, 15 and 30 of the main job's first segment (`experiments/draco.yaml`:
 //! its start, contact, output and `stages.reachability` settings, read from the file, with the
-//! feasible sampler in place of the main job's Gaussian; the
+//! feasible sampler (the main job's); the
 //! segment is propagated over its 30 steps without stopping at the first waypoint cell, and
 //! every output is kept). Every audited transition of that propagation is checked with
 //! `robots`' own step.
