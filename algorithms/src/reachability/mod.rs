@@ -967,8 +967,9 @@ fn support_states(s: &ReachabilitySettings, next: &StateSet) -> Vec<usize> {
             // The first maximum: a later state replaces the best only when strictly larger.
             candidates
                 .iter()
-                .copied()
-                .reduce(|best, i| if value(i) > value(best) { i } else { best })
+                .map(|&i| (value(i), i))
+                .reduce(|best, c| if c.0 > best.0 { c } else { best })
+                .map(|(_, i)| i)
         })
         .collect();
     idx.sort_unstable();
