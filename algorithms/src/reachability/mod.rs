@@ -70,7 +70,25 @@
 //!   representatives themselves (a voxel-boundary rule; [`hull::boundary`]). The grid bounds
 //!   `N_b` by its boundary cells (about `4 boundary_grid` in 2-D) whatever the number of
 //!   states: without it, a concave hull of a dense set has most of the boundary layer as
-//!   vertices, and both `N_b` and the hull's cost grow with `N_u`. [`BoundarySet::Cumulative`] (default) takes the boundary of the
+//!   vertices, and both `N_b` and the hull's cost grow with `N_u`.
+//!   **Support states** (issue 27; a departure from Algorithm 1, chosen): besides the
+//!   boundary states, each step propagates, for each of `support_directions` evenly spread
+//!   output directions `d` (default 16; 0: Algorithm 1 alone), the newest step's state that
+//!   maximises `d . y`: the support points of the step's own set `R_y(t_k)`. The boundary rule
+//!   keeps the cumulative set's outline, whose states are mostly of earlier steps, and one
+//!   representative per grid cell; the per-step extremes then fall behind as the horizon grows
+//!   (the main job's first segment, against the NLP inner bound of [`inner_bound`]: worst
+//!   direction 0.820 at step 15 without them, 0.999 with them, seed 0). At most
+//!   `support_directions` more states per step. Step 30 of that segment is still short of 0.9
+//!   (0.458): the lineages that go furthest reach joint limits at speeds the torque limits
+//!   cannot stop, and the newest step's set shrinks (`tests/reachability_inner_bound.rs`).
+//!   **Target states** (issue 27, chosen): with a target cell (the sequential analysis), each
+//!   step also propagates the `TARGET_STATES` (16) newest-step states nearest the cell's
+//!   centre. A cell inside the set is otherwise crossed by the outline between two steps
+//!   without a propagated state landing in it, and the hand-over needs a real state in the
+//!   cell: the main job with the feasible sampler left its segment 5 unreached that way (the
+//!   Gaussian, whose set grows slowly, did not), and reaches all 12 with them.
+//!   [`BoundarySet::Cumulative`] (default) takes the boundary of the
 //!   cumulative set as Algorithm 1 does: the candidates are the previous cumulative boundary
 //!   states plus the new ones (for a convex hull this is exactly the hull of the union; for a
 //!   concave hull it is an approximation that keeps the cost linear in the steps). A state
@@ -112,6 +130,9 @@ pub use settings::{
 };
 
 use std::time::Instant;
+
+/// With a target cell: the newest step's states nearest its centre propagated each step.
+const TARGET_STATES: usize = 16;
 
 use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
@@ -656,7 +677,7 @@ pub fn propagate(
 
     // The states to propagate at the first step.
     let t_sel = Instant::now();
-    let (mut frontier, mask, _) = select(s, &current, &mut cumulative);
+    let (mut frontier, mask, _) = select(s, &current, &mut cumulative, target);
     let mut select_seconds = t_sel.elapsed().as_secs_f64();
     record(&current, &mask, &mut reached);
     if s.mode == Mode::Randup {
@@ -837,7 +858,7 @@ pub fn propagate(
             }
         }
         let t_sel = Instant::now();
-        let (f, mask, boundary_states) = select(s, &next, &mut cumulative);
+        let (f, mask, boundary_states) = select(s, &next, &mut cumulative, target);
         frontier = f;
         select_seconds = t_sel.elapsed().as_secs_f64();
         record(&next, &mask, &mut reached);
@@ -877,6 +898,7 @@ fn select(
     s: &ReachabilitySettings,
     next: &StateSet,
     cumulative: &mut StateSet,
+    target: Option<&TargetCell>,
 ) -> (StateSet, Vec<bool>, usize) {
     let mut mask = vec![false; next.len()];
     match s.mode {
@@ -899,7 +921,15 @@ fn select(
                 .map(|i| cumulative.output(i))
                 .chain((0..next.len()).map(|i| next.output(i)))
                 .collect();
-            let (idx, _) = hull::boundary(&pts, s.concavity, s.boundary_grid);
+            let (mut idx, _) = hull::boundary(&pts, s.concavity, s.boundary_grid);
+            idx.extend(
+                support_states(s, next)
+                    .into_iter()
+                    .chain(target.map_or(Vec::new(), |t| nearest_to_target(next, t)))
+                    .map(|i| i + offset),
+            );
+            idx.sort_unstable();
+            idx.dedup();
             let mut frontier = StateSet::with_capacity(next.nx, next.ny, idx.len());
             for &i in &idx {
                 let (set, j) = if i < offset {
@@ -917,6 +947,50 @@ fn select(
             (frontier, mask, nb)
         }
     }
+}
+
+/// The support states of the new states `next` (boundary mode, see the module docs): of the
+/// newest step's states, for each of `support_directions` output directions `d`, the one that
+/// maximises `d . y` (ties: lowest index). Indices into `next`, ascending, without repeats.
+fn support_states(s: &ReachabilitySettings, next: &StateSet) -> Vec<usize> {
+    // The newest step's states only: the re-propagated boundary states of earlier steps land
+    // at their own next steps, and the cumulative boundary keeps those.
+    let newest = next.step.iter().copied().max().unwrap_or(0);
+    let candidates: Vec<usize> = (0..next.len())
+        .filter(|&i| next.step[i] == newest)
+        .collect();
+    let mut idx: Vec<usize> = sampler::output_directions(next.ny, s.support_directions)
+        .iter()
+        .filter_map(|d| {
+            let value =
+                |i: usize| -> f64 { d.iter().zip(next.output(i)).map(|(a, b)| a * b).sum() };
+            // The first maximum: a later state replaces the best only when strictly larger.
+            candidates
+                .iter()
+                .map(|&i| (value(i), i))
+                .reduce(|best, c| if c.0 > best.0 { c } else { best })
+                .map(|(_, i)| i)
+        })
+        .collect();
+    idx.sort_unstable();
+    idx.dedup();
+    idx
+}
+
+/// The `TARGET_STATES` newest-step states of `next` whose outputs are nearest the target
+/// cell's centre (ties: lowest index), unordered.
+fn nearest_to_target(next: &StateSet, target: &TargetCell) -> Vec<usize> {
+    let newest = next.step.iter().copied().max().unwrap_or(0);
+    let mut ranked: Vec<(f64, usize)> = (0..next.len())
+        .filter(|&i| next.step[i] == newest)
+        .map(|i| (dist(next.output(i), &target.centre), i))
+        .collect();
+    let m = TARGET_STATES.min(ranked.len());
+    if m == 0 {
+        return Vec::new();
+    }
+    ranked.select_nth_unstable_by(m - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    ranked[..m].iter().map(|&(_, i)| i).collect()
 }
 
 /// One segment of the sequential analysis.
