@@ -8,27 +8,16 @@
 use algorithms::reachability::{
     propagate, Mode, ReachProblem, ReachResult, ReachStatus, ReachabilitySettings,
 };
-use algorithms::srs::OutputMap;
 use nalgebra::DVector;
 use robots::contact::contact_terms;
 use robots::discrete::{constrained_forward_dynamics, step_with_wrench, Baumgarte};
-use robots::{load_robot, Contact, Data, Model, RobotRequest, WrenchCone};
+use robots::{Contact, Data, Model};
 
-/// The statically balanced configuration of experiments/draco_table1.yaml.
-fn q_balanced() -> DVector<f64> {
-    DVector::from_vec(vec![
-        0.282198, 0.343114, -0.087599, -1.007134, 2.22004, -1.125306,
-    ])
-}
+use fixtures::draco::q_balanced;
 
 fn draco() -> (Model, Vec<Contact>) {
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-    let cone = WrenchCone::Planar {
-        friction: 0.4,
-        half_length: 0.1,
-    };
-    let contacts =
-        vec![Contact::at_configuration(&model, "foot_sole", cone, &q_balanced()).unwrap()];
+    let model = fixtures::draco::model();
+    let contacts = fixtures::draco::sole_at(&model, &q_balanced());
     (model, contacts)
 }
 
@@ -36,10 +25,7 @@ fn problem<'a>(model: &'a Model, contacts: &'a [Contact]) -> ReachProblem<'a> {
     ReachProblem {
         model,
         contacts,
-        output: OutputMap::FramePosition {
-            frame: model.frame_id("body").unwrap(),
-            axes: vec![0, 2],
-        },
+        output: fixtures::draco::srs_body_output(model),
     }
 }
 

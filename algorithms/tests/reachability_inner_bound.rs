@@ -27,7 +27,7 @@ use algorithms::reachability::{
 use algorithms::srs::OutputMap;
 use nalgebra::DVector;
 use robots::discrete::step_with_wrench;
-use robots::{load_robot, Contact, Data, RobotRequest, WrenchCone};
+use robots::{Contact, Data, WrenchCone};
 
 const STEPS: [usize; 3] = [5, 15, 30];
 
@@ -54,13 +54,10 @@ fn first_segment() -> FirstSegment {
         friction: contact["friction"].as_f64().unwrap(),
         half_length: contact["half_length"].as_f64().unwrap(),
     };
-    let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
+    let model = fixtures::draco::model();
     let q = DVector::from_vec(q);
-    let contacts = vec![Contact::at_configuration(&model, "foot_sole", cone, &q).unwrap()];
-    let output = OutputMap::FramePosition {
-        frame: model.frame_id("body").unwrap(),
-        axes: vec![0, 2],
-    };
+    let contacts = fixtures::draco::sole_at_with(&model, &q, cone);
+    let output = fixtures::draco::srs_body_output(&model);
     let mut x0 = DVector::zeros(12);
     x0.rows_mut(0, 6).copy_from(&q);
     let job_settings: ReachabilitySettings =

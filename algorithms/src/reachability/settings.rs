@@ -202,66 +202,51 @@ pub use crate::settings::SettingsError;
 impl ReachabilitySettings {
     /// Checks ranges.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        let fail = |field, reason: &str| {
-            Err(SettingsError {
-                field,
-                reason: reason.to_string(),
-            })
-        };
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        if self.steps == 0 {
-            return fail("steps", "must be >= 1");
-        }
-        if !pos(self.dt) {
-            return fail("dt", "must be finite and > 0");
-        }
-        if self.inputs_per_state == 0 {
-            return fail("inputs_per_state", "must be >= 1");
-        }
-        if !nonneg(self.input_std_fraction) {
-            return fail("input_std_fraction", "must be finite and >= 0");
-        }
+        crate::settings::first(self.problems())
+    }
+
+    /// Every setting out of range.
+    pub fn problems(&self) -> Vec<SettingsError> {
+        const POSITIVE: &str = "must be finite and > 0";
+        const NON_NEGATIVE: &str = "must be finite and >= 0";
+        let nonneg = |v: &f64| v.is_finite() && *v >= 0.0;
+        let mut c = crate::settings::Checks::default();
+        c.require(self.steps > 0, "steps", "must be >= 1");
+        c.positive("dt", self.dt, POSITIVE);
+        c.require(
+            self.inputs_per_state > 0,
+            "inputs_per_state",
+            "must be >= 1",
+        );
+        c.non_negative("input_std_fraction", self.input_std_fraction, NON_NEGATIVE);
         if let Some(s) = &self.input_std {
-            if s.iter().any(|v| !nonneg(*v)) {
-                return fail("input_std", "must be finite and >= 0");
-            }
+            c.require(s.iter().all(nonneg), "input_std", NON_NEGATIVE);
         }
         if let InputMean::Values(v) = &self.input_mean {
-            if v.iter().any(|x| !x.is_finite()) {
-                return fail("input_mean", "values must be finite");
-            }
+            c.require(
+                v.iter().all(|x| x.is_finite()),
+                "input_mean",
+                "values must be finite",
+            );
         }
-        if !pos(self.memory_budget_mib) {
-            return fail("memory_budget_mib", "must be finite and > 0");
-        }
-        if !pos(self.concavity) {
-            return fail("concavity", "must be finite and > 0");
-        }
-        if self.boundary_grid < 2 {
-            return fail("boundary_grid", "must be >= 2");
-        }
-        if !nonneg(self.randup_epsilon) {
-            return fail("randup_epsilon", "must be finite and >= 0");
-        }
-        if !nonneg(self.tolerance) {
-            return fail("tolerance", "must be finite and >= 0");
-        }
-        if !nonneg(self.constraint_tolerance) {
-            return fail("constraint_tolerance", "must be finite and >= 0");
-        }
-        if !nonneg(self.baumgarte_omega) {
-            return fail("baumgarte_omega", "must be >= 0");
-        }
-        if !nonneg(self.baumgarte_zeta) {
-            return fail("baumgarte_zeta", "must be >= 0");
-        }
-        if self.chunk_size == 0 {
-            return fail("chunk_size", "must be >= 1");
-        }
-        if self.max_start_states == 0 {
-            return fail("max_start_states", "must be >= 1");
-        }
-        Ok(())
+        c.positive("memory_budget_mib", self.memory_budget_mib, POSITIVE);
+        c.positive("concavity", self.concavity, POSITIVE);
+        c.require(self.boundary_grid >= 2, "boundary_grid", "must be >= 2");
+        c.non_negative("randup_epsilon", self.randup_epsilon, NON_NEGATIVE);
+        c.non_negative("tolerance", self.tolerance, NON_NEGATIVE);
+        c.non_negative(
+            "constraint_tolerance",
+            self.constraint_tolerance,
+            NON_NEGATIVE,
+        );
+        c.non_negative("baumgarte_omega", self.baumgarte_omega, "must be >= 0");
+        c.non_negative("baumgarte_zeta", self.baumgarte_zeta, "must be >= 0");
+        c.require(self.chunk_size > 0, "chunk_size", "must be >= 1");
+        c.require(
+            self.max_start_states > 0,
+            "max_start_states",
+            "must be >= 1",
+        );
+        c.into_problems()
     }
 }

@@ -82,7 +82,7 @@ impl StageKind for ReachabilityStage {
     }
 
     fn validate(settings: &ReachabilitySettings, _experiment: &Experiment) -> Vec<SettingsError> {
-        settings.validate().err().into_iter().collect()
+        settings.problems()
     }
 
     fn build(experiment: &Experiment) -> Self {
