@@ -598,6 +598,229 @@ fn run_unit(
     out
 }
 
+/// The start states with their outputs, at step 0.
+fn start_set(problem: &ReachProblem, starts: &[DVector<f64>]) -> StateSet {
+    let m = problem.model;
+    let mut data = Data::<f64>::new(m);
+    let mut current = StateSet::new(2 * m.nv(), problem.output.dim());
+    for x0 in starts {
+        let q = x0.rows(0, m.nq()).into_owned();
+        let y = problem.output.eval(m, &mut data, &q);
+        let id = mix(current.len() as u64 + 1);
+        current.push(x0.as_slice(), y.as_slice(), 0, id);
+    }
+    current
+}
+
+/// Records the outputs of `set`: all the boundary ones, and at most `cap` in all when it is
+/// set (`keep_outputs_per_step`), evenly strided.
+fn record_outputs(set: &StateSet, mask: &[bool], cap: usize, reached: &mut Reached) {
+    let n = set.len();
+    let stride = if cap > 0 && n > cap {
+        n.div_ceil(cap)
+    } else {
+        1
+    };
+    for (i, &on_boundary) in mask.iter().enumerate().take(n) {
+        if on_boundary || i % stride == 0 {
+            reached.outputs.extend_from_slice(set.output(i));
+            reached.step.push(set.step[i]);
+            reached.boundary.push(on_boundary);
+        }
+    }
+}
+
+/// The worst case of a step of `propagations`: every one feasible. A new state is held twice
+/// while the work units are gathered (`8 (n_x + n_y) + 12` bytes each time), and its output is
+/// recorded (`8 n_y + 5`).
+fn step_bytes(propagations: usize, nx: usize, ny: usize) -> u64 {
+    let per_new = 2 * (8 * (nx + ny) as u64 + 12) + 8 * ny as u64 + 5;
+    propagations as u64 * per_new
+}
+
+/// The bytes the recorded outputs hold.
+fn reached_bytes(r: &Reached) -> u64 {
+    (8 * r.outputs.len() + 5 * r.step.len()) as u64
+}
+
+/// The states of `set` whose outputs are in the target cell, if any.
+fn in_target(t: &TargetCell, set: &StateSet, tol: f64) -> Option<StateSet> {
+    let idx: Vec<usize> = (0..set.len())
+        .filter(|&i| t.contains(set.output(i), tol))
+        .collect();
+    (!idx.is_empty()).then(|| set.select(&idx))
+}
+
+/// RandUP's `n` particles, particle `i` starting at start state `i mod (number of starts)`.
+fn randup_particles(current: &StateSet, n: usize) -> StateSet {
+    let mut particles = StateSet::new(current.nx, current.ny);
+    for i in 0..n {
+        let j = i % current.len();
+        particles.push(
+            current.state(j),
+            current.output(j),
+            0,
+            mix(current.id[j] ^ mix(i as u64 + 1)),
+        );
+    }
+    particles
+}
+
+/// The inputs drawn per frontier state of `n`: one per particle in RandUP, capped by
+/// `max_propagations_per_step` in boundary mode.
+fn inputs_per_state(s: &ReachabilitySettings, n: usize) -> usize {
+    match s.mode {
+        Mode::Randup => 1,
+        Mode::Boundary if s.max_propagations_per_step > 0 => s
+            .inputs_per_state
+            .min((s.max_propagations_per_step / n.max(1)).max(1)),
+        _ => s.inputs_per_state,
+    }
+}
+
+/// The input distribution's moments and the torque limits.
+struct Inputs<'a> {
+    mean: &'a DVector<f64>,
+    std: &'a DVector<f64>,
+    effort: &'a DVector<f64>,
+}
+
+/// One map per frontier state (factorised once), and the feasible sampler's centre and
+/// extremes; `None` where the map cannot be built.
+fn state_inputs(
+    problem: &ReachProblem,
+    s: &ReachabilitySettings,
+    inputs: &Inputs,
+    frontier: &StateSet,
+) -> Vec<Option<StateInputs>> {
+    let m = problem.model;
+    let baumgarte = (s.baumgarte_omega, s.baumgarte_zeta);
+    (0..frontier.len())
+        .into_par_iter()
+        .map_init(
+            || {
+                (
+                    MapBuilder::new(m, problem.contacts, s.dt, baumgarte, s.constraint_tolerance),
+                    SamplerBuilder::new(inputs.effort, problem.output.dim(), s.extreme_directions),
+                    Data::<f64>::new(m),
+                )
+            },
+            |(b, sb, data), j| {
+                let map = b
+                    .build(&DVector::from_column_slice(frontier.state(j)))
+                    .ok()?;
+                let feasible = match s.input_sampler {
+                    InputSampler::Feasible => {
+                        sb.build(&map, m, &problem.output, data, inputs.mean, s.dt)
+                    }
+                    InputSampler::Gaussian => None,
+                };
+                Some(StateInputs { map, feasible })
+            },
+        )
+        .collect()
+}
+
+/// Step `it` of the run seeded `seed`: `per_state` inputs from every frontier state, in
+/// units of `chunk_size` inputs, each unit on its own random stream.
+fn propagate_frontier(
+    problem: &ReachProblem,
+    s: &ReachabilitySettings,
+    inputs: &Inputs,
+    states: &[Option<StateInputs>],
+    frontier: &StateSet,
+    per_state: usize,
+    (seed, it): (u64, usize),
+) -> Vec<UnitOut> {
+    let m = problem.model;
+    let (nv, nu, ny) = (m.nv(), m.nu(), problem.output.dim());
+    let nx = 2 * nv;
+    let chunks = per_state.div_ceil(s.chunk_size);
+    let units: Vec<(usize, usize)> = (0..frontier.len())
+        .flat_map(|j| (0..chunks).map(move |c| (j, c)))
+        .collect();
+    let retries = if s.mode == Mode::Randup {
+        s.randup_retries
+    } else {
+        0
+    };
+    units
+        .par_iter()
+        .map_init(
+            || Scratch {
+                data: Data::new(m),
+                u: vec![0.0; nu],
+                q: DVector::zeros(nv),
+                qd: vec![0.0; nv],
+                x: vec![0.0; nx],
+                y: vec![0.0; ny],
+            },
+            |sc, &(j, c)| {
+                let count = (per_state - c * s.chunk_size).min(s.chunk_size);
+                let Some(state) = &states[j] else {
+                    return UnitOut {
+                        states: StateSet::new(nx, ny),
+                        infeasible: count as u64,
+                        audit: None,
+                    };
+                };
+                let id = frontier.id[j];
+                let draw = Draw {
+                    sampler: s.input_sampler,
+                    retries,
+                    mean: inputs.mean,
+                    std: inputs.std,
+                    effort: inputs.effort,
+                    extreme_index: if s.mode == Mode::Randup {
+                        (j, 0)
+                    } else {
+                        (0, (id % s.extreme_directions.max(1) as u64) as usize)
+                    },
+                };
+                run_unit(
+                    problem,
+                    state,
+                    sc,
+                    stream_seed(seed, it, id),
+                    (id, it),
+                    (c, c * s.chunk_size, count),
+                    &draw,
+                    s.dt,
+                    frontier.step[j] + 1,
+                    s.audit_per_step > 0,
+                )
+            },
+        )
+        .collect()
+}
+
+/// The units' new states in one set (in unit order), their infeasible count, and their
+/// audits appended while `audit` holds fewer than `max_audit`.
+fn gather(
+    outs: Vec<UnitOut>,
+    (nx, ny): (usize, usize),
+    audit: &mut Vec<Transition>,
+    max_audit: usize,
+) -> (StateSet, u64) {
+    let total: usize = outs.iter().map(|o| o.states.len()).sum();
+    let mut next = StateSet::new(nx, ny);
+    next.x.reserve_exact(total * nx);
+    next.y.reserve_exact(total * ny);
+    next.step.reserve_exact(total);
+    next.id.reserve_exact(total);
+    let mut infeasible = 0;
+    for o in outs {
+        next.extend(&o.states);
+        infeasible += o.infeasible;
+        if let Some(a) = o.audit {
+            if audit.len() < max_audit {
+                audit.push(a);
+            }
+        }
+    }
+    (next, infeasible)
+}
+
 /// Propagates the reachable set from `starts` (eqs. 30-31, Algorithm 1, or RandUP: see the
 /// module docs) on the current rayon pool. With a `target`, stops at the first step whose
 /// reached outputs enter the cell when `stop_at_target` is set.
@@ -611,88 +834,45 @@ pub fn propagate(
     settings.validate()?;
     check_problem(problem, settings)?;
     let m = problem.model;
-    let (nv, nu) = (m.nv(), m.nu());
-    let nx = 2 * nv;
-    let ny = problem.output.dim();
+    let (nx, ny) = (2 * m.nv(), problem.output.dim());
     if starts.is_empty() || starts.iter().any(|x| x.len() != nx) {
         return Err(ReachError::Problem(format!(
             "need at least one start state of length {nx}"
         )));
     }
     let (mean, std) = input_moments(problem, settings, &starts[0]);
-    let effort = DVector::from_iterator(nu, m.actuated.iter().map(|&j| m.joints[j].effort_limit));
+    let effort =
+        DVector::from_iterator(m.nu(), m.actuated.iter().map(|&j| m.joints[j].effort_limit));
     let budget = (settings.memory_budget_mib * 1024.0 * 1024.0) as u64;
     let s = settings;
-    let baumgarte = (s.baumgarte_omega, s.baumgarte_zeta);
-
-    let mut data = Data::<f64>::new(m);
-    let mut current = StateSet::new(nx, ny);
-    for x0 in starts {
-        let q = x0.rows(0, m.nq()).into_owned();
-        let y = problem.output.eval(m, &mut data, &q);
-        let id = mix(current.len() as u64 + 1);
-        current.push(x0.as_slice(), y.as_slice(), 0, id);
-    }
+    let inputs = Inputs {
+        mean: &mean,
+        std: &std,
+        effort: &effort,
+    };
+    let current = start_set(problem, starts);
     let mut reached = Reached {
         ny,
         ..Reached::default()
     };
-    // Records the outputs of `set` (all the boundary ones, and at most `keep_outputs_per_step`
-    // in all when that is set, evenly strided).
-    let cap = s.keep_outputs_per_step;
-    let record = |set: &StateSet, mask: &[bool], reached: &mut Reached| {
-        let n = set.len();
-        let stride = if cap > 0 && n > cap {
-            n.div_ceil(cap)
-        } else {
-            1
-        };
-        for (i, &on_boundary) in mask.iter().enumerate().take(n) {
-            if on_boundary || i % stride == 0 {
-                reached.outputs.extend_from_slice(set.output(i));
-                reached.step.push(set.step[i]);
-                reached.boundary.push(on_boundary);
-            }
-        }
-    };
-    let reached_bytes = |r: &Reached| (8 * r.outputs.len() + 5 * r.step.len()) as u64;
 
     // Candidates of the cumulative boundary (with their indices in `reached`).
     let mut cumulative = StateSet::new(nx, ny);
     let mut stats = Vec::new();
     let mut audit = Vec::new();
     let mut status = ReachStatus::Completed;
-    let mut target_step = None;
-    let mut target_states = StateSet::new(nx, ny);
     let mut peak_bytes = 0;
-    if let Some(t) = target {
-        let idx: Vec<usize> = (0..current.len())
-            .filter(|&i| t.contains(current.output(i), s.tolerance))
-            .collect();
-        if !idx.is_empty() {
-            target_step = Some(0);
-            target_states = current.select(&idx);
-        }
-    }
+    let in_start = target.and_then(|t| in_target(t, &current, s.tolerance));
+    let mut target_step = in_start.as_ref().map(|_| 0);
+    let mut target_states = in_start.unwrap_or_else(|| StateSet::new(nx, ny));
 
     // The states to propagate at the first step.
     let t_sel = Instant::now();
     let (mut frontier, mask, _) = select(s, &current, &mut cumulative, target);
     let mut select_seconds = t_sel.elapsed().as_secs_f64();
-    record(&current, &mask, &mut reached);
+    record_outputs(&current, &mask, s.keep_outputs_per_step, &mut reached);
     if s.mode == Mode::Randup {
-        // N particles, particle i starting at start state i mod (number of starts).
-        let mut particles = StateSet::new(nx, ny);
-        for i in 0..s.inputs_per_state {
-            let j = i % current.len();
-            particles.push(
-                current.state(j),
-                current.output(j),
-                0,
-                mix(current.id[j] ^ mix(i as u64 + 1)),
-            );
-        }
-        frontier = particles;
+        frontier = randup_particles(&current, s.inputs_per_state);
     }
     peak_bytes = peak_bytes.max(reached_bytes(&reached) + current.bytes());
 
@@ -702,18 +882,8 @@ pub fn propagate(
         }
         let t0 = Instant::now();
         let n = frontier.len();
-        let per_state = match s.mode {
-            Mode::Randup => 1,
-            Mode::Boundary if s.max_propagations_per_step > 0 => s
-                .inputs_per_state
-                .min((s.max_propagations_per_step / n.max(1)).max(1)),
-            _ => s.inputs_per_state,
-        };
-        // Worst case of the step: every propagation feasible. A new state is held twice while
-        // the work units are gathered (`8 (n_x + n_y) + 12` bytes each time), and its output
-        // is recorded (`8 n_y + 5`).
-        let per_new = 2 * (8 * (nx + ny) as u64 + 12) + 8 * ny as u64 + 5;
-        let new_bytes = (n as u64) * (per_state as u64) * per_new;
+        let per_state = inputs_per_state(s, n);
+        let new_bytes = step_bytes(n * per_state, nx, ny);
         let stored = reached_bytes(&reached) + frontier.bytes() + cumulative.bytes();
         if stored + new_bytes > budget {
             status = ReachStatus::MemoryBudget {
@@ -722,111 +892,17 @@ pub fn propagate(
             };
             break;
         }
-        // One map per frontier state (factorised once), and the feasible sampler's centre and
-        // extremes.
-        let states: Vec<Option<StateInputs>> = (0..n)
-            .into_par_iter()
-            .map_init(
-                || {
-                    (
-                        MapBuilder::new(
-                            m,
-                            problem.contacts,
-                            s.dt,
-                            baumgarte,
-                            s.constraint_tolerance,
-                        ),
-                        SamplerBuilder::new(&effort, ny, s.extreme_directions),
-                        Data::<f64>::new(m),
-                    )
-                },
-                |(b, sb, data), j| {
-                    let map = b
-                        .build(&DVector::from_column_slice(frontier.state(j)))
-                        .ok()?;
-                    let feasible = match s.input_sampler {
-                        InputSampler::Feasible => {
-                            sb.build(&map, m, &problem.output, data, &mean, s.dt)
-                        }
-                        InputSampler::Gaussian => None,
-                    };
-                    Some(StateInputs { map, feasible })
-                },
-            )
-            .collect();
-        let chunks = per_state.div_ceil(s.chunk_size);
-        let units: Vec<(usize, usize)> = (0..n)
-            .flat_map(|j| (0..chunks).map(move |c| (j, c)))
-            .collect();
-        let retries = if s.mode == Mode::Randup {
-            s.randup_retries
-        } else {
-            0
-        };
-        let outs: Vec<UnitOut> = units
-            .par_iter()
-            .map_init(
-                || Scratch {
-                    data: Data::new(m),
-                    u: vec![0.0; nu],
-                    q: DVector::zeros(nv),
-                    qd: vec![0.0; nv],
-                    x: vec![0.0; nx],
-                    y: vec![0.0; ny],
-                },
-                |sc, &(j, c)| {
-                    let count = (per_state - c * s.chunk_size).min(s.chunk_size);
-                    let Some(state) = &states[j] else {
-                        return UnitOut {
-                            states: StateSet::new(nx, ny),
-                            infeasible: count as u64,
-                            audit: None,
-                        };
-                    };
-                    let id = frontier.id[j];
-                    let draw = Draw {
-                        sampler: s.input_sampler,
-                        retries,
-                        mean: &mean,
-                        std: &std,
-                        effort: &effort,
-                        extreme_index: if s.mode == Mode::Randup {
-                            (j, 0)
-                        } else {
-                            (0, (id % s.extreme_directions.max(1) as u64) as usize)
-                        },
-                    };
-                    run_unit(
-                        problem,
-                        state,
-                        sc,
-                        stream_seed(seed, it, id),
-                        (id, it),
-                        (c, c * s.chunk_size, count),
-                        &draw,
-                        s.dt,
-                        frontier.step[j] + 1,
-                        s.audit_per_step > 0,
-                    )
-                },
-            )
-            .collect();
-        let total: usize = outs.iter().map(|o| o.states.len()).sum();
-        let mut next = StateSet::new(nx, ny);
-        next.x.reserve_exact(total * nx);
-        next.y.reserve_exact(total * ny);
-        next.step.reserve_exact(total);
-        next.id.reserve_exact(total);
-        let mut infeasible = 0;
-        for o in outs {
-            next.extend(&o.states);
-            infeasible += o.infeasible;
-            if let Some(a) = o.audit {
-                if audit.len() < s.audit_per_step * it {
-                    audit.push(a);
-                }
-            }
-        }
+        let states = state_inputs(problem, s, &inputs, &frontier);
+        let outs = propagate_frontier(
+            problem,
+            s,
+            &inputs,
+            &states,
+            &frontier,
+            per_state,
+            (seed, it),
+        );
+        let (next, infeasible) = gather(outs, (nx, ny), &mut audit, s.audit_per_step * it);
         // RandUP counts its redrawn inputs too.
         let propagations = if s.mode == Mode::Randup {
             next.len() as u64 + infeasible
@@ -849,11 +925,8 @@ pub fn propagate(
             break;
         }
         if let (Some(t), None) = (target, target_step) {
-            let idx: Vec<usize> = (0..next.len())
-                .filter(|&i| t.contains(next.output(i), s.tolerance))
-                .collect();
-            if !idx.is_empty() {
-                target_states = next.select(&idx);
+            if let Some(found) = in_target(t, &next, s.tolerance) {
+                target_states = found;
                 target_step = Some(it);
             }
         }
@@ -861,7 +934,7 @@ pub fn propagate(
         let (f, mask, boundary_states) = select(s, &next, &mut cumulative, target);
         frontier = f;
         select_seconds = t_sel.elapsed().as_secs_f64();
-        record(&next, &mask, &mut reached);
+        record_outputs(&next, &mask, s.keep_outputs_per_step, &mut reached);
         let bytes = reached_bytes(&reached) + frontier.bytes() + cumulative.bytes();
         peak_bytes = peak_bytes.max(bytes + next.bytes());
         stats.push(StepStats {
