@@ -534,13 +534,15 @@ mod tests {
 
     #[test]
     fn square_shortcut_matches_the_qps() {
-        let model = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-        let q0 = DVector::from_row_slice(&fixtures::draco::Q_INIT);
+        use fixtures::draco as d;
+        let model = load_robot(&RobotRequest::named(d::NAME)).unwrap();
+        let q0 = DVector::from_row_slice(&d::Q_INIT);
+        // The fixture's cone, built here (this crate's test build does not share its types).
         let cone = WrenchCone::Planar {
-            friction: 0.4,
-            half_length: 0.1,
+            friction: d::FRICTION,
+            half_length: d::HALF_LENGTH,
         };
-        let contact = Contact::at_configuration(&model, "foot_sole", cone, &q0).unwrap();
+        let contact = Contact::at_configuration(&model, d::SOLE, cone, &q0).unwrap();
         let contacts = vec![contact];
         let mut shortcut = Holdability::new(&model, &contacts, HoldSettings::default());
         let mut reference = Holdability::new(&model, &contacts, HoldSettings::default());

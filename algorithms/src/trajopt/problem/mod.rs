@@ -329,21 +329,24 @@ mod tests {
     /// ends) and Valkyrie (two 6-D soles), at a point off the guess.
     #[test]
     fn f64_constraints_equal_the_generic_rows() {
-        let draco = load_robot(&RobotRequest::named("draco_one_leg")).unwrap();
-        let valkyrie = load_robot(&RobotRequest::named("valkyrie")).unwrap();
-        let q_d = DVector::from_row_slice(&fixtures::draco::Q_INIT);
+        use fixtures::{draco as d, valkyrie as v};
+        let draco = load_robot(&RobotRequest::named(d::NAME)).unwrap();
+        let valkyrie = load_robot(&RobotRequest::named(v::NAME)).unwrap();
+        let q_d = DVector::from_row_slice(&d::Q_INIT);
         let q_v = valkyrie.random_configuration(|lo, hi| 0.5 * (lo + hi) + 0.1 * (hi - lo));
+        // The fixtures' cones, built here: this crate's own test build does not share their
+        // types (fixtures/src/lib.rs).
         let planar = WrenchCone::Planar {
-            friction: 0.4,
-            half_length: 0.1,
+            friction: d::FRICTION,
+            half_length: d::HALF_LENGTH,
         };
         let rectangle = WrenchCone::Rectangle {
-            friction: 0.7,
-            half_length: 0.135,
-            half_width: 0.08,
+            friction: v::FRICTION,
+            half_length: v::HALF_LENGTH,
+            half_width: v::HALF_WIDTH,
         };
-        let c_d = vec![Contact::at_configuration(&draco, "foot_sole", planar, &q_d).unwrap()];
-        let c_v: Vec<Contact> = ["leftSole", "rightSole"]
+        let c_d = vec![Contact::at_configuration(&draco, d::SOLE, planar, &q_d).unwrap()];
+        let c_v: Vec<Contact> = v::SOLES
             .iter()
             .map(|f| Contact::at_configuration(&valkyrie, f, rectangle, &q_v).unwrap())
             .collect();
