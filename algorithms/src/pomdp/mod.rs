@@ -89,6 +89,19 @@ pub use simulate::{
 };
 
 use serde::Serialize;
+
+/// The stopping settings QMDP and PBVI share: a horizon of at least one step (when set), a
+/// positive tolerance and at least one iteration.
+pub(crate) fn check_stopping(
+    c: &mut crate::settings::Checks,
+    horizon: Option<usize>,
+    tolerance: f64,
+    max_iterations: usize,
+) {
+    c.require(horizon != Some(0), "horizon", "expected at least 1 step");
+    c.positive("tolerance", tolerance, "expected a positive number");
+    c.require(max_iterations > 0, "max_iterations", "expected at least 1");
+}
 use std::path::Path;
 use thiserror::Error;
 

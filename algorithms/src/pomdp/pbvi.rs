@@ -103,17 +103,7 @@ impl PbviSettings {
     /// Every setting out of range.
     pub fn problems(&self) -> Vec<SettingsError> {
         let mut c = crate::settings::Checks::default();
-        c.require(
-            self.horizon != Some(0),
-            "horizon",
-            "expected at least 1 step",
-        );
-        c.positive("tolerance", self.tolerance, "expected a positive number");
-        c.require(
-            self.max_iterations > 0,
-            "max_iterations",
-            "expected at least 1",
-        );
+        super::check_stopping(&mut c, self.horizon, self.tolerance, self.max_iterations);
         c.require(self.max_beliefs > 0, "max_beliefs", "expected at least 1");
         c.require(
             self.belief_resolution.is_finite()

@@ -37,17 +37,7 @@ impl QmdpSettings {
     /// The first setting out of range.
     pub fn validate(&self) -> Result<(), SettingsError> {
         let mut c = crate::settings::Checks::default();
-        c.require(
-            self.horizon != Some(0),
-            "horizon",
-            "expected at least 1 step",
-        );
-        c.positive("tolerance", self.tolerance, "expected a positive number");
-        c.require(
-            self.max_iterations > 0,
-            "max_iterations",
-            "expected at least 1",
-        );
+        super::check_stopping(&mut c, self.horizon, self.tolerance, self.max_iterations);
         crate::settings::first(c.into_problems())
     }
 }

@@ -454,14 +454,10 @@ impl NlpStage {
         let s = settings;
         let mut solver = solver(cfg.backend, &cfg.trajopt)?;
         let m = solver.as_mut();
-        let mut solved = Solved {
-            runs: Vec::new(),
-            posed: Vec::new(),
-            targets: Vec::new(),
-        };
+        let mut runs = Vec::new();
         let mut push = |name, r: std::result::Result<MultiResult, TrajoptError>| match r {
             Ok(r) => {
-                solved.runs.push((name, r));
+                runs.push((name, r));
                 Ok(None)
             }
             Err(TrajoptError::Start(why)) => Ok(Some(StageReport::failed(
@@ -533,9 +529,11 @@ impl NlpStage {
                 targets
             }
         };
-        solved.posed = all_posed;
-        solved.targets = targets;
-        Ok(Ok(solved))
+        Ok(Ok(Solved {
+            runs,
+            posed: all_posed,
+            targets,
+        }))
     }
 }
 
