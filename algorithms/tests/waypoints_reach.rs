@@ -148,3 +148,43 @@ fn short_horizon_reach_matches_the_eq14_linear_programme() {
         "{reachable} / {unreachable}"
     );
 }
+
+/// The oracle's analytic output Jacobian (`OutputMap::jacobian`) against forward-mode autodiff
+/// of `f_y`, at random configurations: a frame (Draco's body, Valkyrie's palm, floating base
+/// included) and the centre of mass.
+#[test]
+fn output_jacobian_matches_autodiff() {
+    use algorithms::srs::OutputMap;
+    use num_dual::Dual64;
+    let draco = fixtures::draco::model();
+    let valkyrie = fixtures::valkyrie::model();
+    let palm = fixtures::valkyrie::palm_output(&valkyrie);
+    let cases = [
+        (&draco, fixtures::draco::srs_body_output(&draco)),
+        (
+            &valkyrie,
+            OutputMap::FramePosition {
+                frame: palm.frame,
+                axes: palm.axes.clone(),
+            },
+        ),
+        (
+            &valkyrie,
+            OutputMap::Com {
+                axes: vec![0, 2, 1],
+            },
+        ),
+    ];
+    let mut rng = fixtures::random::rng(11);
+    for (model, output) in cases {
+        for _ in 0..5 {
+            let q = fixtures::random::random_q(model, &mut rng);
+            let analytic = output.jacobian(model, &mut Data::new(model), &q);
+            let (_, dual) = robots::derivatives::jacobian(&q, |qq: &DVector<Dual64>| {
+                output.eval(model, &mut Data::new(model), qq)
+            });
+            let err = fixtures::random::rel_err(analytic.as_slice(), dual.as_slice());
+            assert!(err < 1e-12, "{output:?}: relative error {err:e}");
+        }
+    }
+}

@@ -122,7 +122,7 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use robots::contact::{contact_dim, contact_terms, contact_terms_into, ContactTerms};
 use robots::dynamics::{
-    center_of_mass, crba, forward_kinematics, frame_jacobian, frame_placement, rnea,
+    center_of_mass, com_jacobian, crba, forward_kinematics, frame_jacobian, frame_placement, rnea,
 };
 use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
@@ -158,6 +158,28 @@ impl OutputMap {
             OutputMap::Com { axes } => (center_of_mass(model, data, q), axes),
         };
         DVector::from_iterator(axes.len(), axes.iter().map(|&a| p[a]))
+    }
+
+    /// The `n_y x nv` Jacobian `J_y = d f_y / dq`, analytic: the chosen linear rows of the
+    /// frame's world-aligned Jacobian, or of the COM Jacobian (`nq = nv` for every joint the
+    /// models here use, so `d f_y / dq` is the geometric Jacobian).
+    pub fn jacobian(&self, model: &Model, data: &mut Data<f64>, q: &DVector<f64>) -> DMatrix<f64> {
+        let (rows, axes) = match self {
+            OutputMap::FramePosition { frame, axes } => {
+                forward_kinematics(model, data, q);
+                let mut j6 = DMatrix::zeros(6, model.nv());
+                frame_jacobian(model, data, *frame, &mut j6);
+                (j6, axes)
+            }
+            OutputMap::Com { axes } => {
+                let (_, j3) = com_jacobian(model, data, q);
+                (
+                    DMatrix::from_column_slice(3, model.nv(), j3.as_slice()),
+                    axes,
+                )
+            }
+        };
+        DMatrix::from_fn(axes.len(), model.nv(), |r, c| rows[(axes[r], c)])
     }
 
     /// `f_y(x)` of a state `x = [q; qd]`.

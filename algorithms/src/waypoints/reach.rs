@@ -29,7 +29,6 @@
 //! as not reaching.
 
 use nalgebra::{DMatrix, DVector};
-use num_dual::Dual64;
 use robots::contact::{contact_dim, contact_terms, Contact};
 use robots::dynamics::{bias, crba, Data};
 use robots::Model;
@@ -104,9 +103,7 @@ impl<'a> ShortHorizonOracle<'a> {
         };
         let p = &minv_st + &minv_jct * &g_mat;
         let p0 = &minv_jct * &g0 - minv_b;
-        let (_, jy) = robots::derivatives::jacobian(&q, |qq: &DVector<Dual64>| {
-            self.output.eval(model, &mut Data::new(model), qq)
-        });
+        let jy = self.output.jacobian(model, &mut data, &q);
         let h = self.horizon;
         let a = &jy * &p * h;
         let a0 = &jy * (&qd + &p0 * h);
@@ -138,8 +135,24 @@ impl<'a> ShortHorizonOracle<'a> {
     }
 }
 
+/// The extreme input of one direction: its progress `d . (A u + a)`, and the output velocity
+/// `w = A u + a` of the admissible input `u` that gives it (`None` when no input moves the
+/// output and only the drift counts).
+struct Extreme {
+    progress: f64,
+    velocity: Option<DVector<f64>>,
+}
+
 /// `max_u d . (A u + a)` subject to `C u <= c` for the maps of one state (module docs).
 fn best_progress(maps: &StateMaps, direction: &[f64], solver: &mut GoldfarbIdnani) -> Option<f64> {
+    extreme_input(maps, direction, solver).map(|e| e.progress)
+}
+
+fn extreme_input(
+    maps: &StateMaps,
+    direction: &[f64],
+    solver: &mut GoldfarbIdnani,
+) -> Option<Extreme> {
     let d = DVector::from_column_slice(direction);
     let grad = maps.a.transpose() * &d;
     let offset = d.dot(&maps.a0);
@@ -151,7 +164,10 @@ fn best_progress(maps: &StateMaps, direction: &[f64], solver: &mut GoldfarbIdnan
     let scale = grad.norm();
     if scale == 0.0 {
         // The input does not move the output: only the drift counts (if inputs exist).
-        return Some(offset);
+        return Some(Extreme {
+            progress: offset,
+            velocity: None,
+        });
     }
     let eps = 1e-6 * scale / u_max;
     let problem = QpProblem::with_inequalities(
@@ -163,7 +179,33 @@ fn best_progress(maps: &StateMaps, direction: &[f64], solver: &mut GoldfarbIdnan
     .ok()?;
     let mut sol = QpSolution::with_dims(nu, 0, maps.c.nrows());
     solver.solve_into(&problem, &mut sol).ok()?;
-    (sol.status == QpStatus::Optimal).then(|| grad.dot(&sol.x) + offset)
+    (sol.status == QpStatus::Optimal).then(|| Extreme {
+        progress: grad.dot(&sol.x) + offset,
+        velocity: Some(&maps.a * &sol.x + &maps.a0),
+    })
+}
+
+/// Whether the state of `maps` can reach along each of `directions` (into `out`). An
+/// admissible input found for one direction is a certificate for every other direction `d`
+/// its output velocity `w` already moves along (`d . w > 0` bounds the LP's optimum from
+/// below), so the QP is solved only for the directions no earlier witness certifies.
+fn reach_each(
+    maps: &StateMaps,
+    directions: &[&[f64]],
+    solver: &mut GoldfarbIdnani,
+    out: &mut Vec<bool>,
+) {
+    let mut witnesses: Vec<DVector<f64>> = Vec::new();
+    for d in directions {
+        let along = |w: &DVector<f64>| w.iter().zip(d.iter()).map(|(a, b)| a * b).sum::<f64>();
+        let certified = witnesses.iter().any(|w| along(w) > 0.0);
+        let reaches = certified
+            || extreme_input(maps, d, solver).is_some_and(|e| {
+                witnesses.extend(e.velocity);
+                e.progress > 0.0
+            });
+        out.push(reaches);
+    }
 }
 
 impl ReachOracle for ShortHorizonOracle<'_> {
@@ -179,10 +221,6 @@ impl ReachOracle for ShortHorizonOracle<'_> {
             return;
         };
         let mut solver = GoldfarbIdnani::new(GoldfarbIdnaniSettings::default());
-        out.extend(
-            directions
-                .iter()
-                .map(|d| best_progress(&maps, d, &mut solver).is_some_and(|v| v > 0.0)),
-        );
+        reach_each(&maps, directions, &mut solver, out);
     }
 }

@@ -36,20 +36,16 @@ use algorithms::waypoints::{
     WaypointScene, WaypointSettings,
 };
 
-/// Output velocities `J_y(q) qd` of the states, by forward-mode autodiff along `qd`.
+/// Output velocities `J_y(q) qd` of the states (the analytic `J_y`).
 fn output_velocities(model: &Model, output: &OutputMap, states: &[DVector<f64>]) -> Vec<Vec<f64>> {
     let nq = model.nq();
+    let mut data = Data::<f64>::new(model);
     states
         .iter()
         .map(|x| {
-            let (q, qd) = (x.rows(0, nq).into_owned(), x.rows(nq, nq).into_owned());
-            let mut dual = Data::<num_dual::Dual64>::new(model);
-            let t0 = DVector::from_element(1, 0.0);
-            let (_, d) = robots::derivatives::jacobian(&t0, |t| {
-                let qt = q.map(num_dual::Dual64::from) + qd.map(num_dual::Dual64::from) * t[0];
-                output.eval(model, &mut dual, &qt)
-            });
-            d.column(0).iter().copied().collect()
+            let q = x.rows(0, nq).into_owned();
+            let jy = output.jacobian(model, &mut data, &q);
+            (jy * x.rows(nq, nq)).iter().copied().collect()
         })
         .collect()
 }
