@@ -56,7 +56,9 @@ use nalgebra::{DMatrix, DMatrixView, DVector, Matrix3, Vector3};
 use crate::contact::Contact;
 use crate::dynamics::{forward_kinematics, frame_placement, joint_axis, parent_m_body, Data};
 use crate::model::Model;
-use crate::spatial::{lift, lift_vec, mat_tr_vec, mat_vec, skew, Force, Inertia, Motion, Real};
+use crate::spatial::{
+    cross, lift, lift_vec, mat_tr_vec, mat_vec, skew, Force, Inertia, Motion, Real,
+};
 
 /// The scratch space and results of [`rnea_derivatives`], sized for one model.
 #[derive(Clone, Debug)]
@@ -139,7 +141,7 @@ fn sub_motion<T: Real>(a: &Motion<T>, b: &Motion<T>) -> Motion<T> {
 #[inline(always)]
 fn apply_b<T: Real>(momentum: &Vector3<T>, coriolis: &Matrix3<T>, m: &Motion<T>) -> Force<T> {
     Force {
-        linear: m.angular.cross(momentum) * lift::<T>(2.0),
+        linear: cross(&m.angular, momentum) * lift::<T>(2.0),
         angular: mat_vec(coriolis, &m.angular),
     }
 }
@@ -156,9 +158,9 @@ fn coriolis_operator<T: Real>(
 ) -> Matrix3<T> {
     let two: T = lift(2.0);
     let w = Matrix3::from_columns(&[
-        om.cross(&j.column(0).into_owned()),
-        om.cross(&j.column(1).into_owned()),
-        om.cross(&j.column(2).into_owned()),
+        cross(&om, &j.column(0).into_owned()),
+        cross(&om, &j.column(1).into_owned()),
+        cross(&om, &j.column(2).into_owned()),
     ]);
     let jw = skew(&mat_vec(j, om));
     let hn = h.dot(nu) * two;
@@ -232,7 +234,7 @@ fn backward_terms<T: Real>(data: &DerivativeData<T>, i: usize) -> BackwardTerms<
     let (ic, fc) = (&data.inertia[i], &data.force[i]);
     let (pc, cc) = (&data.momentum[i], &data.coriolis[i]);
     let r = ic.apply(&s);
-    let s_ang = pc.cross(&s.linear) * two + mat_tr_vec(cc, &s.angular);
+    let s_ang = cross(&pc, &s.linear) * two + mat_tr_vec(cc, &s.angular);
     let phi = {
         let a = s.cross_force(fc);
         let b = ic.apply(&data.u[i]);
@@ -402,14 +404,14 @@ fn turned_and_arm<T: Real>(
     f: &Vector3<T>,
     n: &Vector3<T>,
 ) -> (Force<T>, Force<T>) {
-    let (fw, nw) = (f.cross(&sj.angular), n.cross(&sj.angular));
+    let (fw, nw) = (cross(&f, &sj.angular), cross(&n, &sj.angular));
     let turned = Force {
         linear: fw,
-        angular: nw + p.cross(&fw),
+        angular: nw + cross(&p, &fw),
     };
     let arm = Force {
         linear: Vector3::zeros(),
-        angular: (sj.linear + sj.angular.cross(p)).cross(f),
+        angular: cross(&(sj.linear + cross(&sj.angular, p)), f),
     };
     (turned, arm)
 }
@@ -507,10 +509,10 @@ pub fn cone_derivative_contracted<T: Real>(
     let mut j_opt = model.frames[contact.frame].body;
     while let Some(j) = j_opt {
         let w = &data.axis[j].angular;
-        let fw = f.cross(w);
+        let fw = cross(&f, w);
         let mut s = v[0] * fw.x + v[1] * fw.y + v[2] * fw.z;
         if !planar {
-            let nw = n.cross(w);
+            let nw = cross(&n, w);
             s += v[3] * nw.x + v[4] * nw.y + v[5] * nw.z;
         }
         out[j] += s;
@@ -539,8 +541,12 @@ pub fn cone_derivative<T: Real>(
     let mut j_opt = model.frames[contact.frame].body;
     while let Some(j) = j_opt {
         let w = &data.axis[j].angular;
-        let fw = f.cross(w);
-        let nw = if planar { Vector3::zeros() } else { n.cross(w) };
+        let fw = cross(&f, w);
+        let nw = if planar {
+            Vector3::zeros()
+        } else {
+            cross(&n, w)
+        };
         for k in 0..3 {
             turned[k] = fw[k];
             turned[3 + k] = nw[k];

@@ -21,7 +21,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Vector3, Vector6};
 
 use crate::model::{Joint, JointKind, Model};
-use crate::spatial::{lift, lift_vec, mat_mat, mat_vec, Force, Inertia, Motion, Real, Se3};
+use crate::spatial::{cross, lift, lift_vec, mat_mat, mat_vec, Force, Inertia, Motion, Real, Se3};
 
 /// The scratch space of the algorithms, sized for one model.
 #[derive(Clone, Debug)]
@@ -304,7 +304,7 @@ pub fn frame_jacobian<T: Real>(
     let mut ancestor = model.frames[frame].body;
     while let Some(k) = ancestor {
         let s = data.world_m_body[k].act_motion(&joint_axis::<T>(&model.joints[k]));
-        let linear = s.linear + s.angular.cross(&point);
+        let linear = s.linear + cross(&s.angular, &point);
         for r in 0..3 {
             jacobian[(r, k)] = linear[r];
             jacobian[(r + 3, k)] = s.angular[r];
@@ -392,7 +392,7 @@ pub fn frame_classical_acceleration<T: Real>(
     let v = placement.act_inv_motion(&data.velocity[body]);
     let a = placement.act_inv_motion(&data.acceleration[body]);
     let rotation = data.world_m_body[body].rotation * placement.rotation;
-    let linear = rotation * (a.linear + v.angular.cross(&v.linear));
+    let linear = rotation * (a.linear + cross(&v.angular, &v.linear));
     let angular = rotation * a.angular;
     Vector6::new(
         linear.x, linear.y, linear.z, angular.x, angular.y, angular.z,
@@ -430,7 +430,7 @@ pub fn com_jacobian<T: Real>(
     for k in 0..model.nv() {
         let s = &data.world_axis[k];
         let sub = &data.world_inertia[k];
-        let column = (s.angular.cross(&sub.first_moment) + s.linear * sub.mass) / total;
+        let column = (cross(&s.angular, &sub.first_moment) + s.linear * sub.mass) / total;
         jacobian.set_column(k, &column);
     }
     (com, jacobian)

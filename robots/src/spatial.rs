@@ -50,6 +50,17 @@ pub fn mat_vec<T: Real>(m: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
     )
 }
 
+/// `a x b`, written out (see [`mat_vec`]; nalgebra's `cross` checks the shapes at run time
+/// and is often not inlined). The same products in the same order as nalgebra's.
+#[inline(always)]
+pub fn cross<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> Vector3<T> {
+    Vector3::new(
+        a.y * b.z - a.z * b.y,
+        a.z * b.x - a.x * b.z,
+        a.x * b.y - a.y * b.x,
+    )
+}
+
 /// `m^T v`, written out (see [`mat_vec`]).
 #[inline(always)]
 pub fn mat_tr_vec<T: Real>(m: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
@@ -178,7 +189,7 @@ impl<T: Real> Se3<T> {
     pub fn act_motion(&self, m: &Motion<T>) -> Motion<T> {
         let angular = mat_vec(&self.rotation, &m.angular);
         Motion {
-            linear: mat_vec(&self.rotation, &m.linear) + self.translation.cross(&angular),
+            linear: mat_vec(&self.rotation, &m.linear) + cross(&self.translation, &angular),
             angular,
         }
     }
@@ -188,7 +199,7 @@ impl<T: Real> Se3<T> {
     pub fn act_inv_motion(&self, m: &Motion<T>) -> Motion<T> {
         let r = &self.rotation;
         Motion {
-            linear: mat_tr_vec(r, &(m.linear - self.translation.cross(&m.angular))),
+            linear: mat_tr_vec(r, &(m.linear - cross(&self.translation, &m.angular))),
             angular: mat_tr_vec(r, &m.angular),
         }
     }
@@ -199,7 +210,7 @@ impl<T: Real> Se3<T> {
         let linear = mat_vec(&self.rotation, &f.linear);
         Force {
             linear,
-            angular: mat_vec(&self.rotation, &f.angular) + self.translation.cross(&linear),
+            angular: mat_vec(&self.rotation, &f.angular) + cross(&self.translation, &linear),
         }
     }
 
@@ -267,8 +278,8 @@ impl<T: Real> Motion<T> {
     #[inline(always)]
     pub fn cross_motion(&self, m: &Motion<T>) -> Motion<T> {
         Motion {
-            linear: self.angular.cross(&m.linear) + self.linear.cross(&m.angular),
-            angular: self.angular.cross(&m.angular),
+            linear: cross(&self.angular, &m.linear) + cross(&self.linear, &m.angular),
+            angular: cross(&self.angular, &m.angular),
         }
     }
 
@@ -276,8 +287,8 @@ impl<T: Real> Motion<T> {
     #[inline(always)]
     pub fn cross_force(&self, f: &Force<T>) -> Force<T> {
         Force {
-            linear: self.angular.cross(&f.linear),
-            angular: self.angular.cross(&f.angular) + self.linear.cross(&f.linear),
+            linear: cross(&self.angular, &f.linear),
+            angular: cross(&self.angular, &f.angular) + cross(&self.linear, &f.linear),
         }
     }
 
@@ -360,8 +371,8 @@ impl<T: Real> Inertia<T> {
     #[inline(always)]
     pub fn apply(&self, v: &Motion<T>) -> Force<T> {
         Force {
-            linear: v.linear * self.mass - self.first_moment.cross(&v.angular),
-            angular: mat_vec(&self.rotational, &v.angular) + self.first_moment.cross(&v.linear),
+            linear: v.linear * self.mass - cross(&self.first_moment, &v.angular),
+            angular: mat_vec(&self.rotational, &v.angular) + cross(&self.first_moment, &v.linear),
         }
     }
 
