@@ -1,11 +1,13 @@
 # Peer baseline (issue 26) on the Valkyrie segment of experiments/valkyrie_segment.yaml (50
 # intervals of 10 ms, both soles fixed, the left hand 2 cm along the paper's reach, rest end):
-# ctbench and CasADi + IPOPT on the same NLP, 5 interleaved repeats (`ctbench report`).
+# ctbench and CasADi + IPOPT on the same NLP, Crocoddyl CSQP and Box-FDDP on Crocoddyl's own
+# reach (two 6-D contacts, the wrench cones), 5 interleaved repeats (`ctbench report`).
 # Every value is tagged in `provenance:` as the paper's, derived or chosen here.
 experiment: peers_valkyrie
 description: >
   Peer baseline on one Valkyrie segment (two 6-D soles, floating base, 23-DoF reduced
-  model): ctbench's interior point against CasADi + IPOPT on the same NLP.
+  model): ctbench's interior point against CasADi + IPOPT on the same NLP, and Crocoddyl's
+  contact forward dynamics with two 6-D contacts solved by CSQP (hard wrench cones) and Box-FDDP.
 robot:
   name: valkyrie
   base: spatial
@@ -55,9 +57,11 @@ stages:
       q_x: 1.0
       terminal_tolerance: 1.0e-3
   peers:
-    solvers: [casadi]
+    solvers: [casadi, csqp, crocoddyl]
     repeats: 5
     timeout_s: 1200
+    max_iterations:
+      csqp: 10
 seeds: [0]
 provenance:
   robot.name:
@@ -113,7 +117,10 @@ provenance:
     note: "The hand ends within 1 mm of the target (issue 12)"
   stages.peers.solvers:
     source: chosen
-    note: "CasADi + IPOPT on the same NLP (issue 26: the floating base as ctbench's chain of six one-DoF joints, the soles' 6-D contacts and 16-row wrench cones). The Crocoddyl peers (Box-FDDP, CSQP) are not run: they pose Draco's planar sole as three 1-D contacts, not two 6-D soles (scripts/peers/crocoddyl_reach.py refuses the problem)"
+    note: "CasADi + IPOPT on the same NLP (issue 26: the floating base as ctbench's chain of six one-DoF joints, the soles' 6-D contacts and 16-row wrench cones); Crocoddyl's own reach with one ContactModel6D per sole and ResidualModelContactWrenchCone (ctbench's 16 rows) hard in CSQP, as a barrier in Box-FDDP (scripts/peers/crocoddyl_contacts.py)"
+  stages.peers.max_iterations:
+    source: chosen
+    note: "10 CSQP iterations: one takes about 8 CPU seconds here (its inner ADMM QP runs to its 1000-iteration cap every time); on the 10-interval CI segment 200 iterations took 620 s and ended further from stationarity (KKT 14) than 15 did (KKT 1.9), measured 2026-12-21. Box-FDDP keeps its 100"
   stages.peers.repeats:
     source: chosen
     note: "Five interleaved solves per solver, medians and worst reported: the machine is shared"

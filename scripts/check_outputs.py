@@ -8,7 +8,8 @@
 - Every run with a `peers` stage (issue 15) has, per plan, the ctbench and CasADi rows
   converged and verified, their costs within 1e-6 (relative), a row for every other peer of its
   configuration (CSQP, Box-FDDP: converged, or not with its failure stated), every row that
-  returned a trajectory with its yardstick columns (issue 26), and a `peers_trajectory.parquet` with the columns of its `trajectory.parquet`
+  returned a trajectory with its yardstick columns and verify's obstacle depth (issue 26),
+  the Crocoddyl family within its `max_iterations` cap, and a `peers_trajectory.parquet` with the columns of its `trajectory.parquet`
   and the position defects of every peer's trajectory below 1e-6; a peer's staged plan has
   ctbench's number of segments, each starting at its previous one's last state (timings are not
   checked).
@@ -156,9 +157,10 @@ YARDSTICK = ("objective", "effort", "duration", "path_length", "cop_edge_min",
 SAME_NLP = ("ctbench", "casadi")
 
 
-def check_peer_row(run_dir, c, solver, plan, failures):
-    """One row of the peers stage: present, converged (or its failure stated), and with every
-    yardstick column when it returned a trajectory."""
+def check_peer_row(run_dir, c, solver, plan, failures, cap=None):
+    """One row of the peers stage: present, converged (or its failure stated), with verify's
+    maxima (obstacle depth included) and every yardstick column when it returned a trajectory,
+    and within its iteration cap `cap` (`stages.peers.max_iterations`, the Crocoddyl family)."""
     key = lambda k: f"{solver}_{plan}_{k}"  # noqa: E731
     if key("converged") not in c:
         failures.append(f"{run_dir}: peers: no {solver} row for plan {plan}")
@@ -170,9 +172,12 @@ def check_peer_row(run_dir, c, solver, plan, failures):
         if c[key("converged")] != 0.0:
             failures.append(f"{run_dir}: peers: {solver}/{plan} failed but counts as converged")
         return
-    for k in ("solver_converged", "verified", "iterations", "check_max"):
+    for k in ("solver_converged", "verified", "iterations", "check_max", "obstacle_max"):
         if key(k) not in c:
             failures.append(f"{run_dir}: peers: {solver}/{plan} lacks {k}")
+    if cap is not None and c.get(key("iterations"), 0.0) > cap:
+        failures.append(f"{run_dir}: peers: {solver}/{plan} took {c[key('iterations')]:.0f} iterations, "
+                        f"above its cap {cap}")
     for k in YARDSTICK:
         v = c.get(key(f"yardstick_{k}"))
         if v is None or not math.isfinite(v):
@@ -195,6 +200,7 @@ def check_peers(run_dir, failures):
     loader.add_multi_constructor("!", lambda *_: None)
     resolved = yaml.load((run_dir / "resolved.yaml").read_text(), Loader=loader)  # noqa: S506
     solvers = resolved["stages"]["peers"].get("solvers", ["casadi", "crocoddyl"])
+    caps = resolved["stages"]["peers"].get("max_iterations") or {}
     c = stage["counters"]
     plans = sorted(k[len("ctbench_"):-len("_converged")] for k in c
                    if k.startswith("ctbench_") and k.endswith("_converged") and "solver" not in k)
@@ -203,7 +209,7 @@ def check_peers(run_dir, failures):
         return 0
     for plan in plans:
         for solver in ["ctbench"] + solvers:
-            check_peer_row(run_dir, c, solver, plan, failures)
+            check_peer_row(run_dir, c, solver, plan, failures, caps.get(solver))
         gap = c.get(f"casadi_{plan}_cost_gap")
         if "casadi" in solvers and not (gap is not None and gap <= 1e-6):
             failures.append(f"{run_dir}: peers: casadi/{plan} cost gap {gap} above 1e-6")

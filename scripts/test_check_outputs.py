@@ -1,6 +1,14 @@
 #!/usr/bin/env python3
-"""Tests of scripts/check_outputs.py's check of a peer's staged plan (issue 26), on small
-synthetic tables in the schema of `peers_trajectory.parquet`:
+"""Tests of scripts/check_outputs.py's checks of the peers stage (issue 26).
+
+A peer's row, on synthetic counters in the peers stage's names:
+
+- a Crocoddyl-family row that stopped (not converged, not verified) with all its counters
+  passes; the same with `converged = 1` fails; without `obstacle_max` it fails, naming it;
+  above its iteration cap it fails, naming the cap;
+- a CasADi row that did not converge fails.
+
+A peer's staged plan, on small synthetic tables in the schema of `peers_trajectory.parquet`:
 
 - a chain of three segments, each starting at its previous one's last state, with ctbench's
   three segments, passes;
@@ -15,7 +23,7 @@ import sys
 import pandas as pd
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from check_outputs import check_staged_handover  # noqa: E402
+from check_outputs import YARDSTICK, check_peer_row, check_staged_handover  # noqa: E402
 from test_check_trajectory import FAILURES, expect  # noqa: E402  (the tests' shared helper)
 
 
@@ -35,7 +43,39 @@ def failures_of(peer: pd.DataFrame, ours: pd.DataFrame) -> list:
     return out
 
 
+def stopped_row(solver: str, plan: str) -> dict:
+    """The counters of a row that returned a trajectory, stopped at 10 iterations unverified."""
+    c = {"converged": 0.0, "solver_converged": 0.0, "verified": 0.0, "iterations": 10.0,
+         "check_max": 1.4e-5, "obstacle_max": 0.0}
+    c.update({f"yardstick_{k}": 1.0 for k in YARDSTICK})
+    return {f"{solver}_{plan}_{k}": v for k, v in c.items()}
+
+
+def row_failures(c: dict, solver: str, cap=None) -> list:
+    out = []
+    check_peer_row("run", c, solver, "segment", out, cap)
+    return out
+
+
+def test_peer_rows() -> None:
+    row = stopped_row("csqp", "segment")
+    expect(row_failures(row, "csqp", 10) == [], "a stopped CSQP row with every counter passes")
+    claimed = dict(row, csqp_segment_converged=1.0)
+    found = row_failures(claimed, "csqp")
+    expect(len(found) == 1 and "converged is not solver_converged and verified" in found[0],
+           f"a stopped row counted as converged fails: {found}")
+    blind = {k: v for k, v in row.items() if k != "csqp_segment_obstacle_max"}
+    found = row_failures(blind, "csqp")
+    expect(len(found) == 1 and "lacks obstacle_max" in found[0], f"a row without the obstacle depth fails: {found}")
+    found = row_failures(row, "csqp", 5)
+    expect(len(found) == 1 and "above its cap 5" in found[0], f"a row past its iteration cap fails: {found}")
+    casadi = stopped_row("casadi", "segment")
+    found = row_failures(casadi, "casadi")
+    expect(any("did not converge and verify" in f for f in found), f"an unconverged CasADi row fails: {found}")
+
+
 def main() -> int:
+    test_peer_rows()
     ours = chain("staged", 3)
     peer = chain("casadi/staged", 3)
     expect(failures_of(peer, ours) == [], "a continuous chain with ctbench's segments passes")

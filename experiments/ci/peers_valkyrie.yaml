@@ -1,11 +1,13 @@
 # CI-sized variant of experiments/peers_valkyrie.yaml: the 10-interval Valkyrie segment of
-# experiments/ci/valkyrie_segment.yaml with the CasADi peer (issue 26). CI checks the peer rows
-# for presence, convergence and cost agreement, not timing.
+# experiments/ci/valkyrie_segment.yaml with the CasADi peer and the Crocoddyl family (issue 26).
+# CI checks the peer rows for presence, convergence (or the Crocoddyl family's stated stop), the
+# yardstick and cost agreement, not timing.
 # Every value is tagged in `provenance:` as the paper's, derived or chosen here.
 experiment: peers_valkyrie_ci
 description: >
   Peer baseline (CI-sized) on one Valkyrie segment (two 6-D soles, floating base, 23-DoF reduced
-  model): ctbench's interior point against CasADi + IPOPT on the same NLP.
+  model): ctbench's interior point against CasADi + IPOPT on the same NLP, and Crocoddyl's
+  contact forward dynamics with two 6-D contacts solved by CSQP (hard wrench cones) and Box-FDDP.
 robot:
   name: valkyrie
   base: spatial
@@ -55,9 +57,11 @@ stages:
       q_x: 1.0
       terminal_tolerance: 1.0e-3
   peers:
-    solvers: [casadi]
+    solvers: [casadi, csqp, crocoddyl]
     repeats: 1
     timeout_s: 300
+    max_iterations:
+      csqp: 10
 seeds: [0]
 provenance:
   robot.name:
@@ -113,7 +117,10 @@ provenance:
     note: "The hand ends within 1 mm of the target (issue 12)"
   stages.peers.solvers:
     source: chosen
-    note: "CasADi + IPOPT on the same NLP (issue 26: the floating base as ctbench's chain of six one-DoF joints, the soles' 6-D contacts and 16-row wrench cones). The Crocoddyl peers (Box-FDDP, CSQP) are not run: they pose Draco's planar sole as three 1-D contacts, not two 6-D soles (scripts/peers/crocoddyl_reach.py refuses the problem)"
+    note: "CasADi + IPOPT on the same NLP (issue 26: the floating base as ctbench's chain of six one-DoF joints, the soles' 6-D contacts and 16-row wrench cones); Crocoddyl's own reach with one ContactModel6D per sole and ResidualModelContactWrenchCone (ctbench's 16 rows) hard in CSQP, as a barrier in Box-FDDP (scripts/peers/crocoddyl_contacts.py)"
+  stages.peers.max_iterations:
+    source: chosen
+    note: "CI-sized: 10 CSQP iterations (each about 1.5 s here: its inner ADMM QP runs to its 1000-iteration cap; 200 iterations took 620 s on 2026-12-21 without converging); Box-FDDP keeps its 100"
   stages.peers.repeats:
     source: chosen
     note: "CI-sized: one solve each; CI checks presence, convergence and cost agreement, not timing"

@@ -1,26 +1,28 @@
 #!/usr/bin/env python3
-"""Peer baseline (issue 26): the Draco reach with hard constraints, Crocoddyl's shooting problem
-solved by mim-solvers' constrained SQP (`SolverCSQP`).
+"""Peer baseline (issue 26): a reach with hard constraints, Crocoddyl's shooting problem solved
+by mim-solvers' constrained SQP (`SolverCSQP`): Draco's segment and single NLP, Valkyrie's
+segment.
 
 The scene is the Box-FDDP peer's (crocoddyl_reach.py: the same robot, start, horizon, `dt`,
-contact forward dynamics with the sole held by three 1-D contacts, symplectic Euler, and the
+contact forward dynamics with the contacts of crocoddyl_contacts.py, symplectic Euler, and the
 running costs of eqs. 34-35 with ctbench's weights), but every constraint of ctbench's NLP that
 a stagewise residual can state is a hard `ConstraintModelResidual` row, with ctbench's margins
 (`settings.margins`) as ctbench poses them:
 
-- **CoP and minimum normal force**: the toe and heel points sit at `+-(d_x - m)` (`m` the CoP
-  margin) and each carries at least `f_min / 2` (`ResidualModelContactForce`, lb = `f_min / 2`):
-  with `F = [f_x, f_toe + f_heel, (d_x - m)(f_toe - f_heel)]` this is exactly ctbench's shrunk
-  cone row `|tau_y| <= (d_x - m)(f_z - f_min)` (margins.rs);
-- **friction**: `|f_x| <= s mu (f_toe + f_heel - f_min)` (`s` the friction scale) as two rows of
-  a residual written here (`FrictionResidual`: a linear combination of the three shipped
-  contact-force residuals and their derivatives; Crocoddyl ships no residual that couples 1-D
-  contacts);
+- **the cone** (crocoddyl_contacts.py, `add_cone_rows`): on the planar sole the toe and heel
+  points sit at `+-(d_x - m)` (`m` the CoP margin) and each carries at least `f_min / 2`
+  (exactly ctbench's shrunk CoP row `|tau_y| <= (d_x - m)(f_z - f_min)`, margins.rs) and the
+  friction rows `|f_x| <= s mu (f_toe + f_heel - f_min)` (`s` the friction scale) are a
+  residual written there (Crocoddyl ships no residual that couples 1-D contacts); on a
+  rectangular sole `ResidualModelContactWrenchCone` (ctbench's 16 rows and `f_z >= 0`), its
+  bounds shifted to the cone of `F - f_min e_z`;
 - **torques**: `|u| <= r u_max` (`r` the torque use) on the actuated joints and `u = 0` on the
   virtual ones (lb = ub), as a `ResidualModelControl` row;
 - **joint limits**: positions inside the limits moved inward by the joint margin (never past
   the start, as ctbench) and `|qd| <=` the velocity limit, at every knot `k >= 1`
   (`ResidualModelState`);
+- **obstacles**: ctbench's smooth rows `g(y) >= 0` (obstacles.rs; `ObstacleResidual`) at the
+  knots `k >= 1`;
 - **the end**: with `end: rest`, `qd_N = 0` (lb = ub); the terminal output set as a box on the
   output frame's translation, of half-size `tol / sqrt(n_y)` for ctbench's ball (the box lies
   inside the ball) and `tol` for a box.
@@ -28,12 +30,13 @@ a stagewise residual can state is a hard `ConstraintModelResidual` row, with ctb
 Not posed (the problem is Crocoddyl's own, so its cost is not ctbench's and the yardstick is
 what compares): the wrench-rate term (it couples consecutive knots; no stagewise residual holds
 it), the final holding wrench (the terminal node has no control; ctbench's check then requires
-the final state's static split to lie in the cone), obstacles (the reach has none), and the
-contact's position level (Crocoddyl imposes the contact acceleration with a Baumgarte velocity
-gain; the independent check measures the drift).
+the final state's static split to lie in the cone), and the contact's position level
+(Crocoddyl imposes the contact acceleration with a Baumgarte velocity gain; the independent
+check measures the drift).
 
 Solver settings (chosen): the termination tolerance is ctbench's NLP tolerance
-(`settings.nlp.tolerance`), at most `MAX_ITER` SQP iterations, filter line search, and the
+(`settings.nlp.tolerance`), at most `MAX_ITER` SQP iterations (or
+`stages.peers.max_iterations.csqp`), filter line search, and the
 inner ADMM QP's defaults except `max_qp_iters`. On the 50-interval Draco segment the solve stops
 at a KKT residual of 5.5e-3 (the terminal node's stationarity, with the ADMM duals of the rest
 end); tighter QP tolerances, other rho updates, the merit line search and ProxQP do not make it
@@ -61,47 +64,17 @@ import mim_solvers  # noqa: E402,I001  (after pinocchio and crocoddyl)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from crocoddyl_reach import Scene  # noqa: E402
-from peer_model import run_peer_cli  # noqa: E402
+from peer_model import max_iterations, run_peer_cli  # noqa: E402
 
 MAX_ITER = 200  # SQP iterations (chosen)
 MAX_QP_ITERS = 1000  # ADMM iterations of each QP (chosen; mim-solvers' default is 1000)
 
 
-class FrictionResidual(crocoddyl.ResidualModelAbstract):
-    """`[s mu (f_toe + f_heel) - f_x, s mu (f_toe + f_heel) + f_x]` (both >= `s mu f_min`)."""
-
-    def __init__(self, sc: Scene, mu: float):
-        crocoddyl.ResidualModelAbstract.__init__(self, sc.state, 2, sc.nu, True, True, True)
-        self.parts = [sc.force(n) for n in ("toe_z", "heel_z", "sole_x")]
-        # The rows over [f_toe, f_heel, f_x].
-        self.rows = np.array([[mu, mu, -1.0], [mu, mu, 1.0]])
-
-    def calc(self, data, x, u=None):
-        for m, d in zip(self.parts, data.parts):
-            m.calc(d, x, u)
-        f = np.array([float(d.r[0]) for d in data.parts])
-        data.r = self.rows @ f
-
-    def calcDiff(self, data, x, u=None):
-        for m, d in zip(self.parts, data.parts):
-            m.calcDiff(d, x, u)
-        # (The bindings hand a one-row Jacobian over as a vector.)
-        data.Rx = self.rows @ np.vstack([np.reshape(d.Rx, (1, -1)) for d in data.parts])
-        data.Ru = self.rows @ np.vstack([np.reshape(d.Ru, (1, -1)) for d in data.parts])
-
-    def createData(self, collector):
-        return FrictionData(self, collector)
-
-
-class FrictionData(crocoddyl.ResidualDataAbstract):
-    def __init__(self, model, collector):
-        crocoddyl.ResidualDataAbstract.__init__(self, model, collector)
-        self.parts = [m.createData(collector) for m in model.parts]
-
-
 def joint_bounds(sc: Scene, margin: float):
-    """ctbench's state bounds at the knots k >= 1 (margins.rs `joint_bounds`), as `x` bounds."""
-    robot, x0, nv = sc.robot, sc.x0, sc.model.nv
+    """ctbench's state bounds at the knots k >= 1 (margins.rs `joint_bounds`), as `x` bounds
+    (in Pinocchio's order)."""
+    robot, nv = sc.robot, sc.model.nv
+    x0 = np.asarray(sc.x0)[np.concatenate([sc.order, nv + sc.order])]  # ctbench's order
     lo, hi = np.full(2 * nv, -np.inf), np.full(2 * nv, np.inf)
     for j in range(nv):
         lower, upper, q0 = robot["lower"][j], robot["upper"][j], x0[j]
@@ -112,31 +85,25 @@ def joint_bounds(sc: Scene, margin: float):
         vel = robot["velocity"][j]
         if vel is not None and math.isfinite(vel):
             lo[nv + j], hi[nv + j] = -vel, vel
-    return lo, hi
+    return sc.pin_x(lo), sc.pin_x(hi)
 
 
 def build(prob: dict, plan: dict):
     s = plan["settings"]
-    if prob["obstacles"] and s["obstacles"]["enabled"]:
-        raise SystemExit("csqp peer: obstacles are not posed (segment reach only)")
     margins = s.get("margins") or {}
-    cop = margins.get("cop", 0.0)
-    f_min = margins.get("min_normal_force", 0.0)
-    sc = Scene(prob, plan, inset=cop)
+    sc = Scene(prob, plan, inset=margins.get("cop", 0.0))
     state, nu, nv = sc.state, sc.nu, sc.model.nv
-    mu = margins.get("friction_scale", 1.0) * sc.contact["friction"]
     effort = sc.effort() * margins.get("torque_use", 1.0)
     x_lo, x_hi = joint_bounds(sc, margins.get("joint_position", 0.0))
-    inf1 = np.full(1, np.inf)
 
     def constraints(first: bool):
         cm = crocoddyl.ConstraintModelManager(state, nu)
         cm.addConstraint("u", crocoddyl.ConstraintModelResidual(state, crocoddyl.ResidualModelControl(state, nu), -effort, effort))
-        for name in ("toe_z", "heel_z"):
-            cm.addConstraint(name + "_cop", crocoddyl.ConstraintModelResidual(state, sc.force(name), np.full(1, f_min / 2), inf1))
-        cm.addConstraint("friction", crocoddyl.ConstraintModelResidual(state, FrictionResidual(sc, mu), np.full(2, mu * f_min), np.full(2, np.inf)))
+        for sole in sc.soles:
+            sole.add_cone_rows(cm, state, nu, margins)
         if not first:
             cm.addConstraint("limits", crocoddyl.ConstraintModelResidual(state, crocoddyl.ResidualModelState(state, np.zeros(2 * nv), nu), x_lo, x_hi))
+            add_obstacle_rows(sc, cm)
         return cm
 
     running = []
@@ -150,6 +117,7 @@ def build(prob: dict, plan: dict):
     if s["end"] == "rest":
         t_lo[nv:], t_hi[nv:] = 0.0, 0.0
     tcons.addConstraint("limits_end", crocoddyl.ConstraintModelResidual(state, crocoddyl.ResidualModelState(state, np.zeros(2 * nv), nu), t_lo, t_hi))
+    add_obstacle_rows(sc, tcons)
     tol = s.get("terminal_tolerance")
     if tol is not None:
         half = tol if s.get("goal_shape") == "box" else tol / math.sqrt(len(sc.axes))
@@ -160,6 +128,12 @@ def build(prob: dict, plan: dict):
     tdam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, sc.actuation, sc.contacts(), tcosts, tcons, 0.0, True)
     terminal = crocoddyl.IntegratedActionModelEuler(tdam, 0.0)
     return sc, crocoddyl.ShootingProblem(sc.x0, running, terminal)
+
+
+def add_obstacle_rows(sc: Scene, cm):
+    """The obstacles as hard rows `g(y) >= 0` (crocoddyl_contacts.ObstacleResidual)."""
+    for name, r in sc.obstacles:
+        cm.addConstraint("obstacle_" + name, crocoddyl.ConstraintModelResidual(sc.state, r, np.zeros(1), np.full(1, np.inf)))
 
 
 def solve(prob: dict, plan_name: str, repeats: int) -> dict:
@@ -178,7 +152,7 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
     times = []
     for _ in range(repeats):
         t1 = time.perf_counter()
-        converged = solver.solve(xs0, us0, MAX_ITER, False)
+        converged = solver.solve(xs0, us0, max_iterations(prob, "csqp", MAX_ITER), False)
         times.append(time.perf_counter() - t1)
     xs = [np.asarray(x) for x in solver.xs]
     us = [np.asarray(u) for u in solver.us]

@@ -1,26 +1,26 @@
 #!/usr/bin/env python3
-"""Peer baseline (issue 15): the Draco reach of ctbench's NLP as Crocoddyl poses it.
+"""Peer baseline (issue 15): a reach of ctbench's NLP as Crocoddyl poses it (Draco's segment and
+single NLP, Valkyrie's segment: issue 26).
 
-The same robot (the URDF through Pinocchio, ctbench's joint order), start state, horizon `N`,
-`dt`, contact, torque limits, target output and weights as the harness's problem file, written
-the way a Crocoddyl user would:
+The same robot (the URDF through Pinocchio; Pinocchio orders the joints depth first, so every
+vector of the problem file is permuted into its order and the result back into ctbench's),
+start state, horizon `N`, `dt`, contacts, torque limits, target output, obstacles and weights
+as the harness's problem file, written the way a Crocoddyl user would:
 
 - **dynamics**: contact forward dynamics (`DifferentialActionModelContactFwdDynamics`),
   integrated by `IntegratedActionModelEuler` (symplectic Euler: `qd_{k+1} = qd_k + dt qdd_k`,
   `q_{k+1} = q_k + dt qd_{k+1}`, the integrator of ctbench's transcription);
-- **planar contact**: ctbench's planar sole contact constrains the sole's `x`, `z` and pitch.
-  Crocoddyl's 3-D and 6-D contacts would add rows that are identically zero on a planar model
-  (a rank-deficient `J M^-1 J^T`), so the sole is held by three 1-D contacts in world axes
-  (`ContactModel1D`, `LOCAL_WORLD_ALIGNED`): the vertical force at the toe and at the heel
-  (the sole's ends, `x = +-d_x`) and the horizontal force at the sole centre. Together they
-  span exactly `F_c = [f_x, f_z, tau_y]`; Baumgarte gains `[KP, KD]` (chosen) correct the
-  acceleration-level constraint's drift;
-- **CoP and friction**: with toe and heel at `+-d_x`, the CoP row `|tau_y| <= d_x f_z` of eq. 37
-  is exactly `f_toe >= 0, f_heel >= 0`: imposed as quadratic-barrier penalties on the contact
-  forces (`ResidualModelContactForce` + `ActivationModelQuadraticBarrier`, weight `W_CONE`).
-  The friction rows `|f_x| <= mu f_z` couple the three contacts' forces, which no shipped
-  force residual of Crocoddyl 3.2 does for 1-D contacts: they are not in the problem and are
-  checked afterwards, like everything else, by ctbench's independent check;
+- **contacts** (crocoddyl_contacts.py): Draco's planar sole as three 1-D contacts (toe and
+  heel vertical, sole centre horizontal: together exactly `F_c = [f_x, f_z, tau_y]`), a
+  rectangular sole (Valkyrie's two) as one 6-D contact, both at the acceleration level with
+  Baumgarte gains;
+- **cone**: as quadratic-barrier penalties (`ActivationModelQuadraticBarrier`, weight
+  `W_CONE`): on the planar sole the CoP rows (`f_toe, f_heel >= 0`, exactly eq. 37's
+  `|tau_y| <= d_x f_z`; the friction rows couple the three 1-D forces and are not posed here,
+  the check catches them), on a rectangular sole Crocoddyl's wrench cone, ctbench's 16 rows;
+- **obstacles**: ctbench's smooth rows `g(y) >= 0` (obstacles.rs) as quadratic barriers of
+  weight `W_OBSTACLE` at the knots `k >= 1`: **penalties**, not hard rows (Box-FDDP keeps only
+  the control box hard);
 - **torque limits**: hard, as control bounds of `SolverBoxFDDP` (the unactuated virtual joints
   get bounds `[0, 0]`). Box-FDDP is chosen because, among the solvers Crocoddyl 3.2.1 ships
   (DDP, FDDP, BoxDDP, BoxFDDP, Intro, KKT), it is the one that keeps inequality constraints
@@ -28,17 +28,19 @@ the way a Crocoddyl user would:
   start (the feasibility-driven multiple-shooting gaps); `SolverIntro` handles equality
   constraints only and no shipped solver handles state or force inequalities except as costs;
 - **cost**: ctbench's eqs. 34-35 with its weights: the running output error `Q_y`, the state
-  deviation from the start `Q_x` and the wrench `Q_c` (on the three 1-D forces), divided by `dt`
+  deviation from the start `Q_x` and the wrench `Q_c` (on the contact forces), divided by `dt`
   since Crocoddyl integrates running costs (`l dt`), and the terminal output error `Q_y`;
   the rest end (`qd_N = 0`) becomes a terminal velocity penalty `W_REST`; the 1 mm terminal box
   a terminal penalty of weight `W_GOAL` on the output error (Crocoddyl has no hard terminal
   constraint).
 
-The initial guess is ctbench's (the held start and its static split). The result holds
-Crocoddyl's own cost (`own_cost`) and, as `cost`, ctbench's objective of eqs. 34-35 evaluated
-on Crocoddyl's trajectory (with `F_f = F_{N-1}`), so the two costs are on one scale. The wrench
-written per knot is the sole-centre wrench `F = [f_x, f_z, tau_y]` that the three 1-D forces
-make (`J_c^T F = sum_i J_i^T lambda_i`).
+The initial guess is ctbench's (the held start and its static split). At most `MAX_ITER`
+iterations, or `stages.peers.max_iterations.crocoddyl`. The result holds Crocoddyl's own cost
+(`own_cost`) and, as `cost`, ctbench's objective of eqs. 34-35 evaluated on Crocoddyl's
+trajectory (with `F_f = F_{N-1}`), so the two costs are on one scale. The wrench written per
+knot is ctbench's (each sole's wrench in world axes about its centre) fitted to the
+trajectory: `J_c^T F = M qdd + b - u` by least squares (exact for the contact forces the
+dynamics used; `wrench_fit_residual` its residual).
 
 The scene (model, contacts, costs, initial guess, the result's knots) is the class `Scene`,
 shared with the CSQP peer (crocoddyl_csqp.py), which poses the same reach with hard
@@ -58,12 +60,13 @@ import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from peer_model import load_model, run_peer_cli  # noqa: E402
+from crocoddyl_contacts import obstacle_residuals, soles  # noqa: E402
+from peer_model import load_model, max_iterations, run_peer_cli  # noqa: E402
 
-KP, KD = 0.0, 50.0  # Baumgarte gains (chosen; Crocoddyl's examples use [0, 50])
-W_CONE = 1e4  # weight of the CoP barrier (chosen)
+W_CONE = 1e4  # weight of the cone barrier (chosen)
 W_REST = 1e3  # terminal velocity weight standing for qd_N = 0 (chosen)
 W_GOAL = 1e5  # terminal output weight standing for the 1 mm box (chosen)
+W_OBSTACLE = 1e4  # weight of the obstacle barrier (chosen)
 MAX_ITER = 100  # iterations (chosen: measured, Box-FDDP stalls at a stop criterion 1e-6..1e-4)
 TH_STOP = 1e-9  # Crocoddyl's default stop threshold
 
@@ -77,29 +80,20 @@ class Scene:
     the CSQP peer, crocoddyl_csqp.py)."""
 
     def __init__(self, prob: dict, plan: dict, inset: float = 0.0):
-        """`inset`: the toe and heel points sit at `+-(d_x - inset)` (the CSQP peer's CoP margin)."""
-        if len(prob["contacts"]) != 1 or prob["contacts"][0]["cone"] != "planar":
-            raise SystemExit("crocoddyl peer: one planar contact only (the one-leg Draco)")
+        """`inset`: the soles shrunk by the CoP margin (the CSQP peer's)."""
         if plan.get("segments"):
             raise SystemExit("crocoddyl peer: a staged plan's moving hand-over windows are not posed")
-        self.model = model = load_model(prob["robot"])
+        self.model = model = load_model(prob["robot"], any_order=True)
+        # Pinocchio orders the joints depth first (Valkyrie's legs before its arm): the
+        # Pinocchio velocity index of each of ctbench's coordinates (nq = nv: one-DoF joints).
+        self.order = np.array([model.joints[model.getJointId(n)].idx_v for n in prob["robot"]["joints"]])
         s = self.settings = plan["settings"]
-        self.contact = contact = prob["contacts"][0]
+        self.soles = soles(model, prob["contacts"], inset)
+        self.nc = sum(sole.dim for sole in self.soles)
         nv, self.n, self.dt = model.nv, s["knots"], s["dt"]
         self.robot = prob["robot"]
         self.actuated = self.robot["actuated"]
-        self.x0 = x0 = np.asarray(plan["x0"], dtype=float)
-        data = model.createData()
-        pin.forwardKinematics(model, data, x0[:nv])
-        pin.updateFramePlacements(model, data)
-        self.sole = sole = model.getFrameId(contact["frame"])
-        d = contact["half_length"] - inset
-        # The sole's ends: the toe and heel points at +-d_x along the sole's x axis, as frames.
-        self.ends = []
-        for name, sign in (("peer_toe", 1.0), ("peer_heel", -1.0)):
-            f = model.frames[sole]
-            placement = f.placement * pin.SE3(np.eye(3), np.array([sign * d, 0.0, 0.0]))
-            self.ends.append(model.addFrame(pin.Frame(name, f.parentJoint, f.parentFrame, placement, pin.FrameType.OP_FRAME)))
+        self.x0 = x0 = self.pin_x(plan["x0"])
         self.data = data = model.createData()
         pin.forwardKinematics(model, data, x0[:nv])
         pin.updateFramePlacements(model, data)
@@ -115,24 +109,26 @@ class Scene:
         self.wy = np.zeros(3)
         for i, a in enumerate(axes):
             self.wy[a] = qy[i]
-        self.qx, self.qc = weight(s["q_x"], 2 * nv), weight(s["q_c"], 3)
+        self.qx = self.pin_x(weight(s["q_x"], 2 * nv))
+        self.obstacles = obstacle_residuals(self.state, self.nu, self.out_frame, axes, prob["obstacles"], s["obstacles"])
+
+    def pin_v(self, v) -> np.ndarray:
+        """A vector over ctbench's coordinates in Pinocchio's order."""
+        out = np.empty(len(self.order))
+        out[self.order] = v
+        return out
+
+    def pin_x(self, x) -> np.ndarray:
+        """A state `[q; qd]` in ctbench's order in Pinocchio's."""
+        x, nv = np.asarray(x, dtype=float), len(self.order)
+        return np.concatenate([self.pin_v(x[:nv]), self.pin_v(x[nv:])])
 
     def contacts(self):
-        """The sole as three 1-D contacts: toe and heel vertical, sole centre horizontal."""
-        state, nu, data = self.state, self.nu, self.data
-        ry = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # its z axis is world x
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        gains = np.array([KP, KD])
-        cm = crocoddyl.ContactModelMultiple(state, nu)
-        for fid, name in zip(self.ends, ("toe_z", "heel_z")):
-            cm.addContact(name, crocoddyl.ContactModel1D(state, fid, data.oMf[fid].translation[2], lwa, np.eye(3), nu, gains))
-        cm.addContact("sole_x", crocoddyl.ContactModel1D(state, self.sole, data.oMf[self.sole].translation[0], lwa, ry, nu, gains))
+        """Every sole's contacts (crocoddyl_contacts.py)."""
+        cm = crocoddyl.ContactModelMultiple(self.state, self.nu)
+        for sole in self.soles:
+            sole.add_contacts(cm, self.state, self.nu, self.data)
         return cm
-
-    def force(self, name: str):
-        """The 1-D force of contact `name` as a residual."""
-        fid = {"toe_z": self.ends[0], "heel_z": self.ends[1], "sole_x": self.sole}[name]
-        return crocoddyl.ResidualModelContactForce(self.state, fid, pin.Force.Zero(), 1, self.nu)
 
     def output_cost(self, costs, w, scale):
         r = crocoddyl.ResidualModelFrameTranslation(self.state, self.out_frame, self.target3, self.nu)
@@ -145,9 +141,10 @@ class Scene:
         self.output_cost(costs, self.wy, 1.0 / dt)
         xr = crocoddyl.ResidualModelState(state, self.x0, nu)
         costs.addCost("state", crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelWeightedQuad(2.0 * self.qx / dt), xr), 1.0)
-        for name in ("toe_z", "heel_z", "sole_x"):
-            w = crocoddyl.ActivationModelWeightedQuad(np.full(1, 2.0 * self.qc[1] / dt))
-            costs.addCost(name + "_force", crocoddyl.CostModelResidual(state, w, self.force(name)), 1.0)
+        qc, start = weight(self.settings["q_c"], self.nc), 0
+        for sole in self.soles:
+            sole.add_wrench_cost(costs, state, nu, qc[start:start + sole.dim], 1.0 / dt)
+            start += sole.dim
         return costs
 
     def effort(self):
@@ -155,25 +152,25 @@ class Scene:
         eff = np.zeros(self.nu)
         for j in self.actuated:
             eff[j] = self.robot["effort"][j]
-        return eff
+        return self.pin_v(eff)
 
     def initial_guess(self, plan):
         """ctbench's initial guess as Crocoddyl's xs, us."""
         nv, n, nu = self.model.nv, self.n, len(self.actuated)
-        stride = 2 * nv + nu + 3
+        stride = 2 * nv + nu + self.nc
         guess = np.asarray(plan["guess"])
-        xs0 = [guess[k * stride:k * stride + 2 * nv].copy() for k in range(n + 1)]
+        xs0 = [self.pin_x(guess[k * stride:k * stride + 2 * nv]) for k in range(n + 1)]
         us0 = []
         for k in range(n):
             u = np.zeros(nv)
             u[self.actuated] = guess[k * stride + 2 * nv:k * stride + 2 * nv + nu]
-            us0.append(u)
+            us0.append(self.pin_v(u))
         return xs0, us0
 
     def knots(self, plan, xs, us):
         """The result's `cost` (ctbench's eqs. 34-35), wrench fit residual and `knots` of a
-        solution: the sole-centre wrench of each interval, J_c^T F = M qdd + b - u (least
-        squares)."""
+        solution: the soles' wrenches of each interval in ctbench's form (world axes, about each
+        sole centre), J_c^T F = M qdd + b - u (least squares)."""
         model, nv, dt = self.model, self.model.nv, self.dt
         data = model.createData()
         fs, lsq = [], 0.0
@@ -182,37 +179,55 @@ class Scene:
             tau_c = pin.rnea(model, data, q, qd, (qd1 - qd) / dt) - us[k]
             pin.computeJointJacobians(model, data, q)
             pin.updateFramePlacements(model, data)
-            jc = pin.getFrameJacobian(model, data, self.sole, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[[0, 2, 4], :]
+            jc = np.vstack([sole.jacobian(model, data) for sole in self.soles])
             f, *_ = np.linalg.lstsq(jc.T, tau_c, rcond=None)
             lsq = max(lsq, float(np.max(np.abs(jc.T @ f - tau_c))))
             fs.append(f)
         return {
-            "cost": ctbench_cost(model, plan, xs, fs, self.out_frame, self.axes),
+            "cost": self.ctbench_cost(plan, xs, fs),
             "wrench_fit_residual": lsq,
             "dt": dt,
             "knots": {
-                "q": [x[:nv].tolist() for x in xs],
-                "qd": [x[nv:].tolist() for x in xs],
-                "u": [u[self.actuated].tolist() for u in us],
+                "q": [x[:nv][self.order].tolist() for x in xs],
+                "qd": [x[nv:][self.order].tolist() for x in xs],
+                "u": [u[self.order][self.actuated].tolist() for u in us],
                 "f": [f.tolist() for f in fs],
             },
         }
 
 
+    def ctbench_cost(self, plan, xs, fs):
+        """ctbench's eqs. 34-35 on a trajectory (`xs` in Pinocchio's order, F_f = F_{N-1})."""
+        s, model, axes = plan["settings"], self.model, self.axes
+        nv = model.nv
+        data = model.createData()
+        target = np.asarray(plan["target"])
+        qy, qc = weight(s["q_y"], len(axes)), weight(s["q_c"], len(fs[0]))
+        n = len(xs) - 1
+        total = 0.0
+        for k, x in enumerate(xs):
+            pin.forwardKinematics(model, data, x[:nv])
+            pin.updateFramePlacements(model, data)
+            e = target - data.oMf[self.out_frame].translation[axes]
+            total += float(qy @ (e * e))
+            f = fs[min(k, n - 1)]
+            total += float(qc @ (f * f))
+            if k < n:
+                total += float(self.qx @ ((self.x0 - x) ** 2))
+        return total
+
+
 def build(prob: dict, plan: dict):
     sc = Scene(prob, plan)
-    s = sc.settings
-    if prob["obstacles"] and s["obstacles"]["enabled"]:
-        raise SystemExit("crocoddyl peer: obstacles are not posed (segment reach only)")
     state, nu, n, dt, nv, x0 = sc.state, sc.nu, sc.n, sc.dt, sc.model.nv, sc.x0
-    actuation, contacts = sc.actuation, sc.contacts
     running = []
-    for _ in range(n):
+    for k in range(n):
         costs = sc.running_costs()
-        for name in ("toe_z", "heel_z"):
-            barrier = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(np.zeros(1), np.full(1, np.inf)))
-            costs.addCost(name + "_cop", crocoddyl.CostModelResidual(state, barrier, sc.force(name)), W_CONE / dt)
-        dam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, actuation, contacts(), costs, 0.0, True)
+        for sole in sc.soles:
+            sole.add_cone_barrier(costs, state, nu, W_CONE / dt)
+        if k > 0:
+            add_obstacle_barriers(sc, costs, W_OBSTACLE / dt)
+        dam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, sc.actuation, sc.contacts(), costs, 0.0, True)
         m = crocoddyl.IntegratedActionModelEuler(dam, dt)
         m.u_lb, m.u_ub = -sc.effort(), sc.effort()
         running.append(m)
@@ -220,30 +235,18 @@ def build(prob: dict, plan: dict):
     sc.output_cost(tcosts, sc.wy + W_GOAL * (sc.wy > 0), 1.0)
     wv = np.concatenate([np.zeros(nv), np.full(nv, 2.0 * W_REST)])
     tcosts.addCost("rest", crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelWeightedQuad(wv), crocoddyl.ResidualModelState(state, x0, nu)), 1.0)
-    tdam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, actuation, contacts(), tcosts, 0.0, True)
+    add_obstacle_barriers(sc, tcosts, W_OBSTACLE)
+    tdam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, sc.actuation, sc.contacts(), tcosts, 0.0, True)
     terminal = crocoddyl.IntegratedActionModelEuler(tdam, 0.0)
     return sc, crocoddyl.ShootingProblem(x0, running, terminal)
 
 
-def ctbench_cost(model, plan, xs, fs, out_frame, axes):
-    """ctbench's eqs. 34-35 on a trajectory (F_f = F_{N-1})."""
-    s = plan["settings"]
-    nv = model.nv
-    data = model.createData()
-    x0, target = np.asarray(plan["x0"]), np.asarray(plan["target"])
-    qy, qc, qx = weight(s["q_y"], len(axes)), weight(s["q_c"], 3), weight(s["q_x"], 2 * nv)
-    n = len(xs) - 1
-    total = 0.0
-    for k, x in enumerate(xs):
-        pin.forwardKinematics(model, data, x[:nv])
-        pin.updateFramePlacements(model, data)
-        e = target - data.oMf[out_frame].translation[axes]
-        total += float(qy @ (e * e))
-        f = fs[min(k, n - 1)]
-        total += float(qc @ (f * f))
-        if k < n:
-            total += float(qx @ ((x0 - x) ** 2))
-    return total
+def add_obstacle_barriers(sc: Scene, costs, w: float):
+    """Box-FDDP's obstacles: `g(y) >= 0` as a quadratic barrier (a penalty, not a hard row:
+    Box-FDDP keeps only the control box hard)."""
+    for name, r in sc.obstacles:
+        barrier = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(np.zeros(1), np.full(1, np.inf)))
+        costs.addCost("obstacle_" + name, crocoddyl.CostModelResidual(sc.state, barrier, r), w)
 
 
 def solve(prob: dict, plan_name: str, repeats: int) -> dict:
@@ -259,7 +262,7 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
     times = []
     for _ in range(repeats):
         t1 = time.perf_counter()
-        converged = solver.solve(xs0, us0, MAX_ITER, False, 1e-9)
+        converged = solver.solve(xs0, us0, max_iterations(prob, "crocoddyl", MAX_ITER), False, 1e-9)
         times.append(time.perf_counter() - t1)
     xs = [np.asarray(x) for x in solver.xs]
     us = [np.asarray(u) for u in solver.us]

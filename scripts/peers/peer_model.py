@@ -72,6 +72,12 @@ def load_model(robot: dict, any_order: bool = False) -> pin.Model:
     return model
 
 
+def max_iterations(prob: dict, peer: str, default: int) -> int:
+    """The iteration cap of `peer` (`crocoddyl`, `csqp`): the problem file's
+    `max_iterations[peer]` (`stages.peers.max_iterations`), else the script's `default`."""
+    return int((prob.get("max_iterations") or {}).get(peer, default))
+
+
 def run_peer_cli(doc: str, solve: Callable[[dict, str, int], dict]) -> None:
     """The command line every peer script shares: `PROBLEM --plan P --out FILE --repeats N`
     (the peers stage's call), writing `solve(problem, plan, repeats)` as JSON."""

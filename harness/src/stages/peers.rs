@@ -40,7 +40,8 @@
 //! `S_P_violation` (the solver's NLP violation), `S_P_check_max` (the largest excess of verify's
 //! hard residuals: dynamics defect, contact pose, CWC, limits, obstacle depth, end speed and
 //! hold residual with a rest end), the verify maxima `S_P_defect_max`, `S_P_phi_max`,
-//! `S_P_cone_max`, `S_P_limits_max`, `S_P_goal_error`, and for the CasADi peer `casadi_P_cost_gap`
+//! `S_P_cone_max`, `S_P_limits_max`, `S_P_obstacle_max` (the deepest obstacle penetration
+//! of the output path), `S_P_goal_error`, and for the CasADi peer `casadi_P_cost_gap`
 //! (`|J_casadi - J_ctbench| / max(1, |J_ctbench|)`), and every row's yardstick `S_P_yardstick_*`
 //! (`algorithms::trajopt::yardstick`: eqs. 34-35 toward the plan's target on the trajectory,
 //! effort, duration, output path length, CoP distance, friction ratio, joint-limit distance; the
@@ -58,6 +59,7 @@
 //! trajectories go to `peers_trajectory.parquet`, in the schema of `trajectory.parquet`, with
 //! `plan` = `S/P`.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::process::Stdio;
@@ -83,7 +85,7 @@ use algorithms::waypoints::Obstacle;
 use robots::contact::WrenchCone;
 
 /// A peer solver.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
 pub enum Peer {
     /// CasADi + IPOPT on the same NLP.
@@ -152,6 +154,12 @@ pub struct PeersConfig {
     /// process).
     #[serde(default = "default_timeout")]
     pub timeout_s: f64,
+    /// Iteration caps of the Crocoddyl family per peer (`crocoddyl`: Box-FDDP's iterations,
+    /// `csqp`: SQP iterations; default the scripts' own, 100 and 200), written to
+    /// `problem.json`: a CSQP iteration on Valkyrie costs seconds (its inner ADMM QP runs to
+    /// its 1000-iteration cap), too many for CI.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub max_iterations: BTreeMap<Peer, usize>,
 }
 
 impl Default for PeersConfig {
@@ -162,6 +170,7 @@ impl Default for PeersConfig {
             python: None,
             crocoddyl_python: None,
             timeout_s: default_timeout(),
+            max_iterations: BTreeMap::new(),
         }
     }
 }
@@ -199,6 +208,20 @@ impl StageKind for PeersStage {
                 "timeout_s",
                 "expected a positive number of seconds",
             ));
+        }
+        for (peer, n) in &settings.max_iterations {
+            if peer.same_nlp() {
+                problems.push(SettingsError::new(
+                    "max_iterations",
+                    "casadi: the CasADi peer takes ctbench's nlp max_iterations (caps are for \
+                     crocoddyl and csqp)",
+                ));
+            } else if !(1..=10_000).contains(n) {
+                problems.push(SettingsError::new(
+                    "max_iterations",
+                    format!("{}: expected 1..=10000", peer.name()),
+                ));
+            }
         }
         problems
     }
@@ -255,6 +278,7 @@ fn problem_json(
     output: &OutputMap,
     obstacles: &[Obstacle],
     posed: &[PosedNlp],
+    max_iterations: &BTreeMap<Peer, usize>,
 ) -> Result<Value> {
     let robot = ctx.products.get::<Robot>()?;
     let model = &robot.model;
@@ -370,6 +394,7 @@ fn problem_json(
         "output": {"frame": model.frames[output.frame].name, "axes": output.axes},
         "obstacles": obstacles,
         "problems": problems,
+        "max_iterations": max_iterations,
     }))
 }
 
@@ -929,6 +954,7 @@ fn row_report(
         .counter(&key("phi_max"), v.contact_error)
         .counter(&key("cone_max"), v.cone_violation)
         .counter(&key("limits_max"), v.limit_violation)
+        .counter(&key("obstacle_max"), v.obstacle_penetration)
         .counter(&key("end_speed"), v.end_speed)
         .counter(&key("goal_error"), v.goal_error.unwrap_or(f64::NAN));
     let y = yardstick(model, contacts, segments, &p.start, &p.target, &p.settings);
@@ -998,7 +1024,13 @@ impl Stage for PeersStage {
         let posed = traj.posed.clone();
         std::fs::write(
             &problem,
-            serde_json::to_string_pretty(&problem_json(ctx, &output, &obstacles, &posed)?)?,
+            serde_json::to_string_pretty(&problem_json(
+                ctx,
+                &output,
+                &obstacles,
+                &posed,
+                &self.settings.max_iterations,
+            )?)?,
         )?;
         let mut rows: Vec<Row> = Vec::new();
         let mut failed: Vec<FailedRow> = Vec::new();
