@@ -4,12 +4,12 @@
 # to the goal, posed here as a `segment` plan with `target:` the goal (the same call as the
 # `single` plan: `solve_single` is `solve_segment` with `knots x segments` intervals and the
 # goal's terminal box), so that no SRS, POMDP or reachability stage need run. Solved by ctbench
-# and by CasADi + IPOPT on the same NLP; Crocoddyl is not run here (its peer does not pose the
-# obstacles).
+# and by CasADi + IPOPT on the same NLP, and by Crocoddyl CSQP (obstacles as hard rows) and
+# Box-FDDP (obstacles as barriers) on Crocoddyl's own reach.
 experiment: peers_single
 description: >
   Peer baselines on the main job's single NLP (360 intervals, obstacles): ctbench's interior
-  point against CasADi + IPOPT on the same NLP.
+  point against CasADi + IPOPT on the same NLP, Crocoddyl CSQP and Box-FDDP.
 robot:
   name: draco_one_leg
   q_init: [0.12, 0.35, -0.961327, -0.220213, 2.066077, -0.884536]
@@ -42,8 +42,10 @@ stages:
       knots: 360
       dt: 0.01
   peers:
-    solvers: [casadi]
+    solvers: [casadi, csqp, crocoddyl]
     repeats: 5
+    max_iterations:
+      csqp: 50
 seeds: [0]
 provenance:
   robot.q_init:
@@ -66,7 +68,10 @@ provenance:
     note: "Fig. 6: discretisation step 0.01 s"
   stages.peers.solvers:
     source: chosen
-    note: "CasADi + IPOPT on the same NLP; the Crocoddyl peers (Box-FDDP, CSQP) do not pose obstacles and refuse this problem"
+    note: "CasADi + IPOPT on the same NLP; Crocoddyl's own reach with ctbench's smooth obstacle rows as residuals (scripts/peers/crocoddyl_contacts.py, ObstacleResidual): hard rows in CSQP, quadratic barriers in Box-FDDP (it keeps only the control box hard)"
+  stages.peers.max_iterations:
+    source: chosen
+    note: "50 CSQP iterations (one takes about 1-10 s here with the Python obstacle residual on 360 nodes; a 10-iteration trial stopped at 5, 2026-12-21); Box-FDDP keeps its 100"
   stages.peers.repeats:
     source: chosen
     note: "Five interleaved solves per solver (issue 26: the benchmark's repeats), medians and worst reported"

@@ -16,12 +16,17 @@
 //!   solved by IPOPT with ctbench's tolerances (the staged plan segment by segment, each from
 //!   the peer's own previous end state and wrench, as `solve_staged` hands over);
 //! - `crocoddyl`: `scripts/peers/crocoddyl_reach.py`, the same reach (robot, start, horizon,
-//!   `dt`, contact, limits, target) as Crocoddyl poses it: contact forward dynamics, a different
-//!   NLP (see the script), solved by Box-FDDP with the cone as penalties;
+//!   `dt`, contacts, limits, target, obstacles) as Crocoddyl poses it: contact forward dynamics
+//!   (a planar sole as three 1-D contacts, a rectangular one as a 6-D contact with Crocoddyl's
+//!   wrench cone; `scripts/peers/crocoddyl_contacts.py`), a different NLP (see the script),
+//!   solved by Box-FDDP with the cone and the obstacles as penalties;
 //! - `csqp` (issue 26): `scripts/peers/crocoddyl_csqp.py`, the same Crocoddyl shooting problem
 //!   with ctbench's constraints hard (cone with its margins, torque, joint and velocity limits,
-//!   rest end, terminal output set) as `ConstraintModelResidual` rows, solved by mim-solvers'
-//!   `SolverCSQP`.
+//!   obstacles, rest end, terminal output set) as `ConstraintModelResidual` rows, solved by
+//!   mim-solvers' `SolverCSQP`.
+//!
+//! The Crocoddyl family takes segments and single NLPs (not the staged plan); its iteration
+//! caps are `max_iterations` (per peer, written to `problem.json`).
 //!
 //! Every peer runs in its own process, killed after `timeout_s` (an infeasible CSQP instance
 //! can end its process): a peer that returns no trajectory is a row with `S_P_failed = 1` and
