@@ -921,6 +921,22 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
             format!("{}{}", &good[..nlp_start], &good[peers_start..]),
             "stages.peers",
         ),
+        (
+            "zero_cap.yaml",
+            good.replace(
+                "timeout_s: 120",
+                "timeout_s: 120\n    max_iterations:\n      csqp: 0",
+            ),
+            "csqp: expected 1..=10000",
+        ),
+        (
+            "casadi_cap.yaml",
+            good.replace(
+                "timeout_s: 120",
+                "timeout_s: 120\n    max_iterations:\n      casadi: 5",
+            ),
+            "casadi: the CasADi peer takes ctbench's nlp max_iterations",
+        ),
     ];
     for (name, body, detail) in cases {
         assert_ne!(body, good, "{name}: the replacement did not apply");
