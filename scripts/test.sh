@@ -84,6 +84,10 @@ done
 "$ctbench" verify "$out"/draco_staged_ci/runs/*/ --python "$python" >/dev/null
 "$python" scripts/check_outputs.py "$out"
 "$python" scripts/test_check_outputs.py
+# The Crocoddyl peers' contacts and obstacles against ctbench's cones and rows (its own venv,
+# as scripts/setup_venv.sh makes it beside the main one).
+croc_venv="${CTBENCH_CROCODDYL_VENV:-${python%/bin/python}-crocoddyl}"
+"${CTBENCH_CROCODDYL_PYTHON:-$croc_venv/bin/python}" scripts/peers/test_crocoddyl_contacts.py
 "$python" scripts/plot_stage_times.py "$out" --output "$out/stage_times.png"
 "$python" scripts/plot_fig4.py "$out"/srs_draco_ci/runs/*/ --output "$out/fig4.png"
 "$python" scripts/plot_fig5a.py "$out"/pomdp_draco_ci/runs/*/ --output "$out/fig5a.png"

@@ -17,7 +17,7 @@ A sole is one of two kinds, after ctbench's `WrenchCone` (robots/src/contact.rs)
   `ResidualModelContactWrenchCone` over `crocoddyl.WrenchCone(I, mu, [2X, 2Y], 4, False)`: with
   the outer approximation (`inner_appr = False`) and the full sole sizes its first 16 rows are
   ctbench's 16 (friction pyramid, CoP, yaw torque; checked row for row against
-  `cone_local_matrix` when written, 2026-12-21), plus `f_z >= 0`. The margins shift the cone as
+  `cones.cone_local_matrix` by test_crocoddyl_contacts.py), plus `f_z >= 0`. The margins shift the cone as
   ctbench's margins.rs does: sizes less the CoP margin, `friction_scale mu`, and every row
   bounded by `A f_min e_z` (the cone of `F - f_min e_z`).
 
