@@ -158,9 +158,9 @@ fn coriolis_operator<T: Real>(
 ) -> Matrix3<T> {
     let two: T = lift(2.0);
     let w = Matrix3::from_columns(&[
-        cross(&om, &j.column(0).into_owned()),
-        cross(&om, &j.column(1).into_owned()),
-        cross(&om, &j.column(2).into_owned()),
+        cross(om, &j.column(0).into_owned()),
+        cross(om, &j.column(1).into_owned()),
+        cross(om, &j.column(2).into_owned()),
     ]);
     let jw = skew(&mat_vec(j, om));
     let hn = h.dot(nu) * two;
@@ -234,7 +234,7 @@ fn backward_terms<T: Real>(data: &DerivativeData<T>, i: usize) -> BackwardTerms<
     let (ic, fc) = (&data.inertia[i], &data.force[i]);
     let (pc, cc) = (&data.momentum[i], &data.coriolis[i]);
     let r = ic.apply(&s);
-    let s_ang = cross(&pc, &s.linear) * two + mat_tr_vec(cc, &s.angular);
+    let s_ang = cross(pc, &s.linear) * two + mat_tr_vec(cc, &s.angular);
     let phi = {
         let a = s.cross_force(fc);
         let b = ic.apply(&data.u[i]);
@@ -404,10 +404,10 @@ fn turned_and_arm<T: Real>(
     f: &Vector3<T>,
     n: &Vector3<T>,
 ) -> (Force<T>, Force<T>) {
-    let (fw, nw) = (cross(&f, &sj.angular), cross(&n, &sj.angular));
+    let (fw, nw) = (cross(f, &sj.angular), cross(n, &sj.angular));
     let turned = Force {
         linear: fw,
-        angular: nw + cross(&p, &fw),
+        angular: nw + cross(p, &fw),
     };
     let arm = Force {
         linear: Vector3::zeros(),
