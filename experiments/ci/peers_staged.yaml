@@ -145,7 +145,7 @@ provenance:
     note: "One seed for the main job; sweep with --seeds"
   stages.peers.solvers:
     source: chosen
-    note: "CasADi + IPOPT on the same NLPs (issue 26). The Crocoddyl peers (Box-FDDP, CSQP) are not run: they pose no obstacles and no moving hand-over window, so they refuse this problem (scripts/peers/crocoddyl_*.py)"
+    note: "CasADi + IPOPT on the same NLPs (issue 26). The Crocoddyl peers (Box-FDDP, CSQP) are not run: they pose no moving hand-over window (a segment's output window at an inner node), and neither converges on one Draco segment, so under ctbench's rule the chain would stop after segment 1 (scripts/peers/crocoddyl_*.py)"
   stages.peers.repeats:
     source: chosen
     note: "CI-sized: one solve each; CI checks presence, convergence and cost agreement, not timing"

@@ -214,6 +214,12 @@ pub enum Obstacle {
 }
 
 impl Obstacle {
+    pub fn name(&self) -> &str {
+        match self {
+            Obstacle::Box { name, .. } | Obstacle::Ball { name, .. } => name,
+        }
+    }
+
     /// The obstacle as the algorithms take it (`algorithms::waypoints::Obstacle`, used by the
     /// waypoint POMDP and by the trajectory optimiser's rows and checks).
     pub fn to_algorithms(&self) -> algorithms::waypoints::Obstacle {
@@ -383,6 +389,12 @@ impl Experiment {
             }
         }
         for (i, o) in self.obstacles.iter().enumerate() {
+            if self.obstacles[..i].iter().any(|p| p.name() == o.name()) {
+                err(
+                    &format!("obstacles[{i}].name"),
+                    &format!("'{}' names an earlier obstacle too", o.name()),
+                );
+            }
             let (ok, dim) = match o {
                 Obstacle::Box { min, max, .. } => (
                     min.len() == max.len() && min.iter().zip(max).all(|(a, b)| a < b),

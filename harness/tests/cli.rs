@@ -935,7 +935,16 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
                 "timeout_s: 120",
                 "timeout_s: 120\n    max_iterations:\n      casadi: 5",
             ),
-            "casadi: the CasADi peer takes ctbench's nlp max_iterations",
+            "casadi: this peer takes ctbench's nlp max_iterations",
+        ),
+        (
+            "cap_of_an_absent_peer.yaml",
+            good.replace("[casadi, csqp, crocoddyl]", "[casadi, csqp]")
+                .replace(
+                    "timeout_s: 120",
+                    "timeout_s: 120\n    max_iterations:\n      crocoddyl: 5",
+                ),
+            "crocoddyl: not one of this file's solvers",
         ),
     ];
     for (name, body, detail) in cases {

@@ -685,3 +685,25 @@ fn validate_reports_every_bad_setting_of_a_stage() {
         assert!(problems.iter().any(|l| l.contains(field)), "{field}: {err}");
     }
 }
+
+/// Two obstacles with one name are rejected by `validate` (the Crocoddyl peers and the
+/// recordings key obstacles by name), naming the second.
+#[test]
+fn validate_rejects_a_repeated_obstacle_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let ci = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/ci/pomdp_draco.yaml"
+    );
+    let text = std::fs::read_to_string(ci).unwrap();
+    let bad_text = text.replace("    name: chair\n", "    name: table\n");
+    assert_ne!(bad_text, text);
+    let bad = write(dir.path(), "twice.yaml", &bad_text);
+    let o = run(&["validate", bad.to_str().unwrap()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("obstacles[1].name: 'table' names an earlier obstacle too"),
+        "{err}"
+    );
+}

@@ -161,6 +161,10 @@ def soles(model: pin.Model, contacts: list, inset: float) -> list:
         if c["cone"] not in kinds:
             raise SystemExit(f"crocoddyl peer: cone '{c['cone']}' is not posed (planar or rectangle)")
         out.append(kinds[c["cone"]](model, c, inset))
+    if sum(c["cone"] == "planar" for c in contacts) > 1:
+        # A planar sole's contacts and rows carry fixed names (toe_z, friction, ...); Crocoddyl
+        # would skip a second sole's with a warning only.
+        raise SystemExit("crocoddyl peer: more than one planar sole is not posed")
     return out
 
 

@@ -132,8 +132,9 @@ def build(prob: dict, plan: dict):
 
 def add_obstacle_rows(sc: Scene, cm):
     """The obstacles as hard rows `g(y) >= 0` (crocoddyl_contacts.ObstacleResidual)."""
-    for name, r in sc.obstacles:
-        cm.addConstraint("obstacle_" + name, crocoddyl.ConstraintModelResidual(sc.state, r, np.zeros(1), np.full(1, np.inf)))
+    # Keyed by index: Crocoddyl skips an item whose name is taken (with a warning only).
+    for i, (name, r) in enumerate(sc.obstacles):
+        cm.addConstraint(f"obstacle_{i}_{name}", crocoddyl.ConstraintModelResidual(sc.state, r, np.zeros(1), np.full(1, np.inf)))
 
 
 def solve(prob: dict, plan_name: str, repeats: int) -> dict:

@@ -244,9 +244,10 @@ def build(prob: dict, plan: dict):
 def add_obstacle_barriers(sc: Scene, costs, w: float):
     """Box-FDDP's obstacles: `g(y) >= 0` as a quadratic barrier (a penalty, not a hard row:
     Box-FDDP keeps only the control box hard)."""
-    for name, r in sc.obstacles:
+    # Keyed by index: Crocoddyl skips an item whose name is taken (with a warning only).
+    for i, (name, r) in enumerate(sc.obstacles):
         barrier = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(np.zeros(1), np.full(1, np.inf)))
-        costs.addCost("obstacle_" + name, crocoddyl.CostModelResidual(sc.state, barrier, r), w)
+        costs.addCost(f"obstacle_{i}_{name}", crocoddyl.CostModelResidual(sc.state, barrier, r), w)
 
 
 def solve(prob: dict, plan_name: str, repeats: int) -> dict:

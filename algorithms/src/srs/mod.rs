@@ -164,6 +164,11 @@ impl OutputMap {
     /// frame's world-aligned Jacobian, or of the COM Jacobian (`nq = nv` for every joint the
     /// models here use, so `d f_y / dq` is the geometric Jacobian).
     pub fn jacobian(&self, model: &Model, data: &mut Data<f64>, q: &DVector<f64>) -> DMatrix<f64> {
+        debug_assert_eq!(
+            model.nq(),
+            model.nv(),
+            "d f_y / dq is J_y only when nq = nv"
+        );
         let (rows, axes) = match self {
             OutputMap::FramePosition { frame, axes } => {
                 forward_kinematics(model, data, q);

@@ -25,6 +25,13 @@
 //! The per-state maps are computed once per sample and serve every direction of that sample
 //! ([`ReachOracle::can_reach_each`], which the waypoint model calls per sample, cells in
 //! parallel); nothing is kept between samples, so memory does not grow with the sample count.
+//! Across the directions of one sample, an admissible input found for one direction certifies
+//! every direction `d` its output velocity `w = A u + a` already moves along (`d . w > 0`, the
+//! same strict test as the QP's own progress), so the QP is solved only for the directions no
+//! earlier solution certifies: about 3 of Valkyrie's 26 per sample. `can_reach_each` can
+//! therefore differ from `can_reach` (one QP per direction) only where the LP's optimum lies
+//! above zero by less than the regularisation's bound; the output Jacobian `J_y` is analytic
+//! ([`OutputMap::jacobian`]).
 //! A state whose `J_c M^-1 J_c^T` is singular (redundant contacts) cannot be tested and counts
 //! as not reaching.
 
@@ -148,6 +155,8 @@ fn best_progress(maps: &StateMaps, direction: &[f64], solver: &mut GoldfarbIdnan
     extreme_input(maps, direction, solver).map(|e| e.progress)
 }
 
+/// The regularised QP of the module docs for one direction: the progress of its solution and
+/// the admissible input itself (`None`: not solved, or no input is admissible).
 fn extreme_input(
     maps: &StateMaps,
     direction: &[f64],
@@ -198,12 +207,17 @@ fn reach_each(
     let mut witnesses: Vec<DVector<f64>> = Vec::new();
     for d in directions {
         let along = |w: &DVector<f64>| w.iter().zip(d.iter()).map(|(a, b)| a * b).sum::<f64>();
-        let certified = witnesses.iter().any(|w| along(w) > 0.0);
-        let reaches = certified
-            || extreme_input(maps, d, solver).is_some_and(|e| {
-                witnesses.extend(e.velocity);
-                e.progress > 0.0
-            });
+        let reaches = if witnesses.iter().any(|w| along(w) > 0.0) {
+            true
+        } else {
+            match extreme_input(maps, d, solver) {
+                Some(extreme) => {
+                    witnesses.extend(extreme.velocity);
+                    extreme.progress > 0.0
+                }
+                None => false,
+            }
+        };
         out.push(reaches);
     }
 }

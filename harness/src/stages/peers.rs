@@ -215,11 +215,19 @@ impl StageKind for PeersStage {
             ));
         }
         for (peer, n) in &settings.max_iterations {
-            if peer.same_nlp() {
+            if !settings.solvers.contains(peer) {
                 problems.push(SettingsError::new(
                     "max_iterations",
-                    "casadi: the CasADi peer takes ctbench's nlp max_iterations (caps are for \
-                     crocoddyl and csqp)",
+                    format!("{}: not one of this file's solvers", peer.name()),
+                ));
+            } else if peer.same_nlp() {
+                problems.push(SettingsError::new(
+                    "max_iterations",
+                    format!(
+                        "{}: this peer takes ctbench's nlp max_iterations (caps are for \
+                         crocoddyl and csqp)",
+                        peer.name()
+                    ),
                 ));
             } else if !(1..=10_000).contains(n) {
                 problems.push(SettingsError::new(
