@@ -647,14 +647,19 @@ fn validate_finds_a_missing_input_stage_and_reachability_settings_out_of_range()
 
 /// Issue 25: a stage's settings report every problem, not only the first (the SRS, waypoint
 /// and PBVI settings used to stop at one).
-#[test]
-fn validate_reports_every_bad_setting_of_a_stage() {
-    let dir = tempfile::tempdir().unwrap();
+/// The text of `experiments/ci/pomdp_draco.yaml` (SRS, POMDP and PBVI settings, two obstacles).
+fn pomdp_ci_text() -> String {
     let ci = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../experiments/ci/pomdp_draco.yaml"
     );
-    let text = std::fs::read_to_string(ci).unwrap();
+    std::fs::read_to_string(ci).unwrap()
+}
+
+#[test]
+fn validate_reports_every_bad_setting_of_a_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = pomdp_ci_text();
     let bad_text = text
         .replace(
             "    eps: 1.0e-7\n    max_iterations: 100\n",
@@ -691,11 +696,7 @@ fn validate_reports_every_bad_setting_of_a_stage() {
 #[test]
 fn validate_rejects_a_repeated_obstacle_name() {
     let dir = tempfile::tempdir().unwrap();
-    let ci = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../experiments/ci/pomdp_draco.yaml"
-    );
-    let text = std::fs::read_to_string(ci).unwrap();
+    let text = pomdp_ci_text();
     let bad_text = text.replace("    name: chair\n", "    name: table\n");
     assert_ne!(bad_text, text);
     let bad = write(dir.path(), "twice.yaml", &bad_text);
