@@ -74,10 +74,10 @@ import pinocchio as pin
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from ctbench_models import cone_local_matrix  # noqa: E402
+from obstacle_rows import row_value, super_ellipse  # noqa: E402
 from peer_model import load_model, run_peer_cli  # noqa: E402
 from pinocchio_casadi import CasadiModel, check_against_pinocchio  # noqa: E402
 
-DELTA = 1e-12  # the obstacle rows' smoothing constant (obstacles.rs)
 GOAL_BACKOFF = 1e-3  # the terminal set's back-off (algorithms/src/trajopt/problem.rs)
 # algorithms::trajopt::Margins' defaults (no margin).
 MARGINS_OFF = {"cop": 0.0, "friction_scale": 1.0, "min_normal_force": 0.0, "joint_position": 0.0, "torque_use": 1.0}
@@ -370,30 +370,13 @@ class Transcription:
 
 
 def smooth_obstacles(obstacles: list, rule: dict, ny: int) -> list:
-    """The rows g(y) = (sum z_i^p + delta)^(1/p) - (1 + delta)^(1/p) of obstacles.rs."""
+    """The rows g(y) of obstacles.rs (obstacle_rows.py), as functions of the output."""
     if not rule["enabled"]:
         return []
     rows = []
     for o in obstacles:
-        if o["shape"] == "box":
-            lo, hi = np.asarray(o["min"]), np.asarray(o["max"])
-            if lo.size != ny:
-                raise SystemExit(f"casadi peer: obstacle {o['name']} has dimension {lo.size}, output {ny}")
-            p = int(rule["exponent"])
-            centre = 0.5 * (lo + hi)
-            axes = (0.5 * (hi - lo) + rule["margin"]) * lo.size ** (1.0 / p)
-        else:
-            centre = np.asarray(o["centre"])
-            axes = np.full(centre.size, o["radius"] + rule["margin"])
-            p = 2
-
-        def row(y, centre=centre, axes=axes, p=p):
-            s = DELTA
-            for i in range(len(centre)):
-                s = s + ((y[i] - centre[i]) / axes[i]) ** p
-            return s ** (1.0 / p) - (1.0 + DELTA) ** (1.0 / p)
-
-        rows.append(row)
+        centre, semi, p = super_ellipse(o, rule, ny, "casadi peer")
+        rows.append(lambda y, centre=centre, semi=semi, p=p: row_value(y, centre, semi, p))
     return rows
 
 

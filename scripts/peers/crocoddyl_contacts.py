@@ -38,7 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 KP, KD = 0.0, 50.0  # Baumgarte gains (chosen; Crocoddyl's examples use [0, 50])
-DELTA = 1e-12  # the obstacle rows' smoothing constant (obstacles.rs)
+from obstacle_rows import DELTA, super_ellipse  # noqa: E402  (NumPy only, shared with the CasADi peer)
 
 
 class PlanarSole:
@@ -250,14 +250,6 @@ def obstacle_residuals(state, nu, frame: int, axes: list, obstacles: list, rule:
         return []
     rows = []
     for o in obstacles:
-        if o["shape"] == "box":
-            lo, hi = np.asarray(o["min"], float), np.asarray(o["max"], float)
-            if lo.size != len(axes):
-                raise SystemExit(f"crocoddyl peer: obstacle {o['name']} has dimension {lo.size}, output {len(axes)}")
-            p = int(rule["exponent"])
-            centre, semi = 0.5 * (lo + hi), (0.5 * (hi - lo) + rule["margin"]) * lo.size ** (1.0 / p)
-        else:
-            centre, p = np.asarray(o["centre"], float), 2
-            semi = np.full(centre.size, o["radius"] + rule["margin"])
+        centre, semi, p = super_ellipse(o, rule, len(axes), "crocoddyl peer")
         rows.append((o["name"], ObstacleResidual(state, nu, frame, axes, centre, semi, p)))
     return rows

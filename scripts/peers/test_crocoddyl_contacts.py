@@ -28,7 +28,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 from cones import cone_local_matrix  # noqa: E402
-from crocoddyl_contacts import DELTA, FrictionResidual, ObstacleResidual, RectangleSole  # noqa: E402
+from crocoddyl_contacts import FrictionResidual, RectangleSole, obstacle_residuals  # noqa: E402
+from obstacle_rows import row_value, super_ellipse  # noqa: E402
 
 FAILURES: list[str] = []
 DRACO = HERE.parent.parent / "robots" / "urdf" / "draco_one_leg.urdf"
@@ -85,8 +86,12 @@ def test_obstacle() -> None:
     model = pin.buildModelFromUrdf(str(DRACO))
     state = crocoddyl.StateMultibody(model)
     frame = model.getFrameId("body")
-    centre, semi, p = np.array([0.166, 0.428]), np.array([0.034, 0.034]), 8
-    r = ObstacleResidual(state, model.nv, frame, [0, 2], centre, semi, p)
+    # The problem file's box and rule, through the same conversion as the CasADi peer, whose
+    # cost agrees with ctbench's (check_outputs.py's cost gap): ties this row to obstacles.rs.
+    box = {"shape": "box", "name": "table", "min": [0.14, 0.40], "max": [0.19, 0.46]}
+    rule = {"enabled": True, "exponent": 8, "margin": 0.01}
+    [(_, r)] = obstacle_residuals(state, model.nv, frame, [0, 2], [box], rule)
+    centre, semi, p = super_ellipse(box, rule, 2, "test")
     data = r.createData(crocoddyl.DataCollectorMultibody(pin.Data(model)))
     rng = np.random.default_rng(1)
     worst_value, worst_grad = 0.0, 0.0
@@ -97,8 +102,7 @@ def test_obstacle() -> None:
         pdata = model.createData()
         pin.framesForwardKinematics(model, pdata, x[:model.nq])
         y = pdata.oMf[frame].translation[[0, 2]]
-        z = (y - centre) / semi
-        expected = (np.sum(z ** p) + DELTA) ** (1.0 / p) - (1.0 + DELTA) ** (1.0 / p)
+        expected = row_value(y, centre, semi, p)
         worst_value = max(worst_value, abs(value - expected))
         pin.computeJointJacobians(model, data.shared.pinocchio, x[:model.nq])
         r.calcDiff(data, x, np.zeros(model.nv))
@@ -109,8 +113,7 @@ def test_obstacle() -> None:
             e[i] = 1e-6
             fd[i] = (residual(r, data, model, x + e, pd) - residual(r, data, model, x - e, pd)) / 2e-6
         worst_grad = max(worst_grad, float(np.abs(grad - fd).max() / max(1.0, np.abs(fd).max())))
-        residual(r, data, model, x, pd)
-    expect(worst_value < 1e-12, f"obstacle row equals obstacles.rs's at 20 configurations ({worst_value:.1e})")
+    expect(worst_value < 1e-12, f"obstacle row equals the CasADi peer's (obstacle_rows.py) at 20 configurations ({worst_value:.1e})")
     expect(worst_grad < 1e-6, f"obstacle row's derivative matches finite differences ({worst_grad:.1e})")
 
 
