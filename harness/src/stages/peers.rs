@@ -308,45 +308,8 @@ fn problem_json(
         Some(b) if !source.exists() && b.exists() => b,
         _ => source.clone(),
     };
-    let contacts: Vec<Value> = robot
-        .contacts
-        .iter()
-        .map(|c| {
-            let (cone, friction, half_length, half_width) = match c.cone {
-                WrenchCone::Planar {
-                    friction,
-                    half_length,
-                } => ("planar", friction, half_length, None),
-                WrenchCone::Rectangle {
-                    friction,
-                    half_length,
-                    half_width,
-                } => ("rectangle", friction, half_length, Some(half_width)),
-            };
-            json!({
-                "frame": model.frames[c.frame].name,
-                "cone": cone,
-                "friction": friction,
-                "half_length": half_length,
-                "half_width": half_width,
-                "target_rotation": matrix_rows(&c.target.rotation),
-                "target_translation": c.target.translation.as_slice(),
-            })
-        })
-        .collect();
-    let obstacles: Vec<Value> = obstacles
-        .iter()
-        .map(|o| match o {
-            Obstacle::Box { name, min, max } => {
-                json!({"shape": "box", "name": name, "min": min, "max": max})
-            }
-            Obstacle::Ball {
-                name,
-                centre,
-                radius,
-            } => json!({"shape": "ball", "name": name, "centre": centre, "radius": radius}),
-        })
-        .collect();
+    let contacts = contacts_json(model, &robot.contacts);
+    let obstacles = obstacles_json(obstacles);
     let problems: Vec<Value> = posed
         .iter()
         .map(|p| {
@@ -409,6 +372,52 @@ fn problem_json(
         "problems": problems,
         "max_iterations": max_iterations,
     }))
+}
+
+/// The planned contacts as the peers read them (frame, cone, target pose).
+fn contacts_json(model: &robots::Model, contacts: &[robots::Contact]) -> Vec<Value> {
+    contacts
+        .iter()
+        .map(|c| {
+            let (cone, friction, half_length, half_width) = match c.cone {
+                WrenchCone::Planar {
+                    friction,
+                    half_length,
+                } => ("planar", friction, half_length, None),
+                WrenchCone::Rectangle {
+                    friction,
+                    half_length,
+                    half_width,
+                } => ("rectangle", friction, half_length, Some(half_width)),
+            };
+            json!({
+                "frame": model.frames[c.frame].name,
+                "cone": cone,
+                "friction": friction,
+                "half_length": half_length,
+                "half_width": half_width,
+                "target_rotation": matrix_rows(&c.target.rotation),
+                "target_translation": c.target.translation.as_slice(),
+            })
+        })
+        .collect()
+}
+
+/// The obstacles as the peers read them.
+fn obstacles_json(obstacles: &[Obstacle]) -> Vec<Value> {
+    obstacles
+        .iter()
+        .map(|o| match o {
+            Obstacle::Box { name, min, max } => {
+                json!({"shape": "box", "name": name, "min": min, "max": max})
+            }
+            Obstacle::Ball {
+                name,
+                centre,
+                radius,
+            } => json!({"shape": "ball", "name": name, "centre": centre, "radius": radius}),
+        })
+        .collect()
 }
 
 /// A staged plan's segments as `algorithms::trajopt::staged_segment` poses them (settings,
