@@ -103,6 +103,10 @@ class Scene:
         self.out_frame = model.getFrameId(prob["output"]["frame"])
         self.axes = axes = prob["output"]["axes"]
         self.target3 = data.oMf[self.out_frame].translation.copy()
+        # The joint order and the model, checked: the output at the start as ctbench computes it.
+        start_gap = float(np.abs(self.target3[axes] - np.asarray(plan["y0"])).max())
+        if start_gap > 1e-9:
+            raise SystemExit(f"crocoddyl peer: the output at the start differs from ctbench's by {start_gap:.1e} m (model or joint order)")
         for i, a in enumerate(axes):
             self.target3[a] = plan["target"][i]
         qy = weight(s["q_y"], len(axes))

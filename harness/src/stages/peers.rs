@@ -323,9 +323,13 @@ fn problem_json(
             );
             // The wrench before the plan, which `q_wrench_rate` joins the first one to.
             let previous = holding_wrench(model, &robot.contacts, &p.start).map(|f| vector(&f));
+            // The output at the start, by ctbench's kinematics: the peers check their own
+            // model (and its joint order) against it.
+            let y0 = output.value(model, &p.start.rows(0, model.nq()).into_owned());
             Ok(json!({
                 "plan": p.plan,
                 "x0": vector(&p.start),
+                "y0": vector(&y0),
                 "target": vector(&p.target),
                 "settings": serde_json::to_value(&p.settings)?,
                 "previous_wrench": previous,
