@@ -151,14 +151,16 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
     setup = time.perf_counter() - t0
     xs0, us0 = sc.initial_guess(plan)
     times = []
+    cap = max_iterations(prob, "csqp", MAX_ITER)
     for _ in range(repeats):
         t1 = time.perf_counter()
-        converged = solver.solve(xs0, us0, max_iterations(prob, "csqp", MAX_ITER), False)
+        converged = solver.solve(xs0, us0, cap, False)
         times.append(time.perf_counter() - t1)
     xs = [np.asarray(x) for x in solver.xs]
     us = [np.asarray(u) for u in solver.us]
+    ended = "capped at" if solver.iter >= cap else "stopped after"
     status = "converged" if converged else (
-        f"stopped after {solver.iter} iterations (KKT {solver.KKT:.3e}, constraints "
+        f"{ended} {solver.iter} iterations (KKT {solver.KKT:.3e}, constraints "
         f"{solver.constraint_norm:.3e}, gaps {solver.gap_norm:.3e})")
     return {
         "solver": "mim_solvers_csqp",
