@@ -709,10 +709,19 @@ fn state_inputs(
                 let map = b
                     .build(&DVector::from_column_slice(frontier.state(j)))
                     .ok()?;
+                // A RandUP particle draws input `j` of its state (`Draw::extreme_index`):
+                // only the first `extreme_directions` particles draw an extreme.
+                let with_extremes = s.mode != Mode::Randup || j < s.extreme_directions;
                 let feasible = match s.input_sampler {
-                    InputSampler::Feasible => {
-                        sb.build(&map, m, &problem.output, data, inputs.mean, s.dt)
-                    }
+                    InputSampler::Feasible => sb.build(
+                        &map,
+                        m,
+                        &problem.output,
+                        data,
+                        inputs.mean,
+                        s.dt,
+                        with_extremes,
+                    ),
                     InputSampler::Gaussian => None,
                 };
                 Some(StateInputs { map, feasible })
@@ -1032,22 +1041,67 @@ fn support_states(s: &ReachabilitySettings, next: &StateSet) -> Vec<usize> {
     let candidates: Vec<usize> = (0..next.len())
         .filter(|&i| next.step[i] == newest)
         .collect();
-    let mut idx: Vec<usize> = sampler::output_directions(next.ny, s.support_directions)
-        .iter()
-        .filter_map(|d| {
-            let value =
-                |i: usize| -> f64 { d.iter().zip(next.output(i)).map(|(a, b)| a * b).sum() };
-            // The first maximum: a later state replaces the best only when strictly larger.
-            candidates
-                .iter()
-                .map(|&i| (value(i), i))
-                .reduce(|best, c| if c.0 > best.0 { c } else { best })
-                .map(|(_, i)| i)
-        })
-        .collect();
+    let directions = sampler::output_directions(next.ny, s.support_directions);
+    let mut idx = match next.ny {
+        2 => first_maxima::<2>(next, &candidates, &directions),
+        3 => first_maxima::<3>(next, &candidates, &directions),
+        _ => first_maxima_any(next, &candidates, &directions),
+    };
     idx.sort_unstable();
     idx.dedup();
     idx
+}
+
+/// For each direction `d`, the candidate (an index into `next`) that maximises `d . y`, the
+/// first maximum: a later candidate replaces the best only when strictly larger. One pass over
+/// the candidates, the dot products in the order `d_0 y_0 + d_1 y_1 + ...`.
+fn first_maxima<const NY: usize>(
+    next: &StateSet,
+    candidates: &[usize],
+    directions: &[Vec<f64>],
+) -> Vec<usize> {
+    let dirs: Vec<[f64; NY]> = directions
+        .iter()
+        .map(|d| std::array::from_fn(|k| d[k]))
+        .collect();
+    let dot = |d: &[f64; NY], y: &[f64; NY]| (1..NY).fold(d[0] * y[0], |a, k| a + d[k] * y[k]);
+    let output = |i: usize| -> [f64; NY] { std::array::from_fn(|k| next.y[i * NY + k]) };
+    let Some(&first) = candidates.first() else {
+        return Vec::new();
+    };
+    let y0 = output(first);
+    let mut best: Vec<(f64, usize)> = dirs.iter().map(|d| (dot(d, &y0), first)).collect();
+    for &i in &candidates[1..] {
+        let y = output(i);
+        for (d, b) in dirs.iter().zip(best.iter_mut()) {
+            let v = dot(d, &y);
+            if v > b.0 {
+                *b = (v, i);
+            }
+        }
+    }
+    best.into_iter().map(|(_, i)| i).collect()
+}
+
+/// [`first_maxima`] for any output dimension.
+fn first_maxima_any(next: &StateSet, candidates: &[usize], directions: &[Vec<f64>]) -> Vec<usize> {
+    let dot = |d: &[f64], y: &[f64]| -> f64 { d.iter().zip(y).map(|(a, b)| a * b).sum() };
+    let Some(&first) = candidates.first() else {
+        return Vec::new();
+    };
+    let mut best: Vec<(f64, usize)> = directions
+        .iter()
+        .map(|d| (dot(d, next.output(first)), first))
+        .collect();
+    for &i in &candidates[1..] {
+        for (d, b) in directions.iter().zip(best.iter_mut()) {
+            let v = dot(d, next.output(i));
+            if v > b.0 {
+                *b = (v, i);
+            }
+        }
+    }
+    best.into_iter().map(|(_, i)| i).collect()
 }
 
 /// The `TARGET_STATES` newest-step states of `next` whose outputs are nearest the target

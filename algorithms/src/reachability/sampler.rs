@@ -75,26 +75,37 @@ pub struct FeasibleInputs {
 
 /// Builds [`FeasibleInputs`] (one per worker: the QP workspace is reused).
 pub struct SamplerBuilder {
-    solver: GoldfarbIdnani,
+    /// The centre's projection (every finite row) and the extremes' (the box and the rows
+    /// that can bind): two solvers, so that each keeps its workspace size and `H` factor.
+    centre_solver: GoldfarbIdnani,
+    extreme_solver: GoldfarbIdnani,
     solution: QpSolution,
     effort: DVector<f64>,
     h: DMatrix<f64>,
     directions: Vec<Vec<f64>>,
+    /// The active rows of the previous extreme of the state being built (its warm start).
+    warm: Vec<usize>,
 }
 
 impl SamplerBuilder {
     pub fn new(effort: &DVector<f64>, ny: usize, n_directions: usize) -> Self {
         let nu = effort.len();
         Self {
-            solver: GoldfarbIdnani::new(GoldfarbIdnaniSettings::default()),
+            centre_solver: GoldfarbIdnani::new(GoldfarbIdnaniSettings::default()),
+            extreme_solver: GoldfarbIdnani::new(GoldfarbIdnaniSettings::default()),
             solution: QpSolution::with_dims(nu, 0, 0),
             effort: effort.clone(),
             h: DMatrix::from_diagonal(&effort.map(|e| 1.0 / (e * e))),
             directions: output_directions(ny, n_directions),
+            warm: Vec::with_capacity(nu),
         }
     }
 
-    /// The centre and extremes of `map` (`None`: no input is feasible).
+    /// The centre of `map` and, when `with_extremes` is set, its extremes (`None`: no input is
+    /// feasible). Without extremes, [`FeasibleInputs::draw`] must only be asked for inputs past
+    /// the first `extreme_directions` (RandUP's particles past the first: the others never
+    /// draw an extreme).
+    #[allow(clippy::too_many_arguments)]
     pub fn build(
         &mut self,
         map: &StateMap,
@@ -103,6 +114,7 @@ impl SamplerBuilder {
         data: &mut Data<f64>,
         mean: &DVector<f64>,
         dt: f64,
+        with_extremes: bool,
     ) -> Option<FeasibleInputs> {
         let rows: Vec<usize> = (0..map.k.nrows())
             .filter(|&r| map.k0[r].is_finite())
@@ -122,32 +134,58 @@ impl SamplerBuilder {
             }),
         );
         let shrunk = &bound - &norms * CENTRE_MARGIN;
-        let centre = self
-            .project(&k, &shrunk, mean)
-            .or_else(|| self.project(&k, &bound, mean))?;
-        let mut inputs = FeasibleInputs {
-            rows: Vec::new(),
-            slack: Vec::new(),
-            centre,
-            extremes: Vec::with_capacity(self.directions.len()),
-        };
-        for r in 0..map.k.nrows() {
-            let row = map.k.row(r);
-            let box_max: f64 = row
-                .iter()
-                .zip(self.effort.iter())
-                .map(|(a, e)| a.abs() * e)
-                .sum();
-            if !map.k0[r].is_finite() || box_max <= map.k0[r] {
-                continue;
+        // One problem per state: the projections change only `f` and `b_in`.
+        let zero = DVector::zeros(self.effort.len());
+        let mut qp = QpProblem::with_inequalities(self.h.clone(), zero, k, shrunk).ok()?;
+        let centre = match self.project(&mut qp, mean, false) {
+            Some(c) => {
+                qp.set_b_in(bound.as_slice()).ok()?;
+                c
             }
-            let kr: f64 = row.iter().zip(&inputs.centre).map(|(a, c)| a * c).sum();
-            inputs.rows.extend(row.iter());
-            inputs.slack.push((map.k0[r] - kr).max(0.0));
+            None => {
+                qp.set_b_in(bound.as_slice()).ok()?;
+                self.project(&mut qp, mean, false)?
+            }
+        };
+        let binding = binding_rows(map, &self.effort);
+        let mut inputs = FeasibleInputs::new(map, &binding, centre);
+        if with_extremes {
+            let b = input_output_matrix(map, model, output, data, dt);
+            let mut qp = self.box_and_rows(map, &binding)?;
+            self.add_extremes(&mut inputs, &mut qp, &b);
         }
-        let b = input_output_matrix(map, model, output, data, dt);
+        Some(inputs)
+    }
+
+    /// `P` as the torque box and the rows of `map` that can bind (the others hold on the whole
+    /// box): the same set as every finite row, with fewer rows for the extremes' projections.
+    fn box_and_rows(&self, map: &StateMap, binding: &[usize]) -> Option<QpProblem> {
+        let nu = self.effort.len();
+        let m = binding.len() + 2 * nu;
+        let mut a = DMatrix::zeros(m, nu);
+        let mut b = DVector::zeros(m);
+        for (i, &r) in binding.iter().enumerate() {
+            a.row_mut(i).copy_from(&map.k.row(r));
+            b[i] = map.k0[r];
+        }
+        for c in 0..nu {
+            let (upper, lower) = (binding.len() + 2 * c, binding.len() + 2 * c + 1);
+            a[(upper, c)] = 1.0;
+            a[(lower, c)] = -1.0;
+            b[upper] = self.effort[c];
+            b[lower] = self.effort[c];
+        }
+        QpProblem::with_inequalities(self.h.clone(), DVector::zeros(nu), a, b).ok()
+    }
+
+    /// The extremes of `inputs` for the output directions (see the module docs), `qp` the
+    /// state's projection onto `P` and `b` its `dy_{k+1}/du`. Each projection starts from the
+    /// active rows of the previous direction's (neighbouring directions share most of them):
+    /// the same strictly convex QP, so the same optimum, reached in fewer active-set changes.
+    fn add_extremes(&mut self, inputs: &mut FeasibleInputs, qp: &mut QpProblem, b: &DMatrix<f64>) {
         let w_inv = self.effort.map(|e| e * e);
         let uc = DVector::from_column_slice(&inputs.centre);
+        self.warm.clear();
         for j in 0..self.directions.len() {
             let c = b.tr_mul(&DVector::from_column_slice(&self.directions[j]));
             let wc = c.component_mul(&w_inv);
@@ -156,7 +194,7 @@ impl SamplerBuilder {
                 continue;
             }
             let far = &uc + wc * (EXTREME_REACH / scale);
-            let Some(mut u) = self.project(&k, &bound, &far) else {
+            let Some(mut u) = self.project(qp, &far, true) else {
                 continue;
             };
             // The QP's answer holds the rows to its own tolerance; clamped into the torque box
@@ -175,21 +213,56 @@ impl SamplerBuilder {
                 inputs.extremes.push(u);
             }
         }
-        Some(inputs)
     }
 
-    /// `argmin |u - target|_W^2` s.t. `k u <= bound` (`None`: infeasible or failed).
+    /// `argmin |u - target|_W^2` s.t. `qp`'s rows (`None`: infeasible or failed); with `warm`
+    /// (the extremes), from the active rows of the previous warm projection, which it then
+    /// replaces.
     fn project(
         &mut self,
-        k: &DMatrix<f64>,
-        bound: &DVector<f64>,
+        qp: &mut QpProblem,
         target: &DVector<f64>,
+        warm: bool,
     ) -> Option<Vec<f64>> {
         let f = -(&self.h * target);
-        let qp = QpProblem::with_inequalities(self.h.clone(), f, k.clone(), bound.clone()).ok()?;
-        self.solver.solve_into(&qp, &mut self.solution).ok()?;
-        (self.solution.status == QpStatus::Optimal).then(|| self.solution.x.as_slice().to_vec())
+        qp.set_f(f.as_slice()).ok()?;
+        let solved = if warm {
+            self.extreme_solver
+                .solve_warm_into(qp, &self.warm, &mut self.solution)
+        } else {
+            self.centre_solver.solve_into(qp, &mut self.solution)
+        };
+        solved.ok()?;
+        if self.solution.status != QpStatus::Optimal {
+            return None;
+        }
+        if warm {
+            self.warm.clone_from(&self.solution.active_set);
+        }
+        Some(self.solution.x.as_slice().to_vec())
     }
+}
+
+/// The rows of `map` that can bind on the torque box `|u| <= effort`: a finite bound that the
+/// box does not imply (`sum_c |K_rc| effort_c > k0_r`).
+fn binding_rows(map: &StateMap, effort: &DVector<f64>) -> Vec<usize> {
+    (0..map.k.nrows())
+        .filter(|&r| {
+            let box_max: f64 = map
+                .k
+                .row(r)
+                .iter()
+                .zip(effort.iter())
+                .map(|(a, e)| a.abs() * e)
+                .sum();
+            // A NaN sum counts as binding, as a row the box does not imply.
+            map.k0[r].is_finite()
+                && !matches!(
+                    box_max.partial_cmp(&map.k0[r]),
+                    Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+                )
+        })
+        .collect()
 }
 
 /// `B = dy_{k+1}/du = J_y(q_k) dt^2 Q_u` (`J_y` by central differences).
@@ -246,6 +319,23 @@ pub fn output_directions(ny: usize, n: usize) -> Vec<Vec<f64>> {
 }
 
 impl FeasibleInputs {
+    /// The centre `centre` and the slacks of the rows `binding` of `map` (no extremes yet).
+    fn new(map: &StateMap, binding: &[usize], centre: Vec<f64>) -> Self {
+        let mut inputs = FeasibleInputs {
+            rows: Vec::with_capacity(binding.len() * centre.len()),
+            slack: Vec::with_capacity(binding.len()),
+            centre,
+            extremes: Vec::new(),
+        };
+        for &r in binding {
+            let row = map.k.row(r);
+            let kr: f64 = row.iter().zip(&inputs.centre).map(|(a, c)| a * c).sum();
+            inputs.rows.extend(row.iter());
+            inputs.slack.push((map.k0[r] - kr).max(0.0));
+        }
+        inputs
+    }
+
     /// Input `index` of the state into `u`: the extreme `(index + offset) mod n_d` for the
     /// first `n_d` indices, a radially pulled uniform candidate otherwise. Returns whether `u`
     /// is admissible (`false` only for a non-finite row).
@@ -293,7 +383,121 @@ impl FeasibleInputs {
 
 #[cfg(test)]
 mod tests {
-    use super::output_directions;
+    use super::*;
+    use crate::reachability::step::MapBuilder;
+
+    /// The extremes as they were first computed (issue 27): a cold Goldfarb-Idnani projection
+    /// of each far point onto every finite row of the map, clamped and pulled.
+    fn cold_extremes(
+        map: &StateMap,
+        inputs: &FeasibleInputs,
+        b: &DMatrix<f64>,
+        effort: &DVector<f64>,
+        directions: &[Vec<f64>],
+    ) -> Vec<Option<Vec<f64>>> {
+        let rows: Vec<usize> = (0..map.k.nrows())
+            .filter(|&r| map.k0[r].is_finite())
+            .collect();
+        let k = map.k.select_rows(&rows);
+        let bound = DVector::from_iterator(rows.len(), rows.iter().map(|&r| map.k0[r]));
+        let h = DMatrix::from_diagonal(&effort.map(|e| 1.0 / (e * e)));
+        let w_inv = effort.map(|e| e * e);
+        let uc = DVector::from_column_slice(&inputs.centre);
+        directions
+            .iter()
+            .map(|d| {
+                let c = b.tr_mul(&DVector::from_column_slice(d));
+                let wc = c.component_mul(&w_inv);
+                let far = &uc + &wc * (EXTREME_REACH / c.dot(&wc).sqrt());
+                let qp =
+                    QpProblem::with_inequalities(h.clone(), -(&h * far), k.clone(), bound.clone())
+                        .unwrap();
+                let mut solver = GoldfarbIdnani::new(GoldfarbIdnaniSettings::default());
+                let mut sol = QpSolution::with_dims(effort.len(), 0, 0);
+                solver.solve_into(&qp, &mut sol).unwrap();
+                (sol.status == QpStatus::Optimal).then(|| {
+                    let mut u: Vec<f64> = sol
+                        .x
+                        .iter()
+                        .zip(&inputs.centre)
+                        .zip(effort.iter())
+                        .map(|((x, c), e)| x.clamp(-e, *e) - c)
+                        .collect();
+                    inputs.pull(&mut u);
+                    u
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn warm_started_extremes_on_the_binding_rows_are_the_cold_projections() {
+        // Draco from its balanced start and from states moving toward its limits: the extremes
+        // (warm-started, on the box and the rows that can bind) equal the cold projections onto
+        // every finite row to 1e-9 of each limit, and a build without extremes has the same
+        // centre and rows.
+        let m = &fixtures::draco::model();
+        let q = fixtures::draco::q_balanced();
+        let contacts = fixtures::draco::sole_at(m, &q);
+        let output = OutputMap::FramePosition {
+            frame: m.frame_id(fixtures::draco::BODY).unwrap(),
+            axes: vec![0, 2],
+        };
+        let problem = crate::reachability::ReachProblem {
+            model: m,
+            contacts: &contacts,
+            output: output.clone(),
+        };
+        let x0 = fixtures::draco::at_rest(&q);
+        let effort =
+            DVector::from_iterator(m.nu(), m.actuated.iter().map(|&j| m.joints[j].effort_limit));
+        let dt = 0.01;
+        let mut maps = MapBuilder::new(m, &contacts, dt, (0.0, 0.0), 1e-9);
+        let mut sb = SamplerBuilder::new(&effort, 2, 16);
+        let mut data = Data::new(m);
+        let settings = crate::reachability::ReachabilitySettings::default();
+        let mean = crate::reachability::input_moments(&problem, &settings, &x0).0;
+        let mut compared = 0;
+        for (j, speed) in [0.0, 0.3, -0.6, 1.2].into_iter().enumerate() {
+            let mut x = x0.clone();
+            for i in 0..6 {
+                x[6 + i] = speed * if (i + j) % 2 == 0 { 1.0 } else { -0.5 };
+            }
+            let map = maps.build(&x).unwrap();
+            let Some(inputs) = sb.build(&map, m, &output, &mut data, &mean, dt, true) else {
+                continue;
+            };
+            let bare = sb
+                .build(&map, m, &output, &mut data, &mean, dt, false)
+                .unwrap();
+            assert_eq!(bare.centre, inputs.centre);
+            assert_eq!((&bare.rows, &bare.slack), (&inputs.rows, &inputs.slack));
+            assert!(bare.extremes.is_empty());
+            let b = input_output_matrix(&map, m, &output, &mut data, dt);
+            let cold = cold_extremes(&map, &inputs, &b, &effort, &sb.directions);
+            let same = |a: &[f64], b: &[f64]| {
+                a.iter()
+                    .zip(b)
+                    .zip(effort.iter())
+                    .all(|((x, y), l)| (x - y).abs() <= DUPLICATE * l)
+            };
+            let mut kept: Vec<Vec<f64>> = Vec::new();
+            for u in cold.into_iter().flatten() {
+                if !kept.iter().any(|k| same(k, &u)) {
+                    kept.push(u);
+                }
+            }
+            let cold = kept;
+            assert_eq!(cold.len(), inputs.extremes.len(), "state {j}");
+            for (a, c) in inputs.extremes.iter().zip(&cold) {
+                for ((x, y), l) in a.iter().zip(c).zip(effort.iter()) {
+                    assert!((x - y).abs() <= 1e-9 * l, "state {j}: {a:?} against {c:?}");
+                }
+                compared += 1;
+            }
+        }
+        assert!(compared >= 16, "{compared} extremes compared");
+    }
 
     #[test]
     fn output_directions_are_unit_and_spread() {
