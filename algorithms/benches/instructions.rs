@@ -29,6 +29,9 @@
 //! (`experiments/draco_fig6.yaml`'s boundary mode at `dt = 0.01` from the balanced start):
 //! `propagate` over one step with 2000 inputs (the figure uses 1e5; fewer keep the gate fast):
 //! the input moments, the state's affine map, the propagations and the concave-hull boundary.
+//! With the Gaussian sampler it was recorded with (`draco_fig6`), and with the feasible
+//! sampler (`draco_fig6_feasible`; `draco_fig6_feasible_two_steps` adds a second step capped at
+//! 2000 propagations, where the per-state QPs of ~50 boundary states weigh as in the main job).
 //!
 //! Every setup first makes the main thread the only worker of rayon's global pool
 //! ([`common::single_thread`]): the parallel loops of the trajectory and reachability code then
@@ -42,7 +45,7 @@ use std::hint::black_box;
 
 use algorithms::nlp::{InteriorPoint, NlpSettings, NlpSolution, NlpSolver, NlpStatus};
 use algorithms::qp::{ClarabelQp, GoldfarbIdnani, QpProblem, QpSolver};
-use algorithms::reachability::{propagate, ReachResult, ReachabilitySettings};
+use algorithms::reachability::{propagate, InputSampler, ReachResult, ReachabilitySettings};
 use algorithms::srs::{run_srs, SrsCounts, SrsSettings};
 use algorithms::trajopt::SegmentProblem;
 use gungraun::{
@@ -147,8 +150,24 @@ fn fig6_one_step() -> (&'static fixtures::draco::Reach, ReachabilitySettings) {
     (reach, fixtures::draco::fig6_settings(2000, 1))
 }
 
+/// The same step with the feasible sampler (issue 27, the default), and two steps of it
+/// capped at 2000 propagations each: the second propagates ~50 boundary states with ~40 inputs
+/// each, so each state's centre and 16 extremes (its small QPs) weigh as in the main job.
+fn fig6_feasible(steps: usize) -> (&'static fixtures::draco::Reach, ReachabilitySettings) {
+    let (reach, s) = fig6_one_step();
+    let s = ReachabilitySettings {
+        steps,
+        input_sampler: InputSampler::Feasible,
+        max_propagations_per_step: 2000,
+        ..s
+    };
+    (reach, s)
+}
+
 #[library_benchmark]
 #[bench::draco_fig6(fig6_one_step())]
+#[bench::draco_fig6_feasible(fig6_feasible(1))]
+#[bench::draco_fig6_feasible_two_steps(fig6_feasible(2))]
 fn reachability_step(
     input: (&'static fixtures::draco::Reach, ReachabilitySettings),
 ) -> ReachResult {

@@ -15,15 +15,7 @@ fn bench_segment(c: &mut Criterion) {
     let reach = fixtures::draco::reach();
     let p = reach.problem();
     let x0 = &reach.x0;
-    let base = ReachabilitySettings {
-        steps: 50,
-        dt: 1e-3,
-        inputs_per_state: 100_000,
-        max_propagations_per_step: 100_000,
-        keep_outputs_per_step: 2000,
-        audit_per_step: 0,
-        ..ReachabilitySettings::default()
-    };
+    let base = fixtures::draco::paper_segment_settings();
     let mut g = c.benchmark_group("reachability_draco_segment");
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(20));

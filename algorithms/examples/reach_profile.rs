@@ -16,18 +16,10 @@
 
 use std::time::Instant;
 
-use algorithms::reachability::{propagate, InputSampler, Mode, ReachabilitySettings};
+use algorithms::reachability::{propagate, InputSampler, Mode};
+use common::arg;
 
-fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .map(|v| {
-            v.parse()
-                .unwrap_or_else(|_| panic!("{name}: cannot parse {v}"))
-        })
-        .unwrap_or(default)
-}
+mod common;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -48,15 +40,7 @@ fn main() {
     let reach = fixtures::draco::reach();
     let mut s = match scene.as_str() {
         "fig6" => fixtures::draco::fig6_settings(100_000, 20),
-        "segment" => ReachabilitySettings {
-            steps: 50,
-            dt: 1e-3,
-            inputs_per_state: 100_000,
-            max_propagations_per_step: 100_000,
-            keep_outputs_per_step: 2000,
-            audit_per_step: 0,
-            ..ReachabilitySettings::default()
-        },
+        "segment" => fixtures::draco::paper_segment_settings(),
         other => panic!("--scene: fig6 or segment, not {other}"),
     };
     s.steps = arg(&args, "--steps", s.steps);

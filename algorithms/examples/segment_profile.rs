@@ -20,6 +20,9 @@ use std::time::{Duration, Instant};
 
 use algorithms::nlp::{InteriorPoint, NlpProblem, NlpSolver, NlpStatus, SparsityPattern};
 use algorithms::trajopt::DynamicsDerivatives;
+use common::arg;
+
+mod common;
 
 /// Accumulated wall time per callback.
 #[derive(Default, Clone, Copy)]
@@ -91,17 +94,6 @@ impl<P: NlpProblem> NlpProblem for Timed<'_, P> {
             inner.hessian_values(x, sigma, lambda, values)
         })
     }
-}
-
-fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .map(|v| {
-            v.parse()
-                .unwrap_or_else(|_| panic!("{name}: cannot parse {v}"))
-        })
-        .unwrap_or(default)
 }
 
 fn main() {

@@ -9,7 +9,9 @@
 //!
 //! Prints the coverage table (`--nocapture`). Asserts the 0.9 at steps 5 and 15, and
 //! reports step 30, which falls short. Measured 2026-12-21 (seed 0, AMD EPYC): worst
-//! direction 0.997 / 0.999 / 0.458 at steps 5 / 15 / 30 with the support states
+//! direction 0.997 / 0.999 / 0.458 at steps 5 / 15 / 30 with the support states (0.997 / 0.999 /
+//! 0.265 since the feasible sampler's extremes are warm-started, which changes them in
+//! rounding: step 30 moves with such changes as it does with the seed)
 //! (`support_directions: 16`, the default), 0.976 / 0.820 / 0.385 without
 //! (`support_directions: 0`, the previous selection). Over seeds 0-3 step 15 is 0.975-0.999
 //! with them (0.810-0.850 without); step 30 is between -0.80 and 0.46 either way (seed 3

@@ -273,10 +273,13 @@ impl VoxelGrid {
         let mut lin = 0;
         for (i, &pi) in p.iter().enumerate() {
             let t = if self.cell > 0.0 {
-                ((pi - self.origin[i]) / self.cell).floor()
+                (pi - self.origin[i]) / self.cell
             } else {
                 0.0
             };
+            // `t.max(0) as usize` is `floor(t).max(0) as usize` (truncation is the floor of a
+            // non-negative number; NaN goes to 0 both ways) without a call to libm's `floor`
+            // (the default x86-64 target has no rounding instruction): it runs per output.
             let c = (t.max(0.0) as usize).min(self.dims[i] - 1);
             lin = lin * self.dims[i] + c;
         }

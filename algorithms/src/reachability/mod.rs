@@ -80,8 +80,10 @@
 //!   (the main job's first segment, against the NLP inner bound of [`inner_bound`]: worst
 //!   direction 0.820 at step 15 without them, 0.999 with them, seed 0). At most
 //!   `support_directions` more states per step. Step 30 of that segment is still short of 0.9
-//!   (0.458): the lineages that go furthest reach joint limits at speeds the torque limits
-//!   cannot stop, and the newest step's set shrinks (`tests/reachability_inner_bound.rs`).
+//!   (0.265; 0.458 before the sampler's extremes changed in rounding, see [`sampler`]: step
+//!   30 depends on the seed and on such changes): the lineages that go furthest reach joint
+//!   limits at speeds the torque limits cannot stop, and the newest step's set shrinks
+//!   (`tests/reachability_inner_bound.rs`).
 //!   **Target states** (issue 27, chosen): with a target cell (the sequential analysis), each
 //!   step also propagates the `TARGET_STATES` (16) newest-step states nearest the cell's
 //!   centre. A cell inside the set is otherwise crossed by the outline between two steps

@@ -25,7 +25,20 @@
 //!   never draws).
 //!
 //! Both are the small dense QPs of the SRS's eq. 11 projection, solved by the same
-//! Goldfarb-Idnani solver ([`crate::qp::GoldfarbIdnani`]).
+//! Goldfarb-Idnani solver ([`crate::qp::GoldfarbIdnani`]). What makes them cheap (issue 27;
+//! the per-state cost is paid for every boundary state, about 130 inputs each in the main job):
+//!
+//! - the extremes' QPs hold only the torque box and the rows that can bind on it (a row the
+//!   box implies cannot change the projection onto `P`), and each starts from the active rows
+//!   of the previous direction's solution (neighbouring directions share most of them). Both
+//!   change the path of the dual active-set method, not the optimum of the strictly convex QP:
+//!   the extremes equal the cold projections onto every finite row to `1e-9` of each limit
+//!   (unit test), not bit for bit, so sampled sets differ from the earlier ones in rounding;
+//! - one QP problem per state (only `f` and `b` change between its projections), and one
+//!   solver per kind of projection, so that neither re-sizes its workspace or refactorises `H`;
+//! - a RandUP particle draws one input per step, input `j` of its state for particle `j`, so
+//!   only the first `extreme_directions` particles draw an extreme: the others skip the output
+//!   Jacobian and the extremes (the same sets, bit for bit).
 //!
 //! # Per input (the cost of one check)
 //!
