@@ -18,6 +18,8 @@
 //! the obstacles and the waypoint cells with the path (`/pomdp/waypoints`); `pomdp.json` beside it holds `eps_y`, every node's cell centre, the
 //! waypoint centres, the start and goal outputs, the plan status and the value (Fig. 5(a)).
 
+use std::borrow::Cow;
+
 use anyhow::{bail, Result};
 use nalgebra::DVector;
 use robots::{Data, Model};
@@ -30,10 +32,10 @@ use super::{Need, RunContext, SettingsError, Stage, StageKind, StageReport, Stag
 use crate::config::{Experiment, Obstacle};
 use crate::recorder::SceneBox;
 use crate::records::StageStatus;
-use algorithms::srs::OutputMap;
+use algorithms::srs::{OutputMap, SrsResult};
 use algorithms::waypoints::{
     self, NodeSamples, PlanStatus, ReachTest, ShortHorizonOracle, VelocityOracle, WaypointModel,
-    WaypointScene, WaypointSettings,
+    WaypointPlan, WaypointScene, WaypointSettings,
 };
 
 /// Output velocities `J_y(q) qd` of the states (the analytic `J_y`).
@@ -143,26 +145,10 @@ impl Stage for PomdpStage {
             obstacles,
         };
         let (scene_start, scene_goal) = (scene.start.clone(), scene.goal.clone());
-        // `nodes: holdable`: only the samples that can be held at rest build the nodes.
-        let keep: Vec<usize> = match self.settings.nodes {
-            NodeSamples::All => (0..srs.outputs.len()).collect(),
-            NodeSamples::Holdable => {
-                if srs.holdable.len() != srs.outputs.len() {
-                    bail!("stages.pomdp.nodes: holdable needs stages.srs.holdability: true");
-                }
-                (0..srs.outputs.len())
-                    .filter(|&i| srs.holdable[i])
-                    .collect()
-            }
-        };
-        let filtered: Vec<DVector<f64>>;
-        let states: &[DVector<f64>] = match self.settings.nodes {
-            NodeSamples::All => &srs.states,
-            NodeSamples::Holdable => {
-                filtered = keep.iter().map(|&i| srs.states[i].clone()).collect();
-                &filtered
-            }
-        };
+        let NodeSet {
+            indices: keep,
+            states,
+        } = node_samples(self.settings.nodes, srs)?;
         let flat: Vec<f64> = keep
             .iter()
             .flat_map(|&i| srs.outputs[i].iter().copied())
@@ -170,94 +156,19 @@ impl Stage for PomdpStage {
         let built = match self.settings.reach {
             ReachTest::Velocity => {
                 let oracle = VelocityOracle {
-                    velocities: output_velocities(model, output, states),
+                    velocities: output_velocities(model, output, &states),
                     min_cos: 0.0,
                 };
                 WaypointModel::build_flat(dim, &flat, &oracle, &scene, &self.settings)?
             }
             ReachTest::ShortHorizon { horizon } => {
-                let oracle = ShortHorizonOracle::new(model, contacts, output, states, horizon);
+                let oracle = ShortHorizonOracle::new(model, contacts, output, &states, horizon);
                 WaypointModel::build_flat(dim, &flat, &oracle, &scene, &self.settings)?
             }
         };
         let plan = waypoints::plan(&built, &self.settings)?;
-        let mut report = match &plan.status {
-            PlanStatus::Reached => StageReport::ok(),
-            other => StageReport::failed(
-                StageStatus::Unreachable,
-                format!("the waypoint plan did not reach the goal: {other:?}"),
-            ),
-        };
-        report = report
-            .counter("nodes", plan.n_nodes as f64)
-            .counter("actions", plan.n_actions as f64)
-            .counter("waypoints", plan.waypoints.len() as f64)
-            .counter("value", plan.initial_value)
-            .counter("reach_tests", built.timings.reach_tests as f64)
-            .counter("node_samples", keep.len() as f64);
-        let max_step = plan
-            .waypoints
-            .windows(2)
-            .map(|w| {
-                w[0].cell
-                    .iter()
-                    .zip(&w[1].cell)
-                    .map(|(a, b)| (a - b).abs())
-                    .max()
-                    .unwrap_or(0)
-            })
-            .max()
-            .unwrap_or(0);
-        let in_obstacles = plan
-            .waypoints
-            .iter()
-            .filter(|w| built.nodes[w.node].obstacle)
-            .count();
-        report = report
-            .counter("max_waypoint_step", max_step as f64)
-            .counter("obstacle_waypoints", in_obstacles as f64);
-        if let Some(stats) = &plan.stats {
-            report = report.counter("iterations", stats.iterations as f64);
-        }
-        let side = 2.0 * built.eps_y;
-        let size = [side, side, if dim == 3 { side } else { 0.001 }];
-        let mut boxes: Vec<SceneBox> = plan
-            .waypoints
-            .iter()
-            .enumerate()
-            .map(|(k, w)| SceneBox {
-                id: format!("waypoint_{k}"),
-                center: point3(&DVector::from_column_slice(&w.centre)),
-                size,
-                rgba: [0.2, 0.7, 0.3, 0.5],
-            })
-            .collect();
-        // The grid: every node's cell, faint.
-        boxes.extend(built.nodes.iter().enumerate().map(|(k, n)| SceneBox {
-            id: format!("node_{k}"),
-            center: point3(&DVector::from_column_slice(&n.centre)),
-            size,
-            rgba: [0.4, 0.4, 0.8, 0.12],
-        }));
-        for o in &ctx.experiment.obstacles {
-            if let Obstacle::Box { name, min, max } = o {
-                let c = DVector::from_iterator(
-                    min.len(),
-                    min.iter().zip(max).map(|(a, b)| 0.5 * (a + b)),
-                );
-                let s = DVector::from_iterator(min.len(), min.iter().zip(max).map(|(a, b)| b - a));
-                let mut s3 = point3(&s);
-                if dim < 3 {
-                    s3[2] = 0.001;
-                }
-                boxes.push(SceneBox {
-                    id: name.clone(),
-                    center: point3(&c),
-                    size: s3,
-                    rgba: [0.8, 0.2, 0.2, 0.6],
-                });
-            }
-        }
+        let report = plan_report(&plan, &built, keep.len());
+        let boxes = scene_boxes(&plan, &built, &ctx.experiment.obstacles, dim);
         let path: Vec<[f64; 3]> = plan
             .waypoints
             .iter()
@@ -281,4 +192,123 @@ impl Stage for PomdpStage {
         ctx.products.put(waypoints);
         Ok(report)
     }
+}
+
+/// The SRS samples that build the nodes: their indices into the SRS result and their states.
+struct NodeSet<'a> {
+    indices: Vec<usize>,
+    states: Cow<'a, [DVector<f64>]>,
+}
+
+/// The SRS samples that build the nodes (`nodes: holdable`: only those that can be held at
+/// rest).
+fn node_samples(nodes: NodeSamples, srs: &SrsResult) -> Result<NodeSet<'_>> {
+    match nodes {
+        NodeSamples::All => Ok(NodeSet {
+            indices: (0..srs.outputs.len()).collect(),
+            states: Cow::Borrowed(&srs.states),
+        }),
+        NodeSamples::Holdable => {
+            if srs.holdable.len() != srs.outputs.len() {
+                bail!("stages.pomdp.nodes: holdable needs stages.srs.holdability: true");
+            }
+            let keep: Vec<usize> = (0..srs.outputs.len())
+                .filter(|&i| srs.holdable[i])
+                .collect();
+            let states = keep.iter().map(|&i| srs.states[i].clone()).collect();
+            Ok(NodeSet {
+                indices: keep,
+                states: Cow::Owned(states),
+            })
+        }
+    }
+}
+
+/// The stage's status and counters from the plan.
+fn plan_report(plan: &WaypointPlan, built: &WaypointModel, node_samples: usize) -> StageReport {
+    let mut report = match &plan.status {
+        PlanStatus::Reached => StageReport::ok(),
+        other => StageReport::failed(
+            StageStatus::Unreachable,
+            format!("the waypoint plan did not reach the goal: {other:?}"),
+        ),
+    };
+    report = report
+        .counter("nodes", plan.n_nodes as f64)
+        .counter("actions", plan.n_actions as f64)
+        .counter("waypoints", plan.waypoints.len() as f64)
+        .counter("value", plan.initial_value)
+        .counter("reach_tests", built.timings.reach_tests as f64)
+        .counter("node_samples", node_samples as f64);
+    let max_step = plan
+        .waypoints
+        .windows(2)
+        .map(|w| {
+            w[0].cell
+                .iter()
+                .zip(&w[1].cell)
+                .map(|(a, b)| (a - b).abs())
+                .max()
+                .unwrap_or(0)
+        })
+        .max()
+        .unwrap_or(0);
+    let in_obstacles = plan
+        .waypoints
+        .iter()
+        .filter(|w| built.nodes[w.node].obstacle)
+        .count();
+    report = report
+        .counter("max_waypoint_step", max_step as f64)
+        .counter("obstacle_waypoints", in_obstacles as f64);
+    if let Some(stats) = &plan.stats {
+        report = report.counter("iterations", stats.iterations as f64);
+    }
+    report
+}
+
+/// The recording's scene: the waypoint cells, every node's cell (faint) and the box obstacles.
+fn scene_boxes(
+    plan: &WaypointPlan,
+    built: &WaypointModel,
+    obstacles: &[Obstacle],
+    dim: usize,
+) -> Vec<SceneBox> {
+    let side = 2.0 * built.eps_y;
+    let size = [side, side, if dim == 3 { side } else { 0.001 }];
+    let mut boxes: Vec<SceneBox> = plan
+        .waypoints
+        .iter()
+        .enumerate()
+        .map(|(k, w)| SceneBox {
+            id: format!("waypoint_{k}"),
+            center: point3(&DVector::from_column_slice(&w.centre)),
+            size,
+            rgba: [0.2, 0.7, 0.3, 0.5],
+        })
+        .collect();
+    boxes.extend(built.nodes.iter().enumerate().map(|(k, n)| SceneBox {
+        id: format!("node_{k}"),
+        center: point3(&DVector::from_column_slice(&n.centre)),
+        size,
+        rgba: [0.4, 0.4, 0.8, 0.12],
+    }));
+    for o in obstacles {
+        if let Obstacle::Box { name, min, max } = o {
+            let c =
+                DVector::from_iterator(min.len(), min.iter().zip(max).map(|(a, b)| 0.5 * (a + b)));
+            let s = DVector::from_iterator(min.len(), min.iter().zip(max).map(|(a, b)| b - a));
+            let mut s3 = point3(&s);
+            if dim < 3 {
+                s3[2] = 0.001;
+            }
+            boxes.push(SceneBox {
+                id: name.clone(),
+                center: point3(&c),
+                size: s3,
+                rgba: [0.8, 0.2, 0.2, 0.6],
+            });
+        }
+    }
+    boxes
 }
