@@ -16,8 +16,9 @@ as the harness's problem file, written the way a Crocoddyl user would:
   Baumgarte gains;
 - **cone**: as quadratic-barrier penalties (`ActivationModelQuadraticBarrier`, weight
   `W_CONE`): on the planar sole the CoP rows (`f_toe, f_heel >= 0`, exactly eq. 37's
-  `|tau_y| <= d_x f_z`; the friction rows couple the three 1-D forces and are not posed here,
-  the check catches them), on a rectangular sole Crocoddyl's wrench cone, ctbench's 16 rows;
+  `|tau_y| <= d_x f_z`; the friction rows, which couple the three 1-D forces, are not posed
+  here: a choice kept from the first rounds for comparable Draco rows (crocoddyl_contacts'
+  FrictionResidual could pose them); the check catches them), on a rectangular sole Crocoddyl's wrench cone, ctbench's 16 rows;
 - **obstacles**: ctbench's smooth rows `g(y) >= 0` (obstacles.rs) as quadratic barriers of
   weight `W_OBSTACLE` at the knots `k >= 1`: **penalties**, not hard rows (Box-FDDP keeps only
   the control box hard);
