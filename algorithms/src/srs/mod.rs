@@ -122,7 +122,8 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use robots::contact::{contact_dim, contact_terms, contact_terms_into, ContactTerms};
 use robots::dynamics::{
-    center_of_mass, com_jacobian, crba, forward_kinematics, frame_jacobian, frame_placement, rnea,
+    center_of_mass, com_jacobian, crba, forward_kinematics, frame_jacobian, frame_jacobian_from_q,
+    frame_placement, rnea,
 };
 use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
@@ -171,9 +172,9 @@ impl OutputMap {
         );
         let (rows, axes) = match self {
             OutputMap::FramePosition { frame, axes } => {
-                forward_kinematics(model, data, q);
+                // The frame's chain only (bit for bit the full kinematics' Jacobian).
                 let mut j6 = DMatrix::zeros(6, model.nv());
-                frame_jacobian(model, data, *frame, &mut j6);
+                frame_jacobian_from_q(model, data, q, *frame, &mut j6);
                 (j6, axes)
             }
             OutputMap::Com { axes } => {

@@ -206,8 +206,8 @@ fn reach_each(
 ) {
     let mut witnesses: Vec<DVector<f64>> = Vec::new();
     for d in directions {
-        let along = |w: &DVector<f64>| w.iter().zip(d.iter()).map(|(a, b)| a * b).sum::<f64>();
-        let reaches = if witnesses.iter().any(|w| along(w) > 0.0) {
+        let dv = DVector::from_column_slice(d);
+        let reaches = if witnesses.iter().any(|w| w.dot(&dv) > 0.0) {
             true
         } else {
             match extreme_input(maps, d, solver) {
