@@ -147,14 +147,12 @@ impl SamplerBuilder {
             }),
         );
         let shrunk = &bound - &norms * CENTRE_MARGIN;
-        // One problem per state: the projections change only `f` and `b_in`.
+        // One problem for the centre's projections (they change only `f` and `b_in`).
         let zero = DVector::zeros(self.effort.len());
         let mut qp = QpProblem::with_inequalities(self.h.clone(), zero, k, shrunk).ok()?;
+        // Inside the shrunk rows if it can be, else inside the rows themselves.
         let centre = match self.project(&mut qp, mean, false) {
-            Some(c) => {
-                qp.set_b_in(bound.as_slice()).ok()?;
-                c
-            }
+            Some(c) => c,
             None => {
                 qp.set_b_in(bound.as_slice()).ok()?;
                 self.project(&mut qp, mean, false)?
