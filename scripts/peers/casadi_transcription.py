@@ -75,17 +75,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from ctbench_models import cone_local_matrix  # noqa: E402
 from obstacle_rows import row_value, super_ellipse  # noqa: E402
-from peer_model import load_model, run_peer_cli  # noqa: E402
+from peer_model import joint_bounds, limits, load_model, run_peer_cli, weight  # noqa: E402
 from pinocchio_casadi import CasadiModel, check_against_pinocchio  # noqa: E402
 
 GOAL_BACKOFF = 1e-3  # the terminal set's back-off (algorithms/src/trajopt/problem.rs)
 # algorithms::trajopt::Margins' defaults (no margin).
 MARGINS_OFF = {"cop": 0.0, "friction_scale": 1.0, "min_normal_force": 0.0, "joint_position": 0.0, "torque_use": 1.0}
 EVALS = 21  # evaluations per derivative callback timed at the solution
-
-
-def weight(w, n: int) -> np.ndarray:
-    return np.full(n, float(w)) if np.isscalar(w) else np.asarray(w, dtype=float)
 
 
 def cone_local(c: dict, margins: dict) -> np.ndarray:
@@ -112,19 +108,6 @@ def rotation_error(r):
     v = 0.5 * ca.vertcat(r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1])
     s2 = ca.dot(v, v)
     return v * (1.0 + s2 / 6.0 + 3.0 * s2 * s2 / 40.0)
-
-
-def limits(values: list, sign: float) -> np.ndarray:
-    """A limit list of the problem file as numbers: an unbounded entry (JSON `null`, ctbench's
-    infinite limit, as on a floating base's virtual joints) is `sign * inf`."""
-    return np.array([sign * np.inf if v is None else float(v) for v in values])
-
-
-def joint_bounds(lower, upper, q0, margin):
-    """`Margins::joint_bounds`: finite limits moved inward by `margin`, never past the start."""
-    lo = np.where(np.isfinite(lower), np.maximum(np.minimum(lower + margin, q0), lower), lower)
-    hi = np.where(np.isfinite(upper), np.minimum(np.maximum(upper - margin, q0), upper), upper)
-    return lo, hi
 
 
 class Transcription:

@@ -64,28 +64,20 @@ import mim_solvers  # noqa: E402,I001  (after pinocchio and crocoddyl)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from crocoddyl_reach import Scene  # noqa: E402
-from peer_model import max_iterations, run_peer_cli  # noqa: E402
+from peer_model import joint_bounds, limits, max_iterations, run_peer_cli  # noqa: E402
 
 MAX_ITER = 200  # SQP iterations (chosen)
 MAX_QP_ITERS = 1000  # ADMM iterations of each QP (chosen; mim-solvers' default is 1000)
 
 
-def joint_bounds(sc: Scene, margin: float):
-    """ctbench's state bounds at the knots k >= 1 (margins.rs `joint_bounds`), as `x` bounds
-    (in Pinocchio's order)."""
+def state_bounds(sc: Scene, margin: float):
+    """ctbench's state bounds at the knots k >= 1 (margins.rs `joint_bounds`, and the velocity
+    limits), as `x` bounds (in Pinocchio's order)."""
     robot, nv = sc.robot, sc.model.nv
     x0 = np.asarray(sc.x0)[np.concatenate([sc.order, nv + sc.order])]  # ctbench's order
-    lo, hi = np.full(2 * nv, -np.inf), np.full(2 * nv, np.inf)
-    for j in range(nv):
-        lower, upper, q0 = robot["lower"][j], robot["upper"][j], x0[j]
-        if lower is not None and math.isfinite(lower):
-            lo[j] = max(min(lower + margin, q0), lower)
-        if upper is not None and math.isfinite(upper):
-            hi[j] = min(max(upper - margin, q0), upper)
-        vel = robot["velocity"][j]
-        if vel is not None and math.isfinite(vel):
-            lo[nv + j], hi[nv + j] = -vel, vel
-    return sc.pin_x(lo), sc.pin_x(hi)
+    q_lo, q_hi = joint_bounds(limits(robot["lower"], -1.0), limits(robot["upper"], 1.0), x0[:nv], margin)
+    vel = limits(robot["velocity"], 1.0)
+    return sc.pin_x(np.concatenate([q_lo, -vel])), sc.pin_x(np.concatenate([q_hi, vel]))
 
 
 def build(prob: dict, plan: dict):
@@ -94,7 +86,7 @@ def build(prob: dict, plan: dict):
     sc = Scene(prob, plan, inset=margins.get("cop", 0.0))
     state, nu, nv = sc.state, sc.nu, sc.model.nv
     effort = sc.effort() * margins.get("torque_use", 1.0)
-    x_lo, x_hi = joint_bounds(sc, margins.get("joint_position", 0.0))
+    x_lo, x_hi = state_bounds(sc, margins.get("joint_position", 0.0))
 
     def constraints(first: bool):
         cm = crocoddyl.ConstraintModelManager(state, nu)

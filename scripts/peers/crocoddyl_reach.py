@@ -62,7 +62,7 @@ import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from crocoddyl_contacts import obstacle_residuals, soles  # noqa: E402
-from peer_model import load_model, max_iterations, run_peer_cli  # noqa: E402
+from peer_model import load_model, max_iterations, run_peer_cli, weight  # noqa: E402
 
 W_CONE = 1e4  # weight of the cone barrier (chosen)
 W_REST = 1e3  # terminal velocity weight standing for qd_N = 0 (chosen)
@@ -70,10 +70,6 @@ W_GOAL = 1e5  # terminal output weight standing for the 1 mm box (chosen)
 W_OBSTACLE = 1e4  # weight of the obstacle barrier (chosen)
 MAX_ITER = 100  # iterations (chosen: measured, Box-FDDP stalls at a stop criterion 1e-6..1e-4)
 TH_STOP = 1e-9  # Crocoddyl's default stop threshold
-
-
-def weight(w, n: int) -> np.ndarray:
-    return np.full(n, float(w)) if np.isscalar(w) else np.asarray(w, dtype=float)
 
 
 class Scene:

@@ -72,6 +72,25 @@ def load_model(robot: dict, any_order: bool = False) -> pin.Model:
     return model
 
 
+def weight(w, n: int) -> np.ndarray:
+    """A weight of the problem file (a scalar or one value per entry) as `n` numbers."""
+    return np.full(n, float(w)) if np.isscalar(w) else np.asarray(w, dtype=float)
+
+
+def limits(values: list, sign: float) -> np.ndarray:
+    """A limit list of the problem file as numbers: an unbounded entry (JSON `null`, ctbench's
+    infinite limit, as on a floating base's virtual joints) is `sign * inf`."""
+    return np.array([sign * np.inf if v is None else float(v) for v in values])
+
+
+def joint_bounds(lower, upper, q0, margin):
+    """`Margins::joint_bounds` (algorithms/src/trajopt/margins.rs): finite limits moved inward
+    by `margin`, never past the start `q0`."""
+    lo = np.where(np.isfinite(lower), np.maximum(np.minimum(lower + margin, q0), lower), lower)
+    hi = np.where(np.isfinite(upper), np.minimum(np.maximum(upper - margin, q0), upper), upper)
+    return lo, hi
+
+
 def max_iterations(prob: dict, peer: str, default: int) -> int:
     """The iteration cap of `peer` (`crocoddyl`, `csqp`): the problem file's
     `max_iterations[peer]` (`stages.peers.max_iterations`), else the script's `default`."""
