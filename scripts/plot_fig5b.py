@@ -6,10 +6,11 @@ directions (the inner bound, algorithms::reachability::inner_bound).
 Reads the run's reachability.parquet (one segment: the outputs of every step, the boundary
 ones all kept) and the CSV of `cargo run --release -p algorithms --example inner_bound`.
 Left: each inner-bound step's sampled outputs, the convex outline of the step's sampled set
-and the NLP extremes (joined in direction order). Right: the coverage per step, the sampled
-support value over the NLP's, `(max_S d.y - d.y0) / (d.p - d.y0)`, for every direction (dots)
-and the worst one (line); a converged NLP point is reachable, so a coverage below 1 is ground
-the sampler did not reach.
+and the NLP extremes replayed through the propagation's own step (joined in direction order).
+Right: the coverage per step, the sampled support value over the replayed point's,
+`(max_S d.y - d.y0) / (d.r - d.y0)`, for every direction with a replay (dots) and the worst
+one (line); a replayed point is reachable by the propagation's own model, so a coverage below 1
+is ground the sampler did not reach.
 
 Usage: plot_fig5b.py RUN_DIR INNER_BOUND_CSV [--segment 0] [--output fig5b_yardstick.png]
        [--table]   (also print the coverage table as Markdown)
@@ -27,13 +28,14 @@ import pyarrow.parquet as pq  # noqa: E402
 
 
 def read_inner_bound(path):
-    """{step: [(direction, point, status)]} and the start output y0."""
+    """{step: [(direction, bound, status)]} and the start output y0: the bound is the NLP
+    point's replay through the propagation's own step (None without one)."""
     by_step, y0 = {}, None
     with open(path, newline="") as f:
         for row in csv.DictReader(f):
             k = int(row["step"])
             d = np.array([float(row["d.0"]), float(row["d.1"])])
-            p = np.array([float(row["y.0"]), float(row["y.1"])])
+            p = (np.array([float(row["r.0"]), float(row["r.1"])]) if row["r.0"] else None)
             y0 = np.array([float(row["y0.0"]), float(row["y0.1"])])
             by_step.setdefault(k, []).append((d, p, row["status"]))
     if not by_step:
@@ -77,10 +79,10 @@ def convex_outline(points):
 
 
 def coverage(sampled, y0, extremes):
-    """Per direction: (angle in degrees, coverage), converged NLP points only."""
+    """Per direction: (angle in degrees, coverage), converged and replayed points only."""
     out = []
     for d, p, status in extremes:
-        if status != "Converged":
+        if status != "Converged" or p is None:
             continue
         nlp = d @ p - d @ y0
         got = (sampled @ d).max() - d @ y0 if len(sampled) else float("-inf")
@@ -113,7 +115,8 @@ def main():
         hull = convex_outline(s)
         ax.plot(1e3 * (hull[:, 0] - y0[0]), 1e3 * (hull[:, 1] - y0[1]), color=c, lw=1.2,
                 label=f"step {k}: sampled")
-        pts = [(np.arctan2(d[1], d[0]), q) for d, q, st in bound[k] if st == "Converged"]
+        pts = [(np.arctan2(d[1], d[0]), q) for d, q, st in bound[k]
+               if st == "Converged" and q is not None]
         pts.sort(key=lambda a: a[0])
         if pts:
             ring = np.array([q for _, q in pts] + [pts[0][1]])
@@ -123,21 +126,22 @@ def main():
         if cov:
             a, v = zip(*cov)
             cx.scatter([k] * len(v), v, s=10, color=c, alpha=0.7)
-            worst.append((k, min(v), float(np.median(v)), a[int(np.argmin(v))]))
-    ax.plot([], [], color="k", ls="--", marker="x", label="NLP extremes (inner bound)")
+            worst.append((k, min(v), float(np.median(v)), a[int(np.argmin(v))], len(v),
+                          len(bound[k])))
+    ax.plot([], [], color="k", ls="--", marker="x", label="NLP extremes, replayed (inner bound)")
     ax.set_xlabel("body x - start (mm)")
     ax.set_ylabel("body z - start (mm)")
     ax.set_title("Reachable outputs over the steps")
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=7, loc="best")
     if worst:
-        ks, w, med, _ = zip(*worst)
+        ks, w, med = zip(*[row[:3] for row in worst])
         cx.plot(ks, w, color="tab:red", marker="o", label="worst direction")
         cx.plot(ks, med, color="tab:blue", marker="s", label="median direction")
     cx.axhline(0.9, color="grey", ls=":", label="issue 27's 0.9")
     cx.axhline(1.0, color="k", lw=0.5)
     cx.set_xlabel("step")
-    cx.set_ylabel("coverage: sampled support / NLP support")
+    cx.set_ylabel("coverage: sampled support / replayed NLP support")
     cx.set_title("Coverage against the NLP inner bound")
     cx.legend(fontsize=8)
     fig.suptitle(f"{args.run_dir.name}: segment {args.segment}")
@@ -145,10 +149,11 @@ def main():
     fig.savefig(args.output, dpi=130)
     print(f"wrote {args.output}")
     if args.table:
-        print("| step | worst coverage | direction (deg) | median coverage |")
-        print("|---|---|---|---|")
-        for k, w, med, a in worst:
-            print(f"| {k} | {w:.3f} | {a:.1f} | {med:.3f} |")
+        print("| step | worst coverage | its direction (deg) | median coverage | directions "
+              "with a replayed bound |")
+        print("|---|---|---|---|---|")
+        for k, w, med, a, n, total in worst:
+            print(f"| {k} | {w:.3f} | {a:.1f} | {med:.3f} | {n} of {total} |")
 
 
 if __name__ == "__main__":

@@ -9,12 +9,14 @@
 //!     [--directions 16] > inner_bound.csv
 //! ```
 //!
-//! Columns: `step,angle_deg,d.0,d.1,y.0,y.1,y0.0,y0.1,status,iterations,seconds` (`y` the
-//! NLP's output at step `k`, `y0` the start's; only `Converged` rows are reachable points that
-//! bound the set).
+//! Columns: `step,angle_deg,d.0,d.1,y.0,y.1,y0.0,y0.1,r.0,r.1,input_change,status,iterations,
+//! seconds` (`y` the NLP's output at step `k`, `y0` the start's, `r` the output of the NLP's
+//! replay through the propagation's own step, the bound, empty without a replay, and
+//! `input_change` the largest move of an NLP input by the replay, a fraction of its limit).
 
 use algorithms::reachability::inner_bound::nlp_support_points;
 use algorithms::reachability::sampler::output_directions;
+use algorithms::reachability::ReachabilitySettings;
 use nalgebra::DVector;
 use robots::WrenchCone;
 
@@ -50,9 +52,9 @@ fn main() {
             .as_f64()
             .expect("contacts[0].half_length"),
     };
-    let dt = job["stages"]["reachability"]["dt"]
-        .as_f64()
-        .expect("stages.reachability.dt");
+    let reach: ReachabilitySettings =
+        serde_yaml_ng::from_value(job["stages"]["reachability"].clone())
+            .unwrap_or_else(|e| panic!("{path}: stages.reachability: {e}"));
     let model = fixtures::draco::model();
     let q = DVector::from_vec(q);
     let contacts = fixtures::draco::sole_at_with(&model, &q, cone);
@@ -61,14 +63,19 @@ fn main() {
     x0.rows_mut(0, model.nq()).copy_from(&q);
 
     let directions = output_directions(2, n_directions);
-    let points = nlp_support_points(&model, &contacts, &output, &x0, &directions, &steps, dt)
+    let points = nlp_support_points(&model, &contacts, &output, &x0, &directions, &steps, &reach)
         .unwrap_or_else(|e| panic!("inner bound: {e}"));
     let y0 = output.eval(&model, &mut robots::Data::new(&model), &q);
-    println!("step,angle_deg,d.0,d.1,y.0,y.1,y0.0,y0.1,status,iterations,seconds");
+    println!(
+        "step,angle_deg,d.0,d.1,y.0,y.1,y0.0,y0.1,r.0,r.1,input_change,status,iterations,seconds"
+    );
     for p in &points {
         let angle = p.direction[1].atan2(p.direction[0]).to_degrees();
+        let replayed = p.replayed.as_ref().map_or(",,".to_string(), |r| {
+            format!("{},{},{}", r[0], r[1], p.input_change)
+        });
         println!(
-            "{},{angle:.1},{},{},{},{},{},{},{:?},{},{:.3}",
+            "{},{angle:.1},{},{},{},{},{},{},{replayed},{:?},{},{:.3}",
             p.step,
             p.direction[0],
             p.direction[1],

@@ -7,19 +7,33 @@
 //! every output is kept). Every audited transition of that propagation is checked with
 //! `robots`' own step.
 //!
+//! The bound in each direction is the NLP solution **replayed** through the propagation's own
+//! step (its inputs moved to the nearest admissible ones: a point the sampled propagation's
+//! model can reach; module docs of `inner_bound`). Every direction replays at steps 5 and 15
+//! (asserted); at step 30, 8 directions (112.5 deg and the seven below the horizontal) do not,
+//! and are printed as such.
+//!
 //! Prints the coverage table (`--nocapture`). Asserts the issue's 0.9 at steps 5 and 15, and
-//! reports step 30, which falls short. Measured 2026-12-21 (seed 0, AMD EPYC): worst
-//! direction 0.997 / 0.999 / 0.458 at steps 5 / 15 / 30 with the support states (0.997 / 0.999 /
-//! 0.265 since the feasible sampler's extremes are warm-started, which changes them in
-//! rounding: step 30 moves with such changes as it does with the seed)
-//! (`support_directions: 16`, the default), 0.976 / 0.820 / 0.385 without
+//! reports step 30, which falls short. Measured 2026-12-21 (seed 0, AMD EPYC), against the
+//! replayed bounds: worst direction 0.999 / 1.000 / 0.265 at steps 5 / 15 / 30 (step 30 over
+//! its 8 replayed directions). Against the NLP's own points (before the replay) they were
+//! 0.997 / 0.999 / 0.265, and 0.976 / 0.820 / 0.385 without the support states
 //! (`support_directions: 0`, the previous selection). Over seeds 0-3 step 15 is 0.975-0.999
-//! with them (0.810-0.850 without); step 30 is between -0.80 and 0.46 either way (seed 3
-//! without them leaves no state at step 30): from step ~15 the lineages that go furthest
-//! reach joint limits at speeds the torque limits cannot stop in one step, 15-28 % of the
-//! propagations find no feasible input, and the newest step's set shrinks and drifts. Braking
-//! inputs, velocity-damper rows, look-ahead supports `d . (y + tau dy/dt)` and more supports
-//! per direction were tried (issue 27's report); none held 0.9 at step 30 over the seeds.
+//! with them (0.810-0.850 without); step 30 is between -0.80 and 0.46 either way.
+//!
+//! Why step 30 falls short (measured 2026-12-21): from step ~15 up to 59 % of the propagations
+//! come from states with no admissible input at all, mostly the hip at its upper limit
+//! (-0.2 rad, 0.02 rad from the start) or the ankle at a limit, moving into it faster than one
+//! step can stop it. The NLP's extreme in the worst direction (157.5 deg, backwards and down)
+//! swings the hip away and back within 7 steps, lands it on its limit at zero speed and then
+//! lets the leg fold with the foot unloaded (`F_c = 0`, torques within 12 N m): an input
+//! sequence on the boundary of every admissible set, which neither random nor extreme inputs
+//! draw. Tried without reaching 0.9 over seeds 0-3 (this session and the last): braking
+//! inputs, velocity-damper rows, extremes under "can still stop" rows (look-ahead 0.01-0.1 s),
+//! extremes in 6-64 input-space directions (the output directions span only 2 of the 3 input
+//! dimensions), support states filtered by a braking-distance rule (20-200 rad/s^2),
+//! look-ahead supports `d . (y + tau dy/dt)` (tau from -0.2 to 0.1 s), more supports per
+//! direction, and each step's set alone (`boundary_set: step`).
 
 use algorithms::reachability::inner_bound::{nlp_support_points, sampled_support, SupportPoint};
 use algorithms::reachability::sampler::output_directions;
@@ -101,7 +115,7 @@ impl FirstSegment {
             &self.x0,
             &directions,
             steps,
-            self.settings.dt,
+            &self.settings,
         )
         .unwrap()
     }
@@ -136,30 +150,33 @@ fn the_sampled_set_covers_the_nlp_extremes_of_the_main_jobs_first_segment() {
 
     let points = seg.nlp_points(&STEPS);
     let y0 = r.reached.output(0).to_vec();
-    let mut lines =
-        vec!["step  direction (deg)  sampled (mm)  NLP (mm)  coverage  NLP status".into()];
+    let mut lines = vec![
+        "step  direction (deg)  sampled (mm)  replayed (mm)  NLP (mm)  input moved  coverage"
+            .into(),
+    ];
     let mut worst = Vec::new();
     for &k in &STEPS {
         let set = r.reached.of_step(k);
         let mut worst_k = f64::INFINITY;
         for p in points.iter().filter(|p| p.step == k) {
-            let nlp = p.support(&y0);
-            let sampled = sampled_support(&set, &p.direction, &y0);
-            let coverage = sampled / nlp;
+            assert_eq!(p.status, algorithms::nlp::NlpStatus::Converged, "{p:?}");
+            // Every converged extreme replays through the propagation's own step.
             let angle = p.direction[1].atan2(p.direction[0]).to_degrees();
+            let Some(bound) = p.support(&y0) else {
+                // Steps 5 and 15 replay in every direction; step 30 does not (module docs).
+                assert_eq!(k, 30, "no replay at step {k}: {p:?}");
+                lines.push(format!("{k:4}  {angle:15.1}  no replayed bound"));
+                continue;
+            };
+            let sampled = sampled_support(&set, &p.direction, &y0);
+            let coverage = sampled / bound;
             lines.push(format!(
-                "{k:4}  {angle:15.1}  {:12.3}  {:8.3}  {coverage:8.3}  {:?} ({} it)",
+                "{k:4}  {angle:15.1}  {:12.3}  {:13.3}  {:8.3}  {:11.4}  {coverage:8.3}",
                 1e3 * sampled,
-                1e3 * nlp,
-                p.status,
-                p.iterations
+                1e3 * bound,
+                1e3 * p.nlp_support(&y0),
+                p.input_change,
             ));
-            assert_eq!(
-                p.status,
-                algorithms::nlp::NlpStatus::Converged,
-                "{}",
-                lines.join("\n")
-            );
             worst_k = worst_k.min(coverage);
         }
         worst.push(worst_k);
@@ -186,7 +203,7 @@ fn without_support_states_the_main_jobs_step_15_falls_short() {
     let set = r.reached.of_step(15);
     let worst = points
         .iter()
-        .map(|p| sampled_support(&set, &p.direction, &y0) / p.support(&y0))
+        .map(|p| sampled_support(&set, &p.direction, &y0) / p.support(&y0).unwrap())
         .fold(f64::INFINITY, f64::min);
     assert!(
         worst < 0.9,

@@ -19,13 +19,37 @@
 //! NLP's joint limits are its variable bounds, the propagation's the next-state rows of the SRS
 //! kernel.
 //!
+//! # The replay: points the propagation's own step can reach
+//!
+//! Those departures matter more than their size suggests, because the NLP's extremes sit on
+//! the constraint boundaries: every one of the main job's step-30 extremes rides the CWC (the
+//! foot unloaded, `F_c = 0`, or the centre of pressure on the sole's edge) or the hip's upper
+//! limit, which the start lies 0.02 rad from. Replayed open loop through the propagation's
+//! step ([`super::step::StateMap`]), their inputs break the CWC by up to 34 N, or the hip's
+//! position row by `3e-5` rad, from the first knots on (measured 2026-12-21). An NLP point is
+//! thus not, as such, a point the sampled propagation could reach. So each converged NLP
+//! solution is **replayed**: from `x_0`, through the propagation's own step, each NLP input
+//! replaced by the admissible input nearest it in the sampler's scaled metric
+//! ([`super::sampler::SamplerBuilder::nearest_admissible`]: itself when it is admissible). The
+//! replay's state at step `k` is reached by admissible inputs only, so its output `r_k(d)` is
+//! a reachable point of the propagation's own model: that is the bound
+//! ([`SupportPoint::replayed`]). [`SupportPoint::input_change`] says how far the replay moved
+//! the NLP's inputs. A replay that reaches a state with no admissible input (a joint driven
+//! into its limit faster than the next step can stop it) leaves its point without a bound:
+//! at the main job's step 30, 8 of the 16 directions (112.5 deg and the seven below the horizontal), with or without
+//! small NLP margins (1-5 mm, 1-5 N tried); every direction replays at steps 5 and 15.
+//!
 //! **Coverage** of a sampled output set `S` in direction `d` at step `k` is the ratio of the
 //! support values measured from the start output,
-//! `(max_{y in S} d . y - d . y_0) / (d . p_k(d) - d . y_0)`.
+//! `(max_{y in S} d . y - d . y_0) / (d . r_k(d) - d . y_0)`, over the directions with a
+//! replayed bound.
 
 use nalgebra::DVector;
-use robots::{Contact, Model};
+use robots::{Contact, Data, Model};
 
+use super::sampler::SamplerBuilder;
+use super::step::MapBuilder;
+use super::ReachabilitySettings;
 use crate::nlp::{InteriorPoint, NlpStatus};
 use crate::srs::OutputMap;
 use crate::trajopt::{self, EndCondition, ObstacleRule, TrajoptSettings, Weight};
@@ -39,21 +63,35 @@ pub struct SupportPoint {
     pub direction: Vec<f64>,
     pub step: usize,
     pub status: NlpStatus,
-    /// `f_y(q_k)` of the solution (only a converged solution is used as a bound).
+    /// `f_y(q_k)` of the NLP's solution.
     pub output: Vec<f64>,
+    /// The output at step `k` of the solution's replay through the propagation's own step
+    /// (module docs): the bound. `None`: the NLP did not converge, or a replayed state had no
+    /// admissible input.
+    pub replayed: Option<Vec<f64>>,
+    /// The largest change the replay made to an NLP input, as a fraction of its effort limit
+    /// (NaN without a replay).
+    pub input_change: f64,
     pub iterations: usize,
     pub seconds: f64,
 }
 
 impl SupportPoint {
-    /// `d . p_k(d) - d . y_0`.
-    pub fn support(&self, y0: &[f64]) -> f64 {
+    /// `d . r_k(d) - d . y_0` of the replayed point (`None` without one).
+    pub fn support(&self, y0: &[f64]) -> Option<f64> {
+        let r = self.replayed.as_ref()?;
+        Some(dot(&self.direction, r) - dot(&self.direction, y0))
+    }
+
+    /// `d . p_k(d) - d . y_0` of the NLP's own point.
+    pub fn nlp_support(&self, y0: &[f64]) -> f64 {
         dot(&self.direction, &self.output) - dot(&self.direction, y0)
     }
 }
 
-/// The NLP extremes of every `(direction, step)` (see the module docs), `dt` that of the
-/// propagation. The output map must be a frame position (the NLP's output).
+/// The NLP extremes of every `(direction, step)`, each with its replay (see the module docs);
+/// `reach` the propagation's settings (its `dt`, contact rule and tolerance). The output map
+/// must be a frame position (the NLP's output).
 pub fn nlp_support_points(
     model: &Model,
     contacts: &[Contact],
@@ -61,8 +99,10 @@ pub fn nlp_support_points(
     x0: &DVector<f64>,
     directions: &[Vec<f64>],
     steps: &[usize],
-    dt: f64,
+    reach: &ReachabilitySettings,
 ) -> Result<Vec<SupportPoint>, String> {
+    let dt = reach.dt;
+    let mut replay = Replay::new(model, contacts, output, reach);
     let OutputMap::FramePosition { frame, axes } = output else {
         return Err("the NLP inner bound needs a frame-position output".into());
     };
@@ -100,17 +140,82 @@ pub fn nlp_support_points(
                 &mut solver,
             )
             .map_err(|e| e.to_string())?;
+            let replayed = (r.status == NlpStatus::Converged)
+                .then(|| replay.run(x0, &r.u[..k]))
+                .flatten();
+            let input_change = replayed.as_ref().map_or(f64::NAN, |p| p.1);
             points.push(SupportPoint {
                 direction: d.clone(),
                 step: k,
                 status: r.status,
                 output: r.outputs[k].as_slice().to_vec(),
+                replayed: replayed.map(|p| p.0),
+                input_change,
                 iterations: r.iterations,
                 seconds: r.wall_time.as_secs_f64(),
             });
         }
     }
     Ok(points)
+}
+
+/// The propagation's own step, for replaying an NLP solution (module docs).
+struct Replay<'a> {
+    model: &'a Model,
+    output: &'a OutputMap,
+    maps: MapBuilder<'a>,
+    sampler: SamplerBuilder,
+    data: Data<f64>,
+    effort: DVector<f64>,
+    dt: f64,
+}
+
+impl<'a> Replay<'a> {
+    fn new(
+        model: &'a Model,
+        contacts: &'a [Contact],
+        output: &'a OutputMap,
+        s: &ReachabilitySettings,
+    ) -> Self {
+        let baumgarte = (s.baumgarte_omega, s.baumgarte_zeta);
+        let maps = MapBuilder::new(model, contacts, s.dt, baumgarte, s.constraint_tolerance);
+        let effort = DVector::from_iterator(
+            model.nu(),
+            model.actuated.iter().map(|&j| model.joints[j].effort_limit),
+        );
+        Self {
+            model,
+            output,
+            maps,
+            sampler: SamplerBuilder::new(&effort, output.dim(), 0),
+            data: Data::new(model),
+            effort,
+            dt: s.dt,
+        }
+    }
+
+    /// The output after `inputs` from `x0`, each moved to the nearest admissible input, and the
+    /// largest move (a fraction of the effort limit); `None` if a state has no admissible input.
+    fn run(&mut self, x0: &DVector<f64>, inputs: &[DVector<f64>]) -> Option<(Vec<f64>, f64)> {
+        let nv = self.model.nv();
+        let mut x = x0.clone();
+        let (mut q, mut qd) = (DVector::zeros(nv), vec![0.0; nv]);
+        let mut change: f64 = 0.0;
+        for u_nlp in inputs {
+            let map = self.maps.build(&x).ok()?;
+            let u = self.sampler.nearest_admissible(&map, u_nlp)?;
+            for ((a, b), e) in u.iter().zip(u_nlp.iter()).zip(self.effort.iter()) {
+                change = change.max((a - b).abs() / e);
+            }
+            map.next_state(&u, self.dt, &mut q, &mut qd);
+            x.rows_mut(0, nv).copy_from(&q);
+            x.rows_mut(nv, nv).copy_from_slice(&qd);
+        }
+        let y = self
+            .output
+            .eval(self.model, &mut self.data, &x.rows(0, nv).into_owned());
+        Some((y.as_slice().to_vec(), change))
+    }
 }
 
 /// `max_{y in set} d . y - d . y_0`.

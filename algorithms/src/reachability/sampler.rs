@@ -129,15 +129,11 @@ impl SamplerBuilder {
         dt: f64,
         with_extremes: bool,
     ) -> Option<FeasibleInputs> {
-        let rows: Vec<usize> = (0..map.k.nrows())
-            .filter(|&r| map.k0[r].is_finite())
-            .collect();
-        let k = map.k.select_rows(&rows);
-        let bound = DVector::from_iterator(rows.len(), rows.iter().map(|&r| map.k0[r]));
+        let (k, bound) = finite_rows(map);
         // Row norms in the scaled metric: |K_r diag(effort)|.
         let norms = DVector::from_iterator(
-            rows.len(),
-            (0..rows.len()).map(|i| {
+            k.nrows(),
+            (0..k.nrows()).map(|i| {
                 k.row(i)
                     .iter()
                     .zip(self.effort.iter())
@@ -166,6 +162,28 @@ impl SamplerBuilder {
             self.add_extremes(&mut inputs, &mut qp, &b);
         }
         Some(inputs)
+    }
+
+    /// The input of `P` nearest `target` in the scaled metric (`target` itself when it is
+    /// admissible), clamped into the torque box and checked by [`StateMap::admissible`];
+    /// `None` when `P` is empty. The inner bound's replay ([`super::inner_bound`]) moves an
+    /// NLP's inputs onto the propagation's own admissible sets with it.
+    pub fn nearest_admissible(
+        &mut self,
+        map: &StateMap,
+        target: &DVector<f64>,
+    ) -> Option<Vec<f64>> {
+        if map.admissible(target.as_slice()) {
+            return Some(target.as_slice().to_vec());
+        }
+        let (k, bound) = finite_rows(map);
+        let zero = DVector::zeros(self.effort.len());
+        let mut qp = QpProblem::with_inequalities(self.h.clone(), zero, k, bound).ok()?;
+        let mut u = self.project(&mut qp, target, false)?;
+        for (uk, e) in u.iter_mut().zip(self.effort.iter()) {
+            *uk = uk.clamp(-e, *e);
+        }
+        map.admissible(&u).then_some(u)
     }
 
     /// `P` as the torque box and the rows of `map` that can bind (the others hold on the whole
@@ -252,6 +270,15 @@ impl SamplerBuilder {
         }
         Some(self.solution.x.as_slice().to_vec())
     }
+}
+
+/// The rows of `map` with a finite bound, and their bounds: `P`.
+fn finite_rows(map: &StateMap) -> (DMatrix<f64>, DVector<f64>) {
+    let rows: Vec<usize> = (0..map.k.nrows())
+        .filter(|&r| map.k0[r].is_finite())
+        .collect();
+    let bound = DVector::from_iterator(rows.len(), rows.iter().map(|&r| map.k0[r]));
+    (map.k.select_rows(&rows), bound)
 }
 
 /// The rows of `map` that can bind on the torque box `|u| <= effort`: a finite bound that the
@@ -397,6 +424,46 @@ mod tests {
     use super::*;
     use crate::reachability::step::MapBuilder;
 
+    /// Draco at its balanced start, its sole, the body's (x, z) and the effort limits.
+    struct DracoScene {
+        model: Model,
+        contacts: Vec<robots::Contact>,
+        output: OutputMap,
+        x0: DVector<f64>,
+        effort: DVector<f64>,
+    }
+
+    impl DracoScene {
+        fn new() -> Self {
+            let model = fixtures::draco::model();
+            let q = fixtures::draco::q_balanced();
+            let effort = DVector::from_iterator(
+                model.nu(),
+                model.actuated.iter().map(|&j| model.joints[j].effort_limit),
+            );
+            Self {
+                contacts: fixtures::draco::sole_at(&model, &q),
+                output: OutputMap::FramePosition {
+                    frame: model.frame_id(fixtures::draco::BODY).unwrap(),
+                    axes: vec![0, 2],
+                },
+                x0: fixtures::draco::at_rest(&q),
+                effort,
+                model,
+            }
+        }
+
+        /// The start with every joint moving, `speed` on alternate joints (`-speed / 2` on the
+        /// others, which ones set by `j`): toward its limits.
+        fn moving(&self, j: usize, speed: f64) -> DVector<f64> {
+            let mut x = self.x0.clone();
+            for i in 0..6 {
+                x[6 + i] = speed * if (i + j).is_multiple_of(2) { 1.0 } else { -0.5 };
+            }
+            x
+        }
+    }
+
     /// The extremes as they were first computed (issue 27): a cold Goldfarb-Idnani projection
     /// of each far point onto every finite row of the map, clamped and pulled.
     fn cold_extremes(
@@ -406,11 +473,7 @@ mod tests {
         effort: &DVector<f64>,
         directions: &[Vec<f64>],
     ) -> Vec<Option<Vec<f64>>> {
-        let rows: Vec<usize> = (0..map.k.nrows())
-            .filter(|&r| map.k0[r].is_finite())
-            .collect();
-        let k = map.k.select_rows(&rows);
-        let bound = DVector::from_iterator(rows.len(), rows.iter().map(|&r| map.k0[r]));
+        let (k, bound) = finite_rows(map);
         let h = DMatrix::from_diagonal(&effort.map(|e| 1.0 / (e * e)));
         let w_inv = effort.map(|e| e * e);
         let uc = DVector::from_column_slice(&inputs.centre);
@@ -447,45 +510,36 @@ mod tests {
         // (warm-started, on the box and the rows that can bind) equal the cold projections onto
         // every finite row to 1e-9 of each limit, and a build without extremes has the same
         // centre and rows.
-        let m = &fixtures::draco::model();
-        let q = fixtures::draco::q_balanced();
-        let contacts = fixtures::draco::sole_at(m, &q);
-        let output = OutputMap::FramePosition {
-            frame: m.frame_id(fixtures::draco::BODY).unwrap(),
-            axes: vec![0, 2],
-        };
+        let scene = DracoScene::new();
+        let (m, contacts, output, effort) =
+            (&scene.model, &scene.contacts, &scene.output, &scene.effort);
         let problem = crate::reachability::ReachProblem {
             model: m,
-            contacts: &contacts,
+            contacts,
             output: output.clone(),
         };
-        let x0 = fixtures::draco::at_rest(&q);
-        let effort =
-            DVector::from_iterator(m.nu(), m.actuated.iter().map(|&j| m.joints[j].effort_limit));
+        let x0 = &scene.x0;
         let dt = 0.01;
-        let mut maps = MapBuilder::new(m, &contacts, dt, (0.0, 0.0), 1e-9);
-        let mut sb = SamplerBuilder::new(&effort, 2, 16);
+        let mut maps = MapBuilder::new(m, contacts, dt, (0.0, 0.0), 1e-9);
+        let mut sb = SamplerBuilder::new(effort, 2, 16);
         let mut data = Data::new(m);
         let settings = crate::reachability::ReachabilitySettings::default();
-        let mean = crate::reachability::input_moments(&problem, &settings, &x0).0;
+        let mean = crate::reachability::input_moments(&problem, &settings, x0).0;
         let mut compared = 0;
         for (j, speed) in [0.0, 0.3, -0.6, 1.2].into_iter().enumerate() {
-            let mut x = x0.clone();
-            for i in 0..6 {
-                x[6 + i] = speed * if (i + j) % 2 == 0 { 1.0 } else { -0.5 };
-            }
+            let x = scene.moving(j, speed);
             let map = maps.build(&x).unwrap();
-            let Some(inputs) = sb.build(&map, m, &output, &mut data, &mean, dt, true) else {
+            let Some(inputs) = sb.build(&map, m, output, &mut data, &mean, dt, true) else {
                 continue;
             };
             let bare = sb
-                .build(&map, m, &output, &mut data, &mean, dt, false)
+                .build(&map, m, output, &mut data, &mean, dt, false)
                 .unwrap();
             assert_eq!(bare.centre, inputs.centre);
             assert_eq!((&bare.rows, &bare.slack), (&inputs.rows, &inputs.slack));
             assert!(bare.extremes.is_empty());
-            let b = input_output_matrix(&map, m, &output, &mut data, dt);
-            let cold = cold_extremes(&map, &inputs, &b, &effort, &sb.directions);
+            let b = input_output_matrix(&map, m, output, &mut data, dt);
+            let cold = cold_extremes(&map, &inputs, &b, effort, &sb.directions);
             let same = |a: &[f64], b: &[f64]| {
                 a.iter()
                     .zip(b)
@@ -508,6 +562,57 @@ mod tests {
             }
         }
         assert!(compared >= 16, "{compared} extremes compared");
+    }
+
+    #[test]
+    fn nearest_admissible_is_admissible_and_no_farther_than_any_feasible_input() {
+        // Draco from its balanced start and from moving states: for targets across (and past)
+        // the torque box, the nearest admissible input passes the map's check, an admissible
+        // target comes back unchanged, and no feasible input the sampler knows (the centre, the
+        // extremes) is nearer the target in the scaled metric.
+        use rand::SeedableRng;
+        let scene = DracoScene::new();
+        let (m, contacts, output, effort) =
+            (&scene.model, &scene.contacts, &scene.output, &scene.effort);
+        let dt = 0.01;
+        let mut maps = MapBuilder::new(m, contacts, dt, (0.0, 0.0), 1e-9);
+        let mut sb = SamplerBuilder::new(effort, 2, 16);
+        let mut data = Data::new(m);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let distance = |a: &[f64], b: &[f64]| -> f64 {
+            a.iter()
+                .zip(b)
+                .zip(effort.iter())
+                .map(|((x, y), e)| ((x - y) / e).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let mut projected = 0;
+        for (j, speed) in [0.0, 0.3, -0.6].into_iter().enumerate() {
+            let x = scene.moving(j, speed);
+            let map = maps.build(&x).unwrap();
+            let mean = DVector::zeros(m.nu());
+            let inputs = sb
+                .build(&map, m, output, &mut data, &mean, dt, true)
+                .unwrap();
+            let centre = DVector::from_column_slice(&inputs.centre);
+            assert_eq!(sb.nearest_admissible(&map, &centre).unwrap(), inputs.centre);
+            for _ in 0..50 {
+                let target = DVector::from_iterator(
+                    m.nu(),
+                    effort.iter().map(|e| rng.random_range(-1.5..=1.5) * e),
+                );
+                let u = sb.nearest_admissible(&map, &target).unwrap();
+                assert!(map.admissible(&u));
+                let d = distance(&u, target.as_slice());
+                for other in std::iter::once(&inputs.centre).chain(&inputs.extremes) {
+                    assert!(d <= distance(other, target.as_slice()) + 1e-9);
+                }
+                projected += usize::from(!map.admissible(target.as_slice()));
+            }
+        }
+        // Most targets were outside the admissible set, so the projection did the work.
+        assert!(projected > 75, "{projected} of 150 targets projected");
     }
 
     #[test]
