@@ -3,13 +3,15 @@
 # hand-overs), without its reachability stage (the NLPs do not use it) and with the staged
 # plan only (the single NLP is experiments/peers_single.yaml). ctbench and CasADi + IPOPT
 # (scripts/peers/casadi_transcription.py --plan staged: the same 12 NLPs, chained through its
-# own hand-overs) in 5 interleaved repeats, scored by one yardstick (`ctbench report`).
+# own hand-overs) and the Crocoddyl family (CSQP, Box-FDDP: the same segments, chained from
+# their own end states) in 5 interleaved repeats, scored by one yardstick (`ctbench report`).
 # Every value is tagged in `provenance:` as the paper's, derived or chosen here.
 experiment: peers_staged
 description: >
   Peer baseline on the main job's staged Draco plan (Algorithm 2, 12 NLPs with moving
   hand-overs, margins, obstacles): ctbench's staged NLPs against CasADi + IPOPT on the same NLPs,
-  segment by segment with the same hand-over, 5 interleaved repeats.
+  segment by segment with the same hand-over, and against Crocoddyl CSQP and Box-FDDP on the
+  same segments, 5 interleaved repeats.
 robot:
   name: draco_one_leg
   q_init: [0.12, 0.35, -0.961327, -0.220213, 2.066077, -0.884536]
@@ -64,7 +66,7 @@ stages:
         joint_position: 0.02
         torque_use: 0.85
   peers:
-    solvers: [casadi]
+    solvers: [casadi, csqp, crocoddyl]
     repeats: 5
     timeout_s: 1200
 seeds: [0]
@@ -146,10 +148,10 @@ provenance:
     note: "One seed for the main job; sweep with --seeds"
   stages.peers.solvers:
     source: chosen
-    note: "CasADi + IPOPT on the same NLPs, segment by segment with ctbench's hand-over (issue 26). The Crocoddyl peers (Box-FDDP, CSQP) are not run: they pose no moving hand-over window (a segment's output window at an inner node), and neither converges on one Draco segment, so under ctbench's rule the chain would stop after segment 1 (scripts/peers/crocoddyl_*.py)"
+    note: "CasADi + IPOPT on the same NLPs, segment by segment with ctbench's hand-over (issue 26), and the Crocoddyl family (CSQP, Box-FDDP, their scripts' iteration caps per segment: 200 and 100) on each segment as ctbench poses it (the window's hand-over set a hard row in CSQP, a penalty in Box-FDDP), chained from their own end states whether or not a segment converged (ctbench stops after one that does not; scripts/peers/crocoddyl_reach.py, staged_chain): one yardstick and one verify for the whole chain, the row converged only when every segment is"
   stages.peers.repeats:
     source: chosen
     note: "Five interleaved solves of the whole plan per solver (ctbench's staged plan, then CasADi's), medians and worst reported: the machine is shared"
   stages.peers.timeout_s:
     source: chosen
-    note: "One CasADi pass builds 12 segments' expressions and solvers (about 2 s each here, 27.6 s in all) and solves them; 20 minutes is a hang, not a slow run"
+    note: "One CasADi pass builds 12 segments' expressions and solvers (about 2 s each here, 27.6 s in all) and solves them; one CSQP pass runs up to 200 SQP iterations per segment (about 5 min for the CI plan's 12 segments); 20 minutes is a hang, not a slow run"

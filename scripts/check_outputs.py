@@ -9,7 +9,9 @@
   converged and verified, their costs within 1e-6 (relative), a row for every other peer of its
   configuration (CSQP, Box-FDDP: converged, or not with its failure stated), every row that
   returned a trajectory with its yardstick columns and verify's obstacle depth (issue 26),
-  the Crocoddyl family within its `max_iterations` cap, and a `peers_trajectory.parquet` with the columns of its `trajectory.parquet`
+  the Crocoddyl family within its `max_iterations` cap (per segment on the staged plan), a
+  staged row with its segment counts and, with a segment that did not converge, not counted
+  as converged, and a `peers_trajectory.parquet` with the columns of its `trajectory.parquet`
   and the position defects of every peer's trajectory below 1e-6; a peer's staged plan has
   ctbench's number of segments, each starting at its previous one's last state (timings are not
   checked).
@@ -175,15 +177,32 @@ def check_peer_row(run_dir, c, solver, plan, failures, cap=None):
     for k in ("solver_converged", "verified", "iterations", "check_max", "obstacle_max"):
         if key(k) not in c:
             failures.append(f"{run_dir}: peers: {solver}/{plan} lacks {k}")
-    if cap is not None and c.get(key("iterations"), 0.0) > cap:
+    segments = check_staged_row(run_dir, c, solver, plan, failures) if plan == "staged" else 1
+    if cap is not None and c.get(key("iterations"), 0.0) > cap * segments:
+        per = f" per segment ({segments} segments)" if plan == "staged" else ""
         failures.append(f"{run_dir}: peers: {solver}/{plan} took {c[key('iterations')]:.0f} iterations, "
-                        f"above its cap {cap}")
+                        f"above its cap {cap}{per}")
     for k in YARDSTICK:
         v = c.get(key(f"yardstick_{k}"))
         if v is None or not math.isfinite(v):
             failures.append(f"{run_dir}: peers: {solver}/{plan} yardstick {k} is {v}")
     if c[key("converged")] != min(c.get(key("solver_converged"), 0.0), c.get(key("verified"), 0.0)):
         failures.append(f"{run_dir}: peers: {solver}/{plan} converged is not solver_converged and verified")
+
+
+def check_staged_row(run_dir, c, solver, plan, failures):
+    """A staged row's segment counts (issue 26): present, and a chain with a segment that did
+    not converge (a Crocoddyl peer goes on from its own end state) never counts as converged.
+    Returns its number of segments (the iteration cap is per segment)."""
+    key = lambda k: f"{solver}_{plan}_{k}"  # noqa: E731
+    if key("segments") not in c or key("converged_segments") not in c:
+        failures.append(f"{run_dir}: peers: {solver}/{plan} lacks its segment counts")
+        return 1
+    segments, done = c[key("segments")], c[key("converged_segments")]
+    if done < segments and c.get(key("solver_converged")) != 0.0:
+        failures.append(f"{run_dir}: peers: {solver}/{plan} counts as converged with {done:.0f} of "
+                        f"{segments:.0f} segments converged")
+    return int(segments)
 
 
 def check_peers(run_dir, failures):

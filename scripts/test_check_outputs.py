@@ -6,7 +6,11 @@ A peer's row, on synthetic counters in the peers stage's names:
 - a Crocoddyl-family row that stopped (not converged, not verified) with all its counters
   passes; the same with `converged = 1` fails; without `obstacle_max` it fails, naming it;
   above its iteration cap it fails, naming the cap;
-- a CasADi row that did not converge fails.
+- a CasADi row that did not converge fails;
+- a staged Crocoddyl row (issue 26: its chain goes on past an unconverged segment) with 4 of
+  12 segments converged and 221 iterations under a cap of 20 per segment passes; the same
+  counted as solver-converged fails, naming the counts; without its segment counts it fails;
+  past 20 iterations per segment it fails, naming the cap.
 
 A peer's staged plan, on small synthetic tables in the schema of `peers_trajectory.parquet`:
 
@@ -51,10 +55,27 @@ def stopped_row(solver: str, plan: str) -> dict:
     return {f"{solver}_{plan}_{k}": v for k, v in c.items()}
 
 
-def row_failures(c: dict, solver: str, cap=None) -> list:
+def row_failures(c: dict, solver: str, cap=None, plan="segment") -> list:
     out = []
-    check_peer_row("run", c, solver, "segment", out, cap)
+    check_peer_row("run", c, solver, plan, out, cap)
     return out
+
+
+def test_staged_rows() -> None:
+    row = dict(stopped_row("crocoddyl", "staged"), crocoddyl_staged_iterations=221.0,
+               crocoddyl_staged_segments=12.0, crocoddyl_staged_converged_segments=4.0)
+    found = row_failures(row, "crocoddyl", 20, "staged")
+    expect(found == [], f"a continued chain with 4 of 12 segments converged, within its cap, passes: {found}")
+    claimed = dict(row, crocoddyl_staged_solver_converged=1.0)
+    found = row_failures(claimed, "crocoddyl", 20, "staged")
+    expect(any("counts as converged with 4 of 12 segments converged" in f for f in found),
+           f"a chain with unconverged segments counted as converged fails: {found}")
+    bare = {k: v for k, v in row.items() if not k.endswith("_segments")}
+    found = row_failures(bare, "crocoddyl", 20, "staged")
+    expect(any("lacks its segment counts" in f for f in found), f"a staged row without its counts fails: {found}")
+    found = row_failures(dict(row, crocoddyl_staged_iterations=241.0), "crocoddyl", 20, "staged")
+    expect(len(found) == 1 and "above its cap 20 per segment (12 segments)" in found[0],
+           f"a chain past its cap per segment fails: {found}")
 
 
 def test_peer_rows() -> None:
@@ -76,6 +97,7 @@ def test_peer_rows() -> None:
 
 def main() -> int:
     test_peer_rows()
+    test_staged_rows()
     ours = chain("staged", 3)
     peer = chain("casadi/staged", 3)
     expect(failures_of(peer, ours) == [], "a continuous chain with ctbench's segments passes")

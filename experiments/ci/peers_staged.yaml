@@ -2,7 +2,8 @@
 # experiments/ci/draco_staged.yaml (the same scene, SRS, waypoints and NLP settings: margins,
 # wrench rate, moving hand-overs), solved again by CasADi + IPOPT segment by segment with
 # ctbench's hand-over (scripts/peers/casadi_transcription.py --plan staged) and scored by the
-# same yardstick. CI checks the peer rows for presence, convergence and cost agreement, not
+# same yardstick, and by the Crocoddyl family (CSQP, Box-FDDP) on the same segments, chained
+# from their own end states, iterations capped. CI checks the peer rows for presence, convergence and cost agreement, not
 # timing; the timed comparison is experiments/peers_staged.yaml.
 # Every value is tagged in `provenance:` as the paper's, derived or chosen here.
 experiment: peers_staged_ci
@@ -63,8 +64,11 @@ stages:
         joint_position: 0.02
         torque_use: 0.85
   peers:
-    solvers: [casadi]
+    solvers: [casadi, csqp, crocoddyl]
     repeats: 1
+    max_iterations:
+      csqp: 5
+      crocoddyl: 20
     timeout_s: 600
 seeds: [0]
 provenance:
@@ -145,7 +149,10 @@ provenance:
     note: "One seed for the main job; sweep with --seeds"
   stages.peers.solvers:
     source: chosen
-    note: "CasADi + IPOPT on the same NLPs (issue 26). The Crocoddyl peers (Box-FDDP, CSQP) are not run: they pose no moving hand-over window (a segment's output window at an inner node), and neither converges on one Draco segment, so under ctbench's rule the chain would stop after segment 1 (scripts/peers/crocoddyl_*.py)"
+    note: "CasADi + IPOPT on the same NLPs (issue 26), and the Crocoddyl family (CSQP, Box-FDDP) on each segment as ctbench poses it (the window's hand-over set a hard row in CSQP, a penalty in Box-FDDP), chained from their own end states whether or not a segment converged (ctbench stops; scripts/peers/crocoddyl_reach.py, staged_chain): one yardstick and one verify for the whole chain, the row converged only when every segment is"
+  stages.peers.max_iterations:
+    source: chosen
+    note: "CI-sized caps per segment: CSQP 5 SQP iterations (uncapped it runs 200 per segment, 0.2-0.4 s each on this machine, about 5 min for the plan), Box-FDDP 20 (uncapped 4 of 12 segments converge, in 13-16 iterations); CI checks presence, stated stops and the caps, not convergence"
   stages.peers.repeats:
     source: chosen
     note: "CI-sized: one solve each; CI checks presence, convergence and cost agreement, not timing"

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Peer baseline (issue 26): a reach with hard constraints, Crocoddyl's shooting problem solved
-by mim-solvers' constrained SQP (`SolverCSQP`): Draco's segment and single NLP, Valkyrie's
-segment.
+by mim-solvers' constrained SQP (`SolverCSQP`): Draco's segment, single NLP and staged plan,
+Valkyrie's segment.
 
 The scene is the Box-FDDP peer's (crocoddyl_reach.py: the same robot, start, horizon, `dt`,
 contact forward dynamics with the contacts of crocoddyl_contacts.py, symplectic Euler, and the
@@ -25,7 +25,10 @@ a stagewise residual can state is a hard `ConstraintModelResidual` row, with ctb
   knots `k >= 1`;
 - **the end**: with `end: rest`, `qd_N = 0` (lb = ub); the terminal output set as a box on the
   output frame's translation, of half-size `tol / sqrt(n_y)` for ctbench's ball (the box lies
-  inside the ball) and `tol` for a box.
+  inside the ball) and `tol` for a box;
+- **a staged segment's window** (`--plan staged`, chained as the Box-FDDP peer's
+  `solve_staged`: from this peer's own end state of every segment, converged or not): the
+  waypoint's set at the window's knot `m` as the same box, a hard row at running node `m`.
 
 Not posed (the problem is Crocoddyl's own, so its cost is not ctbench's and the yardstick is
 what compares): the wrench-rate term (it couples consecutive knots; no stagewise residual holds
@@ -58,12 +61,12 @@ from pathlib import Path
 
 import crocoddyl
 import numpy as np
-import pinocchio as pin
+import pinocchio  # noqa: F401  (registers its types before mim_solvers)
 
 import mim_solvers  # noqa: E402,I001  (after pinocchio and crocoddyl)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from crocoddyl_reach import Scene  # noqa: E402
+from crocoddyl_reach import Scene, solve_plan  # noqa: E402
 from peer_model import joint_bounds, limits, max_iterations, run_peer_cli  # noqa: E402
 
 MAX_ITER = 200  # SQP iterations (chosen)
@@ -100,7 +103,11 @@ def build(prob: dict, plan: dict):
 
     running = []
     for k in range(sc.n):
-        dam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, sc.actuation, sc.contacts(), sc.running_costs(), constraints(k == 0), 0.0, True)
+        cm = constraints(k == 0)
+        if sc.window and k == sc.window["knot"]:
+            # The window's hand-over set at its knot (a hard row, as the terminal set).
+            add_output_set(sc, cm, "window", sc.window3, sc.window["tolerance"])
+        dam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, sc.actuation, sc.contacts(), sc.running_costs(k), cm, 0.0, True)
         running.append(crocoddyl.IntegratedActionModelEuler(dam, sc.dt))
     tcosts = crocoddyl.CostModelSum(state, nu)
     sc.output_cost(tcosts, sc.wy, 1.0)
@@ -110,16 +117,21 @@ def build(prob: dict, plan: dict):
         t_lo[nv:], t_hi[nv:] = 0.0, 0.0
     tcons.addConstraint("limits_end", crocoddyl.ConstraintModelResidual(state, crocoddyl.ResidualModelState(state, np.zeros(2 * nv), nu), t_lo, t_hi))
     add_obstacle_rows(sc, tcons)
-    tol = s.get("terminal_tolerance")
-    if tol is not None:
-        half = tol if s.get("goal_shape") == "box" else tol / math.sqrt(len(sc.axes))
-        box = np.full(3, np.inf)
-        box[sc.axes] = half
-        goal = crocoddyl.ResidualModelFrameTranslation(state, sc.out_frame, sc.target3, nu)
-        tcons.addConstraint("goal", crocoddyl.ConstraintModelResidual(state, goal, -box, box))
+    if s.get("terminal_tolerance") is not None:
+        add_output_set(sc, tcons, "goal", sc.target3, s["terminal_tolerance"])
     tdam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, sc.actuation, sc.contacts(), tcosts, tcons, 0.0, True)
     terminal = crocoddyl.IntegratedActionModelEuler(tdam, 0.0)
     return sc, crocoddyl.ShootingProblem(sc.x0, running, terminal)
+
+
+def add_output_set(sc: Scene, cm, name: str, target3, tol: float):
+    """An output set `|y - target| <= tol` as a box on the output frame's translation: half-size
+    `tol / sqrt(n_y)` for ctbench's ball (the box lies inside the ball), `tol` for a box."""
+    half = tol if sc.settings.get("goal_shape") == "box" else tol / math.sqrt(len(sc.axes))
+    box = np.full(3, np.inf)
+    box[sc.axes] = half
+    r = crocoddyl.ResidualModelFrameTranslation(sc.state, sc.out_frame, target3, sc.nu)
+    cm.addConstraint(name, crocoddyl.ConstraintModelResidual(sc.state, r, -box, box))
 
 
 def add_obstacle_rows(sc: Scene, cm):
@@ -129,10 +141,8 @@ def add_obstacle_rows(sc: Scene, cm):
         cm.addConstraint(f"obstacle_{i}_{name}", crocoddyl.ConstraintModelResidual(sc.state, r, np.zeros(1), np.full(1, np.inf)))
 
 
-def solve(prob: dict, plan_name: str, repeats: int) -> dict:
-    plan = next((p for p in prob["problems"] if p["plan"] == plan_name), None)
-    if plan is None:
-        raise SystemExit(f"csqp peer: no plan '{plan_name}' in the problem file")
+def solve_segment(prob: dict, plan: dict, repeats: int) -> dict:
+    """One CSQP solve of `plan` (a segment, single NLP or staged segment), `repeats` times."""
     t0 = time.perf_counter()
     sc, problem = build(prob, plan)
     solver = mim_solvers.SolverCSQP(problem)
@@ -155,9 +165,6 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
         f"{ended} {solver.iter} iterations (KKT {solver.KKT:.3e}, constraints "
         f"{solver.constraint_norm:.3e}, gaps {solver.gap_norm:.3e})")
     return {
-        "solver": "mim_solvers_csqp",
-        "plan": plan_name,
-        "versions": {"crocoddyl": crocoddyl.__version__, "pinocchio": pin.__version__},
         "status": status,
         "converged": bool(converged),
         "iterations": int(solver.iter),
@@ -167,6 +174,10 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
         "solve_seconds": times,
         **sc.knots(plan, xs, us),
     }
+
+
+def solve(prob: dict, plan_name: str, repeats: int) -> dict:
+    return solve_plan(prob, plan_name, repeats, solve_segment, "mim_solvers_csqp")
 
 
 def main() -> None:

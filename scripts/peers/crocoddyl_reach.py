@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Peer baseline (issue 15): a reach of ctbench's NLP as Crocoddyl poses it (Draco's segment and
-single NLP, Valkyrie's segment: issue 26).
+"""Peer baseline (issue 15): a reach of ctbench's NLP as Crocoddyl poses it (Draco's segment,
+single NLP and staged plan, Valkyrie's segment: issue 26).
 
 The same robot (the URDF through Pinocchio; Pinocchio orders the joints depth first, so every
 vector of the problem file is permuted into its order and the result back into ctbench's),
@@ -43,6 +43,20 @@ knot is ctbench's (each sole's wrench in world axes about its centre) fitted to 
 trajectory: `J_c^T F = M qdd + b - u` by least squares (exact for the contact forces the
 dynamics used; `wrench_fit_residual` its residual).
 
+The **staged plan** (Algorithm 2, `--plan staged`; `solve_staged`, shared with the CSQP peer)
+is solved segment by segment, each as ctbench poses it (the problem file's `segments`, from
+`algorithms::trajopt::staged_segment`: its settings, target and, with `handover: moving`, its
+window: the knots `0..=m` aim at the waypoint, knot `m` lies in the waypoint's set, the window
+runs on to the next waypoint at rest, and only the knots `0..=m` are kept and costed as a
+free-end segment toward the waypoint). Here the window's set is a penalty (`W_GOAL` on the
+output error at knot `m`, as the terminal set's); ctbench's guess of each segment has its first
+knot set to this peer's start. **Hand-over:** segment `i + 1` starts from this peer's own last
+kept state of segment `i`, **also when segment `i` did not converge** (ctbench's
+`solve_staged` stops after such a segment; a Crocoddyl peer converges on few Draco segments,
+and going on gives the whole chain one yardstick and one verify). The result lists each
+segment's status; the plan counts as converged only when every segment did. Not posed: the
+wrench-rate join between segments (as within one, below).
+
 The scene (model, contacts, costs, initial guess, the result's knots) is the class `Scene`,
 shared with the CSQP peer (crocoddyl_csqp.py), which poses the same reach with hard
 constraints.
@@ -78,8 +92,6 @@ class Scene:
 
     def __init__(self, prob: dict, plan: dict, inset: float = 0.0):
         """`inset`: the soles shrunk by the CoP margin (the CSQP peer's)."""
-        if plan.get("segments"):
-            raise SystemExit("crocoddyl peer: a staged plan's moving hand-over windows are not posed")
         self.model = model = load_model(prob["robot"], any_order=True)
         # Pinocchio orders the joints depth first (Valkyrie's legs before its arm): the
         # Pinocchio velocity index of each of ctbench's coordinates (nq = nv: one-DoF joints).
@@ -99,19 +111,34 @@ class Scene:
         self.nu = self.actuation.nu
         self.out_frame = model.getFrameId(prob["output"]["frame"])
         self.axes = axes = prob["output"]["axes"]
-        self.target3 = data.oMf[self.out_frame].translation.copy()
-        # The joint order and the model, checked: the output at the start as ctbench computes it.
-        start_gap = float(np.abs(self.target3[axes] - np.asarray(plan["y0"])).max())
-        if start_gap > 1e-9:
-            raise SystemExit(f"crocoddyl peer: the output at the start differs from ctbench's by {start_gap:.1e} m (model or joint order)")
-        for i, a in enumerate(axes):
-            self.target3[a] = plan["target"][i]
+        # The joint order and the model, checked: the output at the start as ctbench computes it
+        # (a chained staged segment starts from this peer's own state: no `y0`).
+        if plan.get("y0") is not None:
+            start_gap = float(np.abs(data.oMf[self.out_frame].translation[axes] - np.asarray(plan["y0"])).max())
+            if start_gap > 1e-9:
+                raise SystemExit(f"crocoddyl peer: the output at the start differs from ctbench's by {start_gap:.1e} m (model or joint order)")
+        self.target3 = self.point3(plan["target"])
+        # A staged segment's moving hand-over window (algorithms::trajopt::staged_segment): the
+        # knots 0..=m aim at the waypoint, knot m lies in its set, only they are kept.
+        self.window = plan.get("window")
+        self.window3 = self.point3(self.window["waypoint"]) if self.window else None
         qy = weight(s["q_y"], len(axes))
         self.wy = np.zeros(3)
         for i, a in enumerate(axes):
             self.wy[a] = qy[i]
         self.qx = self.pin_x(weight(s["q_x"], 2 * nv))
         self.obstacles = obstacle_residuals(self.state, self.nu, self.out_frame, axes, prob["obstacles"], s["obstacles"])
+
+    def point3(self, y) -> np.ndarray:
+        """An output point (ctbench's axes) as the output frame's translation: the axes not in
+        the output keep their value at the start (unweighted in the costs)."""
+        p = self.data.oMf[self.out_frame].translation.copy()
+        p[self.axes] = y
+        return p
+
+    def target_of(self, k: int) -> np.ndarray:
+        """The output cost's target at knot `k` (the window's waypoint up to its knot)."""
+        return self.window3 if self.window and k <= self.window["knot"] else self.target3
 
     def pin_v(self, v) -> np.ndarray:
         """A vector over ctbench's coordinates in Pinocchio's order."""
@@ -131,15 +158,16 @@ class Scene:
             sole.add_contacts(cm, self.state, self.nu, self.data)
         return cm
 
-    def output_cost(self, costs, w, scale):
-        r = crocoddyl.ResidualModelFrameTranslation(self.state, self.out_frame, self.target3, self.nu)
-        costs.addCost("output", crocoddyl.CostModelResidual(self.state, crocoddyl.ActivationModelWeightedQuad(2.0 * w * scale), r), 1.0)
+    def output_cost(self, costs, w, scale, target=None, name="output"):
+        target = self.target3 if target is None else target
+        r = crocoddyl.ResidualModelFrameTranslation(self.state, self.out_frame, target, self.nu)
+        costs.addCost(name, crocoddyl.CostModelResidual(self.state, crocoddyl.ActivationModelWeightedQuad(2.0 * w * scale), r), 1.0)
 
-    def running_costs(self):
-        """eqs. 34-35's running terms (divided by dt: Crocoddyl integrates `l dt`)."""
+    def running_costs(self, k: int):
+        """eqs. 34-35's running terms of knot `k` (divided by dt: Crocoddyl integrates `l dt`)."""
         state, nu, dt = self.state, self.nu, self.dt
         costs = crocoddyl.CostModelSum(state, nu)
-        self.output_cost(costs, self.wy, 1.0 / dt)
+        self.output_cost(costs, self.wy, 1.0 / dt, self.target_of(k))
         xr = crocoddyl.ResidualModelState(state, self.x0, nu)
         costs.addCost("state", crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelWeightedQuad(2.0 * self.qx / dt), xr), 1.0)
         qc, start = weight(self.settings["q_c"], self.nc), 0
@@ -171,11 +199,16 @@ class Scene:
     def knots(self, plan, xs, us):
         """The result's `cost` (ctbench's eqs. 34-35), wrench fit residual and `knots` of a
         solution: the soles' wrenches of each interval in ctbench's form (world axes, about each
-        sole centre), J_c^T F = M qdd + b - u (least squares)."""
+        sole centre), J_c^T F = M qdd + b - u (least squares). A window's solution keeps its
+        knots `0..=m`, costed as a free-end segment toward the waypoint (as ctbench keeps it)."""
+        if self.window:
+            m = self.window["knot"]
+            xs, us = xs[:m + 1], us[:m]
+            plan = {**plan, "target": self.window["waypoint"]}
         model, nv, dt = self.model, self.model.nv, self.dt
         data = model.createData()
         fs, lsq = [], 0.0
-        for k in range(self.n):
+        for k in range(len(us)):
             q, qd, qd1 = xs[k][:nv], xs[k][nv:], xs[k + 1][nv:]
             tau_c = pin.rnea(model, data, q, qd, (qd1 - qd) / dt) - us[k]
             pin.computeJointJacobians(model, data, q)
@@ -223,11 +256,15 @@ def build(prob: dict, plan: dict):
     state, nu, n, dt, nv, x0 = sc.state, sc.nu, sc.n, sc.dt, sc.model.nv, sc.x0
     running = []
     for k in range(n):
-        costs = sc.running_costs()
+        costs = sc.running_costs(k)
         for sole in sc.soles:
             sole.add_cone_barrier(costs, state, nu, W_CONE / dt)
         if k > 0:
             add_obstacle_barriers(sc, costs, W_OBSTACLE / dt)
+        if sc.window and k == sc.window["knot"]:
+            # The window's hand-over set at its knot, a penalty as the terminal set's: W_GOAL
+            # on the output error toward the waypoint (divided by dt, as every running cost).
+            sc.output_cost(costs, W_GOAL * (sc.wy > 0), 1.0 / dt, sc.window3, "window")
         dam = crocoddyl.DifferentialActionModelContactFwdDynamics(state, sc.actuation, sc.contacts(), costs, 0.0, True)
         m = crocoddyl.IntegratedActionModelEuler(dam, dt)
         m.u_lb, m.u_ub = -sc.effort(), sc.effort()
@@ -251,10 +288,8 @@ def add_obstacle_barriers(sc: Scene, costs, w: float):
         costs.addCost(f"obstacle_{i}_{name}", crocoddyl.CostModelResidual(sc.state, barrier, r), w)
 
 
-def solve(prob: dict, plan_name: str, repeats: int) -> dict:
-    plan = next((p for p in prob["problems"] if p["plan"] == plan_name), None)
-    if plan is None:
-        raise SystemExit(f"crocoddyl peer: no plan '{plan_name}' in the problem file")
+def solve_segment(prob: dict, plan: dict, repeats: int) -> dict:
+    """One Box-FDDP solve of `plan` (a segment, single NLP or staged segment), `repeats` times."""
     t0 = time.perf_counter()
     sc, problem = build(prob, plan)
     solver = crocoddyl.SolverBoxFDDP(problem)
@@ -269,9 +304,6 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
     xs = [np.asarray(x) for x in solver.xs]
     us = [np.asarray(u) for u in solver.us]
     return {
-        "solver": "crocoddyl_boxfddp",
-        "plan": plan_name,
-        "versions": {"crocoddyl": crocoddyl.__version__, "pinocchio": pin.__version__},
         "status": "converged" if converged else f"stopped (stop criterion {solver.stop:.3e})",
         "converged": bool(converged),
         "iterations": int(solver.iter),
@@ -281,6 +313,76 @@ def solve(prob: dict, plan_name: str, repeats: int) -> dict:
         "solve_seconds": times,
         **sc.knots(plan, xs, us),
     }
+
+
+def solve_plan(prob: dict, plan_name: str, repeats: int, solve_one, solver: str) -> dict:
+    """The result file of a Crocoddyl-family peer (`solve_one(prob, plan, repeats)` solves one
+    NLP): a segment or single NLP, or a staged plan segment by segment (`solve_staged`)."""
+    plan = next((p for p in prob["problems"] if p["plan"] == plan_name), None)
+    if plan is None:
+        raise SystemExit(f"{solver} peer: no plan '{plan_name}' in the problem file")
+    result = solve_staged(prob, plan, repeats, solve_one) if plan.get("segments") else solve_one(prob, plan, repeats)
+    versions = {"crocoddyl": crocoddyl.__version__, "pinocchio": pin.__version__}
+    return {"solver": solver, "plan": plan_name, "versions": versions, **result}
+
+
+def solve_staged(prob: dict, plan: dict, repeats: int, solve_one) -> dict:
+    """The staged plan segment by segment (`staged_chain`), `repeats` times: the totals of its
+    segments (iterations, costs, solve times summed; the violation their largest), each
+    segment's own status, and `converged` only when every segment converged."""
+    totals = []
+    for rep in range(repeats):
+        segments = staged_chain(prob, plan, solve_one)
+        totals.append(sum(s["solve_seconds"][0] for s in segments))
+        if rep == 0:
+            first = segments
+        else:
+            for s, t in zip(first, segments):
+                s["solve_seconds"] += t["solve_seconds"]
+    segments, expected = first, len(plan["segments"])
+    converged = sum(s["converged"] for s in segments)
+    status = f"{converged} of {expected} segments converged"
+    if len(segments) < expected:
+        status += f"; the chain ended after segment {len(segments) - 1} (a non-finite end state)"
+    return {
+        "status": status,
+        "converged": converged == expected,
+        "converged_segments": converged,
+        "iterations": sum(s["iterations"] for s in segments),
+        "cost": sum(s["cost"] for s in segments),
+        "own_cost": sum(s["own_cost"] for s in segments),
+        "constraint_violation": max(s["constraint_violation"] for s in segments),
+        "setup_seconds": sum(s["setup_seconds"] for s in segments),
+        "solve_seconds": totals,
+        "dt": plan["settings"]["dt"],
+        "segments": segments,
+    }
+
+
+def staged_chain(prob: dict, plan: dict, solve_one) -> list:
+    """One pass through the staged plan's segments as ctbench poses them (the problem file's
+    `segments`: settings, target, window, ctbench's guess with its first knot set to this
+    peer's start). Segment `i + 1` starts from **this peer's own** segment `i`'s last kept state,
+    **whether or not segment `i` converged** (ctbench stops after a segment that does not
+    converge; a Crocoddyl peer converges on few Draco segments, and continuing gives the whole
+    chain one yardstick and one verify, with each segment's status kept). Only a non-finite end
+    state ends the chain early."""
+    nv = len(prob["robot"]["joints"])
+    x0, y0, out = list(plan["x0"]), plan.get("y0"), []
+    for posed in plan["segments"]:
+        guess = np.asarray(posed["guess"], dtype=float)
+        guess[:2 * nv] = x0
+        seg = solve_one(prob, {**posed, "x0": x0, "y0": y0, "guess": guess.tolist()}, 1)
+        out.append(seg)
+        end = seg["knots"]["q"][-1] + seg["knots"]["qd"][-1]
+        if not np.all(np.isfinite(end)):
+            break
+        x0, y0 = end, None
+    return out
+
+
+def solve(prob: dict, plan_name: str, repeats: int) -> dict:
+    return solve_plan(prob, plan_name, repeats, solve_segment, "crocoddyl_boxfddp")
 
 
 def main() -> None:

@@ -25,8 +25,14 @@
 //!   obstacles, rest end, terminal output set) as `ConstraintModelResidual` rows, solved by
 //!   mim-solvers' `SolverCSQP`.
 //!
-//! The Crocoddyl family takes segments and single NLPs (not the staged plan); its iteration
-//! caps are `max_iterations` (per peer, written to `problem.json`).
+//! The Crocoddyl family takes every plan; its iteration caps are `max_iterations` (per peer and
+//! per NLP: on the staged plan per segment, written to `problem.json`). On the staged plan it
+//! poses each segment as ctbench does (the window's hand-over set a hard row in CSQP, a penalty
+//! in Box-FDDP) and, unlike `solve_staged`, which stops after a segment that does not converge,
+//! **continues** from its own end state of every segment, converged or not, so that the whole
+//! chain gets one yardstick and one verify; the row counts as converged only when every
+//! segment converged (`S_staged_converged_segments` of `S_staged_segments`) and verify passed,
+//! and the stage's message names a chain that went on past an unconverged segment.
 //!
 //! Every peer runs in its own process, killed after `timeout_s` (an infeasible CSQP instance
 //! can end its process): a peer that returns no trajectory is a row with `S_P_failed = 1` and
@@ -60,7 +66,7 @@
 //! `S_P_per_iteration_seconds`, and `S_P_over_ctbench` (solve time ratio). A staged plan's
 //! row is the whole plan's: iterations, cost and times summed over its segments, the violation
 //! their largest, verify and the yardstick on the joined trajectory (its callbacks are not
-//! timed). The peers'
+//! timed), with `S_P_segments` and `S_P_converged_segments`. The peers'
 //! trajectories go to `peers_trajectory.parquet`, in the schema of `trajectory.parquet`, with
 //! `plan` = `S/P`.
 
@@ -774,6 +780,42 @@ fn time_callbacks(
     Ok(EvalSeconds { jacobian, hessian })
 }
 
+/// A staged row's segment counts (`S_P_segments`, `S_P_converged_segments`); a Crocoddyl row
+/// whose chain went on past an unconverged segment is named in the stage's message.
+fn staged_counters(
+    mut report: StageReport,
+    row: &Row,
+    expected: usize,
+    held_to_it: bool,
+) -> StageReport {
+    let segments = &row.plan_result.segments;
+    let done = segments
+        .iter()
+        .filter(|s| s.status == NlpStatus::Converged)
+        .count();
+    let key = |k: &str| format!("{}_{}_{k}", row.solver, row.plan);
+    report = report
+        .counter(&key("segments"), segments.len() as f64)
+        .counter(&key("converged_segments"), done as f64);
+    if !held_to_it && done < expected {
+        let line = format!(
+            "{}/{}: {done} of {expected} segments converged; the chain went on from its own end \
+             states (segment statuses in peers/{}_{}.json)",
+            row.solver, row.plan, row.solver, row.plan
+        );
+        append_message(&mut report, line);
+    }
+    report
+}
+
+/// `line` appended to the stage's message (`; `-separated).
+fn append_message(report: &mut StageReport, line: String) {
+    report.message = Some(match report.message.take() {
+        Some(m) => format!("{m}; {line}"),
+        None => line,
+    });
+}
+
 fn check_max(v: &Verification, rest: bool) -> f64 {
     let mut m = v
         .dynamics_defect
@@ -983,6 +1025,9 @@ fn row_report(
         .counter(&key("obstacle_max"), v.obstacle_penetration)
         .counter(&key("end_speed"), v.end_speed)
         .counter(&key("goal_error"), v.goal_error.unwrap_or(f64::NAN));
+    if !p.waypoints.is_empty() {
+        report = staged_counters(report, row, p.waypoints.len(), held_to_it);
+    }
     let y = yardstick(model, contacts, segments, &p.start, &p.target, &p.settings);
     report = nlp::yardstick_counters(report, &prefix, &y);
     if row.solver == Peer::Casadi.name() {
@@ -1116,10 +1161,7 @@ impl Stage for PeersStage {
             if f.peer.same_nlp() {
                 failures.push(line);
             } else {
-                report.message = Some(match report.message.take() {
-                    Some(m) => format!("{m}; {line}"),
-                    None => line,
-                });
+                append_message(&mut report, line);
             }
         }
         let joint_names: Vec<String> = model.joints.iter().map(|j| j.name.clone()).collect();
