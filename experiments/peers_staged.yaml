@@ -151,7 +151,7 @@ provenance:
     note: "CasADi + IPOPT on the same NLPs, segment by segment with ctbench's hand-over (issue 26), and the Crocoddyl family (CSQP, Box-FDDP, their scripts' iteration caps per segment: 200 and 100) on each segment as ctbench poses it (the window's hand-over set a hard row in CSQP, a penalty in Box-FDDP), chained from their own end states whether or not a segment converged (ctbench stops after one that does not; scripts/peers/crocoddyl_reach.py, staged_chain): one yardstick and one verify for the whole chain, the row converged only when every segment is"
   stages.peers.repeats:
     source: chosen
-    note: "Five interleaved solves of the whole plan per solver (ctbench's staged plan, then CasADi's), medians and worst reported: the machine is shared"
+    note: "Five interleaved solves of the whole plan per solver (ctbench's staged plan, then CasADi's, CSQP's and Box-FDDP's), medians and worst reported: the machine is shared"
   stages.peers.timeout_s:
     source: chosen
     note: "One CasADi pass builds 12 segments' expressions and solvers (about 2 s each here, 27.6 s in all) and solves them; one CSQP pass runs up to 200 SQP iterations per segment (about 5 min for the CI plan's 12 segments); 20 minutes is a hang, not a slow run"

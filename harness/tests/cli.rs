@@ -1011,3 +1011,84 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
         "{msg}"
     );
 }
+
+/// A stand-in for the Crocoddyl peers' interpreter (issue 26): called as `python SCRIPT PROBLEM
+/// --plan staged --out OUT`, it returns ctbench's initial guess of each staged segment (its
+/// kept knots `0..=m`) as the segment's trajectory, the first segment converged and every
+/// other not, as a Crocoddyl chain that went on past unconverged segments.
+const FAKE_STAGED_PEER: &str = r#"#!/usr/bin/env python3
+import json, sys
+problem, out = sys.argv[2], sys.argv[sys.argv.index("--out") + 1]
+p = json.load(open(problem))
+nv, nu = len(p["robot"]["joints"]), len(p["robot"]["actuated"])
+nc = sum(3 if c["cone"] == "planar" else 6 for c in p["contacts"])
+stride = 2 * nv + nu + nc
+plan = next(q for q in p["problems"] if q["plan"] == "staged")
+segments = []
+for i, s in enumerate(plan["segments"]):
+    m = s["window"]["knot"] if s["window"] else s["settings"]["knots"]
+    g = s["guess"]
+    at = lambda k, a, n: g[k * stride + a:k * stride + a + n]
+    knots = {"q": [at(k, 0, nv) for k in range(m + 1)], "qd": [at(k, nv, nv) for k in range(m + 1)],
+             "u": [at(k, 2 * nv, nu) for k in range(m)], "f": [at(k, 2 * nv + nu, nc) for k in range(m)]}
+    segments.append({"status": "converged" if i == 0 else "capped", "converged": i == 0, "iterations": 3,
+                     "cost": 1.0, "constraint_violation": 0.0, "solve_seconds": [0.01], "knots": knots})
+json.dump({"status": "fake", "converged": False, "iterations": 3 * len(segments), "cost": 1.0,
+           "constraint_violation": 0.0, "solve_seconds": [0.01], "dt": plan["settings"]["dt"],
+           "segments": segments}, open(out, "w"))
+"#;
+
+/// A Crocoddyl peer's staged chain with unconverged segments (issue 26) is a row with its
+/// segment counts, never counted as converged, and named in the stage's message; ctbench's
+/// own staged row is unchanged and converged.
+#[test]
+fn a_staged_peer_chain_with_unconverged_segments_is_counted_not_converged() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let fake = write(dir.path(), "fake_python", FAKE_STAGED_PEER);
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let good = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/ci/peers_staged.yaml"
+    ))
+    .unwrap();
+    let body = good
+        .replace("[casadi, csqp, crocoddyl]", "[csqp]")
+        .replace("      csqp: 5\n      crocoddyl: 20\n", "      csqp: 5\n")
+        .replace(
+            "    repeats: 1\n",
+            &format!("    repeats: 1\n    crocoddyl_python: {}\n", fake.display()),
+        );
+    assert!(body.contains("[csqp]") && body.contains("crocoddyl_python"));
+    let file = write(dir.path(), "staged.yaml", &body);
+    let out = dir.path().join("out");
+    let o = run(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--no-progress",
+        "--no-verify",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let record = records(&out).into_values().next().unwrap();
+    let peers = record.stages.iter().find(|s| s.stage == "peers").unwrap();
+    assert_eq!(peers.status.as_str(), "ok");
+    let c = &peers.counters;
+    let segments = c["ctbench_staged_segments"];
+    assert!(segments > 1.0, "{c:?}");
+    assert_eq!(c["ctbench_staged_converged_segments"], segments);
+    assert_eq!(c["ctbench_staged_converged"], 1.0);
+    assert_eq!(c["csqp_staged_segments"], segments);
+    assert_eq!(c["csqp_staged_converged_segments"], 1.0);
+    assert_eq!(c["csqp_staged_solver_converged"], 0.0);
+    assert_eq!(c["csqp_staged_converged"], 0.0);
+    assert_eq!(c["csqp_staged_iterations"], 3.0 * segments);
+    let msg = peers.message.as_deref().unwrap();
+    assert!(
+        msg.contains(&format!(
+            "csqp/staged: 1 of {segments} segments converged; the chain went on"
+        )),
+        "{msg}"
+    );
+}

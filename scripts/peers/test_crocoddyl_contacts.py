@@ -9,7 +9,12 @@
   hold exactly when ctbench's shifted cone holds;
 - the obstacle residual's value is obstacles.rs's row at the output frame's translation, and
   its derivative matches central finite differences at random Draco configurations;
-- the planar sole's friction residual is `mu (f_toe + f_heel) -+ f_x` of the three forces.
+- the planar sole's friction residual is `mu (f_toe + f_heel) -+ f_x` of the three forces;
+- the staged plan's chain (crocoddyl_reach.py, `solve_staged`), with a stub segment solver
+  whose second of three segments does not converge: the chain goes on, each segment starts
+  from the previous one's last kept state (ctbench's guess with its first knot replaced, the
+  start-output check on the first segment only), the totals sum the segments and the plan is
+  not converged (2 of 3 segments converged).
 
 Usage: .venv-crocoddyl/bin/python scripts/peers/test_crocoddyl_contacts.py (exit status 1 on
 any failure)
@@ -29,6 +34,7 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 from cones import cone_local_matrix  # noqa: E402
 from crocoddyl_contacts import FrictionResidual, RectangleSole, obstacle_residuals  # noqa: E402
+from crocoddyl_reach import solve_staged  # noqa: E402
 from obstacle_rows import row_value, super_ellipse  # noqa: E402
 
 FAILURES: list[str] = []
@@ -154,11 +160,42 @@ def test_friction() -> None:
            "friction residual: mu (f_toe + f_heel) -+ f_x and its Jacobian")
 
 
+def test_staged_chain() -> None:
+    nv, calls = 2, []
+
+    def stub(prob, plan, repeats):
+        """Moves every coordinate by +1 over two kept knots; the second segment does not converge."""
+        calls.append(plan)
+        x0 = np.asarray(plan["x0"])
+        q = [x0[:nv].tolist(), (x0[:nv] + 1.0).tolist()]
+        qd = [x0[nv:].tolist(), (x0[nv:] + 1.0).tolist()]
+        i = len(calls)
+        return {"status": f"segment {i}", "converged": i != 2, "iterations": 10 * i, "cost": float(i),
+                "own_cost": 2.0 * i, "constraint_violation": 0.1 * i, "setup_seconds": 0.5,
+                "solve_seconds": [1.0], "knots": {"q": q, "qd": qd, "u": [[0.0]], "f": [[0.0]]}}
+
+    guess = [9.0] * 10
+    plan = {"x0": [0.0] * 4, "y0": [0.3, 0.4], "settings": {"dt": 0.01},
+            "segments": [{"guess": guess, "target": [0.0, 0.0]} for _ in range(3)]}
+    r = solve_staged({"robot": {"joints": ["a", "b"]}}, plan, 1, stub)
+    starts = [c["x0"] for c in calls]
+    expect(len(r["segments"]) == 3 and starts == [[0.0] * 4, [1.0] * 4, [2.0] * 4],
+           f"staged chain: goes on past the unconverged segment, each from the last kept state ({starts})")
+    expect([c["guess"][:4] for c in calls] == starts and all(c["guess"][4:] == guess[4:] for c in calls),
+           "staged chain: ctbench's guess with its first knot set to the peer's start")
+    expect([c["y0"] for c in calls] == [[0.3, 0.4], None, None], "staged chain: the start-output check on the first segment only")
+    expect(not r["converged"] and r["converged_segments"] == 2 and r["status"] == "2 of 3 segments converged"
+           and r["iterations"] == 60 and r["cost"] == 6.0 and r["own_cost"] == 12.0
+           and abs(r["constraint_violation"] - 0.3) < 1e-15 and r["solve_seconds"] == [3.0],
+           f"staged chain: totals summed, not converged with 2 of 3 segments ({r['status']})")
+
+
 def main() -> int:
     test_rectangle_cone()
     test_rectangle_margins()
     test_obstacle()
     test_friction()
+    test_staged_chain()
     return 1 if FAILURES else 0
 
 
