@@ -32,6 +32,18 @@ seeds: {seeds}
     )
 }
 
+/// `ctbench run FILE --out OUT` with `flags`.
+fn run_experiment(file: &Path, out: &Path, flags: &[&str]) -> Output {
+    let mut args = vec![
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(flags);
+    run(&args)
+}
+
 /// Run records below `out`, by run id.
 fn records(out: &Path) -> BTreeMap<String, RunRecord> {
     harness::report::collect_records(&[out.to_path_buf()])
@@ -79,12 +91,7 @@ fn a_two_by_two_matrix_with_two_seeds_gives_eight_runs_and_their_rows() {
         &experiment("matrix", 10, "[0, 1]", MATRIX),
     );
     let out = dir.path().join("out");
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = run_experiment(&file, &out, &[]);
     assert!(o.status.success(), "{}", text(&o));
     let recs = records(&out);
     assert_eq!(recs.len(), 8);
@@ -230,13 +237,7 @@ vary:
         &experiment("failing", 10, "[0]", extra),
     );
     let out = dir.path().join("out");
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--allow-failures",
-    ]);
+    let o = run_experiment(&file, &out, &["--allow-failures"]);
     assert!(o.status.success(), "{}", text(&o));
     let recs = records(&out);
     let statuses: Vec<&str> = recs.values().map(|r| r.stages[1].status.as_str()).collect();
@@ -313,24 +314,13 @@ fn a_killed_sweep_resumes_without_redoing_complete_runs() {
         })
         .collect();
     // Without --resume the existing runs are an error, with it they are skipped.
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = run_experiment(&file, &out, &[]);
     assert!(
         !o.status.success() && text(&o).contains("--resume"),
         "{}",
         text(&o)
     );
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--resume",
-    ]);
+    let o = run_experiment(&file, &out, &["--resume"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(
         text(&o).contains(&format!("{} of 4 runs already complete", before.len())),
@@ -802,13 +792,7 @@ fn the_planning_stages_share_the_checked_start_state() {
         .replace("start: balanced", "start: q_init");
     let at_q_init = write(dir.path(), "q_init.yaml", &body);
     let out2 = dir.path().join("out2");
-    let o = run(&[
-        "run",
-        at_q_init.to_str().unwrap(),
-        "--out",
-        out2.to_str().unwrap(),
-        "--no-progress",
-    ]);
+    let o = run_experiment(&at_q_init, &out2, &["--no-progress"]);
     // An infeasible start is a failed run: exit 3.
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     let rec = records(&out2).into_values().next().unwrap();
@@ -964,13 +948,7 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
     );
     let file = write(dir.path(), "python.yaml", &body);
     let out = dir.path().join("out");
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--no-progress",
-    ]);
+    let o = run_experiment(&file, &out, &["--no-progress"]);
     // A failed stage: every record is written, and the exit code says so (3).
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     let record = records(&out).into_values().next().unwrap();
@@ -991,13 +969,7 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
     );
     let file = write(dir.path(), "crashed.yaml", &body);
     let out = dir.path().join("crashed");
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--no-progress",
-    ]);
+    let o = run_experiment(&file, &out, &["--no-progress"]);
     assert!(o.status.success(), "{}", text(&o));
     let record = records(&out).into_values().next().unwrap();
     let peers = record.stages.iter().find(|s| s.stage == "peers").unwrap();
@@ -1062,14 +1034,7 @@ fn a_staged_peer_chain_with_unconverged_segments_is_counted_not_converged() {
     assert!(body.contains("[csqp]") && body.contains("crocoddyl_python"));
     let file = write(dir.path(), "staged.yaml", &body);
     let out = dir.path().join("out");
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--no-progress",
-        "--no-verify",
-    ]);
+    let o = run_experiment(&file, &out, &["--no-progress", "--no-verify"]);
     assert!(o.status.success(), "{}", text(&o));
     let record = records(&out).into_values().next().unwrap();
     let peers = record.stages.iter().find(|s| s.stage == "peers").unwrap();
