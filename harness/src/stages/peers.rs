@@ -165,8 +165,9 @@ pub struct PeersConfig {
     /// process).
     #[serde(default = "default_timeout")]
     pub timeout_s: f64,
-    /// Iteration caps of the Crocoddyl family per peer (`crocoddyl`: Box-FDDP's iterations,
-    /// `csqp`: SQP iterations; default the scripts' own, 100 and 200), written to
+    /// Iteration caps of the Crocoddyl family per peer and NLP (per segment on the staged plan;
+    /// `crocoddyl`: Box-FDDP's iterations, `csqp`: SQP iterations; default the scripts' own,
+    /// 100 and 200), written to
     /// `problem.json`: a CSQP iteration on Valkyrie costs seconds (its inner ADMM QP runs to
     /// its 1000-iteration cap), too many for CI.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
