@@ -32,6 +32,18 @@ seeds: {seeds}
     )
 }
 
+/// `ctbench run FILE --out OUT` with `flags`.
+fn run_experiment(file: &Path, out: &Path, flags: &[&str]) -> Output {
+    let mut args = vec![
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(flags);
+    run(&args)
+}
+
 /// Run records below `out`, by run id.
 fn records(out: &Path) -> BTreeMap<String, RunRecord> {
     harness::report::collect_records(&[out.to_path_buf()])
@@ -79,12 +91,7 @@ fn a_two_by_two_matrix_with_two_seeds_gives_eight_runs_and_their_rows() {
         &experiment("matrix", 10, "[0, 1]", MATRIX),
     );
     let out = dir.path().join("out");
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = run_experiment(&file, &out, &[]);
     assert!(o.status.success(), "{}", text(&o));
     let recs = records(&out);
     assert_eq!(recs.len(), 8);
@@ -230,13 +237,7 @@ vary:
         &experiment("failing", 10, "[0]", extra),
     );
     let out = dir.path().join("out");
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--allow-failures",
-    ]);
+    let o = run_experiment(&file, &out, &["--allow-failures"]);
     assert!(o.status.success(), "{}", text(&o));
     let recs = records(&out);
     let statuses: Vec<&str> = recs.values().map(|r| r.stages[1].status.as_str()).collect();
@@ -313,24 +314,13 @@ fn a_killed_sweep_resumes_without_redoing_complete_runs() {
         })
         .collect();
     // Without --resume the existing runs are an error, with it they are skipped.
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = run_experiment(&file, &out, &[]);
     assert!(
         !o.status.success() && text(&o).contains("--resume"),
         "{}",
         text(&o)
     );
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--resume",
-    ]);
+    let o = run_experiment(&file, &out, &["--resume"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(
         text(&o).contains(&format!("{} of 4 runs already complete", before.len())),
@@ -802,13 +792,7 @@ fn the_planning_stages_share_the_checked_start_state() {
         .replace("start: balanced", "start: q_init");
     let at_q_init = write(dir.path(), "q_init.yaml", &body);
     let out2 = dir.path().join("out2");
-    let o = run(&[
-        "run",
-        at_q_init.to_str().unwrap(),
-        "--out",
-        out2.to_str().unwrap(),
-        "--no-progress",
-    ]);
+    let o = run_experiment(&at_q_init, &out2, &["--no-progress"]);
     // An infeasible start is a failed run: exit 3.
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     let rec = records(&out2).into_values().next().unwrap();
@@ -964,13 +948,7 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
     );
     let file = write(dir.path(), "python.yaml", &body);
     let out = dir.path().join("out");
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--no-progress",
-    ]);
+    let o = run_experiment(&file, &out, &["--no-progress"]);
     // A failed stage: every record is written, and the exit code says so (3).
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     let record = records(&out).into_values().next().unwrap();
@@ -991,13 +969,7 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
     );
     let file = write(dir.path(), "crashed.yaml", &body);
     let out = dir.path().join("crashed");
-    let o = run(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--no-progress",
-    ]);
+    let o = run_experiment(&file, &out, &["--no-progress"]);
     assert!(o.status.success(), "{}", text(&o));
     let record = records(&out).into_values().next().unwrap();
     let peers = record.stages.iter().find(|s| s.stage == "peers").unwrap();
@@ -1008,6 +980,80 @@ fn bad_peers_settings_name_the_field_and_a_missing_python_is_a_stage_error() {
     let msg = peers.message.as_deref().unwrap();
     assert!(
         msg.contains("csqp/segment: crocoddyl_csqp.py ended with"),
+        "{msg}"
+    );
+}
+
+/// A stand-in for the Crocoddyl peers' interpreter (issue 26): called as `python SCRIPT PROBLEM
+/// --plan staged --out OUT`, it returns ctbench's initial guess of each staged segment (its
+/// kept knots `0..=m`) as the segment's trajectory, the first segment converged and every
+/// other not, as a Crocoddyl chain that went on past unconverged segments.
+const FAKE_STAGED_PEER: &str = r#"#!/usr/bin/env python3
+import json, sys
+problem, out = sys.argv[2], sys.argv[sys.argv.index("--out") + 1]
+p = json.load(open(problem))
+nv, nu = len(p["robot"]["joints"]), len(p["robot"]["actuated"])
+nc = sum(3 if c["cone"] == "planar" else 6 for c in p["contacts"])
+stride = 2 * nv + nu + nc
+plan = next(q for q in p["problems"] if q["plan"] == "staged")
+segments = []
+for i, s in enumerate(plan["segments"]):
+    m = s["window"]["knot"] if s["window"] else s["settings"]["knots"]
+    g = s["guess"]
+    at = lambda k, a, n: g[k * stride + a:k * stride + a + n]
+    knots = {"q": [at(k, 0, nv) for k in range(m + 1)], "qd": [at(k, nv, nv) for k in range(m + 1)],
+             "u": [at(k, 2 * nv, nu) for k in range(m)], "f": [at(k, 2 * nv + nu, nc) for k in range(m)]}
+    segments.append({"status": "converged" if i == 0 else "capped", "converged": i == 0, "iterations": 3,
+                     "cost": 1.0, "constraint_violation": 0.0, "solve_seconds": [0.01], "knots": knots})
+json.dump({"status": "fake", "converged": False, "iterations": 3 * len(segments), "cost": 1.0,
+           "constraint_violation": 0.0, "solve_seconds": [0.01], "dt": plan["settings"]["dt"],
+           "segments": segments}, open(out, "w"))
+"#;
+
+/// A Crocoddyl peer's staged chain with unconverged segments (issue 26) is a row with its
+/// segment counts, never counted as converged, and named in the stage's message; ctbench's
+/// own staged row is unchanged and converged.
+#[test]
+fn a_staged_peer_chain_with_unconverged_segments_is_counted_not_converged() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let fake = write(dir.path(), "fake_python", FAKE_STAGED_PEER);
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let good = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/ci/peers_staged.yaml"
+    ))
+    .unwrap();
+    let body = good
+        .replace("[casadi, csqp, crocoddyl]", "[csqp]")
+        .replace("      csqp: 5\n      crocoddyl: 20\n", "      csqp: 5\n")
+        .replace(
+            "    repeats: 1\n",
+            &format!("    repeats: 1\n    crocoddyl_python: {}\n", fake.display()),
+        );
+    assert!(body.contains("[csqp]") && body.contains("crocoddyl_python"));
+    let file = write(dir.path(), "staged.yaml", &body);
+    let out = dir.path().join("out");
+    let o = run_experiment(&file, &out, &["--no-progress", "--no-verify"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let record = records(&out).into_values().next().unwrap();
+    let peers = record.stages.iter().find(|s| s.stage == "peers").unwrap();
+    assert_eq!(peers.status.as_str(), "ok");
+    let c = &peers.counters;
+    let segments = c["ctbench_staged_segments"];
+    assert!(segments > 1.0, "{c:?}");
+    assert_eq!(c["ctbench_staged_converged_segments"], segments);
+    assert_eq!(c["ctbench_staged_converged"], 1.0);
+    assert_eq!(c["csqp_staged_segments"], segments);
+    assert_eq!(c["csqp_staged_converged_segments"], 1.0);
+    assert_eq!(c["csqp_staged_solver_converged"], 0.0);
+    assert_eq!(c["csqp_staged_converged"], 0.0);
+    assert_eq!(c["csqp_staged_iterations"], 3.0 * segments);
+    let msg = peers.message.as_deref().unwrap();
+    assert!(
+        msg.contains(&format!(
+            "csqp/staged: 1 of {segments} segments converged; the chain went on"
+        )),
         "{msg}"
     );
 }
