@@ -29,6 +29,7 @@ stages:
     inputs_per_state: 100000
     max_propagations_per_step: 20000
     input_sampler: feasible
+    interior_states: 4000
     keep_outputs_per_step: 5000
 seeds: [0]
 provenance:
@@ -68,6 +69,9 @@ provenance:
   stages.reachability.input_sampler:
     source: chosen
     note: "The main job's: inputs from each step's feasible set (issue 27)"
+  stages.reachability.interior_states:
+    source: chosen
+    note: "4000 newest-step states drawn at random propagated each step besides the boundary and support states (a departure from Algorithm 1, issue 27): without them the step-30 set shrinks (worst-direction coverage 0.265 against the replayed NLP bound, seed 0); with them 0.93-0.97 over seeds 0-3, at about 6x the stage's time. The main job keeps 0"
   stages.reachability.keep_outputs_per_step:
     source: chosen
     note: "5000 outputs recorded per step (every boundary output, the rest strided): enough to draw each step's set"

@@ -114,7 +114,7 @@ fn audited_transitions_satisfy_the_contact_dynamics_and_every_constraint() {
     assert!(audited >= 40, "{audited}");
 }
 
-fn counters(r: &ReachResult) -> Vec<(usize, u64, u64, usize, usize, u64)> {
+fn counters(r: &ReachResult) -> Vec<(usize, u64, u64, usize, usize, usize, u64)> {
     r.stats
         .iter()
         .map(|s| {
@@ -122,6 +122,7 @@ fn counters(r: &ReachResult) -> Vec<(usize, u64, u64, usize, usize, u64)> {
                 s.propagated_from,
                 s.propagations,
                 s.infeasible,
+                s.dead_states,
                 s.reached,
                 s.boundary_states,
                 s.bytes,
@@ -134,11 +135,13 @@ fn counters(r: &ReachResult) -> Vec<(usize, u64, u64, usize, usize, u64)> {
 fn draco_counters_and_sets_do_not_depend_on_the_thread_count() {
     let (model, contacts) = draco();
     let p = problem(&model, &contacts);
-    for mode in [Mode::Boundary, Mode::Full] {
+    // Boundary mode with and without interior states (drawn by a hash of the lineage).
+    for (mode, interior_states) in [(Mode::Boundary, 0), (Mode::Boundary, 200), (Mode::Full, 0)] {
         let s = ReachabilitySettings {
             steps: if mode == Mode::Full { 2 } else { 6 },
             inputs_per_state: if mode == Mode::Full { 40 } else { 300 },
             chunk_size: 32,
+            interior_states,
             ..settings(mode)
         };
         let run = |threads| {
@@ -149,8 +152,8 @@ fn draco_counters_and_sets_do_not_depend_on_the_thread_count() {
                 .install(|| propagate(&p, &[x0()], &s, 12, None).unwrap())
         };
         let (a, b) = (run(1), run(2));
-        assert_eq!(a.reached, b.reached, "{mode:?}");
-        assert_eq!(counters(&a), counters(&b), "{mode:?}");
+        assert_eq!(a.reached, b.reached, "{mode:?} {interior_states}");
+        assert_eq!(counters(&a), counters(&b), "{mode:?} {interior_states}");
         assert_eq!(a.audit, b.audit);
     }
 }

@@ -13,27 +13,15 @@
 //! (asserted); at step 30, 8 directions (112.5 deg and the seven below the horizontal) do not,
 //! and are printed as such.
 //!
-//! Prints the coverage table (`--nocapture`). Asserts the issue's 0.9 at steps 5 and 15, and
-//! reports step 30, which falls short. Measured 2026-12-21 (seed 0, AMD EPYC), against the
-//! replayed bounds: worst direction 0.999 / 1.000 / 0.265 at steps 5 / 15 / 30 (step 30 over
-//! its 8 replayed directions). Against the NLP's own points (before the replay) they were
-//! 0.997 / 0.999 / 0.265, and 0.976 / 0.820 / 0.385 without the support states
-//! (`support_directions: 0`, the previous selection). Over seeds 0-3 step 15 is 0.975-0.999
-//! with them (0.810-0.850 without); step 30 is between -0.80 and 0.46 either way.
-//!
-//! Why step 30 falls short (measured 2026-12-21): from step ~15 up to 59 % of the propagations
-//! come from states with no admissible input at all, mostly the hip at its upper limit
-//! (-0.2 rad, 0.02 rad from the start) or the ankle at a limit, moving into it faster than one
-//! step can stop it. The NLP's extreme in the worst direction (157.5 deg, backwards and down)
-//! swings the hip away and back within 7 steps, lands it on its limit at zero speed and then
-//! lets the leg fold with the foot unloaded (`F_c = 0`, torques within 12 N m): an input
-//! sequence on the boundary of every admissible set, which neither random nor extreme inputs
-//! draw. Tried without reaching 0.9 over seeds 0-3 (this session and the last): braking
-//! inputs, velocity-damper rows, extremes under "can still stop" rows (look-ahead 0.01-0.1 s),
-//! extremes in 6-64 input-space directions (the output directions span only 2 of the 3 input
-//! dimensions), support states filtered by a braking-distance rule (20-200 rad/s^2),
-//! look-ahead supports `d . (y + tau dy/dt)` (tau from -0.2 to 0.1 s), more supports per
-//! direction, and each step's set alone (`boundary_set: step`).
+//! The propagation uses the main job's settings plus the 4000 interior states of
+//! `experiments/draco_fig5b.yaml` (the main job keeps 0; module docs of
+//! `algorithms::reachability`). Prints the coverage table (`--nocapture`) and asserts the
+//! issue's 0.9 at steps 5, 15 and 30 (step 30 over its replayed directions). Measured
+//! 2026-12-21 (AMD EPYC): worst direction 1.000 / 0.943 / 0.966 at steps 5 / 15 / 30, seed 0;
+//! over seeds 0-3, step 30 is 0.932-0.966 with them and -0.72 to 0.79 without (one seed leaves
+//! no state at step 30). The regressions: without the interior states step 30 falls short,
+//! and without the support states (and no interior states) step 15 does (0.820).
+//! `docs/src/results/fig5b.md` gives the diagnosis and what else was tried.
 
 use algorithms::reachability::inner_bound::{nlp_support_points, sampled_support, SupportPoint};
 use algorithms::reachability::sampler::output_directions;
@@ -46,6 +34,8 @@ use robots::discrete::step_with_wrench;
 use robots::{Contact, Data, WrenchCone};
 
 const STEPS: [usize; 3] = [5, 15, 30];
+/// `stages.reachability.interior_states` of `experiments/draco_fig5b.yaml`.
+const INTERIOR_STATES: usize = 4000;
 
 fn main_job() -> serde_yaml_ng::Value {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../experiments/draco.yaml");
@@ -78,11 +68,13 @@ fn first_segment() -> FirstSegment {
     x0.rows_mut(0, 6).copy_from(&q);
     let job_settings: ReachabilitySettings =
         serde_yaml_ng::from_value(job["stages"]["reachability"].clone()).unwrap();
-    // The main job's settings with the feasible sampler (whichever sampler the job names).
+    // The main job's settings with the feasible sampler (whichever sampler the job names) and
+    // the interior states of `experiments/draco_fig5b.yaml` (the main job's are 0).
     let settings = ReachabilitySettings {
         input_sampler: InputSampler::Feasible,
         keep_outputs_per_step: 0,
         audit_per_step: 4,
+        interior_states: INTERIOR_STATES,
         ..job_settings
     };
     FirstSegment {
@@ -183,30 +175,47 @@ fn the_sampled_set_covers_the_nlp_extremes_of_the_main_jobs_first_segment() {
     }
     lines.push(format!("worst coverage at steps {STEPS:?}: {worst:.3?}"));
     println!("{}", lines.join("\n"));
-    // Issue 27 asks for 0.9 at every step; steps 5 and 15 meet it, step 30 does not (see the
-    // module docs), and is printed.
-    assert!(worst[0] >= 0.9 && worst[1] >= 0.9, "{}", lines.join("\n"));
+    // Issue 27's 0.9 at every step (over the directions with a replayed bound at step 30).
+    assert!(worst.iter().all(|&w| w >= 0.9), "{}", lines.join("\n"));
+}
+
+/// The worst coverage of step `k` over the directions with a replayed bound, the segment
+/// propagated with `settings`.
+fn worst_coverage(seg: &FirstSegment, settings: &ReachabilitySettings, k: usize) -> f64 {
+    let r = seg.propagate(settings);
+    let y0 = r.reached.output(0).to_vec();
+    let set = r.reached.of_step(k);
+    seg.nlp_points(&[k])
+        .iter()
+        .filter_map(|p| Some(sampled_support(&set, &p.direction, &y0) / p.support(&y0)?))
+        .fold(f64::INFINITY, f64::min)
 }
 
 #[test]
 fn without_support_states_the_main_jobs_step_15_falls_short() {
-    // The regression the support states fix: the same propagation with the hull's boundary
-    // states alone (`support_directions: 0`) covers less than 0.9 in some direction at step
-    // 15 (measured 0.820), so the assertion above depends on them.
+    // The regression the support states fix: the main job's own propagation (no interior
+    // states) with the hull's boundary states alone (`support_directions: 0`) covers less
+    // than 0.9 in some direction at step 15 (measured 0.820).
     let seg = first_segment();
-    let r = seg.propagate(&ReachabilitySettings {
+    let settings = ReachabilitySettings {
         support_directions: 0,
+        interior_states: 0,
         ..seg.settings.clone()
-    });
-    let points = seg.nlp_points(&[15]);
-    let y0 = r.reached.output(0).to_vec();
-    let set = r.reached.of_step(15);
-    let worst = points
-        .iter()
-        .map(|p| sampled_support(&set, &p.direction, &y0) / p.support(&y0).unwrap())
-        .fold(f64::INFINITY, f64::min);
-    assert!(
-        worst < 0.9,
-        "worst coverage at step 15 without supports: {worst}"
-    );
+    };
+    let worst = worst_coverage(&seg, &settings, 15);
+    assert!(worst < 0.9, "step 15 without supports: {worst}");
+}
+
+#[test]
+fn without_interior_states_the_main_jobs_step_30_falls_short() {
+    // The regression the interior states fix: the main job's own propagation
+    // (`interior_states: 0`) covers less than 0.9 in some direction at step 30 (measured
+    // 0.786, seed 0), so the 0.9 asserted above depends on them.
+    let seg = first_segment();
+    let settings = ReachabilitySettings {
+        interior_states: 0,
+        ..seg.settings.clone()
+    };
+    let worst = worst_coverage(&seg, &settings, 30);
+    assert!(worst < 0.9, "step 30 without interior states: {worst}");
 }

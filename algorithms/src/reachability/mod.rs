@@ -79,11 +79,25 @@
 //!   representative per grid cell; the per-step extremes then fall behind as the horizon grows
 //!   (the main job's first segment, against the NLP inner bound of [`inner_bound`]: worst
 //!   direction 0.820 at step 15 without them, 0.999 with them, seed 0). At most
-//!   `support_directions` more states per step. Step 30 of that segment is still short of 0.9
-//!   (0.265; 0.458 before the sampler's extremes changed in rounding, see [`sampler`]: step
-//!   30 depends on the seed and on such changes): the lineages that go furthest reach joint
-//!   limits at speeds the torque limits cannot stop, and the newest step's set shrinks
-//!   (`tests/reachability_inner_bound.rs`).
+//!   `support_directions` more states per step. Step 30 of that segment needs the interior
+//!   states as well (below).
+//!   **Interior states** (issue 27, chosen; `interior_states`, default 0): Algorithm 1 assumes
+//!   that the boundary of `R_y(t_{k+1})` comes from the states on the boundary of `R_y(t_k)`.
+//!   For a second-order system it does not: a state inside the output set, moving slowly, can
+//!   outlast the boundary's fast ones, which run into joint limits that no admissible input can
+//!   stop in one step. On the main job's first segment, from step ~15, up to 59 % of the
+//!   propagations came from such dead states, and the newest step's set shrank and drifted
+//!   (worst-direction coverage of step 30 against the replayed NLP bound of [`inner_bound`]:
+//!   0.265, seed 0; -0.72 to 0.79 over seeds 0-3 with the dead-state rule below). With `interior_states: n`, each step also
+//!   propagates `n` newest-step states drawn uniformly at random (the lowest hashes of their
+//!   lineage identities, so the draw does not depend on the threads); with 4000, step 30's
+//!   worst direction is 0.93-0.97 over seeds 0-3, at about 6x the stage's time
+//!   (`experiments/draco_fig5b.yaml`, `docs/src/results/fig5b.md`). The main job keeps 0
+//!   (its stage's time; its waypoint cells are all reached without them).
+//!   **Dead states** (issue 27): with the feasible sampler, a state whose admissible set is
+//!   empty draws no input (the Gaussian sampler cannot know, and counts its draws
+//!   infeasible), and with `max_propagations_per_step` the step's budget is shared by the
+//!   states that have inputs; `StepStats::dead_states` counts them.
 //!   **Target states** (issue 27, chosen): with a target cell (the sequential analysis), each
 //!   step also propagates the `TARGET_STATES` (16) newest-step states nearest the cell's
 //!   centre. A cell inside the set is otherwise crossed by the outline between two steps
@@ -135,6 +149,8 @@ use std::time::Instant;
 
 /// With a target cell: the newest step's states nearest its centre propagated each step.
 const TARGET_STATES: usize = 16;
+/// Salt of the identity hash that draws the interior states.
+const INTERIOR_SALT: u64 = 0x1a7e_5107_57a7_e5ed;
 
 use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
@@ -197,6 +213,9 @@ pub struct StepStats {
     pub propagations: u64,
     /// Infeasible propagations (the checks failed, or no state map).
     pub infeasible: u64,
+    /// Propagated states with no admissible input (feasible sampler: they draw none, and the
+    /// step's other states share their inputs; module docs).
+    pub dead_states: usize,
     /// New states reached.
     pub reached: usize,
     /// Boundary states selected for the next step (0 in full mode, the hull's vertices in
@@ -732,6 +751,12 @@ fn state_inputs(
         .collect()
 }
 
+/// Whether a frontier state has admissible inputs to draw (its map, and with the feasible
+/// sampler a non-empty `P`).
+fn has_inputs(state: &Option<StateInputs>) -> bool {
+    state.as_ref().is_some_and(|st| st.feasible.is_some())
+}
+
 /// Step `it` of the run seeded `seed`: `per_state` inputs from every frontier state, in
 /// units of `chunk_size` inputs, each unit on its own random stream.
 fn propagate_frontier(
@@ -768,12 +793,21 @@ fn propagate_frontier(
             },
             |sc, &(j, c)| {
                 let count = (per_state - c * s.chunk_size).min(s.chunk_size);
-                let Some(state) = &states[j] else {
-                    return UnitOut {
-                        states: StateSet::new(nx, ny),
-                        infeasible: count as u64,
-                        audit: None,
-                    };
+                let state = match &states[j] {
+                    Some(state)
+                        if s.input_sampler == InputSampler::Gaussian || has_inputs(&states[j]) =>
+                    {
+                        state
+                    }
+                    // The feasible sampler knows a dead state: it draws nothing.
+                    _ => {
+                        let gaussian = s.input_sampler == InputSampler::Gaussian;
+                        return UnitOut {
+                            states: StateSet::new(nx, ny),
+                            infeasible: if gaussian { count as u64 } else { 0 },
+                            audit: None,
+                        };
+                    }
                 };
                 let id = frontier.id[j];
                 let draw = Draw {
@@ -904,6 +938,12 @@ pub fn propagate(
             break;
         }
         let states = state_inputs(problem, s, &inputs, &frontier);
+        let dead_states = if s.input_sampler == InputSampler::Feasible {
+            states.iter().filter(|st| !has_inputs(st)).count()
+        } else {
+            0
+        };
+        let per_state = inputs_per_state(s, n - dead_states);
         let outs = propagate_frontier(
             problem,
             s,
@@ -918,7 +958,7 @@ pub fn propagate(
         let propagations = if s.mode == Mode::Randup {
             next.len() as u64 + infeasible
         } else {
-            (n * per_state) as u64
+            ((n - dead_states) * per_state) as u64
         };
         if next.is_empty() {
             stats.push(StepStats {
@@ -927,6 +967,7 @@ pub fn propagate(
                 inputs_per_state: per_state,
                 propagations,
                 infeasible,
+                dead_states,
                 reached: 0,
                 boundary_states: 0,
                 seconds: t0.elapsed().as_secs_f64() + select_seconds,
@@ -954,6 +995,7 @@ pub fn propagate(
             inputs_per_state: per_state,
             propagations,
             infeasible,
+            dead_states,
             reached: next.len(),
             boundary_states,
             seconds: t0.elapsed().as_secs_f64(),
@@ -1009,6 +1051,7 @@ fn select(
             idx.extend(
                 support_states(s, next)
                     .into_iter()
+                    .chain(interior_states(s.interior_states, next))
                     .chain(target.map_or(Vec::new(), |t| nearest_to_target(next, t)))
                     .map(|i| i + offset),
             );
@@ -1104,6 +1147,22 @@ fn first_maxima_any(next: &StateSet, candidates: &[usize], directions: &[Vec<f64
         }
     }
     best.into_iter().map(|(_, i)| i).collect()
+}
+
+/// `count` newest-step states of `next` drawn at random (module docs): those whose identity
+/// hashes lowest (lineage identities do not depend on the threads), unordered.
+fn interior_states(count: usize, next: &StateSet) -> Vec<usize> {
+    let newest = next.step.iter().copied().max().unwrap_or(0);
+    let mut ranked: Vec<(u64, usize)> = (0..next.len())
+        .filter(|&i| next.step[i] == newest)
+        .map(|i| (mix(next.id[i] ^ INTERIOR_SALT), i))
+        .collect();
+    let m = count.min(ranked.len());
+    if m == 0 {
+        return Vec::new();
+    }
+    ranked.select_nth_unstable(m - 1);
+    ranked[..m].iter().map(|&(_, i)| i).collect()
 }
 
 /// The `TARGET_STATES` newest-step states of `next` whose outputs are nearest the target

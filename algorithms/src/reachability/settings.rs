@@ -134,6 +134,9 @@ pub struct ReachabilitySettings {
     /// boundary states (each step, the newest step's state that maximises `d . y`, for each
     /// `d`); 0: none (the boundary of eq. 32 alone).
     pub support_directions: usize,
+    /// Boundary mode: newest-step states drawn at random (by a hash of their identity) and
+    /// propagated besides the boundary and support states, each step (issue 27; 0: none).
+    pub interior_states: usize,
     /// epsilon of epsilon-RandUP (output units, m): the padding of the convex hull.
     pub randup_epsilon: f64,
     /// RandUP: new inputs tried for a particle whose propagation is infeasible before it dies.
@@ -181,6 +184,7 @@ impl Default for ReachabilitySettings {
             concavity: 2.0,
             boundary_grid: 64,
             support_directions: 16,
+            interior_states: 0,
             randup_epsilon: 1e-4,
             randup_retries: 10,
             tolerance: 1e-3,

@@ -18,12 +18,12 @@
 //!   propagated as a boundary state, or is a vertex of the RandUP hull). With
 //!   `keep_outputs_per_step` set, the non-boundary outputs of each step are evenly strided.
 //! - `reachability.json`: per segment, the per-step arrays (states reached, states propagated,
-//!   boundary states, propagations, infeasible, seconds, bytes), its status and the step that
+//!   boundary states, propagations, infeasible, dead states, seconds, bytes), its status and the step that
 //!   reached the next cell.
 //! - The recording: `/reachability/outputs` (a `foxglove.PointCloud` per segment and step, at
 //!   `t` of the step plus the segment's offset) and `/reachability/boundary` (the hull's ring of
 //!   each step as a `foxglove.SceneUpdate` line; 2-D outputs only, drawn at z = 0).
-//! - Counters: totals over the segments (states, boundary states, propagations, infeasible,
+//! - Counters: totals over the segments (states, boundary states, propagations, infeasible, dead states (no admissible input),
 //!   steps), the acceptance rate (drawn inputs that pass the checks), the peak of the stored
 //!   memory, segments and reached segments. Metrics: seconds in all, per step and per
 //!   propagation.
@@ -189,6 +189,7 @@ impl Stage for ReachabilityStage {
             .counter("boundary_states", sum(&|t| t.boundary_states as f64))
             .counter("propagations", sum(&|t| t.propagations as f64))
             .counter("infeasible", sum(&|t| t.infeasible as f64))
+            .counter("dead_states", sum(&|t| t.dead_states as f64))
             .counter(
                 "peak_bytes",
                 segments
@@ -298,6 +299,7 @@ fn write_outputs(
                 "boundary_states": col(&|t| t.boundary_states as f64),
                 "propagations": col(&|t| t.propagations as f64),
                 "infeasible": col(&|t| t.infeasible as f64),
+                "dead_states": col(&|t| t.dead_states as f64),
                 "seconds": col(&|t| t.seconds),
                 "bytes": col(&|t| t.bytes as f64),
                 "peak_bytes": g.result.peak_bytes,
