@@ -793,21 +793,18 @@ fn propagate_frontier(
             },
             |sc, &(j, c)| {
                 let count = (per_state - c * s.chunk_size).min(s.chunk_size);
-                let state = match &states[j] {
-                    Some(state)
-                        if s.input_sampler == InputSampler::Gaussian || has_inputs(&states[j]) =>
-                    {
-                        state
-                    }
-                    // The feasible sampler knows a dead state: it draws nothing.
-                    _ => {
-                        let gaussian = s.input_sampler == InputSampler::Gaussian;
-                        return UnitOut {
-                            states: StateSet::new(nx, ny),
-                            infeasible: if gaussian { count as u64 } else { 0 },
-                            audit: None,
-                        };
-                    }
+                // The feasible sampler knows a dead state (no map, or an empty `P`): it draws
+                // nothing. The Gaussian sampler draws, and counts every draw infeasible.
+                let gaussian = s.input_sampler == InputSampler::Gaussian;
+                let Some(state) = states[j]
+                    .as_ref()
+                    .filter(|st| gaussian || st.feasible.is_some())
+                else {
+                    return UnitOut {
+                        states: StateSet::new(nx, ny),
+                        infeasible: if gaussian { count as u64 } else { 0 },
+                        audit: None,
+                    };
                 };
                 let id = frontier.id[j];
                 let draw = Draw {
@@ -1152,6 +1149,9 @@ fn first_maxima_any(next: &StateSet, candidates: &[usize], directions: &[Vec<f64
 /// `count` newest-step states of `next` drawn at random (module docs): those whose identity
 /// hashes lowest (lineage identities do not depend on the threads), unordered.
 fn interior_states(count: usize, next: &StateSet) -> Vec<usize> {
+    if count == 0 {
+        return Vec::new();
+    }
     let newest = next.step.iter().copied().max().unwrap_or(0);
     let mut ranked: Vec<(u64, usize)> = (0..next.len())
         .filter(|&i| next.step[i] == newest)
