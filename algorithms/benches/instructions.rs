@@ -33,6 +33,13 @@
 //! sampler (`draco_fig6_feasible`; `draco_fig6_feasible_two_steps` adds a second step capped at
 //! 2000 propagations, where the per-state QPs of ~50 boundary states weigh as in the main job).
 //!
+//! **The waypoint reach test** (eq. 23, `algorithms::waypoints::reach`; the pomdp stage of
+//! `experiments/valkyrie.yaml`): the short-horizon test (0.05 s) of 40 seeded states around
+//! Valkyrie's `q_init` (the reduced 23-DoF model, both soles in contact, the left palm's
+//! position) along all 26 action directions, through one tester as the waypoint model runs a
+//! cell: per state the maps (`M`, its factor, the contact terms, `J_y`) and the few QPs that
+//! no earlier witness spares. Divide by 40 for the instructions per tested sample.
+//!
 //! Every setup first makes the main thread the only worker of rayon's global pool
 //! ([`common::single_thread`]): the parallel loops of the trajectory and reachability code then
 //! run inline on the main thread, so that callgrind counts all of their work, in one order; and
@@ -48,6 +55,7 @@ use algorithms::qp::{ClarabelQp, GoldfarbIdnani, QpProblem, QpSolver};
 use algorithms::reachability::{propagate, InputSampler, ReachResult, ReachabilitySettings};
 use algorithms::srs::{run_srs, SrsCounts, SrsSettings};
 use algorithms::trajopt::SegmentProblem;
+use algorithms::waypoints::{ReachOracle, ShortHorizonOracle};
 use gungraun::{
     library_benchmark, library_benchmark_group, main, Callgrind, LibraryBenchmarkConfig,
 };
@@ -206,6 +214,59 @@ fn srs_samples(input: (&'static fixtures::draco::Srs, SrsSettings)) -> SrsCounts
 
 library_benchmark_group!(name = srs, benchmarks = [srs_samples]);
 
+/// Valkyrie's reduced model, its soles, the palm output and the states of the reach kernel.
+struct ValkyrieReach {
+    model: robots::Model,
+    contacts: Vec<robots::Contact>,
+    output: algorithms::srs::OutputMap,
+    states: Vec<nalgebra::DVector<f64>>,
+    directions: Vec<Vec<f64>>,
+}
+
+/// The reach kernel's scene (leaked, as above): 40 states and the 26 unit action vectors.
+fn valkyrie_reach_40() -> &'static ValkyrieReach {
+    common::single_thread();
+    let model = fixtures::valkyrie::reduced_model();
+    let q0 = fixtures::valkyrie::reduced_q_init();
+    let contacts = fixtures::valkyrie::soles_at(&model, &q0);
+    let palm = fixtures::valkyrie::palm_output(&model);
+    let mut directions = Vec::new();
+    for o in 0..27 {
+        let offset = [o / 9, o / 3 % 3, o % 3].map(|k| k as f64 - 1.0);
+        let norm = offset.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm > 0.0 {
+            directions.push(offset.iter().map(|v| v / norm).collect());
+        }
+    }
+    Box::leak(Box::new(ValkyrieReach {
+        output: algorithms::srs::OutputMap::FramePosition {
+            frame: palm.frame,
+            axes: palm.axes,
+        },
+        states: fixtures::valkyrie::reduced_states(40, 3),
+        model,
+        contacts,
+        directions,
+    }))
+}
+
+#[library_benchmark]
+#[bench::valkyrie_40(valkyrie_reach_40())]
+fn waypoint_reach(input: &'static ValkyrieReach) -> usize {
+    let r = input;
+    let oracle = ShortHorizonOracle::new(&r.model, &r.contacts, &r.output, &r.states, 0.05);
+    let directions: Vec<&[f64]> = r.directions.iter().map(|d| d.as_slice()).collect();
+    let mut tester = oracle.tester();
+    let (mut out, mut reached) = (Vec::new(), 0);
+    for i in 0..r.states.len() {
+        tester.can_reach_each(i, &directions, &mut out);
+        reached += out.iter().filter(|&&ok| ok).count();
+    }
+    black_box(reached)
+}
+
+library_benchmark_group!(name = waypoints, benchmarks = [waypoint_reach]);
+
 library_benchmark_group!(name = nlp, benchmarks = [interior_point_iteration]);
 
 library_benchmark_group!(name = reachability, benchmarks = [reachability_step]);
@@ -213,5 +274,5 @@ library_benchmark_group!(name = reachability, benchmarks = [reachability_step]);
 main!(
     // Only instructions are compared; the cache simulation would double the run time.
     config = LibraryBenchmarkConfig::default().tool(Callgrind::with_args(["--cache-sim=no"]));
-    library_benchmark_groups = qp_solves, srs, nlp, reachability
+    library_benchmark_groups = qp_solves, srs, nlp, reachability, waypoints
 );

@@ -98,11 +98,13 @@ fn short_horizon_reach_matches_the_eq14_linear_programme() {
         [0.0, -1.0],
         [s, -s],
     ];
-    // All directions at once (one set of maps per sample) decide as one at a time.
+    // All directions at once (one set of maps per sample, one tester warm-starting each
+    // direction's QP from the previous sample's) decide as one at a time.
     let all: Vec<&[f64]> = directions.iter().map(|d| d.as_slice()).collect();
     let mut each = Vec::new();
+    let mut tester = oracle.tester();
     for i in 0..40 {
-        oracle.can_reach_each(i, &all, &mut each);
+        tester.can_reach_each(i, &all, &mut each);
         let one_by_one: Vec<bool> = all.iter().map(|d| oracle.can_reach(i, d)).collect();
         assert_eq!(each, one_by_one, "state {i}");
     }
@@ -187,4 +189,47 @@ fn output_jacobian_matches_autodiff() {
             assert!(err < 1e-12, "{output:?}: relative error {err:e}");
         }
     }
+}
+
+/// On Valkyrie (the reduced model of `experiments/valkyrie.yaml`, 3-D palm output, 26
+/// directions), one tester over 40 states (witnesses, warm starts across samples) decides as
+/// one cold QP per state and direction, and both answers occur.
+#[test]
+fn valkyrie_tester_decides_as_cold_solves() {
+    let model = fixtures::valkyrie::reduced_model();
+    assert_eq!(model.nv(), 23);
+    let q0 = fixtures::valkyrie::reduced_q_init();
+    let contacts = fixtures::valkyrie::soles_at(&model, &q0);
+    let palm = fixtures::valkyrie::palm_output(&model);
+    let output = algorithms::srs::OutputMap::FramePosition {
+        frame: palm.frame,
+        axes: palm.axes,
+    };
+    let mut states = fixtures::valkyrie::reduced_states(40, 3);
+    // Large velocities, so that some directions cannot be reached.
+    for x in states.iter_mut().skip(20) {
+        for v in x.rows_mut(23, 23).iter_mut() {
+            *v *= 30.0;
+        }
+    }
+    let oracle = ShortHorizonOracle::new(&model, &contacts, &output, &states, HORIZON);
+    let directions: Vec<Vec<f64>> = (0..27)
+        .map(|o| [o / 9, o / 3 % 3, o % 3].map(|k| k as f64 - 1.0))
+        .filter(|o| o.iter().any(|&k| k != 0.0))
+        .map(|o| {
+            let n = o.iter().map(|v| v * v).sum::<f64>().sqrt();
+            o.iter().map(|v| v / n).collect()
+        })
+        .collect();
+    let all: Vec<&[f64]> = directions.iter().map(|d| d.as_slice()).collect();
+    let (mut each, mut tester) = (Vec::new(), oracle.tester());
+    let (mut yes, mut no) = (0, 0);
+    for i in 0..states.len() {
+        tester.can_reach_each(i, &all, &mut each);
+        let cold: Vec<bool> = all.iter().map(|d| oracle.can_reach(i, d)).collect();
+        assert_eq!(each, cold, "state {i}");
+        yes += cold.iter().filter(|&&c| c).count();
+        no += cold.iter().filter(|&&c| !c).count();
+    }
+    assert!(yes > 100 && no > 20, "{yes} reachable, {no} not");
 }

@@ -165,27 +165,41 @@ impl OutputMap {
     /// frame's world-aligned Jacobian, or of the COM Jacobian (`nq = nv` for every joint the
     /// models here use, so `d f_y / dq` is the geometric Jacobian).
     pub fn jacobian(&self, model: &Model, data: &mut Data<f64>, q: &DVector<f64>) -> DMatrix<f64> {
+        let mut jy = DMatrix::zeros(self.dim(), model.nv());
+        self.jacobian_into(model, data, q, &mut DMatrix::zeros(6, model.nv()), &mut jy);
+        jy
+    }
+
+    /// [`OutputMap::jacobian`] into `jy` (`n_y x nv`), with `rows` (`6 x nv`) as scratch: no
+    /// allocation for a frame output (the COM's Jacobian allocates its `3 x nv` result).
+    pub fn jacobian_into(
+        &self,
+        model: &Model,
+        data: &mut Data<f64>,
+        q: &DVector<f64>,
+        rows: &mut DMatrix<f64>,
+        jy: &mut DMatrix<f64>,
+    ) {
         debug_assert_eq!(
             model.nq(),
             model.nv(),
             "d f_y / dq is J_y only when nq = nv"
         );
-        let (rows, axes) = match self {
+        let axes = match self {
             OutputMap::FramePosition { frame, axes } => {
                 // The frame's chain only (bit for bit the full kinematics' Jacobian).
-                let mut j6 = DMatrix::zeros(6, model.nv());
-                frame_jacobian_from_q(model, data, q, *frame, &mut j6);
-                (j6, axes)
+                frame_jacobian_from_q(model, data, q, *frame, rows);
+                axes
             }
             OutputMap::Com { axes } => {
                 let (_, j3) = com_jacobian(model, data, q);
-                (
-                    DMatrix::from_column_slice(3, model.nv(), j3.as_slice()),
-                    axes,
-                )
+                rows.rows_mut(0, 3).copy_from(&j3);
+                axes
             }
         };
-        DMatrix::from_fn(axes.len(), model.nv(), |r, c| rows[(axes[r], c)])
+        for (r, &axis) in axes.iter().enumerate() {
+            jy.row_mut(r).copy_from(&rows.row(axis));
+        }
     }
 
     /// `f_y(x)` of a state `x = [q; qd]`.

@@ -82,8 +82,8 @@ pub mod settings;
 pub mod synthetic;
 
 pub use model::{
-    success_probability, AlwaysReach, BuildTimings, NodeInfo, ReachOracle, VelocityOracle,
-    WaypointModel, OBS_ARRIVED, OBS_NOT_ARRIVED,
+    success_probability, AlwaysReach, BuildTimings, NodeInfo, ReachOracle, ReachTester,
+    VelocityOracle, WaypointModel, OBS_ARRIVED, OBS_NOT_ARRIVED,
 };
 pub use reach::ShortHorizonOracle;
 pub use settings::{

@@ -17,11 +17,35 @@ use crate::pomdp::PomdpModel;
 pub trait ReachOracle: Sync {
     fn can_reach(&self, sample: usize, direction: &[f64]) -> bool;
 
-    /// [`ReachOracle::can_reach`] along each of `directions`, into `out` (cleared first, same
-    /// order). Oracles whose per-sample work can serve every direction override it.
+    /// A tester for the samples of one task (the model makes one per cell): it may keep
+    /// buffers between samples, so that the per-sample work allocates nothing. Its decisions
+    /// are [`ReachOracle::can_reach`]'s (see each oracle for where they may differ). Oracles
+    /// whose per-sample work can serve every direction override it; by default it asks
+    /// `can_reach` per direction.
+    fn tester(&self) -> Box<dyn ReachTester + '_> {
+        Box::new(OneByOne(self))
+    }
+
+    /// [`ReachTester::can_reach_each`] of a fresh [`ReachOracle::tester`].
     fn can_reach_each(&self, sample: usize, directions: &[&[f64]], out: &mut Vec<bool>) {
+        self.tester().can_reach_each(sample, directions, out);
+    }
+}
+
+/// The reach tests of one task's samples (see [`ReachOracle::tester`]).
+pub trait ReachTester {
+    /// [`ReachOracle::can_reach`] along each of `directions`, into `out` (cleared first, same
+    /// order).
+    fn can_reach_each(&mut self, sample: usize, directions: &[&[f64]], out: &mut Vec<bool>);
+}
+
+/// The default tester: one [`ReachOracle::can_reach`] per direction.
+struct OneByOne<'a, O: ?Sized>(&'a O);
+
+impl<O: ReachOracle + ?Sized> ReachTester for OneByOne<'_, O> {
+    fn can_reach_each(&mut self, sample: usize, directions: &[&[f64]], out: &mut Vec<bool>) {
         out.clear();
-        out.extend(directions.iter().map(|d| self.can_reach(sample, d)));
+        out.extend(directions.iter().map(|d| self.0.can_reach(sample, d)));
     }
 }
 
@@ -152,7 +176,8 @@ fn action_name(o: &[i64]) -> String {
 /// Eq. 23 for one cell: per action, the fraction of the cell's tested samples (all of
 /// `members`, or `max_reach_tests_per_cell` of them evenly spread) that can reach the
 /// neighbour `targets[a]` (0 when there is none), and the number of tests. Each sample is
-/// tested along every open action at once ([`ReachOracle::can_reach_each`]).
+/// tested along every open action at once, by one tester for the cell
+/// ([`ReachTester::can_reach_each`]).
 fn reach_fractions(
     oracle: &dyn ReachOracle,
     members: &[usize],
@@ -171,8 +196,9 @@ fn reach_fractions(
     let directions: Vec<&[f64]> = open.iter().map(|&a| action_vectors[a].as_slice()).collect();
     let mut reached = vec![0usize; open.len()];
     let mut out = Vec::with_capacity(open.len());
+    let mut tester = oracle.tester();
     for &k in &tested {
-        oracle.can_reach_each(k, &directions, &mut out);
+        tester.can_reach_each(k, &directions, &mut out);
         for (count, &ok) in reached.iter_mut().zip(&out) {
             *count += usize::from(ok);
         }

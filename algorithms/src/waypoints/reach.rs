@@ -23,8 +23,19 @@
 //! what DESIGN.md warns against; `h` is a setting.
 //!
 //! The per-state maps are computed once per sample and serve every direction of that sample
-//! ([`ReachOracle::can_reach_each`], which the waypoint model calls per sample, cells in
-//! parallel); nothing is kept between samples, so memory does not grow with the sample count.
+//! ([`ReachTester::can_reach_each`], which the waypoint model calls per sample, one tester per
+//! cell, cells in parallel). With `M = L L^T` and one forward substitution
+//! `Y = L^-1 [S^T | J_c^T | b | J_y^T]`, every product of the maps is a Gram product of `Y`'s
+//! columns: `J_c M^-1 S^T = Y_c^T Y_s`, `Lambda^-1 = Y_c^T Y_c`, `J_y M^-1 S^T = Y_y^T Y_s`, ...
+//! The tester owns every buffer (the dynamics data, the contact terms, the factors, the maps,
+//! the QP and its solver), so a sample allocates nothing; only the buffers persist between
+//! samples, so memory does not grow with the sample count. The QP is solved in the equivalent
+//! form `min 1/2 |u|^2 - (c / eps)^T u` (the objective divided by `eps`: the same minimiser), so
+//! that `H = I` and its factor is computed once per tester. Each direction's QP starts from the
+//! active rows of the same direction's last QP in the tester (the cell's previous sample, whose
+//! optimal vertex is usually this one's): the optimum of the strictly convex QP does not depend
+//! on the start, only the active-set path does (27.6 active-set changes per QP cold, on
+//! Valkyrie). One tester per cell keeps that history independent of the thread count.
 //! Across the directions of one sample, an admissible input found for one direction certifies
 //! every direction `d` its output velocity `w = A u + a` already moves along (`d . w > 0`, the
 //! same strict test as the QP's own progress), so the QP is solved only for the directions no
@@ -36,12 +47,13 @@
 //! as not reaching.
 
 use nalgebra::{DMatrix, DVector};
-use robots::contact::{contact_dim, contact_terms, Contact};
-use robots::dynamics::{bias, crba, Data};
+use robots::contact::{contact_dim, contact_terms_into, Contact, ContactTerms};
+use robots::dynamics::{crba, placed_rnea, Data};
 use robots::Model;
 
-use super::ReachOracle;
+use super::{ReachOracle, ReachTester};
 use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpProblem, QpSolution, QpStatus};
+use crate::small_linalg::{cholesky_lower, solve_lower, solve_lower_transposed};
 use crate::srs::OutputMap;
 
 /// The affine maps of one state: `J_y (qd + h qdd(u)) = A u + a`, and the constraints
@@ -80,145 +92,305 @@ impl<'a> ShortHorizonOracle<'a> {
         }
     }
 
-    fn maps(&self, x: &DVector<f64>) -> Option<StateMaps> {
-        let model = self.model;
+    /// `max_u d . J_y (qd + h qdd(u))` for sample `sample` (`None`: not testable, or the
+    /// constraints admit no input).
+    pub fn best_progress(&self, sample: usize, direction: &[f64]) -> Option<f64> {
+        let mut tester = Tester::new(self);
+        tester.maps(sample)?;
+        tester
+            .extreme_input(direction, &mut Vec::new())
+            .map(|e| e.progress)
+    }
+}
+
+/// The buffers of the maps of one state (module docs), sized once per tester.
+struct MapBuffers {
+    data: Data<f64>,
+    terms: ContactTerms<f64>,
+    q: DVector<f64>,
+    qd: DVector<f64>,
+    zero: DVector<f64>,
+    /// The output frame's `6 x nv` Jacobian, and `J_y`.
+    rows: DMatrix<f64>,
+    jy: DMatrix<f64>,
+    /// `L` of `M = L L^T`, then `Y = L^-1 [S^T | J_c^T | b | J_y^T]` (`nv x (nu + nc + 1 + ny)`).
+    factor: Vec<f64>,
+    y: Vec<f64>,
+    /// `Lambda^-1 = Y_c^T Y_c` and its factor; `[G | g]` (`nc x (nu + 1)`), first its
+    /// right-hand side `[-Y_c^T Y_s | Y_c^T y_b - Jdot_c qd]`.
+    lambda: Vec<f64>,
+    wrench: Vec<f64>,
+    /// `Y_y^T Y_c` (`ny x nc`).
+    jy_minv_jct: Vec<f64>,
+}
+
+/// The extreme input of one direction: its progress `d . (A u + a)`, and whether an admissible
+/// input gives it (its output velocity `w = A u + a` is then in the tester's `velocity`; not
+/// when no input moves the output and only the drift counts).
+struct Extreme {
+    progress: f64,
+    witness: bool,
+}
+
+/// The reach test of one cell's samples, with every buffer of the per-sample work.
+struct Tester<'o> {
+    oracle: &'o ShortHorizonOracle<'o>,
+    buffers: MapBuffers,
+    maps: StateMaps,
+    /// The largest torque limit, for the regularisation's scale.
+    u_max: f64,
+    problem: QpProblem,
+    solver: GoldfarbIdnani,
+    solution: QpSolution,
+    grad: DVector<f64>,
+    f: Vec<f64>,
+    velocity: DVector<f64>,
+    /// The output velocities of this sample's admissible inputs found so far (`ny` each).
+    witnesses: Vec<f64>,
+    /// Per direction (by its index in the caller's list), the active rows of its last solved
+    /// QP: the warm start of the next sample's QP along it.
+    warm: Vec<Vec<usize>>,
+}
+
+/// `a . b` of two equal-length slices.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+impl<'o> Tester<'o> {
+    fn new(oracle: &'o ShortHorizonOracle<'o>) -> Self {
+        let model = oracle.model;
         let (nv, nu) = (model.nv(), model.nu());
-        let nc = contact_dim(self.contacts);
-        let q = x.rows(0, model.nq()).into_owned();
-        let qd = x.rows(model.nq(), nv).into_owned();
-        let mut data = Data::<f64>::new(model);
-        let m_chol = crba(model, &mut data, &q).clone().cholesky()?;
-        let b = bias(model, &mut data, &q, &qd).clone();
-        let terms = contact_terms(model, &mut data, self.contacts, &q, &qd);
-        let mut st = DMatrix::zeros(nv, nu);
-        for (k, &j) in model.actuated.iter().enumerate() {
-            st[(j, k)] = 1.0;
-        }
-        let jc = &terms.jacobian;
-        let minv_st = m_chol.solve(&st);
-        let minv_jct = m_chol.solve(&jc.transpose());
-        let minv_b = m_chol.solve(&b);
-        let (g_mat, g0) = if nc == 0 {
-            (DMatrix::zeros(0, nu), DVector::zeros(0))
-        } else {
-            let lambda_inv = jc * &minv_jct;
-            let chol = lambda_inv.cholesky()?;
-            (
-                -chol.solve(&(jc * &minv_st)),
-                chol.solve(&(jc * &minv_b - &terms.jdot_qd)),
-            )
-        };
-        let p = &minv_st + &minv_jct * &g_mat;
-        let p0 = &minv_jct * &g0 - minv_b;
-        let jy = self.output.jacobian(model, &mut data, &q);
-        let h = self.horizon;
-        let a = &jy * &p * h;
-        let a0 = &jy * (&qd + &p0 * h);
-        let cone_rows = terms.cone.nrows();
-        let mut c = DMatrix::zeros(2 * nu + cone_rows, nu);
-        let mut c0 = DVector::zeros(2 * nu + cone_rows);
+        let nc = contact_dim(oracle.contacts);
+        let ny = oracle.output.dim();
+        let terms = ContactTerms::zeros(model, oracle.contacts);
+        let rows = 2 * nu + terms.cone.nrows();
+        let mut c = DMatrix::zeros(rows, nu);
+        let mut c0 = DVector::zeros(rows);
+        let mut u_max = 0.0f64;
         for (k, &j) in model.actuated.iter().enumerate() {
             let limit = model.joints[j].effort_limit;
             c[(2 * k, k)] = 1.0;
             c[(2 * k + 1, k)] = -1.0;
             c0[2 * k] = limit;
             c0[2 * k + 1] = limit;
+            u_max = u_max.max(limit);
         }
-        if cone_rows > 0 {
-            c.view_mut((2 * nu, 0), (cone_rows, nu))
-                .copy_from(&(&terms.cone * &g_mat));
-            c0.rows_mut(2 * nu, cone_rows)
-                .copy_from(&(-(&terms.cone * &g0)));
+        let problem = QpProblem::with_inequalities(
+            DMatrix::identity(nu, nu),
+            DVector::zeros(nu),
+            c.clone(),
+            c0.clone(),
+        )
+        .expect("the reach QP's shapes agree");
+        Self {
+            oracle,
+            buffers: MapBuffers {
+                data: Data::new(model),
+                terms,
+                q: DVector::zeros(model.nq()),
+                qd: DVector::zeros(nv),
+                zero: DVector::zeros(nv),
+                rows: DMatrix::zeros(6, nv),
+                jy: DMatrix::zeros(ny, nv),
+                factor: vec![0.0; nv * nv],
+                y: vec![0.0; nv * (nu + nc + 1 + ny)],
+                lambda: vec![0.0; nc * nc],
+                wrench: vec![0.0; nc * (nu + 1)],
+                jy_minv_jct: vec![0.0; ny * nc],
+            },
+            maps: StateMaps {
+                a: DMatrix::zeros(ny, nu),
+                a0: DVector::zeros(ny),
+                c,
+                c0,
+            },
+            u_max: u_max.max(1e-12),
+            problem,
+            solver: GoldfarbIdnani::with_dims(GoldfarbIdnaniSettings::default(), nu, 0, rows),
+            solution: QpSolution::with_dims(nu, 0, rows),
+            grad: DVector::zeros(nu),
+            f: vec![0.0; nu],
+            velocity: DVector::zeros(ny),
+            witnesses: Vec::new(),
+            warm: Vec::new(),
         }
-        Some(StateMaps { a, a0, c, c0 })
     }
 
-    /// `max_u d . J_y (qd + h qdd(u))` for sample `sample` (`None`: not testable, or the
-    /// constraints admit no input).
-    pub fn best_progress(&self, sample: usize, direction: &[f64]) -> Option<f64> {
-        let maps = self.maps(&self.states[sample])?;
-        let mut solver = GoldfarbIdnani::new(GoldfarbIdnaniSettings::default());
-        best_progress(&maps, direction, &mut solver)
-    }
-}
-
-/// The extreme input of one direction: its progress `d . (A u + a)`, and the output velocity
-/// `w = A u + a` of the admissible input `u` that gives it (`None` when no input moves the
-/// output and only the drift counts).
-struct Extreme {
-    progress: f64,
-    velocity: Option<DVector<f64>>,
-}
-
-/// `max_u d . (A u + a)` subject to `C u <= c` for the maps of one state (module docs).
-fn best_progress(maps: &StateMaps, direction: &[f64], solver: &mut GoldfarbIdnani) -> Option<f64> {
-    extreme_input(maps, direction, solver).map(|e| e.progress)
-}
-
-/// The regularised QP of the module docs for one direction: the progress of its solution and
-/// the admissible input itself (`None`: not solved, or no input is admissible).
-fn extreme_input(
-    maps: &StateMaps,
-    direction: &[f64],
-    solver: &mut GoldfarbIdnani,
-) -> Option<Extreme> {
-    let d = DVector::from_column_slice(direction);
-    let grad = maps.a.transpose() * &d;
-    let offset = d.dot(&maps.a0);
-    let nu = grad.len();
-    let u_max = (0..nu)
-        .map(|k| maps.c0[2 * k])
-        .fold(0.0, f64::max)
-        .max(1e-12);
-    let scale = grad.norm();
-    if scale == 0.0 {
-        // The input does not move the output: only the drift counts (if inputs exist).
-        return Some(Extreme {
-            progress: offset,
-            velocity: None,
-        });
-    }
-    let eps = 1e-6 * scale / u_max;
-    let problem = QpProblem::with_inequalities(
-        DMatrix::identity(nu, nu) * eps,
-        -&grad,
-        maps.c.clone(),
-        maps.c0.clone(),
-    )
-    .ok()?;
-    let mut sol = QpSolution::with_dims(nu, 0, maps.c.nrows());
-    solver.solve_into(&problem, &mut sol).ok()?;
-    (sol.status == QpStatus::Optimal).then(|| Extreme {
-        progress: grad.dot(&sol.x) + offset,
-        velocity: Some(&maps.a * &sol.x + &maps.a0),
-    })
-}
-
-/// Whether the state of `maps` can reach along each of `directions` (into `out`). An
-/// admissible input found for one direction is a certificate for every other direction `d`
-/// its output velocity `w` already moves along (`d . w > 0` bounds the LP's optimum from
-/// below), so the QP is solved only for the directions no earlier witness certifies.
-fn reach_each(
-    maps: &StateMaps,
-    directions: &[&[f64]],
-    solver: &mut GoldfarbIdnani,
-    out: &mut Vec<bool>,
-) {
-    let mut witnesses: Vec<DVector<f64>> = Vec::new();
-    for d in directions {
-        let dv = DVector::from_column_slice(d);
-        let reaches = if witnesses.iter().any(|w| w.dot(&dv) > 0.0) {
-            true
-        } else {
-            match extreme_input(maps, d, solver) {
-                Some(extreme) => {
-                    witnesses.extend(extreme.velocity);
-                    extreme.progress > 0.0
-                }
-                None => false,
+    /// The maps of sample `sample` into `self.maps` (`None`: `M` or `Lambda^-1` is singular).
+    fn maps(&mut self, sample: usize) -> Option<()> {
+        let o = self.oracle;
+        let model = o.model;
+        let b = &mut self.buffers;
+        let x = &o.states[sample];
+        b.q.copy_from(&x.rows(0, model.nq()));
+        b.qd.copy_from(&x.rows(model.nq(), model.nv()));
+        // The kinematics of crba serve the bias (rnea at qdd = 0) as well.
+        b.factor
+            .copy_from_slice(crba(model, &mut b.data, &b.q).as_slice());
+        let bias = placed_rnea(model, &mut b.data, &b.qd, &b.zero, -model.gravity);
+        let (nv, nu) = (model.nv(), model.nu());
+        let nc = b.terms.jacobian.nrows();
+        let ny = b.jy.nrows();
+        let (yc, yb, yy) = (nu * nv, (nu + nc) * nv, (nu + nc + 1) * nv);
+        b.y[yb..yy].copy_from_slice(bias.as_slice());
+        contact_terms_into(model, &mut b.data, o.contacts, &b.q, &b.qd, &mut b.terms);
+        o.output
+            .jacobian_into(model, &mut b.data, &b.q, &mut b.rows, &mut b.jy);
+        if !cholesky_lower(&mut b.factor, nv) {
+            return None;
+        }
+        // Y = L^-1 [S^T | J_c^T | b | J_y^T].
+        b.y[..yc].fill(0.0);
+        for (k, &j) in model.actuated.iter().enumerate() {
+            b.y[k * nv + j] = 1.0;
+        }
+        for i in 0..nc {
+            for (v, &jc) in b.y[yc + i * nv..yc + (i + 1) * nv]
+                .iter_mut()
+                .zip(b.terms.jacobian.row(i).iter())
+            {
+                *v = jc;
             }
-        };
-        out.push(reaches);
+        }
+        for r in 0..ny {
+            for (v, &j) in b.y[yy + r * nv..yy + (r + 1) * nv]
+                .iter_mut()
+                .zip(b.jy.row(r).iter())
+            {
+                *v = j;
+            }
+        }
+        solve_lower(&b.factor, nv, &mut b.y, nu + nc + 1 + ny);
+        let y = &b.y;
+        let col = |k: usize| &y[k * nv..(k + 1) * nv];
+        // [G | g] = Lambda [-J_c M^-1 S^T | J_c M^-1 b - Jdot_c qd].
+        for i in 0..nc {
+            let yci = col(nu + i);
+            for j in 0..nc {
+                b.lambda[j * nc + i] = dot(yci, col(nu + j));
+            }
+            for k in 0..nu {
+                b.wrench[k * nc + i] = -dot(yci, col(k));
+            }
+            b.wrench[nu * nc + i] = dot(yci, col(nu + nc)) - b.terms.jdot_qd[i];
+        }
+        if nc > 0 {
+            if !cholesky_lower(&mut b.lambda, nc) {
+                return None;
+            }
+            solve_lower(&b.lambda, nc, &mut b.wrench, nu + 1);
+            solve_lower_transposed(&b.lambda, nc, &mut b.wrench, nu + 1);
+        }
+        let (g_mat, g0) = b.wrench.split_at(nu * nc);
+        // A = h J_y P = h (Y_y^T Y_s + (Y_y^T Y_c) G), a = J_y qd + h ((Y_y^T Y_c) g - Y_y^T y_b).
+        let h = o.horizon;
+        for r in 0..ny {
+            let yyr = col(nu + nc + 1 + r);
+            for i in 0..nc {
+                b.jy_minv_jct[i * ny + r] = dot(yyr, col(nu + i));
+            }
+            let hyc = |i: usize| b.jy_minv_jct[i * ny + r];
+            for k in 0..nu {
+                let through_contacts: f64 = (0..nc).map(|i| hyc(i) * g_mat[k * nc + i]).sum();
+                self.maps.a[(r, k)] = h * (dot(yyr, col(k)) + through_contacts);
+            }
+            let drift: f64 = (0..nc).map(|i| hyc(i) * g0[i]).sum::<f64>() - dot(yyr, col(nu + nc));
+            let jy_qd: f64 =
+                b.jy.row(r)
+                    .iter()
+                    .zip(b.qd.iter())
+                    .map(|(a, v)| a * v)
+                    .sum();
+            self.maps.a0[r] = jy_qd + h * drift;
+        }
+        // The cone rows: W_c G u <= -W_c g.
+        let cone = &b.terms.cone;
+        for t in 0..cone.nrows() {
+            let w = |i: usize| cone[(t, i)];
+            for k in 0..nu {
+                self.maps.c[(2 * nu + t, k)] = (0..nc).map(|i| w(i) * g_mat[k * nc + i]).sum();
+            }
+            self.maps.c0[2 * nu + t] = -(0..nc).map(|i| w(i) * g0[i]).sum::<f64>();
+        }
+        self.problem.set_a_in(&self.maps.c).ok()?;
+        self.problem.set_b_in(self.maps.c0.as_slice()).ok()?;
+        Some(())
+    }
+
+    /// The regularised QP of the module docs for one direction of the current maps: the
+    /// progress of its solution, and its output velocity in `self.velocity` (`None`: not
+    /// solved, or no input is admissible).
+    fn extreme_input(&mut self, direction: &[f64], warm: &mut Vec<usize>) -> Option<Extreme> {
+        let maps = &self.maps;
+        let d = DVector::from_column_slice(direction);
+        maps.a.tr_mul_to(&d, &mut self.grad);
+        let offset = d.dot(&maps.a0);
+        let scale = self.grad.norm();
+        if scale == 0.0 {
+            // The input does not move the output: only the drift counts (if inputs exist).
+            return Some(Extreme {
+                progress: offset,
+                witness: false,
+            });
+        }
+        // min 1/2 eps |u|^2 - grad^T u, divided by eps = 1e-6 |grad| / u_max.
+        let inv_eps = self.u_max / (1e-6 * scale);
+        for (f, g) in self.f.iter_mut().zip(self.grad.iter()) {
+            *f = -g * inv_eps;
+        }
+        self.problem.set_f(&self.f).ok()?;
+        self.solver
+            .solve_warm_into(&self.problem, warm, &mut self.solution)
+            .ok()?;
+        if self.solution.status != QpStatus::Optimal {
+            return None;
+        }
+        warm.clone_from(&self.solution.active_set);
+        let u = &self.solution.x;
+        maps.a.mul_to(u, &mut self.velocity);
+        self.velocity += &maps.a0;
+        Some(Extreme {
+            progress: self.grad.dot(u) + offset,
+            witness: true,
+        })
+    }
+
+    /// Whether the current state can reach along each of `directions` (into `out`). An
+    /// admissible input found for one direction is a certificate for every other direction `d`
+    /// its output velocity `w` already moves along (`d . w > 0` bounds the LP's optimum from
+    /// below), so the QP is solved only for the directions no earlier witness certifies.
+    fn reach_each(&mut self, directions: &[&[f64]], out: &mut Vec<bool>) {
+        self.witnesses.clear();
+        self.warm.resize_with(directions.len(), Vec::new);
+        let mut warm = std::mem::take(&mut self.warm);
+        let ny = self.maps.a0.len();
+        for (d, warm) in directions.iter().zip(&mut warm) {
+            let certified = self.witnesses.chunks_exact(ny).any(|w| dot(w, d) > 0.0);
+            let reaches = certified
+                || match self.extreme_input(d, warm) {
+                    Some(extreme) => {
+                        if extreme.witness {
+                            self.witnesses.extend_from_slice(self.velocity.as_slice());
+                        }
+                        extreme.progress > 0.0
+                    }
+                    None => false,
+                };
+            out.push(reaches);
+        }
+        self.warm = warm;
+    }
+}
+
+impl ReachTester for Tester<'_> {
+    fn can_reach_each(&mut self, sample: usize, directions: &[&[f64]], out: &mut Vec<bool>) {
+        out.clear();
+        if self.maps(sample).is_none() {
+            out.resize(directions.len(), false);
+            return;
+        }
+        self.reach_each(directions, out);
     }
 }
 
@@ -228,13 +400,7 @@ impl ReachOracle for ShortHorizonOracle<'_> {
             .is_some_and(|v| v > 0.0)
     }
 
-    fn can_reach_each(&self, sample: usize, directions: &[&[f64]], out: &mut Vec<bool>) {
-        out.clear();
-        let Some(maps) = self.maps(&self.states[sample]) else {
-            out.resize(directions.len(), false);
-            return;
-        };
-        let mut solver = GoldfarbIdnani::new(GoldfarbIdnaniSettings::default());
-        reach_each(&maps, directions, &mut solver, out);
+    fn tester(&self) -> Box<dyn ReachTester + '_> {
+        Box::new(Tester::new(self))
     }
 }
