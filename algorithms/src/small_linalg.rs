@@ -2,6 +2,27 @@
 //! waypoint reach test (`algorithms::waypoints::reach`: the mass matrix, `nv <= ~40`, and
 //! `J_c M^-1 J_c^T`). Matrices are flat column-major slices (`a[c * n + r]`), as nalgebra's.
 
+/// Dot product with four independent partial sums (vectorisable, no serial FP chain).
+#[inline]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    let mut acc = [0.0f64; 4];
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        sum += x * y;
+    }
+    sum
+}
+
 /// Solves `G v = b` in place for a symmetric positive definite `m x m` matrix `G` given by its
 /// upper triangle (row-major, `g[r * m + c]` for `c >= r`), which is overwritten by the
 /// Cholesky factor `U` (`G = U^T U`). `false` when `G` is not numerically positive definite.

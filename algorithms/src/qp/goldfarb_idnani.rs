@@ -102,6 +102,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::{objective_of, QpError, QpProblem, QpSolution, QpSolver, QpStatus};
+use crate::small_linalg::dot;
 
 /// Tolerances and limits of [`GoldfarbIdnani`].
 #[derive(Debug, Clone, PartialEq)]
@@ -504,27 +505,6 @@ const DENSE: usize = usize::MAX;
 /// Bitwise equality (unlike `==`, it tells `0.0` from `-0.0`).
 fn bit_equal(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
-}
-
-/// Dot product with four independent partial sums (vectorisable, no serial FP chain).
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let len = a.len().min(b.len());
-    let (a, b) = (&a[..len], &b[..len]);
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    let mut acc = [0.0f64; 4];
-    for (x, y) in ca.zip(cb) {
-        acc[0] += x[0] * y[0];
-        acc[1] += x[1] * y[1];
-        acc[2] += x[2] * y[2];
-        acc[3] += x[3] * y[3];
-    }
-    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        sum += x * y;
-    }
-    sum
 }
 
 #[inline]

@@ -22,6 +22,8 @@
 //! degenerates into the sign of the sampled output velocity (the `VelocityOracle`), which is
 //! what DESIGN.md warns against; `h` is a setting.
 //!
+//! # Per sample: the maps
+//!
 //! The per-state maps are computed once per sample and serve every direction of that sample
 //! ([`ReachTester::can_reach_each`], which the waypoint model calls per sample, one tester per
 //! cell, cells in parallel). With `M = L L^T` and one forward substitution
@@ -29,22 +31,29 @@
 //! columns: `J_c M^-1 S^T = Y_c^T Y_s`, `Lambda^-1 = Y_c^T Y_c`, `J_y M^-1 S^T = Y_y^T Y_s`, ...
 //! The tester owns every buffer (the dynamics data, the contact terms, the factors, the maps,
 //! the QP and its solver), so a sample allocates nothing; only the buffers persist between
-//! samples, so memory does not grow with the sample count. The QP is solved in the equivalent
-//! form `min 1/2 |u|^2 - (c / eps)^T u` (the objective divided by `eps`: the same minimiser), so
-//! that `H = I` and its factor is computed once per tester. Each direction's QP starts from the
-//! active rows of the same direction's last QP in the tester (the cell's previous sample, whose
-//! optimal vertex is usually this one's): the optimum of the strictly convex QP does not depend
-//! on the start, only the active-set path does (27.6 active-set changes per QP cold, on
-//! Valkyrie). One tester per cell keeps that history independent of the thread count.
-//! Across the directions of one sample, an admissible input found for one direction certifies
-//! every direction `d` its output velocity `w = A u + a` already moves along (`d . w > 0`, the
-//! same strict test as the QP's own progress), so the QP is solved only for the directions no
-//! earlier solution certifies: about 3 of Valkyrie's 26 per sample. `can_reach_each` can
-//! therefore differ from `can_reach` (one QP per direction) only where the LP's optimum lies
-//! above zero by less than the regularisation's bound; the output Jacobian `J_y` is analytic
-//! ([`OutputMap::jacobian`]).
-//! A state whose `J_c M^-1 J_c^T` is singular (redundant contacts) cannot be tested and counts
-//! as not reaching.
+//! samples, so memory does not grow with the sample count. The output Jacobian `J_y` is
+//! analytic ([`OutputMap::jacobian_into`]). A state whose `M` or `J_c M^-1 J_c^T` is singular
+//! (redundant contacts) cannot be tested and counts as not reaching.
+//!
+//! # Per direction: few QPs
+//!
+//! - **Witnesses.** An admissible input found for one direction certifies every other
+//!   direction `d` its output velocity `w = A u + a` already moves along (`d . w > 0`, the same
+//!   strict test as the QP's own progress), so the QP is solved only for the directions no
+//!   earlier solution certifies. The tester solves the first direction's, then
+//!   always the one that the witnesses so far miss by the most. `can_reach_each` can therefore
+//!   differ from `can_reach` (one QP per direction) only where the LP's optimum lies above zero
+//!   by less than the regularisation's bound.
+//! - **`H = I`.** The QP is solved in the equivalent form `min 1/2 |u|^2 - (c / eps)^T u` (the
+//!   objective divided by `eps`: the same minimiser), so its factor is computed once per tester.
+//! - **Warm starts.** Each direction's QP starts from the active rows of the same direction's
+//!   last QP in the tester (the cell's previous sample, whose optimal vertex is usually close):
+//!   the optimum of the strictly convex QP does not depend on the start, only the active-set
+//!   path does. One tester per cell keeps that history independent of the thread count.
+//!
+//! On `experiments/valkyrie.yaml` (40 105 tested samples, 20 of the 26 directions open on
+//! average), the witnesses' order and the warm starts took the QPs from 116 035 (2.9 per
+//! sample) to 96 675 (2.4) and their active-set changes from 3.20 M to 0.55 M.
 
 use nalgebra::{DMatrix, DVector};
 use robots::contact::{contact_dim, contact_terms_into, Contact, ContactTerms};
@@ -53,7 +62,7 @@ use robots::Model;
 
 use super::{ReachOracle, ReachTester};
 use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpProblem, QpSolution, QpStatus};
-use crate::small_linalg::{cholesky_lower, solve_lower, solve_lower_transposed};
+use crate::small_linalg::{cholesky_lower, dot, solve_lower, solve_lower_transposed};
 use crate::srs::OutputMap;
 
 /// The affine maps of one state: `J_y (qd + h qdd(u)) = A u + a`, and the constraints
@@ -120,8 +129,163 @@ struct MapBuffers {
     /// right-hand side `[-Y_c^T Y_s | Y_c^T y_b - Jdot_c qd]`.
     lambda: Vec<f64>,
     wrench: Vec<f64>,
-    /// `Y_y^T Y_c` (`ny x nc`).
+    /// One row of `Y_y^T Y_c` (`nc`).
     jy_minv_jct: Vec<f64>,
+    /// Per input `k`, its actuated joint: the first row where column `k` of `Y_s` can be
+    /// non-zero.
+    first_actuated: Vec<usize>,
+}
+
+/// One contact's block of the block-diagonal cone `W_c`: its first row, row count, first
+/// wrench entry and wrench dimension.
+#[derive(Clone, Copy)]
+struct ConeBlock {
+    row: usize,
+    rows: usize,
+    col: usize,
+    cols: usize,
+}
+
+impl MapBuffers {
+    /// The kinematics and dynamics terms of state `x`, `M = L L^T`, and
+    /// `Y = L^-1 [S^T | J_c^T | b | J_y^T]` (`None`: `M` is singular).
+    fn factor_and_solve(&mut self, o: &ShortHorizonOracle, x: &DVector<f64>) -> Option<()> {
+        let model = o.model;
+        let (nv, nu) = (model.nv(), model.nu());
+        let nc = self.terms.jacobian.nrows();
+        let ny = self.jy.nrows();
+        self.q.copy_from(&x.rows(0, model.nq()));
+        self.qd.copy_from(&x.rows(model.nq(), nv));
+        // The kinematics of crba serve the bias (rnea at qdd = 0) as well.
+        self.factor
+            .copy_from_slice(crba(model, &mut self.data, &self.q).as_slice());
+        let bias = placed_rnea(model, &mut self.data, &self.qd, &self.zero, -model.gravity);
+        let (yc, yb, yy) = (nu * nv, (nu + nc) * nv, (nu + nc + 1) * nv);
+        self.y[yb..yy].copy_from_slice(bias.as_slice());
+        contact_terms_into(
+            model,
+            &mut self.data,
+            o.contacts,
+            &self.q,
+            &self.qd,
+            &mut self.terms,
+        );
+        o.output
+            .jacobian_into(model, &mut self.data, &self.q, &mut self.rows, &mut self.jy);
+        if !cholesky_lower(&mut self.factor, nv) {
+            return None;
+        }
+        self.y[..yc].fill(0.0);
+        for (k, &j) in model.actuated.iter().enumerate() {
+            self.y[k * nv + j] = 1.0;
+        }
+        transpose_into(&self.terms.jacobian, &mut self.y[yc..yb]);
+        transpose_into(&self.jy, &mut self.y[yy..]);
+        solve_lower(&self.factor, nv, &mut self.y, nu + nc + 1 + ny);
+        Some(())
+    }
+
+    /// `[G | g] = Lambda [-J_c M^-1 S^T | J_c M^-1 b - Jdot_c qd]` into `wrench`, from `Y`'s
+    /// Gram products (`None`: `Lambda^-1` is singular). Column `k` of `Y_s = L^-1 S^T` is zero
+    /// above row `first_actuated[k]`, so its products start there.
+    fn contact_wrench_map(&mut self, nu: usize) -> Option<()> {
+        let nc = self.terms.jacobian.nrows();
+        if nc == 0 {
+            return Some(());
+        }
+        let nv = self.q.len();
+        let col = |k: usize| &self.y[k * nv..(k + 1) * nv];
+        for i in 0..nc {
+            let yci = col(nu + i);
+            // The lower triangle is all the factorisation reads.
+            for j in 0..=i {
+                self.lambda[j * nc + i] = dot(yci, col(nu + j));
+            }
+            for (k, &from) in self.first_actuated.iter().enumerate() {
+                self.wrench[k * nc + i] = -dot(&yci[from..], &col(k)[from..]);
+            }
+            self.wrench[nu * nc + i] = dot(yci, col(nu + nc)) - self.terms.jdot_qd[i];
+        }
+        if !cholesky_lower(&mut self.lambda, nc) {
+            return None;
+        }
+        solve_lower(&self.lambda, nc, &mut self.wrench, nu + 1);
+        solve_lower_transposed(&self.lambda, nc, &mut self.wrench, nu + 1);
+        Some(())
+    }
+
+    /// `A = h (Y_y^T Y_s + (Y_y^T Y_c) G)`, `a = J_y qd + h ((Y_y^T Y_c) g - Y_y^T y_b)` and the
+    /// cone rows `W_c G u <= -W_c g` (block by block) into `maps`.
+    fn output_and_cone_maps(
+        &mut self,
+        o: &ShortHorizonOracle,
+        blocks: &[ConeBlock],
+        maps: &mut StateMaps,
+    ) {
+        let (nv, nu) = (o.model.nv(), o.model.nu());
+        let nc = self.terms.jacobian.nrows();
+        let ny = self.jy.nrows();
+        let h = o.horizon;
+        let y = &self.y;
+        let col = |k: usize| &y[k * nv..(k + 1) * nv];
+        let (g_mat, g0) = self.wrench.split_at(nu * nc);
+        for r in 0..ny {
+            let yyr = col(nu + nc + 1 + r);
+            for i in 0..nc {
+                self.jy_minv_jct[i] = dot(yyr, col(nu + i));
+            }
+            let hyc = &self.jy_minv_jct[..nc];
+            for (k, &from) in self.first_actuated.iter().enumerate() {
+                let through_contacts = dot(hyc, &g_mat[k * nc..(k + 1) * nc]);
+                maps.a[(r, k)] = h * (dot(&yyr[from..], &col(k)[from..]) + through_contacts);
+            }
+            let drift = dot(hyc, g0) - dot(yyr, col(nu + nc));
+            let jy_qd = dot(self.jy.row(r).transpose().as_slice(), self.qd.as_slice());
+            maps.a0[r] = jy_qd + h * drift;
+        }
+        let m = maps.c.nrows();
+        let cone = self.terms.cone.as_slice();
+        let cone_rows = self.terms.cone.nrows();
+        let (c, c0) = (maps.c.as_mut_slice(), maps.c0.as_mut_slice());
+        for k in 0..=nu {
+            // Column k of W_c G (k = nu: W_c g, negated into c0).
+            let (out, wrench) = if k < nu {
+                (
+                    &mut c[k * m + 2 * nu..(k + 1) * m],
+                    &g_mat[k * nc..(k + 1) * nc],
+                )
+            } else {
+                (&mut c0[2 * nu..], g0)
+            };
+            out.fill(0.0);
+            for blk in blocks {
+                let rows = &mut out[blk.row..blk.row + blk.rows];
+                for i in blk.col..blk.col + blk.cols {
+                    let wi = &cone[i * cone_rows + blk.row..i * cone_rows + blk.row + blk.rows];
+                    let gi = wrench[i];
+                    for (v, w) in rows.iter_mut().zip(wi) {
+                        *v += w * gi;
+                    }
+                }
+            }
+            if k == nu {
+                for v in out.iter_mut() {
+                    *v = -*v;
+                }
+            }
+        }
+    }
+}
+
+/// Writes the transpose of `m` (`r x n`) into `out` (`n x r`, column-major): column `i` of
+/// `out` is row `i` of `m`.
+fn transpose_into(m: &DMatrix<f64>, out: &mut [f64]) {
+    let (r, n) = m.shape();
+    for (i, column) in out[..r * n].chunks_exact_mut(n).enumerate() {
+        for (j, v) in column.iter_mut().enumerate() {
+            *v = m[(i, j)];
+        }
+    }
 }
 
 /// The extreme input of one direction: its progress `d . (A u + a)`, and whether an admissible
@@ -136,6 +300,7 @@ struct Extreme {
 struct Tester<'o> {
     oracle: &'o ShortHorizonOracle<'o>,
     buffers: MapBuffers,
+    cone_blocks: Vec<ConeBlock>,
     maps: StateMaps,
     /// The largest torque limit, for the regularisation's scale.
     u_max: f64,
@@ -145,16 +310,12 @@ struct Tester<'o> {
     grad: DVector<f64>,
     f: Vec<f64>,
     velocity: DVector<f64>,
-    /// The output velocities of this sample's admissible inputs found so far (`ny` each).
-    witnesses: Vec<f64>,
+    /// Per direction, `max_w d . w` over the output velocities `w` of this sample's admissible
+    /// inputs found so far (NaN once its QP is solved).
+    best: Vec<f64>,
     /// Per direction (by its index in the caller's list), the active rows of its last solved
     /// QP: the warm start of the next sample's QP along it.
     warm: Vec<Vec<usize>>,
-}
-
-/// `a . b` of two equal-length slices.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 impl<'o> Tester<'o> {
@@ -175,6 +336,19 @@ impl<'o> Tester<'o> {
             c0[2 * k] = limit;
             c0[2 * k + 1] = limit;
             u_max = u_max.max(limit);
+        }
+        let mut cone_blocks = Vec::with_capacity(oracle.contacts.len());
+        let (mut row, mut col) = (0, 0);
+        for contact in oracle.contacts {
+            let (rows, cols) = (contact.cone.num_rows(), contact.dim());
+            cone_blocks.push(ConeBlock {
+                row,
+                rows,
+                col,
+                cols,
+            });
+            row += rows;
+            col += cols;
         }
         let problem = QpProblem::with_inequalities(
             DMatrix::identity(nu, nu),
@@ -197,8 +371,10 @@ impl<'o> Tester<'o> {
                 y: vec![0.0; nv * (nu + nc + 1 + ny)],
                 lambda: vec![0.0; nc * nc],
                 wrench: vec![0.0; nc * (nu + 1)],
-                jy_minv_jct: vec![0.0; ny * nc],
+                jy_minv_jct: vec![0.0; nc],
+                first_actuated: model.actuated.clone(),
             },
+            cone_blocks,
             maps: StateMaps {
                 a: DMatrix::zeros(ny, nu),
                 a0: DVector::zeros(ny),
@@ -212,112 +388,23 @@ impl<'o> Tester<'o> {
             grad: DVector::zeros(nu),
             f: vec![0.0; nu],
             velocity: DVector::zeros(ny),
-            witnesses: Vec::new(),
+            best: Vec::new(),
             warm: Vec::new(),
         }
     }
 
-    /// The maps of sample `sample` into `self.maps` (`None`: `M` or `Lambda^-1` is singular).
+    /// The maps of sample `sample` into `self.maps` and the QP's constraints (`None`: `M` or
+    /// `Lambda^-1` is singular).
     fn maps(&mut self, sample: usize) -> Option<()> {
         let o = self.oracle;
-        let model = o.model;
-        let b = &mut self.buffers;
-        let x = &o.states[sample];
-        b.q.copy_from(&x.rows(0, model.nq()));
-        b.qd.copy_from(&x.rows(model.nq(), model.nv()));
-        // The kinematics of crba serve the bias (rnea at qdd = 0) as well.
-        b.factor
-            .copy_from_slice(crba(model, &mut b.data, &b.q).as_slice());
-        let bias = placed_rnea(model, &mut b.data, &b.qd, &b.zero, -model.gravity);
-        let (nv, nu) = (model.nv(), model.nu());
-        let nc = b.terms.jacobian.nrows();
-        let ny = b.jy.nrows();
-        let (yc, yb, yy) = (nu * nv, (nu + nc) * nv, (nu + nc + 1) * nv);
-        b.y[yb..yy].copy_from_slice(bias.as_slice());
-        contact_terms_into(model, &mut b.data, o.contacts, &b.q, &b.qd, &mut b.terms);
-        o.output
-            .jacobian_into(model, &mut b.data, &b.q, &mut b.rows, &mut b.jy);
-        if !cholesky_lower(&mut b.factor, nv) {
-            return None;
-        }
-        // Y = L^-1 [S^T | J_c^T | b | J_y^T].
-        b.y[..yc].fill(0.0);
-        for (k, &j) in model.actuated.iter().enumerate() {
-            b.y[k * nv + j] = 1.0;
-        }
-        for i in 0..nc {
-            for (v, &jc) in b.y[yc + i * nv..yc + (i + 1) * nv]
-                .iter_mut()
-                .zip(b.terms.jacobian.row(i).iter())
-            {
-                *v = jc;
-            }
-        }
-        for r in 0..ny {
-            for (v, &j) in b.y[yy + r * nv..yy + (r + 1) * nv]
-                .iter_mut()
-                .zip(b.jy.row(r).iter())
-            {
-                *v = j;
-            }
-        }
-        solve_lower(&b.factor, nv, &mut b.y, nu + nc + 1 + ny);
-        let y = &b.y;
-        let col = |k: usize| &y[k * nv..(k + 1) * nv];
-        // [G | g] = Lambda [-J_c M^-1 S^T | J_c M^-1 b - Jdot_c qd].
-        for i in 0..nc {
-            let yci = col(nu + i);
-            for j in 0..nc {
-                b.lambda[j * nc + i] = dot(yci, col(nu + j));
-            }
-            for k in 0..nu {
-                b.wrench[k * nc + i] = -dot(yci, col(k));
-            }
-            b.wrench[nu * nc + i] = dot(yci, col(nu + nc)) - b.terms.jdot_qd[i];
-        }
-        if nc > 0 {
-            if !cholesky_lower(&mut b.lambda, nc) {
-                return None;
-            }
-            solve_lower(&b.lambda, nc, &mut b.wrench, nu + 1);
-            solve_lower_transposed(&b.lambda, nc, &mut b.wrench, nu + 1);
-        }
-        let (g_mat, g0) = b.wrench.split_at(nu * nc);
-        // A = h J_y P = h (Y_y^T Y_s + (Y_y^T Y_c) G), a = J_y qd + h ((Y_y^T Y_c) g - Y_y^T y_b).
-        let h = o.horizon;
-        for r in 0..ny {
-            let yyr = col(nu + nc + 1 + r);
-            for i in 0..nc {
-                b.jy_minv_jct[i * ny + r] = dot(yyr, col(nu + i));
-            }
-            let hyc = |i: usize| b.jy_minv_jct[i * ny + r];
-            for k in 0..nu {
-                let through_contacts: f64 = (0..nc).map(|i| hyc(i) * g_mat[k * nc + i]).sum();
-                self.maps.a[(r, k)] = h * (dot(yyr, col(k)) + through_contacts);
-            }
-            let drift: f64 = (0..nc).map(|i| hyc(i) * g0[i]).sum::<f64>() - dot(yyr, col(nu + nc));
-            let jy_qd: f64 =
-                b.jy.row(r)
-                    .iter()
-                    .zip(b.qd.iter())
-                    .map(|(a, v)| a * v)
-                    .sum();
-            self.maps.a0[r] = jy_qd + h * drift;
-        }
-        // The cone rows: W_c G u <= -W_c g.
-        let cone = &b.terms.cone;
-        for t in 0..cone.nrows() {
-            let w = |i: usize| cone[(t, i)];
-            for k in 0..nu {
-                self.maps.c[(2 * nu + t, k)] = (0..nc).map(|i| w(i) * g_mat[k * nc + i]).sum();
-            }
-            self.maps.c0[2 * nu + t] = -(0..nc).map(|i| w(i) * g0[i]).sum::<f64>();
-        }
+        self.buffers.factor_and_solve(o, &o.states[sample])?;
+        self.buffers.contact_wrench_map(o.model.nu())?;
+        self.buffers
+            .output_and_cone_maps(o, &self.cone_blocks, &mut self.maps);
         self.problem.set_a_in(&self.maps.c).ok()?;
         self.problem.set_b_in(self.maps.c0.as_slice()).ok()?;
         Some(())
     }
-
     /// The regularised QP of the module docs for one direction of the current maps: the
     /// progress of its solution, and its output velocity in `self.velocity` (`None`: not
     /// solved, or no input is admissible).
@@ -359,28 +446,54 @@ impl<'o> Tester<'o> {
     /// Whether the current state can reach along each of `directions` (into `out`). An
     /// admissible input found for one direction is a certificate for every other direction `d`
     /// its output velocity `w` already moves along (`d . w > 0` bounds the LP's optimum from
-    /// below), so the QP is solved only for the directions no earlier witness certifies.
+    /// below), so the QP is solved only for the directions no earlier witness certifies: first
+    /// the first direction, then always the open direction that the witnesses so far miss by
+    /// the most (the least `max_w d . w`; the lowest index on ties), whose witness then covers
+    /// most of what is left.
     fn reach_each(&mut self, directions: &[&[f64]], out: &mut Vec<bool>) {
-        self.witnesses.clear();
-        self.warm.resize_with(directions.len(), Vec::new);
+        let n = directions.len();
+        self.warm.resize_with(n, Vec::new);
         let mut warm = std::mem::take(&mut self.warm);
-        let ny = self.maps.a0.len();
-        for (d, warm) in directions.iter().zip(&mut warm) {
-            let certified = self.witnesses.chunks_exact(ny).any(|w| dot(w, d) > 0.0);
-            let reaches = certified
-                || match self.extreme_input(d, warm) {
-                    Some(extreme) => {
-                        if extreme.witness {
-                            self.witnesses.extend_from_slice(self.velocity.as_slice());
+        out.clear();
+        out.resize(n, false);
+        // best[k]: max_w d_k . w over the witnesses so far; NaN once direction k is decided.
+        self.best.clear();
+        self.best.resize(n, f64::NEG_INFINITY);
+        while let Some(k) = least_covered(&self.best) {
+            self.best[k] = f64::NAN;
+            out[k] = match self.extreme_input(directions[k], &mut warm[k]) {
+                Some(extreme) => {
+                    if extreme.witness {
+                        let w = self.velocity.as_slice();
+                        for (best, d) in self.best.iter_mut().zip(directions) {
+                            // A decided direction keeps its QP's answer.
+                            if !best.is_nan() {
+                                *best = best.max(dot(w, d));
+                            }
                         }
-                        extreme.progress > 0.0
                     }
-                    None => false,
-                };
-            out.push(reaches);
+                    extreme.progress > 0.0
+                }
+                None => false,
+            };
+        }
+        for (reaches, &best) in out.iter_mut().zip(&self.best) {
+            *reaches |= best > 0.0;
         }
         self.warm = warm;
     }
+}
+
+/// The open direction (`best` not NaN, not yet certified: `best <= 0`) with the least `best`,
+/// the lowest index on ties.
+fn least_covered(best: &[f64]) -> Option<usize> {
+    let mut pick: Option<usize> = None;
+    for (k, &b) in best.iter().enumerate() {
+        if b <= 0.0 && pick.is_none_or(|p| b < best[p]) {
+            pick = Some(k);
+        }
+    }
+    pick
 }
 
 impl ReachTester for Tester<'_> {
