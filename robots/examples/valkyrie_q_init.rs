@@ -40,26 +40,12 @@
 //! Run: `cargo run --release -p robots --example valkyrie_q_init`. It prints the locked values,
 //! `q_init`, the residuals of every condition, the limits check and the contact check.
 
+use fixtures::valkyrie::LOCKED;
 use nalgebra::{DMatrix, DVector};
 use num_dual::Dual64;
 use robots::derivatives::jacobian;
 use robots::dynamics::{center_of_mass, forward_kinematics, frame_placement};
 use robots::{load_robot, Data, Model, RobotRequest};
-
-/// Joints locked in the reduced model, with their Appendix E values.
-const LOCKED: [(&str, f64); 11] = [
-    ("torsoYaw", 0.0),
-    ("torsoPitch", 0.0),
-    ("torsoRoll", 0.0),
-    ("lowerNeckPitch", 0.0),
-    ("neckYaw", 0.0),
-    ("upperNeckPitch", 0.0),
-    ("rightShoulderPitch", 0.2),
-    ("rightShoulderRoll", 1.1),
-    ("rightShoulderYaw", 0.0),
-    ("rightElbowPitch", 0.4),
-    ("rightForearmYaw", 1.5),
-];
 
 /// Joints of the reduced model held at a value during the solve.
 const HELD: [(&str, f64); 11] = [
