@@ -243,14 +243,44 @@ const RIGHT: f64 = 10.0;
 const TOP: f64 = 8.0;
 const BOTTOM: f64 = 22.0;
 
-/// The SVG of one benchmark over `n` revisions.
-fn plot(
-    series: &Series,
-    revisions: &[(String, String)],
-    repo_url: Option<&str>,
-) -> (String, usize) {
-    let n = revisions.len().max(2);
-    let x = |i: usize| LEFT + (W - LEFT - RIGHT) * i as f64 / (n - 1) as f64;
+/// The plot's coordinates: revision index `i` to `x`, value `v` to `y`.
+struct Scale {
+    n: usize,
+    lo: f64,
+    hi: f64,
+}
+
+impl Scale {
+    fn x(&self, i: usize) -> f64 {
+        LEFT + (W - LEFT - RIGHT) * i as f64 / (self.n - 1) as f64
+    }
+
+    fn y(&self, v: f64) -> f64 {
+        TOP + (H - TOP - BOTTOM) * (1.0 - (v - self.lo) / (self.hi - self.lo))
+    }
+
+    /// Points as SVG text, the inner points of a flat run dropped (a counter that never changed
+    /// is two points, not one per revision: the page stays light at hundreds of benchmarks).
+    fn points(&self, it: &mut dyn Iterator<Item = (usize, f64)>) -> String {
+        let p: Vec<(String, String)> = it
+            .map(|(i, v)| (format!("{:.1}", self.x(i)), format!("{:.1}", self.y(v))))
+            .collect();
+        let mut out: Vec<String> = Vec::with_capacity(p.len());
+        for (k, (px, py)) in p.iter().enumerate() {
+            let flat_inner = k > 0 && k + 1 < p.len() && p[k - 1].1 == *py && p[k + 1].1 == *py;
+            if !flat_inner {
+                out.push(format!("{px},{py}"));
+            }
+        }
+        out.join(" ")
+    }
+}
+
+/// The value range of a plot (the values with their noise bands and the baselines, padded),
+/// the regression thresholds `(value, factor)`, and whether they lie off the scale: a threshold
+/// line is drawn where it would not squash the values, within 1.5 times their span above the
+/// top; otherwise a note says how far above it is.
+fn value_range(series: &Series, n: usize) -> (Scale, Vec<(f64, f64)>, bool) {
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     let mut include = |v: f64| {
@@ -275,8 +305,6 @@ fn plot(
     if !lo.is_finite() {
         (lo, hi) = (0.0, 1.0);
     }
-    // The threshold line is drawn where it would not squash the values: within 1.5 times
-    // their span above the top; otherwise a note says how far above it is.
     let span = (hi - lo).max(hi.abs() * 0.02);
     let threshold_off_scale = thresholds.iter().any(|(v, _)| *v > hi + 1.5 * span);
     if !threshold_off_scale {
@@ -289,23 +317,21 @@ fn plot(
         (lo, hi) = (lo - pad, hi + pad);
     }
     let pad = 0.06 * (hi - lo);
-    let (lo, hi) = (lo - pad, hi + pad);
-    let y = |v: f64| TOP + (H - TOP - BOTTOM) * (1.0 - (v - lo) / (hi - lo));
-    // Points as SVG text, the inner points of a flat run dropped (a counter that never changed
-    // is two points, not one per revision: the page stays light at hundreds of benchmarks).
-    let pts = |it: &mut dyn Iterator<Item = (usize, f64)>| {
-        let p: Vec<(String, String)> = it
-            .map(|(i, v)| (format!("{:.1}", x(i)), format!("{:.1}", y(v))))
-            .collect();
-        let mut out: Vec<String> = Vec::with_capacity(p.len());
-        for (k, (px, py)) in p.iter().enumerate() {
-            let flat_inner = k > 0 && k + 1 < p.len() && p[k - 1].1 == *py && p[k + 1].1 == *py;
-            if !flat_inner {
-                out.push(format!("{px},{py}"));
-            }
-        }
-        out.join(" ")
+    let scale = Scale {
+        n,
+        lo: lo - pad,
+        hi: hi + pad,
     };
+    (scale, thresholds, threshold_off_scale)
+}
+
+/// The SVG of one benchmark over `n` revisions, and the number of its flagged rows.
+fn plot(
+    series: &Series,
+    revisions: &[(String, String)],
+    repo_url: Option<&str>,
+) -> (String, usize) {
+    let (scale, thresholds, threshold_off_scale) = value_range(series, revisions.len().max(2));
     let mut svg = String::new();
     let _ = write!(
         svg,
@@ -321,100 +347,10 @@ fn plot(
     let mut flagged = 0;
     for (m, rows) in &series.by_machine {
         let colour = PALETTE[m % PALETTE.len()];
-        if rows.iter().any(|(_, r)| r.noise > 0.0) {
-            let upper = rows.iter().map(|(i, r)| (*i, r.value * (1.0 + r.noise)));
-            let lower = rows
-                .iter()
-                .rev()
-                .map(|(i, r)| (*i, r.value * (1.0 - r.noise)));
-            let _ = write!(
-                svg,
-                "<polygon class=\"band\" fill=\"{colour}\" points=\"{}\"/>",
-                pts(&mut upper.chain(lower))
-            );
-        }
-        let baseline: Vec<(usize, f64)> = rows
-            .iter()
-            .filter_map(|(i, r)| Some((*i, r.baseline?)))
-            .collect();
-        if !baseline.is_empty() {
-            let _ = write!(
-                svg,
-                "<polyline class=\"baseline\" points=\"{}\"><title>baseline</title></polyline>",
-                pts(&mut baseline.iter().copied())
-            );
-        }
-        let threshold: Vec<(usize, f64)> = rows
-            .iter()
-            .filter_map(|(i, r)| Some((*i, r.baseline? * r.threshold?)))
-            .collect();
-        if !threshold.is_empty() && !threshold_off_scale {
-            let _ = write!(
-                svg,
-                "<polyline class=\"threshold\" points=\"{}\"><title>regression threshold</title></polyline>",
-                pts(&mut threshold.iter().copied())
-            );
-        }
-        let _ = write!(
-            svg,
-            "<polyline class=\"series\" stroke=\"{colour}\" points=\"{}\"/>",
-            pts(&mut rows.iter().map(|(i, r)| (*i, r.value)))
-        );
-        if rows.len() == 1 {
-            let (i, r) = rows[0];
-            let _ = write!(
-                svg,
-                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2.5\" fill=\"{colour}\"/>",
-                x(i),
-                y(r.value)
-            );
-        }
-        for (i, r) in rows.iter().filter(|(_, r)| r.regressed) {
-            flagged += 1;
-            let _ = write!(
-                svg,
-                "<a href=\"{}\"><circle class=\"regression\" data-rev=\"{}\" cx=\"{:.1}\" cy=\"{:.1}\" r=\"4\"><title>{}</title></circle></a>",
-                escape(&rev_href(&r.git_rev, repo_url)),
-                escape(&r.git_rev),
-                x(*i),
-                y(r.value),
-                escape(&format!(
-                    "regression flagged at {} ({}): {}{}",
-                    r.git_rev,
-                    r.commit_date,
-                    num(r.value),
-                    r.baseline
-                        .map(|b| format!(", baseline {}", num(b)))
-                        .unwrap_or_default()
-                ))
-            );
-        }
+        machine_lines(&mut svg, rows, colour, &scale, !threshold_off_scale);
+        flagged += regression_markers(&mut svg, rows, &scale, repo_url);
     }
-    let date = |i: usize| {
-        revisions
-            .get(i)
-            .map(|(_, d)| d.get(..10).unwrap_or(d).to_string())
-            .unwrap_or_default()
-    };
-    let _ = write!(
-        svg,
-        "<text x=\"{:.0}\" y=\"{:.0}\" text-anchor=\"end\">{}</text><text x=\"{:.0}\" y=\"{:.0}\" text-anchor=\"end\">{}</text>",
-        LEFT - 4.0,
-        TOP + 9.0,
-        escape(&num(hi)),
-        LEFT - 4.0,
-        H - BOTTOM,
-        escape(&num(lo))
-    );
-    let _ = write!(
-        svg,
-        "<text x=\"{LEFT}\" y=\"{:.0}\">{}</text><text x=\"{:.0}\" y=\"{:.0}\" text-anchor=\"end\">{}</text>",
-        H - 6.0,
-        escape(&date(0)),
-        W - RIGHT,
-        H - 6.0,
-        escape(&date(revisions.len().saturating_sub(1)))
-    );
+    axis_labels(&mut svg, &scale, revisions);
     if threshold_off_scale {
         let t = thresholds.iter().map(|(_, t)| *t).fold(f64::NAN, f64::min);
         let _ = write!(
@@ -427,6 +363,124 @@ fn plot(
     }
     svg.push_str("</svg>");
     (svg, flagged)
+}
+
+/// One machine's noise band, baseline, threshold (when on the scale) and value line.
+fn machine_lines(
+    svg: &mut String,
+    rows: &[(usize, &Row)],
+    colour: &str,
+    scale: &Scale,
+    draw_threshold: bool,
+) {
+    if rows.iter().any(|(_, r)| r.noise > 0.0) {
+        let upper = rows.iter().map(|(i, r)| (*i, r.value * (1.0 + r.noise)));
+        let lower = rows
+            .iter()
+            .rev()
+            .map(|(i, r)| (*i, r.value * (1.0 - r.noise)));
+        let _ = write!(
+            svg,
+            "<polygon class=\"band\" fill=\"{colour}\" points=\"{}\"/>",
+            scale.points(&mut upper.chain(lower))
+        );
+    }
+    let baseline: Vec<(usize, f64)> = rows
+        .iter()
+        .filter_map(|(i, r)| Some((*i, r.baseline?)))
+        .collect();
+    if !baseline.is_empty() {
+        let _ = write!(
+            svg,
+            "<polyline class=\"baseline\" points=\"{}\"><title>baseline</title></polyline>",
+            scale.points(&mut baseline.iter().copied())
+        );
+    }
+    let threshold: Vec<(usize, f64)> = rows
+        .iter()
+        .filter_map(|(i, r)| Some((*i, r.baseline? * r.threshold?)))
+        .collect();
+    if !threshold.is_empty() && draw_threshold {
+        let _ = write!(
+            svg,
+            "<polyline class=\"threshold\" points=\"{}\"><title>regression threshold</title></polyline>",
+            scale.points(&mut threshold.iter().copied())
+        );
+    }
+    let _ = write!(
+        svg,
+        "<polyline class=\"series\" stroke=\"{colour}\" points=\"{}\"/>",
+        scale.points(&mut rows.iter().map(|(i, r)| (*i, r.value)))
+    );
+    if rows.len() == 1 {
+        let (i, r) = rows[0];
+        let _ = write!(
+            svg,
+            "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2.5\" fill=\"{colour}\"/>",
+            scale.x(i),
+            scale.y(r.value)
+        );
+    }
+}
+
+/// A red marker, linked to the revision, at every flagged row; returns their number.
+fn regression_markers(
+    svg: &mut String,
+    rows: &[(usize, &Row)],
+    scale: &Scale,
+    repo_url: Option<&str>,
+) -> usize {
+    let mut flagged = 0;
+    for (i, r) in rows.iter().filter(|(_, r)| r.regressed) {
+        flagged += 1;
+        let _ = write!(
+            svg,
+            "<a href=\"{}\"><circle class=\"regression\" data-rev=\"{}\" cx=\"{:.1}\" cy=\"{:.1}\" r=\"4\"><title>{}</title></circle></a>",
+            escape(&rev_href(&r.git_rev, repo_url)),
+            escape(&r.git_rev),
+            scale.x(*i),
+            scale.y(r.value),
+            escape(&format!(
+                "regression flagged at {} ({}): {}{}",
+                r.git_rev,
+                r.commit_date,
+                num(r.value),
+                r.baseline
+                    .map(|b| format!(", baseline {}", num(b)))
+                    .unwrap_or_default()
+            ))
+        );
+    }
+    flagged
+}
+
+/// The value range at the left and the first and last commit dates below.
+fn axis_labels(svg: &mut String, scale: &Scale, revisions: &[(String, String)]) {
+    let date = |i: usize| {
+        revisions
+            .get(i)
+            .map(|(_, d)| d.get(..10).unwrap_or(d).to_string())
+            .unwrap_or_default()
+    };
+    let _ = write!(
+        svg,
+        "<text x=\"{:.0}\" y=\"{:.0}\" text-anchor=\"end\">{}</text><text x=\"{:.0}\" y=\"{:.0}\" text-anchor=\"end\">{}</text>",
+        LEFT - 4.0,
+        TOP + 9.0,
+        escape(&num(scale.hi)),
+        LEFT - 4.0,
+        H - BOTTOM,
+        escape(&num(scale.lo))
+    );
+    let _ = write!(
+        svg,
+        "<text x=\"{LEFT}\" y=\"{:.0}\">{}</text><text x=\"{:.0}\" y=\"{:.0}\" text-anchor=\"end\">{}</text>",
+        H - 6.0,
+        escape(&date(0)),
+        W - RIGHT,
+        H - 6.0,
+        escape(&date(revisions.len().saturating_sub(1)))
+    );
 }
 
 /// The figures (`*.png`) of each run directory, as `data:` URIs.
@@ -479,18 +533,49 @@ fn figures(records: &[(PathBuf, RunRecord)]) -> Result<String> {
 /// The history section and the list of revisions.
 fn history_section(rows: &[Row], repo_url: Option<&str>) -> String {
     let revisions = history::revisions(rows);
+    let machines = machine_names(rows);
+    let series = series_by_benchmark(rows, &revisions, &machines);
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "<section id=\"history\" data-benchmarks=\"{}\" data-revisions=\"{}\">\n<h2>History: {} benchmarks over {} revisions</h2>",
+        series.len(),
+        revisions.len(),
+        series.len(),
+        revisions.len()
+    );
+    out.push_str("<p>Each plot: the value at each revision (ordered by commit date; one line per machine), the shaded noise band <code>value × (1 ± noise)</code>, the baseline (dashed) and the regression threshold (dotted, timings) as recorded at each revision; red markers are the revisions where <code>ctbench bench</code> flagged a regression, linked to the revision.</p>\n");
+    machine_legend(&mut out, &machines);
+    flagged_table(&mut out, &series, repo_url);
+    benchmark_plots(&mut out, &series, &revisions, repo_url);
+    out.push_str("</section>\n");
+    revisions_table(&mut out, rows, &revisions, repo_url);
+    out
+}
+
+/// The machines of the history, sorted; a row's machine is its index here.
+fn machine_names(rows: &[Row]) -> Vec<&str> {
+    let mut m: Vec<&str> = rows.iter().map(|r| r.machine.as_str()).collect();
+    m.sort();
+    m.dedup();
+    m
+}
+
+/// One series per (kind, benchmark), in the kinds' order, each machine's rows sorted by
+/// revision index.
+type SeriesKey<'a> = (usize, &'a str, &'a str);
+
+fn series_by_benchmark<'a>(
+    rows: &'a [Row],
+    revisions: &[(String, String)],
+    machines: &[&str],
+) -> BTreeMap<SeriesKey<'a>, Series<'a>> {
     let index: BTreeMap<(&str, &str), usize> = revisions
         .iter()
         .enumerate()
         .map(|(i, (r, d))| ((r.as_str(), d.as_str()), i))
         .collect();
-    let machines: Vec<&str> = {
-        let mut m: Vec<&str> = rows.iter().map(|r| r.machine.as_str()).collect();
-        m.sort();
-        m.dedup();
-        m
-    };
-    let mut series: BTreeMap<(usize, &str, &str), Series> = BTreeMap::new();
+    let mut series: BTreeMap<SeriesKey<'a>, Series<'a>> = BTreeMap::new();
     for r in rows {
         let kind_rank = Kind::parse(&r.kind).map_or(Kind::ALL.len(), |k| k as usize);
         let s = series
@@ -508,29 +593,28 @@ fn history_section(rows: &[Row], repo_url: Option<&str>) -> String {
             v.sort_by_key(|(i, _)| *i);
         }
     }
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "<section id=\"history\" data-benchmarks=\"{}\" data-revisions=\"{}\">\n<h2>History: {} benchmarks over {} revisions</h2>",
-        series.len(),
-        revisions.len(),
-        series.len(),
-        revisions.len()
-    );
-    out.push_str("<p>Each plot: the value at each revision (ordered by commit date; one line per machine), the shaded noise band <code>value × (1 ± noise)</code>, the baseline (dashed) and the regression threshold (dotted, timings) as recorded at each revision; red markers are the revisions where <code>ctbench bench</code> flagged a regression, linked to the revision.</p>\n");
-    if machines.len() > 1 {
-        out.push_str("<p class=\"legend\">");
-        for (m, name) in machines.iter().enumerate() {
-            let _ = write!(
-                out,
-                "<span style=\"color:{}\">&#9644; {}</span>",
-                PALETTE[m % PALETTE.len()],
-                escape(name)
-            );
-        }
-        out.push_str("</p>\n");
+    series
+}
+
+/// The colour legend of the machines, when there is more than one.
+fn machine_legend(out: &mut String, machines: &[&str]) {
+    if machines.len() <= 1 {
+        return;
     }
-    // The flagged benchmarks first, as a table of links.
+    out.push_str("<p class=\"legend\">");
+    for (m, name) in machines.iter().enumerate() {
+        let _ = write!(
+            out,
+            "<span style=\"color:{}\">&#9644; {}</span>",
+            PALETTE[m % PALETTE.len()],
+            escape(name)
+        );
+    }
+    out.push_str("</p>\n");
+}
+
+/// The flagged benchmarks first, as a table of links to their plots and revisions.
+fn flagged_table(out: &mut String, series: &BTreeMap<SeriesKey, Series>, repo_url: Option<&str>) {
     let flagged_rows: Vec<(usize, &Row)> = series
         .values()
         .enumerate()
@@ -544,30 +628,40 @@ fn history_section(rows: &[Row], repo_url: Option<&str>) -> String {
         .collect();
     if flagged_rows.is_empty() {
         out.push_str("<p>No regression was flagged in this history.</p>\n");
-    } else {
+        return;
+    }
+    let _ = writeln!(
+        out,
+        "<h3>Flagged regressions ({})</h3>\n<table id=\"regressions\"><tr><th>benchmark</th><th>kind</th><th>revision</th><th>commit date</th><th>value</th><th>baseline</th><th>ratio</th></tr>",
+        flagged_rows.len()
+    );
+    for (b, r) in flagged_rows {
         let _ = writeln!(
             out,
-            "<h3>Flagged regressions ({})</h3>\n<table id=\"regressions\"><tr><th>benchmark</th><th>kind</th><th>revision</th><th>commit date</th><th>value</th><th>baseline</th><th>ratio</th></tr>",
-            flagged_rows.len()
+            "<tr><td><a href=\"#b-{b}\">{}</a></td><td>{}</td><td><a href=\"{}\"><code>{}</code></a></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            escape(&r.benchmark),
+            escape(&r.kind),
+            escape(&rev_href(&r.git_rev, repo_url)),
+            escape(&r.git_rev),
+            escape(&r.commit_date),
+            num(r.value),
+            r.baseline.map(num).unwrap_or_else(|| "-".into()),
+            r.baseline
+                .map(|b| format!("{:.3}", r.value / b))
+                .unwrap_or_else(|| "-".into())
         );
-        for (b, r) in flagged_rows {
-            let _ = writeln!(
-                out,
-                "<tr><td><a href=\"#b-{b}\">{}</a></td><td>{}</td><td><a href=\"{}\"><code>{}</code></a></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                escape(&r.benchmark),
-                escape(&r.kind),
-                escape(&rev_href(&r.git_rev, repo_url)),
-                escape(&r.git_rev),
-                escape(&r.commit_date),
-                num(r.value),
-                r.baseline.map(num).unwrap_or_else(|| "-".into()),
-                r.baseline
-                    .map(|b| format!("{:.3}", r.value / b))
-                    .unwrap_or_else(|| "-".into())
-            );
-        }
-        out.push_str("</table>\n");
     }
+    out.push_str("</table>\n");
+}
+
+/// One plot per series, grouped under a heading per kind; the counters of each experiment
+/// in a collapsed block.
+fn benchmark_plots(
+    out: &mut String,
+    series: &BTreeMap<SeriesKey, Series>,
+    revisions: &[(String, String)],
+    repo_url: Option<&str>,
+) {
     let mut group = String::new();
     let mut open_details = false;
     for (b, ((_, kind, _), s)) in series.iter().enumerate() {
@@ -594,50 +688,69 @@ fn history_section(rows: &[Row], repo_url: Option<&str>) -> String {
             }
             group = heading;
         }
-        let (svg, flagged) = plot(s, &revisions, repo_url);
-        let latest = s
-            .by_machine
-            .values()
-            .filter_map(|v| v.last())
-            .max_by_key(|(i, _)| *i)
-            .map(|(_, r)| *r);
-        let summary = latest
-            .map(|r| {
-                format!(
-                    "latest {}{}{}",
-                    num(r.value),
-                    if r.noise > 0.0 {
-                        format!(" ± {:.1} %", 100.0 * r.noise)
-                    } else {
-                        String::new()
-                    },
-                    r.baseline
-                        .map(|b| format!(", baseline {}", num(b)))
-                        .unwrap_or_default()
-                )
-            })
-            .unwrap_or_default();
-        let _ = writeln!(
-            out,
-            "<div class=\"bench{}\" id=\"b-{b}\" data-benchmark=\"{}\" data-kind=\"{}\" data-flagged=\"{flagged}\"><h4><code>{}</code> ({}): {}{}</h4>{svg}</div>",
-            if flagged > 0 { " regressed" } else { "" },
-            escape(s.benchmark),
-            escape(kind),
-            escape(s.benchmark),
-            escape(kind),
-            escape(&summary),
-            if flagged > 0 {
-                format!(", flagged at {flagged} revision{}", if flagged == 1 { "" } else { "s" })
-            } else {
-                String::new()
-            }
-        );
+        benchmark_plot(out, b, kind, s, revisions, repo_url);
     }
     if open_details {
         out.push_str("</details>\n");
     }
-    out.push_str("</section>\n");
-    // The revisions, newest first.
+}
+
+/// Series `b`'s plot under a heading with its latest value and its flagged revisions.
+fn benchmark_plot(
+    out: &mut String,
+    b: usize,
+    kind: &str,
+    s: &Series,
+    revisions: &[(String, String)],
+    repo_url: Option<&str>,
+) {
+    let (svg, flagged) = plot(s, revisions, repo_url);
+    let latest = s
+        .by_machine
+        .values()
+        .filter_map(|v| v.last())
+        .max_by_key(|(i, _)| *i)
+        .map(|(_, r)| *r);
+    let summary = latest
+        .map(|r| {
+            format!(
+                "latest {}{}{}",
+                num(r.value),
+                if r.noise > 0.0 {
+                    format!(" ± {:.1} %", 100.0 * r.noise)
+                } else {
+                    String::new()
+                },
+                r.baseline
+                    .map(|b| format!(", baseline {}", num(b)))
+                    .unwrap_or_default()
+            )
+        })
+        .unwrap_or_default();
+    let _ = writeln!(
+        out,
+        "<div class=\"bench{}\" id=\"b-{b}\" data-benchmark=\"{}\" data-kind=\"{}\" data-flagged=\"{flagged}\"><h4><code>{}</code> ({}): {}{}</h4>{svg}</div>",
+        if flagged > 0 { " regressed" } else { "" },
+        escape(s.benchmark),
+        escape(kind),
+        escape(s.benchmark),
+        escape(kind),
+        escape(&summary),
+        if flagged > 0 {
+            format!(", flagged at {flagged} revision{}", if flagged == 1 { "" } else { "s" })
+        } else {
+            String::new()
+        }
+    );
+}
+
+/// The revisions, newest first: machines, toolchains and the number of flagged rows.
+fn revisions_table(
+    out: &mut String,
+    rows: &[Row],
+    revisions: &[(String, String)],
+    repo_url: Option<&str>,
+) {
     out.push_str("<section id=\"revisions\"><h2>Revisions</h2>\n<table><tr><th>revision</th><th>commit date</th><th>machines</th><th>toolchain</th><th>flagged</th></tr>\n");
     for (rev, date) in revisions.iter().rev() {
         let of_rev: Vec<&Row> = rows
@@ -669,7 +782,6 @@ fn history_section(rows: &[Row], repo_url: Option<&str>) -> String {
         );
     }
     out.push_str("</table></section>\n");
-    out
 }
 
 /// The whole page.
