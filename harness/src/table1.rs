@@ -142,116 +142,133 @@ pub fn render(records: &[(PathBuf, RunRecord)]) -> Option<String> {
     }
     let mut out = String::new();
     for ((experiment, config), (papers_robot, runs)) in groups {
-        let rows: Vec<Table1Run> = runs.iter().map(|r| Table1Run::of(r)).collect();
-        let col =
-            |f: &dyn Fn(&Table1Run) -> Option<f64>, digits| spread(rows.iter().map(f), digits);
-        let ok = |f: &dyn Fn(&Table1Run) -> Option<f64>| {
-            let n = rows.iter().filter(|r| f(r) == Some(1.0)).count();
-            format!("{n}/{}", rows.len())
-        };
-        let seeds = format!(
-            "config {config}, {} seed{}",
-            rows.len(),
-            if rows.len() == 1 { "" } else { "s" }
-        );
-        if papers_robot {
-            let _ = writeln!(out, "\n## Table 1: {experiment} ({seeds})\n");
-            out.push_str("| row | paper: CPU s | paper: iter. | paper: total s | ours: wall s | ours: iter. | ours: total s | cost | converged and verified |\n");
-            out.push_str("|---|---|---|---|---|---|---|---|---|\n");
-        } else {
-            let _ = writeln!(
-                out,
-                "\n## Stage times as in Table 1: {experiment} ({seeds}); the paper reports no times \
-                 for this robot, so its Table 1 (Draco) is not quoted\n"
-            );
-            out.push_str("| row | ours: wall s | ours: iter. | ours: total s | cost | converged and verified |\n");
-            out.push_str("|---|---|---|---|---|---|\n");
-        }
-        let ours: [(String, String, String, String, String); 5] = [
-            (
-                col(&|r| r.srs, 3),
-                "1".into(),
-                String::new(),
-                "-".into(),
-                "-".into(),
-            ),
-            (
-                col(&|r| r.pomdp, 3),
-                "1".into(),
-                String::new(),
-                "-".into(),
-                "-".into(),
-            ),
-            (
-                format!(
-                    "{} (average)",
-                    col(
-                        &|r| Table1Run::per_segment(r.reach_total, r.reach_segments),
-                        3
-                    )
-                ),
-                col(&|r| r.reach_segments, 0),
-                col(&|r| r.pipeline(), 3),
-                "-".into(),
-                "-".into(),
-            ),
-            (
-                format!(
-                    "{} (average)",
-                    col(
-                        &|r| Table1Run::per_segment(r.staged_total, r.staged_segments),
-                        3
-                    )
-                ),
-                col(&|r| r.staged_segments, 0),
-                String::new(),
-                col(&|r| r.staged_cost, 4),
-                ok(&|r| r.staged_ok),
-            ),
-            (
-                col(&|r| r.single, 3),
-                "1".into(),
-                col(&|r| r.single, 3),
-                col(&|r| r.single_cost, 4),
-                ok(&|r| r.single_ok),
-            ),
-        ];
-        for ((label, cpu, iter, total), (wall, n, our_total, cost, conv)) in PAPER.iter().zip(&ours)
-        {
-            let paper = if papers_robot {
-                format!(" {cpu} | {iter} | {total} |")
-            } else {
-                String::new()
-            };
-            let _ = writeln!(
-                out,
-                "| {label} |{paper} {wall} | {n} | {our_total} | {cost} | {conv} |"
-            );
-        }
-        yardstick_rows(&mut out, &runs);
-        if !papers_robot {
-            let _ = writeln!(
-                out,
-                "\nSingle over staged: whole pipeline {}, NLPs alone {}.",
-                col(&|r| Some(r.single? / r.pipeline()?), 3),
-                col(&|r| Some(r.single? / r.staged_total?), 3)
-            );
-            continue;
-        }
-        let _ = writeln!(
-            out,
-            "\nSingle over staged: paper 7887.154 / 839.024 = 9.40 (its caption: 10.66 %); ours: whole \
-             pipeline {}, NLPs alone {}.",
-            col(&|r| Some(r.single? / r.pipeline()?), 3),
-            col(&|r| Some(r.single? / r.staged_total?), 3)
-        );
-        out.push_str(
-            "The paper's totals do not add up: 7887.154 - 7867.151 = 20.0 s for the single NLP's \
-             other stages, while SRS + POMDP = 44.35 s. Paper: CPU seconds on its machine; ours: \
-             wall seconds on this one.\n",
-        );
+        config_table(&mut out, &experiment, &config, papers_robot, &runs);
     }
     Some(out)
+}
+
+/// A column over the runs: median [min, max] of `f`, or `-`.
+fn column(rows: &[Table1Run], f: &dyn Fn(&Table1Run) -> Option<f64>, digits: usize) -> String {
+    spread(rows.iter().map(f), digits)
+}
+
+/// One configuration's Table 1 (beside the paper's when the robot is the paper's), its
+/// yardstick rows and the single-over-staged ratios.
+fn config_table(
+    out: &mut String,
+    experiment: &str,
+    config: &str,
+    papers_robot: bool,
+    runs: &[&RunRecord],
+) {
+    let rows: Vec<Table1Run> = runs.iter().map(|r| Table1Run::of(r)).collect();
+    let seeds = format!(
+        "config {config}, {} seed{}",
+        rows.len(),
+        if rows.len() == 1 { "" } else { "s" }
+    );
+    if papers_robot {
+        let _ = writeln!(out, "\n## Table 1: {experiment} ({seeds})\n");
+        out.push_str("| row | paper: CPU s | paper: iter. | paper: total s | ours: wall s | ours: iter. | ours: total s | cost | converged and verified |\n");
+        out.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    } else {
+        let _ = writeln!(
+            out,
+            "\n## Stage times as in Table 1: {experiment} ({seeds}); the paper reports no times \
+             for this robot, so its Table 1 (Draco) is not quoted\n"
+        );
+        out.push_str(
+            "| row | ours: wall s | ours: iter. | ours: total s | cost | converged and verified |\n",
+        );
+        out.push_str("|---|---|---|---|---|---|\n");
+    }
+    for ((label, cpu, iter, total), (wall, n, our_total, cost, conv)) in
+        PAPER.iter().zip(&our_cells(&rows))
+    {
+        let paper = if papers_robot {
+            format!(" {cpu} | {iter} | {total} |")
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            out,
+            "| {label} |{paper} {wall} | {n} | {our_total} | {cost} | {conv} |"
+        );
+    }
+    yardstick_rows(out, runs);
+    let pipeline_ratio = column(&rows, &|r| Some(r.single? / r.pipeline()?), 3);
+    let nlp_ratio = column(&rows, &|r| Some(r.single? / r.staged_total?), 3);
+    if !papers_robot {
+        let _ = writeln!(
+            out,
+            "\nSingle over staged: whole pipeline {pipeline_ratio}, NLPs alone {nlp_ratio}."
+        );
+        return;
+    }
+    let _ = writeln!(
+        out,
+        "\nSingle over staged: paper 7887.154 / 839.024 = 9.40 (its caption: 10.66 %); ours: whole \
+         pipeline {pipeline_ratio}, NLPs alone {nlp_ratio}."
+    );
+    out.push_str(
+        "The paper's totals do not add up: 7887.154 - 7867.151 = 20.0 s for the single NLP's \
+         other stages, while SRS + POMDP = 44.35 s. Paper: CPU seconds on its machine; ours: \
+         wall seconds on this one.\n",
+    );
+}
+
+/// Our cells of the five rows of [`PAPER`]: wall s, iterations, total s, cost and
+/// converged-and-verified.
+fn our_cells(rows: &[Table1Run]) -> [(String, String, String, String, String); 5] {
+    let col = |f: &dyn Fn(&Table1Run) -> Option<f64>, digits| column(rows, f, digits);
+    let ok = |f: &dyn Fn(&Table1Run) -> Option<f64>| {
+        let n = rows.iter().filter(|r| f(r) == Some(1.0)).count();
+        format!("{n}/{}", rows.len())
+    };
+    let average = |total: &dyn Fn(&Table1Run) -> Option<f64>,
+                   segments: &dyn Fn(&Table1Run) -> Option<f64>| {
+        format!(
+            "{} (average)",
+            col(&|r| Table1Run::per_segment(total(r), segments(r)), 3)
+        )
+    };
+    [
+        (
+            col(&|r| r.srs, 3),
+            "1".into(),
+            String::new(),
+            "-".into(),
+            "-".into(),
+        ),
+        (
+            col(&|r| r.pomdp, 3),
+            "1".into(),
+            String::new(),
+            "-".into(),
+            "-".into(),
+        ),
+        (
+            average(&|r| r.reach_total, &|r| r.reach_segments),
+            col(&|r| r.reach_segments, 0),
+            col(&|r| r.pipeline(), 3),
+            "-".into(),
+            "-".into(),
+        ),
+        (
+            average(&|r| r.staged_total, &|r| r.staged_segments),
+            col(&|r| r.staged_segments, 0),
+            String::new(),
+            col(&|r| r.staged_cost, 4),
+            ok(&|r| r.staged_ok),
+        ),
+        (
+            col(&|r| r.single, 3),
+            "1".into(),
+            col(&|r| r.single, 3),
+            col(&|r| r.single_cost, 4),
+            ok(&|r| r.single_ok),
+        ),
+    ]
 }
 
 /// The staged plan and the single NLP on one yardstick (issue 26): the single NLP's objective
