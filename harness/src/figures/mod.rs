@@ -24,6 +24,7 @@
 use std::path::Path;
 use std::sync::Once;
 
+use algorithms::srs::{CoordinateHistogram, SrsResult};
 use anyhow::{anyhow, Result};
 use nalgebra::{DMatrix, DVector};
 use plotters::coord::Shift;
@@ -248,11 +249,34 @@ fn fig4(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
     let Some(Samples(srs)) = ctx.products.find::<Samples>() else {
         return Ok(());
     };
-    let dim = start.len();
-    let (a, b) = plane(dim);
     let root = BitMapBackend::new(path, (1600, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let (left, right) = root.split_horizontally(720);
+    srs_outputs_panel(ctx, srs, start, &left)?;
+    let right = right
+        .titled(
+            "state densities: grey before, red after projection",
+            (FONT, 16),
+        )
+        .map_err(err)?;
+    let n = srs.histograms.len().max(1);
+    let cols = n.div_ceil(2).max(1);
+    let cells = right.split_evenly((n.div_ceil(cols), cols));
+    for (h, cell) in srs.histograms.iter().zip(cells.iter()) {
+        histogram_cell(cell, h)?;
+    }
+    root.present().map_err(err)
+}
+
+/// Fig. 4's left panel: the kept outputs (strided to at most `MAX_POINTS`), the holdable ones,
+/// the obstacles, the output ellipsoid, the start and the goal.
+fn srs_outputs_panel(
+    ctx: &RunContext,
+    srs: &SrsResult,
+    start: &DVector<f64>,
+    left: &DrawingArea<BitMapBackend, Shift>,
+) -> Result<()> {
+    let (a, b) = plane(start.len());
     let stride = srs.outputs.len().div_ceil(MAX_POINTS).max(1);
     let shown: Vec<(f64, f64)> = srs
         .outputs
@@ -281,7 +305,7 @@ fn fig4(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
         shown.len()
     );
     let mut chart = axes(
-        &left,
+        left,
         &caption,
         range(all().map(|p| p.0)),
         range(all().map(|p| p.1)),
@@ -337,60 +361,54 @@ fn fig4(ctx: &RunContext, start: &DVector<f64>, path: &Path) -> Result<()> {
         marker(&mut chart, (g[a], g[b]), "goal", PATH)?;
     }
     legend(&mut chart)?;
-    let right = right
-        .titled(
-            "state densities: grey before, red after projection",
-            (FONT, 16),
-        )
-        .map_err(err)?;
-    let n = srs.histograms.len().max(1);
-    let cols = n.div_ceil(2).max(1);
-    let cells = right.split_evenly((n.div_ceil(cols), cols));
-    for (h, cell) in srs.histograms.iter().zip(cells.iter()) {
-        let width = |i: usize| h.edges[i + 1] - h.edges[i];
-        let density = |counts: &[u64]| -> Vec<f64> {
-            let total: u64 = counts.iter().sum::<u64>().max(1);
-            counts
-                .iter()
-                .enumerate()
-                .map(|(i, &c)| c as f64 / total as f64 / width(i))
-                .collect()
-        };
-        let (before, after) = (density(&h.before), density(&h.after));
-        let top = before
+    Ok(())
+}
+
+/// One coordinate's densities before (grey) and after (red) the projection.
+fn histogram_cell(cell: &DrawingArea<BitMapBackend, Shift>, h: &CoordinateHistogram) -> Result<()> {
+    let width = |i: usize| h.edges[i + 1] - h.edges[i];
+    let density = |counts: &[u64]| -> Vec<f64> {
+        let total: u64 = counts.iter().sum::<u64>().max(1);
+        counts
             .iter()
-            .chain(after.iter())
-            .fold(0.0, |m: f64, &v| m.max(v))
-            * 1.1;
-        let lo = h.edges.first().copied().unwrap_or(0.0);
-        let hi = h.edges.last().copied().unwrap_or(1.0);
-        let mut chart = ChartBuilder::on(cell)
-            .caption(&h.name, (FONT, 13))
-            .margin(4)
-            .x_label_area_size(20)
-            .y_label_area_size(30)
-            .build_cartesian_2d(lo..hi, 0.0..top.max(1e-12))
-            .map_err(err)?;
+            .enumerate()
+            .map(|(i, &c)| c as f64 / total as f64 / width(i))
+            .collect()
+    };
+    let (before, after) = (density(&h.before), density(&h.after));
+    let top = before
+        .iter()
+        .chain(after.iter())
+        .fold(0.0, |m: f64, &v| m.max(v))
+        * 1.1;
+    let lo = h.edges.first().copied().unwrap_or(0.0);
+    let hi = h.edges.last().copied().unwrap_or(1.0);
+    let mut chart = ChartBuilder::on(cell)
+        .caption(&h.name, (FONT, 13))
+        .margin(4)
+        .x_label_area_size(20)
+        .y_label_area_size(30)
+        .build_cartesian_2d(lo..hi, 0.0..top.max(1e-12))
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .label_style((FONT, 9))
+        .x_labels(4)
+        .y_labels(3)
+        .draw()
+        .map_err(err)?;
+    for (values, color) in [(&before, RGBColor(150, 150, 150)), (&after, SAMPLE)] {
         chart
-            .configure_mesh()
-            .disable_mesh()
-            .label_style((FONT, 9))
-            .x_labels(4)
-            .y_labels(3)
-            .draw()
+            .draw_series(values.iter().enumerate().map(|(i, &v)| {
+                Rectangle::new(
+                    [(h.edges[i], 0.0), (h.edges[i + 1], v)],
+                    color.mix(0.5).filled(),
+                )
+            }))
             .map_err(err)?;
-        for (values, color) in [(&before, RGBColor(150, 150, 150)), (&after, SAMPLE)] {
-            chart
-                .draw_series(values.iter().enumerate().map(|(i, &v)| {
-                    Rectangle::new(
-                        [(h.edges[i], 0.0), (h.edges[i + 1], v)],
-                        color.mix(0.5).filled(),
-                    )
-                }))
-                .map_err(err)?;
-        }
     }
-    root.present().map_err(err)
+    Ok(())
 }
 
 /// Fig. 5(a) from the `pomdp` stage.
