@@ -324,18 +324,7 @@ pub fn static_balance(
         .project(seed.clone(), settings)
         .unwrap_or_else(|| seed.clone());
     con.eval(&start);
-    // The best-conditioned unactuated coordinate (the base's), else any.
-    let best_of = |cands: &mut dyn Iterator<Item = usize>| {
-        cands
-            .map(|j| (j, reduced_conditioning(&con.jac, j)))
-            .fold((0, f64::NEG_INFINITY), |b, c| if c.1 > b.1 { c } else { b })
-    };
-    let unactuated = best_of(&mut (0..nv).filter(|j| !model.actuated.contains(j)));
-    let free = if unactuated.1 > 1e-3 {
-        unactuated.0
-    } else {
-        best_of(&mut (0..nv)).0
-    };
+    let free = free_coordinate(model, &con.jac);
     let joint = &model.joints[free];
     let (lo, hi) = (joint.lower, joint.upper);
     if !(lo.is_finite() && hi.is_finite() && hi > lo) {
@@ -345,62 +334,8 @@ pub fn static_balance(
     }
     let n = settings.points.max(2);
     let delta = (hi - lo) / (n - 1) as f64;
-    let mut hold = Holdability::new(model, contacts, settings.hold);
-    // Per sweep value: its points (each branch).
-    let mut sweep: Vec<Vec<BalancePoint>> = Vec::with_capacity(n);
-    let same = |a: &DVector<f64>, b: &DVector<f64>| (a - b).amax() < 1e-6;
-    for k in 0..n {
-        let theta = lo + delta * k as f64;
-        let mut guesses: Vec<DVector<f64>> = sweep
-            .last()
-            .map(|prev| prev.iter().map(|p| p.q.clone()).collect())
-            .unwrap_or_default();
-        guesses.push(start.clone());
-        let mut found: Vec<BalancePoint> = Vec::new();
-        for mut g in guesses {
-            g[free] = theta;
-            if let Some(mut q) = con.newton(g, free, settings) {
-                // One physical configuration, one representative: angles in (-pi, pi].
-                for (j, joint) in model.joints.iter().enumerate() {
-                    if j != free && !joint.kind.is_prismatic() {
-                        q[j] = wrap_angle(q[j]);
-                    }
-                }
-                if found.iter().all(|p| !same(&p.q, &q)) {
-                    let verdict = hold.check(model, contacts, &q);
-                    let limit_violation = limit_violation(model, &q);
-                    found.push(BalancePoint {
-                        q,
-                        verdict,
-                        limit_violation,
-                    });
-                }
-            }
-        }
-        sweep.push(found);
-    }
-    // Slopes between consecutive points of a branch (the nearest point at the next value).
-    let (mut slope_m, mut slope_q) = (0.0f64, 0.0f64);
-    for w in sweep.windows(2) {
-        for p in &w[0] {
-            let Some(next) = w[1]
-                .iter()
-                .min_by(|a, b| (&a.q - &p.q).amax().total_cmp(&(&b.q - &p.q).amax()))
-            else {
-                continue;
-            };
-            let dq = (&next.q - &p.q).amax() / delta;
-            // A jump to another branch is not a slope along one.
-            if dq > 100.0 {
-                continue;
-            }
-            slope_q = slope_q.max(dq);
-            let dm = (next.verdict.cop_margin - p.verdict.cop_margin).abs() / delta;
-            if dm.is_finite() {
-                slope_m = slope_m.max(dm);
-            }
-        }
-    }
+    let sweep = trace_curve(&mut con, &start, free, (lo, delta, n), settings);
+    let (slope_m, slope_q) = branch_slopes(&sweep, delta);
     let l_m = settings.lipschitz_safety * slope_m;
     let l_q = settings.lipschitz_safety * slope_q;
     let mut best: Option<BalancePoint> = None;
@@ -449,4 +384,95 @@ pub fn static_balance(
             max_branches: branches,
         },
     })
+}
+
+/// The coordinate that parametrises the curve: the best-conditioned unactuated coordinate (the
+/// base's) when its reduced Jacobian is well conditioned, else the best-conditioned of all.
+fn free_coordinate(model: &Model, jac: &DMatrix<f64>) -> usize {
+    let nv = model.nv();
+    let best_of = |cands: &mut dyn Iterator<Item = usize>| {
+        cands
+            .map(|j| (j, reduced_conditioning(jac, j)))
+            .fold((0, f64::NEG_INFINITY), |b, c| if c.1 > b.1 { c } else { b })
+    };
+    let unactuated = best_of(&mut (0..nv).filter(|j| !model.actuated.contains(j)));
+    if unactuated.1 > 1e-3 {
+        unactuated.0
+    } else {
+        best_of(&mut (0..nv)).0
+    }
+}
+
+/// The curve's points at `n` values `lo + k delta` of the free coordinate, each branch
+/// continued by Newton from the previous value's points (and from `start`), with its
+/// holdability verdict and joint-limit violation; one representative per configuration.
+fn trace_curve(
+    con: &mut Constraint,
+    start: &DVector<f64>,
+    free: usize,
+    (lo, delta, n): (f64, f64, usize),
+    settings: &CurveSettings,
+) -> Vec<Vec<BalancePoint>> {
+    let (model, contacts) = (con.model, con.contacts);
+    let mut hold = Holdability::new(model, contacts, settings.hold);
+    let mut sweep: Vec<Vec<BalancePoint>> = Vec::with_capacity(n);
+    let same = |a: &DVector<f64>, b: &DVector<f64>| (a - b).amax() < 1e-6;
+    for k in 0..n {
+        let theta = lo + delta * k as f64;
+        let mut guesses: Vec<DVector<f64>> = sweep
+            .last()
+            .map(|prev| prev.iter().map(|p| p.q.clone()).collect())
+            .unwrap_or_default();
+        guesses.push(start.clone());
+        let mut found: Vec<BalancePoint> = Vec::new();
+        for mut g in guesses {
+            g[free] = theta;
+            if let Some(mut q) = con.newton(g, free, settings) {
+                // One physical configuration, one representative: angles in (-pi, pi].
+                for (j, joint) in model.joints.iter().enumerate() {
+                    if j != free && !joint.kind.is_prismatic() {
+                        q[j] = wrap_angle(q[j]);
+                    }
+                }
+                if found.iter().all(|p| !same(&p.q, &q)) {
+                    let verdict = hold.check(model, contacts, &q);
+                    let limit_violation = limit_violation(model, &q);
+                    found.push(BalancePoint {
+                        q,
+                        verdict,
+                        limit_violation,
+                    });
+                }
+            }
+        }
+        sweep.push(found);
+    }
+    sweep
+}
+
+/// The largest slopes along a branch, of the CoP margin and of the configuration, between
+/// consecutive sweep values (each point to the nearest point at the next value; a jump to
+/// another branch is not a slope along one).
+fn branch_slopes(sweep: &[Vec<BalancePoint>], delta: f64) -> (f64, f64) {
+    let (mut slope_m, mut slope_q) = (0.0f64, 0.0f64);
+    for w in sweep.windows(2) {
+        for p in &w[0] {
+            let Some(next) = w[1]
+                .iter()
+                .min_by(|a, b| (&a.q - &p.q).amax().total_cmp(&(&b.q - &p.q).amax()))
+            else {
+                continue;
+            };
+            let dq = (&next.q - &p.q).amax() / delta;
+            if dq > 100.0 {
+                continue;
+            }
+            slope_q = slope_q.max(dq);
+            let dm = (next.verdict.cop_margin - p.verdict.cop_margin).abs() / delta;
+            if dm.is_finite() {
+                slope_m = slope_m.max(dm);
+            }
+        }
+    }
+    (slope_m, slope_q)
 }
