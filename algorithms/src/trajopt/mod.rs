@@ -893,33 +893,10 @@ fn solve_segment_with(
         .then(|| holding_wrench(model, contacts, x0))
         .flatten();
     let previous_wrench = previous_wrench.or(hold.as_ref());
-    let y0 = output.value(model, &x0.rows(0, nv).into_owned());
-    for o in &rows {
-        let value = o.value(&y0);
-        if value < -OBSTACLE_START_TOLERANCE {
-            return Err(TrajoptError::Start(StartCheck::InObstacle {
-                name: o.name.clone(),
-                value,
-            }));
-        }
-    }
+    check_start_outside_obstacles(model, output, x0, &rows)?;
     let guess = match guess {
         None => initial_guess(model, contacts, output, x0, target, settings),
-        Some(mut g) => {
-            let stride = 2 * nv + model.nu() + nc;
-            let rest = settings.end == EndCondition::Rest;
-            let expected =
-                settings.knots * stride + 2 * nv + if rest { stride - 2 * nv } else { 0 };
-            if g.len() != expected {
-                return Err(TrajoptError::Nlp(NlpError::Dimension {
-                    what: "warm start x",
-                    expected,
-                    got: g.len(),
-                }));
-            }
-            g[..2 * nv].copy_from_slice(x0.as_slice());
-            g
-        }
+        Some(g) => warm_start(g, model, nc, x0, settings)?,
     };
     let mut problem =
         SegmentProblem::from_rows(model, contacts, output, rows, x0, target, settings, guess)
@@ -952,7 +929,6 @@ fn solve_segment_with(
             x,
         );
     }
-    let mut data = Data::<f64>::new(model);
     let mut res = SegmentResult {
         status: sol.status,
         message: sol.message.clone(),
@@ -969,6 +945,67 @@ fn solve_segment_with(
         velocity_residual: 0.0,
         size,
     };
+    fill_trajectory(&mut res, model, contacts, output, &l, x);
+    res.wall_time = t0.elapsed();
+    Ok(res)
+}
+
+/// A start whose output lies inside an obstacle (beyond the tolerance) cannot be planned from.
+fn check_start_outside_obstacles(
+    model: &Model,
+    output: &OutputMap,
+    x0: &DVector<f64>,
+    rows: &[obstacles::SmoothObstacle],
+) -> Result<(), TrajoptError> {
+    let y0 = output.value(model, &x0.rows(0, model.nv()).into_owned());
+    for o in rows {
+        let value = o.value(&y0);
+        if value < -OBSTACLE_START_TOLERANCE {
+            return Err(TrajoptError::Start(StartCheck::InObstacle {
+                name: o.name.clone(),
+                value,
+            }));
+        }
+    }
+    Ok(())
+}
+
+/// A caller's initial guess, checked against the transcription's size, its first state set
+/// to the start.
+fn warm_start(
+    mut g: Vec<f64>,
+    model: &Model,
+    nc: usize,
+    x0: &DVector<f64>,
+    settings: &TrajoptSettings,
+) -> Result<Vec<f64>, TrajoptError> {
+    let nv = model.nv();
+    let stride = 2 * nv + model.nu() + nc;
+    let rest = settings.end == EndCondition::Rest;
+    let expected = settings.knots * stride + 2 * nv + if rest { stride - 2 * nv } else { 0 };
+    if g.len() != expected {
+        return Err(TrajoptError::Nlp(NlpError::Dimension {
+            what: "warm start x",
+            expected,
+            got: g.len(),
+        }));
+    }
+    g[..2 * nv].copy_from_slice(x0.as_slice());
+    Ok(g)
+}
+
+/// The knots of the solution `x` (laid out by `l`) into `res`: states, inputs, wrenches, the
+/// outputs, and the largest contact velocity `|J_c qd|`.
+fn fill_trajectory(
+    res: &mut SegmentResult,
+    model: &Model,
+    contacts: &[Contact],
+    output: &OutputMap,
+    l: &Layout,
+    x: &[f64],
+) {
+    let nv = model.nv();
+    let mut data = Data::<f64>::new(model);
     for k in 0..=l.n {
         let q = DVector::from_column_slice(&x[l.q(k)..l.q(k) + nv]);
         let qd = DVector::from_column_slice(&x[l.qd(k)..l.qd(k) + nv]);
@@ -985,8 +1022,6 @@ fn solve_segment_with(
                 .push(DVector::from_column_slice(&x[l.f(k)..l.f(k) + l.nc]));
         }
     }
-    res.wall_time = t0.elapsed();
-    Ok(res)
 }
 
 /// The cost (eqs. 34-35, with the wrench-rate join) of the kept part `x` of a window: a
