@@ -854,19 +854,28 @@ pub(crate) fn rows_at(a: &DMatrix<f64>, b: &[f64], y: &DVector<f64>, feas_tol: f
     let mut verdict = RowsAt::Hold;
     for (i, &bi) in b.iter().enumerate().take(a.nrows()) {
         let row = a.row(i);
-        let norm = row.norm();
-        let (slack, scale) = if norm == 0.0 {
-            (bi, 1.0)
-        } else {
-            ((bi - row.tr_dot(y)) / norm, 1.0 + bi.abs() / norm + yinf)
-        };
-        let threshold = -feas_tol * scale;
-        if slack < threshold - UNCLEAR_BAND * scale {
-            return RowsAt::Violated;
-        }
-        if slack < threshold + UNCLEAR_BAND * scale {
-            verdict = RowsAt::Unclear;
+        match row_at(row.tr_dot(y), row.norm(), bi, yinf, feas_tol) {
+            RowsAt::Violated => return RowsAt::Violated,
+            RowsAt::Unclear => verdict = RowsAt::Unclear,
+            RowsAt::Hold => {}
         }
     }
     verdict
+}
+
+/// How one row `a y <= b` stands (see [`rows_at`]), from `a y`, `|a|`, `b` and `|y|_inf`.
+pub(crate) fn row_at(ay: f64, norm: f64, b: f64, yinf: f64, feas_tol: f64) -> RowsAt {
+    let (slack, scale) = if norm == 0.0 {
+        (b, 1.0)
+    } else {
+        ((b - ay) / norm, 1.0 + b.abs() / norm + yinf)
+    };
+    let threshold = -feas_tol * scale;
+    if slack < threshold - UNCLEAR_BAND * scale {
+        RowsAt::Violated
+    } else if slack < threshold + UNCLEAR_BAND * scale {
+        RowsAt::Unclear
+    } else {
+        RowsAt::Hold
+    }
 }

@@ -27,7 +27,7 @@ mod clarabel_qp;
 mod goldfarb_idnani;
 
 pub use clarabel_qp::{ClarabelQp, ClarabelQpSettings};
-pub(crate) use goldfarb_idnani::{rows_at, RowsAt};
+pub(crate) use goldfarb_idnani::{row_at, rows_at, RowsAt};
 pub use goldfarb_idnani::{GoldfarbIdnani, GoldfarbIdnaniSettings};
 
 use nalgebra::{DMatrix, DVector};

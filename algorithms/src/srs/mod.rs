@@ -129,7 +129,10 @@ use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
 
 use crate::holdability::{holdable_states, HoldSettings};
-use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpError, QpProblem, QpSolution, QpStatus};
+use crate::qp::{
+    row_at, GoldfarbIdnani, GoldfarbIdnaniSettings, QpError, QpProblem, QpSolution, QpStatus,
+    RowsAt,
+};
 use crate::small_linalg::cholesky_solve_upper;
 
 /// The output map `f_y` (a function of `q` only).
@@ -401,6 +404,174 @@ pub(crate) struct Feasibility {
     pub(crate) b_eq: DVector<f64>,
     pub(crate) a_in: DMatrix<f64>,
     pub(crate) b_in: DVector<f64>,
+    /// The buffers of [`Feasibility::interior_point_found`].
+    certificate: Certificate,
+}
+
+/// A point that shows an eq. 14 QP feasible without the solver ([`Certificate::find`]), and its
+/// buffers.
+struct Certificate {
+    /// `1 / H_kk` (`H` is diagonal).
+    inv_h: Vec<f64>,
+    /// `|a_i|` of the inequality rows, and `A_in y`.
+    row_norm: Vec<f64>,
+    ay: Vec<f64>,
+    /// The inequality rows held a margin inside their bounds.
+    held: Vec<usize>,
+    /// The rows `C` of the equality system (row-major, `n` wide), their targets `d`, the
+    /// multipliers, `C H^-1 C^T` (upper triangle, row-major, factorised in place) and its
+    /// diagonal before the factorisation.
+    rows: Vec<f64>,
+    target: Vec<f64>,
+    multipliers: Vec<f64>,
+    gram: Vec<f64>,
+    gram_diag: Vec<f64>,
+    y: Vec<f64>,
+}
+
+/// The margin (relative, in the units of the solver's tolerance test) by which the rows that a
+/// [`Certificate`] holds lie inside their bounds: ten times the band of [`crate::qp::rows_at`].
+const CERTIFICATE_MARGIN: f64 = 1e-6;
+
+/// The constraint data of one eq. 14 QP (`A_eq y = b_eq`, `A_in y <= b_in`), column-major.
+struct Rows<'a> {
+    a_eq: &'a DMatrix<f64>,
+    b_eq: &'a [f64],
+    a_in: &'a DMatrix<f64>,
+    b_in: &'a [f64],
+}
+
+impl Certificate {
+    fn new(h: &DMatrix<f64>, m_in: usize) -> Self {
+        let n = h.nrows();
+        Self {
+            inv_h: (0..n).map(|k| 1.0 / h[(k, k)]).collect(),
+            row_norm: vec![0.0; m_in],
+            ay: vec![0.0; m_in],
+            held: Vec::with_capacity(n),
+            rows: vec![0.0; n * n],
+            target: vec![0.0; n],
+            multipliers: vec![0.0; n],
+            gram: vec![0.0; n * n],
+            gram_diag: vec![0.0; n],
+            y: vec![0.0; n],
+        }
+    }
+
+    /// Whether the QP is shown feasible by a point that meets its equality rows and holds every
+    /// inequality row with room to spare ([`row_at`]: the Goldfarb-Idnani solver's own test,
+    /// with a band around its tolerance). Only the verdict of eq. 14 is used (a state is kept
+    /// when the QP has a solution, whichever), and a strictly convex QP with such a point has
+    /// one, which the solver finds (`Optimal`). The point: the minimiser of the objective over
+    /// the equality rows (`H` is diagonal, so an `n_c x n_c` solve); while rows are violated
+    /// there (or too close to call), they join the equalities, held a margin inside their
+    /// bounds ([`Certificate::minimiser`]), up to `n` rows in all. `false` (the solver
+    /// decides): non-finite data (which the QP rejects), a held row that is violated again,
+    /// nearly dependent rows, or more rows than variables. Never decides infeasibility.
+    fn find(&mut self, qp: &Rows, feas_tol: f64) -> bool {
+        let (m_in, n) = qp.a_in.shape();
+        let a = qp.a_in.as_slice();
+        self.row_norm.fill(0.0);
+        for col in a.chunks_exact(m_in) {
+            for (s, v) in self.row_norm.iter_mut().zip(col) {
+                *s += v * v;
+            }
+        }
+        self.row_norm.iter_mut().for_each(|s| *s = s.sqrt());
+        // Non-finite inequality data (non-finite norms, or an infinite bound); non-finite
+        // equality data make `y` non-finite, which `minimiser` rejects.
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !(finite(&self.row_norm) && finite(qp.b_in)) {
+            return false;
+        }
+        self.held.clear();
+        let mut yinf = 0.0;
+        while qp.a_eq.nrows() + self.held.len() <= n {
+            if !self.minimiser(qp, yinf) {
+                return false;
+            }
+            yinf = self.y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            self.ay.fill(0.0);
+            for (col, &yj) in a.chunks_exact(m_in).zip(&self.y) {
+                for (s, v) in self.ay.iter_mut().zip(col) {
+                    *s += v * yj;
+                }
+            }
+            let before = self.held.len();
+            for i in 0..m_in {
+                match row_at(self.ay[i], self.row_norm[i], qp.b_in[i], yinf, feas_tol) {
+                    RowsAt::Hold => {}
+                    _ if self.held[..before].contains(&i) => return false,
+                    _ => self.held.push(i),
+                }
+            }
+            if self.held.len() == before {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// `self.y`: the minimiser of `y^T H y` subject to `A_eq y = b_eq` and the `held` rows at
+    /// `a_i y = b_i - margin (|a_i| + |b_i| + |a_i| y_inf)` (slack `margin (1 + |b_i| / |a_i| +
+    /// y_inf)` in the solver's normalised units): `y = H^-1 C^T (C H^-1 C^T)^-1 d`. `false`
+    /// when the rows are nearly dependent (a row's squared sine to the rows before it, in the
+    /// `H^-1` metric, below 1e-6: far above the solver's dependency test) or `y` misses them
+    /// by more than 1e-9 relative.
+    fn minimiser(&mut self, qp: &Rows, yinf: f64) -> bool {
+        let n = self.inv_h.len();
+        let (nc, m_in) = (qp.a_eq.nrows(), qp.a_in.nrows());
+        let k = nc + self.held.len();
+        let (a_eq, a_in) = (qp.a_eq.as_slice(), qp.a_in.as_slice());
+        for r in 0..k {
+            let row = &mut self.rows[r * n..(r + 1) * n];
+            if r < nc {
+                row.iter_mut()
+                    .enumerate()
+                    .for_each(|(j, v)| *v = a_eq[j * nc + r]);
+                self.target[r] = qp.b_eq[r];
+            } else {
+                let i = self.held[r - nc];
+                let (norm, b) = (self.row_norm[i], qp.b_in[i]);
+                row.iter_mut()
+                    .enumerate()
+                    .for_each(|(j, v)| *v = a_in[j * m_in + i]);
+                self.target[r] = b - CERTIFICATE_MARGIN * (norm + b.abs() + norm * yinf);
+            }
+        }
+        let rows = &self.rows[..k * n];
+        for r in 0..k {
+            let ri = &rows[r * n..(r + 1) * n];
+            for c in r..k {
+                let rc = &rows[c * n..(c + 1) * n];
+                self.gram[r * k + c] = (0..n).map(|j| ri[j] * rc[j] * self.inv_h[j]).sum();
+            }
+            self.gram_diag[r] = self.gram[r * k + r];
+        }
+        let lambda = &mut self.multipliers[..k];
+        lambda.copy_from_slice(&self.target[..k]);
+        if !cholesky_solve_upper(&mut self.gram[..k * k], k, lambda) {
+            return false;
+        }
+        if (0..k).any(|r| self.gram[r * k + r].powi(2) <= 1e-6 * self.gram_diag[r]) {
+            return false;
+        }
+        self.y.fill(0.0);
+        for (row, &l) in rows.chunks_exact(n).zip(lambda.iter()) {
+            for (y, v) in self.y.iter_mut().zip(row) {
+                *y += v * l;
+            }
+        }
+        for (y, w) in self.y.iter_mut().zip(&self.inv_h) {
+            *y *= w;
+        }
+        let d_max = self.target[..k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        self.y.iter().all(|v| v.is_finite())
+            && rows.chunks_exact(n).zip(&self.target).all(|(row, &d)| {
+                let ay: f64 = row.iter().zip(&self.y).map(|(v, y)| v * y).sum();
+                (ay - d).abs() <= 1e-9 * (1.0 + d_max)
+            })
+    }
 }
 
 impl Feasibility {
@@ -432,7 +603,7 @@ impl Feasibility {
             b_in[nu + k] = limits.effort[k];
         }
         let qp = QpProblem::new(
-            h,
+            h.clone(),
             DVector::zeros(n),
             a_eq.clone(),
             b_eq.clone(),
@@ -455,6 +626,7 @@ impl Feasibility {
             b_eq,
             a_in,
             b_in,
+            certificate: Certificate::new(&h, m_in),
         }
     }
 
@@ -472,11 +644,29 @@ impl Feasibility {
         if !self.fill(model, contacts, data, limits, x, s) {
             return Ok(false);
         }
+        self.load()?;
+        Ok(true)
+    }
+
+    /// Copies the data that [`Feasibility::fill`] wrote into `self.qp`; `Err` for non-finite
+    /// data.
+    fn load(&mut self) -> Result<(), QpError> {
         self.qp.set_a_eq(&self.a_eq)?;
         self.qp.set_b_eq(self.b_eq.as_slice())?;
         self.qp.set_a_in(&self.a_in)?;
-        self.qp.set_b_in(self.b_in.as_slice())?;
-        Ok(true)
+        self.qp.set_b_in(self.b_in.as_slice())
+    }
+
+    /// Whether the eq. 14 QP that [`Feasibility::fill`] wrote is shown feasible without the
+    /// solver ([`Certificate::find`]).
+    fn interior_point_found(&mut self, feas_tol: f64) -> bool {
+        let rows = Rows {
+            a_eq: &self.a_eq,
+            b_eq: self.b_eq.as_slice(),
+            a_in: &self.a_in,
+            b_in: self.b_in.as_slice(),
+        };
+        self.certificate.find(&rows, feas_tol)
     }
 
     /// Writes the eq. 14 data of state `x` (`P`, `c`, `A_eq`, `b_eq`, `A_in`, `b_in`) into the
@@ -1281,35 +1471,47 @@ impl<'p> Worker<'p> {
             None => Outcome::ProjectionInfeasible,
             Some(false) => Outcome::NoConvergence,
             Some(true) if self.limits.max_violation(z) > 0.0 => Outcome::InequalityViolated,
-            Some(true) => {
-                let p = self.problem;
-                match self.feas.build(
-                    p.model,
-                    p.contacts,
-                    &mut self.data,
-                    self.limits,
-                    z,
-                    self.settings,
-                ) {
-                    Ok(true) => {
-                        counts.feasibility_qps += 1;
-                        match self
-                            .feas_solver
-                            .solve_into(&self.feas.qp, &mut self.feas_solution)
-                        {
-                            Ok(()) => match self.feas_solution.status {
-                                QpStatus::Optimal => Outcome::Kept,
-                                QpStatus::Infeasible => Outcome::Infeasible,
-                                _ => Outcome::Numerical,
-                            },
-                            Err(_) => Outcome::Numerical,
-                        }
-                    }
-                    _ => Outcome::Numerical,
-                }
-            }
+            Some(true) => self.feasibility(counts),
         };
         (outcome, iters)
+    }
+
+    /// Eq. 14 at the converged state `self.proj.z`: kept when its QP has a solution. A point
+    /// inside the feasible set decides most kept states without the solver
+    /// ([`Feasibility::interior_point_found`]); the rest go to the Goldfarb-Idnani solver.
+    /// Either way the QP counts in `feasibility_qps`.
+    fn feasibility(&mut self, counts: &mut SrsCounts) -> Outcome {
+        let p = self.problem;
+        let feas = &mut self.feas;
+        if !feas.fill(
+            p.model,
+            p.contacts,
+            &mut self.data,
+            self.limits,
+            &self.proj.z,
+            self.settings,
+        ) {
+            return Outcome::Numerical;
+        }
+        if feas.interior_point_found(self.proj.feas_tol) {
+            counts.feasibility_qps += 1;
+            return Outcome::Kept;
+        }
+        if feas.load().is_err() {
+            return Outcome::Numerical;
+        }
+        counts.feasibility_qps += 1;
+        match self
+            .feas_solver
+            .solve_into(&feas.qp, &mut self.feas_solution)
+        {
+            Ok(()) => match self.feas_solution.status {
+                QpStatus::Optimal => Outcome::Kept,
+                QpStatus::Infeasible => Outcome::Infeasible,
+                _ => Outcome::Numerical,
+            },
+            Err(_) => Outcome::Numerical,
+        }
     }
 
     fn chunk(&mut self, seed: u64, start: usize, end: usize, bins: &Bins) -> ChunkSummary {

@@ -1,12 +1,14 @@
 //! The bound-constrained least squares of the eq. 11 blocks ([`Block::box_least_squares`])
-//! against the Goldfarb-Idnani solver on the same QP, cold and warm-started.
+//! against the Goldfarb-Idnani solver on the same QP, cold and warm-started; the eq. 14
+//! certificate ([`super::Certificate::find`]) against the solver's verdict.
 
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{box_qp, Block};
+use super::{box_qp, Block, Limits, OutputMap, SrsCounts, SrsProblem, SrsSettings, Worker};
 use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpSolver, QpStatus};
+use std::f64::consts::PI;
 
 /// A random block (`m` rows, `n` columns) with bounds `up, lo >= 0` of which about a third
 /// are 0 (a coordinate at its limit, as after the clamp of eq. 12) and `h` large enough that
@@ -89,4 +91,65 @@ fn box_least_squares_declines_an_infeasible_start() {
     b_full[2] = -0.1;
     let tol = GoldfarbIdnaniSettings::default().feas_tol;
     assert!(!b.box_least_squares(&he, &b_full, 1e-8, tol, false));
+}
+
+/// The eq. 14 certificate ([`super::Certificate::find`]) against the Goldfarb-Idnani solver on the
+/// QPs of Draco's converged projections (the gate's scene): a state it shows feasible is one the
+/// solver solves, its point meets every row, and it decides most of the feasible ones.
+#[test]
+fn certificate_agrees_with_the_solver_on_draco() {
+    // The fixture's problem, rebuilt with this crate's types (fixtures links another copy).
+    let srs = fixtures::draco::Srs::new();
+    let problem = SrsProblem {
+        model: &srs.model,
+        contacts: &srs.contacts,
+        mean: fixtures::draco::at_rest(&fixtures::draco::q_init()),
+        variance: DVector::from_fn(12, |i, _| if i < 6 { PI } else { 2.0 * PI }),
+        output: OutputMap::FramePosition {
+            frame: srs.model.frame_id("body").unwrap(),
+            axes: vec![0, 2],
+        },
+    };
+    let settings = SrsSettings::default();
+    let limits = Limits::new(problem.model, settings.alpha);
+    let mut w = Worker::new(&problem, &settings, &limits);
+    let mut counts = SrsCounts::default();
+    let (mut certified, mut optimal, mut infeasible) = (0, 0, 0);
+    for index in 0..600 {
+        w.draw(7, index);
+        let (_, converged) = w.project(&mut counts);
+        if converged != Some(true) || limits.max_violation(&w.proj.z) > 0.0 {
+            continue;
+        }
+        let (model, contacts) = (problem.model, problem.contacts);
+        let z = w.proj.z.clone();
+        assert!(w
+            .feas
+            .fill(model, contacts, &mut w.data, &limits, &z, &settings));
+        let found = w.feas.interior_point_found(w.proj.feas_tol);
+        w.feas.load().unwrap();
+        let status = w.feas_solver.solve(&w.feas.qp).unwrap().status;
+        match status {
+            QpStatus::Optimal => optimal += 1,
+            QpStatus::Infeasible => infeasible += 1,
+            other => panic!("sample {index}: {other:?}"),
+        }
+        if found {
+            certified += 1;
+            assert_eq!(status, QpStatus::Optimal, "sample {index}");
+            let y = DVector::from_column_slice(&w.feas.certificate.y);
+            let eq = (&w.feas.a_eq * &y - &w.feas.b_eq).amax();
+            assert!(
+                eq < 1e-8 * (1.0 + w.feas.b_eq.amax()),
+                "sample {index}: {eq}"
+            );
+            let slack = &w.feas.b_in - &w.feas.a_in * &y;
+            assert!(slack.min() > 0.0, "sample {index}: slack {}", slack.min());
+        }
+    }
+    assert!(infeasible > 20, "{infeasible} infeasible QPs");
+    assert!(
+        certified * 10 > optimal * 9,
+        "{certified} of {optimal} feasible QPs certified"
+    );
 }
