@@ -97,6 +97,17 @@
 //!   546 079, 72 751 kept instead of 72 758. With the holdability shortcut
 //!   (`crate::holdability`: `[S^T J_c^T]` is square for Draco, so no QP) a sample costs
 //!   about 153 k instructions (206 k before; the gate's `srs_samples/draco_2000`).
+//! - **Eq. 14 mostly without the solver.** Only its verdict is used, and a point that meets the
+//!   equality rows and holds every inequality row with room to spare (the solver's own test with
+//!   a band, `crate::qp::row_at`) shows the QP solvable, so the Goldfarb-Idnani solver would
+//!   return `Optimal` ([`Feasibility::interior_point_found`]): the minimiser over the equalities
+//!   (`H` is diagonal: an `n_c x n_c` solve), then the rows violated there (on Draco the friction
+//!   and centre-of-pressure rows, one or two) held as equalities 1e-6 inside their bounds. It
+//!   decides about 83 % of Draco's eq. 14 QPs (~7.5 k instructions each against ~29 k for the
+//!   solve); the solver decides the rest, among them every infeasible one (the test never
+//!   decides infeasibility). On 10^5 Draco samples the kept states, every counter and the
+//!   holdability are bit-identical to the solver's; `run_srs` costs about 144 k instructions per
+//!   sample (154 k before, the example `srs_profile` under callgrind, 2000 samples).
 //! - **Solver side** (`crate::qp`): the box rows have one non-zero each, so their slacks and
 //!   `J^T n` cost one product (same numbers as the dense dot products); unchanged constraint
 //!   matrices keep their normals; the eq. 14 `H` is constant, so its factor is reused.
