@@ -61,7 +61,7 @@
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use robots::contact::{contact_dim, contact_terms_into, ContactTerms};
-use robots::dynamics::{frame_placement, rnea};
+use robots::dynamics::{frame_placement, placed_rnea};
 use robots::{Contact, Data, Model, WrenchCone};
 
 use crate::qp::{
@@ -267,7 +267,9 @@ impl Holdability {
         let (nu, nc) = (self.nu, self.nc);
         let (q, zero) = (&self.q, &self.zero);
         contact_terms_into(model, &mut self.data, contacts, q, zero, &mut self.terms);
-        let g = rnea(model, &mut self.data, q, zero, zero);
+        // The contact terms (of at least one contact) leave the placements of `q`: `g(q)`
+        // without the kinematics again (the same bits as `rnea`).
+        let g = placed_rnea(model, &mut self.data, zero, zero, -model.gravity);
         // A_eq = [S^T  J_c^T], b_eq = g.
         self.a_eq.fill(0.0);
         for (k, &j) in model.actuated.iter().enumerate() {

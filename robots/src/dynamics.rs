@@ -266,6 +266,12 @@ fn world_composite_inertias<T: Real>(model: &Model, data: &mut Data<T>) {
 /// The joint-space inertia matrix `M(q)` (full, symmetric). Also left in `data.mass_matrix`.
 pub fn crba<'d, T: Real>(model: &Model, data: &'d mut Data<T>, q: &DVector<T>) -> &'d DMatrix<T> {
     forward_kinematics(model, data, q);
+    placed_crba(model, data)
+}
+
+/// [`crba`] at the placements of an earlier pass at the same `q` in `data` (no kinematics; the
+/// same arithmetic, so the same bits). Also left in `data.mass_matrix`.
+pub fn placed_crba<'d, T: Real>(model: &Model, data: &'d mut Data<T>) -> &'d DMatrix<T> {
     world_axes(model, data);
     world_composite_inertias(model, data);
     for i in (0..model.nv()).rev() {

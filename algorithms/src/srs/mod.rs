@@ -108,6 +108,11 @@
 //!   decides infeasibility). On 10^5 Draco samples the kept states, every counter and the
 //!   holdability are bit-identical to the solver's; `run_srs` costs about 144 k instructions per
 //!   sample (154 k before, the example `srs_profile` under callgrind, 2000 samples).
+//! - **Kinematics once per eq. 14 build.** The contact terms leave the placements of `q` in
+//!   `data`, so `b(q, qd)` and `M(q)` come from `placed_rnea` and `placed_crba` (the same bits as
+//!   `rnea` and `crba`, without their two kinematics passes), and likewise `g(q)` in the
+//!   holdability pass: about 139 k instructions per sample (the gate's `srs_samples/draco_2000`,
+//!   277.7 M for 2000; 143.2 k before).
 //! - **Solver side** (`crate::qp`): the box rows have one non-zero each, so their slacks and
 //!   `J^T n` cost one product (same numbers as the dense dot products); unchanged constraint
 //!   matrices keep their normals; the eq. 14 `H` is constant, so its factor is reused.
@@ -133,8 +138,8 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use robots::contact::{contact_dim, contact_terms, contact_terms_into, ContactTerms};
 use robots::dynamics::{
-    center_of_mass, com_jacobian, crba, forward_kinematics, frame_jacobian, frame_jacobian_from_q,
-    frame_placement, rnea,
+    center_of_mass, com_jacobian, forward_kinematics, frame_jacobian, frame_jacobian_from_q,
+    frame_placement, placed_crba, placed_rnea,
 };
 use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
@@ -698,8 +703,14 @@ impl Feasibility {
         self.qd.copy_from(&x.rows(nq, nv));
         let (q, qd) = (&self.q, &self.qd);
         contact_terms_into(model, data, contacts, q, qd, &mut self.terms);
-        self.c.copy_from(rnea(model, data, q, qd, &self.zero));
-        self.mass.copy_from(crba(model, data, q));
+        // The contact terms leave the placements of `q` in `data` (with a contact): `b` and `M`
+        // without the kinematics again (the same bits as `rnea` and `crba`).
+        if contacts.is_empty() {
+            forward_kinematics(model, data, q);
+        }
+        self.c
+            .copy_from(placed_rnea(model, data, qd, &self.zero, -model.gravity));
+        self.mass.copy_from(placed_crba(model, data));
         let Some(chol) = std::mem::replace(&mut self.mass, DMatrix::zeros(0, 0)).cholesky() else {
             self.mass = DMatrix::zeros(nv, nv);
             return false;
