@@ -351,13 +351,109 @@ fn place_chain<T: Real>(model: &Model, data: &mut Data<T>, q: &DVector<T>, k: us
         at = model.joints[b].parent;
     }
     for &b in chain[..len].iter().rev() {
-        let joint = &model.joints[b];
-        let x = parent_m_body(joint, q[b]);
-        data.world_m_body[b] = match joint.parent {
-            Some(p) => data.world_m_body[p].compose(&x),
-            None => x,
+        place_body(model, data, q[b], b);
+    }
+}
+
+/// The placements of body `b` at joint position `qb`, its parent's being current.
+#[inline(always)]
+fn place_body<T: Real>(model: &Model, data: &mut Data<T>, qb: T, b: usize) {
+    let joint = &model.joints[b];
+    let x = parent_m_body(joint, qb);
+    data.world_m_body[b] = match joint.parent {
+        Some(p) => data.world_m_body[p].compose(&x),
+        None => x,
+    };
+    data.parent_m_body[b] = x;
+}
+
+/// The bodies whose placements fix a frame's origin, for [`OriginChain::origin`]: the frame's
+/// supporting chain without its trailing revolute joints that sit at their parent's origin
+/// (a zero joint translation, and a zero frame offset below them). Such a joint turns the
+/// bodies below it but moves no origin: `t_b = R_p 0 + t_p` is `t_p` (to the sign of a zero
+/// component), so its `sin`/`cos` and rotation products are skipped. On the planar Draco the
+/// body frame's chain (`virtual_x`, `virtual_z`, `virtual_ry`) drops `virtual_ry`: the origin
+/// is two prismatic placements, no trigonometry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OriginChain {
+    /// Root first; the frame's body last unless trailing joints were dropped.
+    bodies: Vec<usize>,
+    /// The frame's offset in its body when it is not zero (else `None`: the origin is the last
+    /// body's translation).
+    offset: Option<Vector3<f64>>,
+    /// The origin when `bodies` is empty (a frame on the world, or a chain of such joints).
+    fixed: Vector3<f64>,
+}
+
+impl OriginChain {
+    pub fn new(model: &Model, frame: usize) -> Self {
+        let f = &model.frames[frame];
+        let t = f.placement.translation;
+        let offset = (t != Vector3::zeros()).then_some(t);
+        let mut last = f.body;
+        if offset.is_none() {
+            while let Some(b) = last {
+                let j = &model.joints[b];
+                if j.kind == JointKind::Prismatic || j.placement.translation != Vector3::zeros() {
+                    break;
+                }
+                last = j.parent;
+            }
+        }
+        let mut bodies = Vec::new();
+        while let Some(b) = last {
+            bodies.push(b);
+            last = model.joints[b].parent;
+        }
+        bodies.reverse();
+        let fixed = if f.body.is_none() {
+            t
+        } else {
+            Vector3::zeros()
         };
-        data.parent_m_body[b] = x;
+        Self {
+            bodies,
+            offset,
+            fixed,
+        }
+    }
+
+    /// The bodies placed, root first.
+    pub fn bodies(&self) -> &[usize] {
+        &self.bodies
+    }
+
+    /// The frame's origin in the world at `q` (the translation of [`frame_placement`] after
+    /// [`place_frame_chain`], to the sign of a zero component), placing only `self`'s bodies:
+    /// `data`'s placements of those are updated, the others left stale, and so is the last
+    /// body's when the frame has no offset (its translation is the origin: its rotation
+    /// product is skipped). No allocation.
+    pub fn origin<T: Real>(&self, model: &Model, data: &mut Data<T>, q: &[T]) -> Vector3<T> {
+        let Some((&last, chain)) = self.bodies.split_last() else {
+            return lift_vec(&self.fixed);
+        };
+        for &b in chain {
+            place_body(model, data, q[b], b);
+        }
+        match &self.offset {
+            None => {
+                // The translation of `place_body`'s `compose`, alone.
+                let joint = &model.joints[last];
+                let x = parent_m_body(joint, q[last]);
+                match joint.parent {
+                    Some(p) => {
+                        let w = &data.world_m_body[p];
+                        mat_vec(&w.rotation, &x.translation) + w.translation
+                    }
+                    None => x.translation,
+                }
+            }
+            Some(t) => {
+                place_body(model, data, q[last], last);
+                let w = &data.world_m_body[last];
+                mat_vec(&w.rotation, &lift_vec(t)) + w.translation
+            }
+        }
     }
 }
 

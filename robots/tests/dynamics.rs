@@ -147,6 +147,49 @@ fn frame_jacobians_are_derivatives_of_frame_poses() {
     }
 }
 
+/// The origin chain's origin is the frame placement's translation bit for bit (no component
+/// is zero here), for every frame of every model, from data that the whole-tree pass never
+/// touched; on Draco's body frame the revolute `virtual_ry` is dropped from the chain.
+#[test]
+fn origin_chains_give_the_frame_origins_bit_for_bit() {
+    for model in models() {
+        let mut r = rng(11);
+        let mut data = Data::new(&model);
+        for _ in 0..5 {
+            let q = random_q(&model, &mut r);
+            dynamics::forward_kinematics(&model, &mut data, &q);
+            for f in 0..model.frames.len() {
+                let mut fresh = Data::new(&model);
+                let chain = dynamics::OriginChain::new(&model, f);
+                let o = chain.origin(&model, &mut fresh, q.as_slice());
+                let p = dynamics::frame_placement(&model, &data, f).translation;
+                let bits =
+                    |v: &nalgebra::Vector3<f64>| v.map(|c| if c == 0.0 { 0 } else { c.to_bits() });
+                assert_eq!(
+                    bits(&o),
+                    bits(&p),
+                    "{} frame {}",
+                    model.name,
+                    model.frames[f].name
+                );
+            }
+        }
+    }
+    let draco = robot("draco_one_leg");
+    let body = draco.frame_id("body").unwrap();
+    let vx = draco
+        .joints
+        .iter()
+        .position(|j| j.name == "virtual_x")
+        .unwrap();
+    let vz = draco
+        .joints
+        .iter()
+        .position(|j| j.name == "virtual_z")
+        .unwrap();
+    assert_eq!(dynamics::OriginChain::new(&draco, body).bodies(), &[vx, vz]);
+}
+
 #[test]
 fn jdot_qd_is_the_time_derivative_of_j_qd() {
     // d/dt (J(q) qd) = J qdd + Jdot qd; at qdd = 0 it is the derivative of J(q + t qd) qd at t = 0.

@@ -4,6 +4,10 @@
 use std::collections::BTreeMap;
 
 use geo::{Area, ConcaveHull, Contains, Coord, LineString, MultiPoint, Point, Polygon};
+use rayon::prelude::*;
+
+/// Points per parallel task of the per-point loops (below it, one task).
+const PARALLEL_POINTS: usize = 8192;
 
 /// An estimate of one output set, for queries and drawing.
 #[derive(Debug, Clone)]
@@ -233,6 +237,13 @@ pub struct VoxelGrid {
 impl VoxelGrid {
     /// A grid of `cells` cells along the longest axis of the points' bounding box.
     pub fn new(points: &[&[f64]], cells: usize) -> Self {
+        Self::with_cells(points, cells).0
+    }
+
+    /// [`VoxelGrid::new`], and the cell of each point. The cells are computed in parallel
+    /// (each is a function of its point and the bounds alone, so the result does not depend
+    /// on the threads).
+    pub fn with_cells(points: &[&[f64]], cells: usize) -> (Self, Vec<usize>) {
         let n = points[0].len();
         let mut lo = vec![f64::INFINITY; n];
         let mut hi = vec![f64::NEG_INFINITY; n];
@@ -261,11 +272,15 @@ impl VoxelGrid {
             dims,
             occupied: vec![false; total],
         };
-        for p in points {
-            let c = g.cell_of(p);
+        let of: Vec<usize> = points
+            .par_iter()
+            .with_min_len(PARALLEL_POINTS)
+            .map(|p| g.cell_of(p))
+            .collect();
+        for &c in &of {
             g.occupied[c] = true;
         }
-        g
+        (g, of)
     }
 
     /// The linear index of the cell holding `p` (clamped into the grid).
@@ -286,16 +301,6 @@ impl VoxelGrid {
         lin
     }
 
-    fn coords(&self, mut lin: usize) -> Vec<usize> {
-        let n = self.dims.len();
-        let mut c = vec![0; n];
-        for i in (0..n).rev() {
-            c[i] = lin % self.dims[i];
-            lin /= self.dims[i];
-        }
-        c
-    }
-
     fn linear(&self, c: &[i64]) -> Option<usize> {
         let mut lin = 0;
         for (i, &v) in c.iter().enumerate() {
@@ -310,32 +315,49 @@ impl VoxelGrid {
     /// Whether the occupied cell `lin` has an empty (or out-of-grid) neighbour: face
     /// neighbours in n-D, and also the diagonal ones in 2-D (8-neighbourhood).
     pub fn is_boundary_cell(&self, lin: usize) -> bool {
-        let c = self.coords(lin);
-        let n = c.len();
-        let offsets: Vec<Vec<i64>> = if n == 2 {
-            let mut o = Vec::new();
+        let n = self.dims.len();
+        let mut scratch = vec![0; 2 * n];
+        self.has_empty_neighbour(lin, &self.neighbour_offsets(), &mut scratch)
+    }
+
+    /// The offsets of a cell's neighbours (see [`VoxelGrid::is_boundary_cell`]), flat, `n`
+    /// entries each.
+    fn neighbour_offsets(&self) -> Vec<i64> {
+        let n = self.dims.len();
+        let mut o = Vec::new();
+        if n == 2 {
             for dx in -1..=1 {
                 for dy in -1..=1 {
                     if dx != 0 || dy != 0 {
-                        o.push(vec![dx, dy]);
+                        o.extend([dx, dy]);
                     }
                 }
             }
-            o
         } else {
-            (0..n)
-                .flat_map(|i| {
-                    [-1i64, 1].into_iter().map(move |s| {
-                        let mut v = vec![0i64; n];
-                        v[i] = s;
-                        v
-                    })
-                })
-                .collect()
-        };
-        offsets.iter().any(|o| {
-            let nb: Vec<i64> = (0..n).map(|i| c[i] as i64 + o[i]).collect();
-            match self.linear(&nb) {
+            for i in 0..n {
+                for s in [-1i64, 1] {
+                    o.extend((0..n).map(|k| if k == i { s } else { 0 }));
+                }
+            }
+        }
+        o
+    }
+
+    /// [`VoxelGrid::is_boundary_cell`] with the offsets given and `scratch` (`2 n` entries:
+    /// the cell's coordinates, then a neighbour's).
+    fn has_empty_neighbour(&self, lin: usize, offsets: &[i64], scratch: &mut [i64]) -> bool {
+        let n = self.dims.len();
+        let (c, nb) = scratch.split_at_mut(n);
+        let mut rest = lin;
+        for i in (0..n).rev() {
+            c[i] = (rest % self.dims[i]) as i64;
+            rest /= self.dims[i];
+        }
+        offsets.chunks_exact(n).any(|o| {
+            for i in 0..n {
+                nb[i] = c[i] + o[i];
+            }
+            match self.linear(nb) {
                 None => true,
                 Some(l) => !self.occupied[l],
             }
@@ -344,8 +366,10 @@ impl VoxelGrid {
 
     /// The boundary flag of every cell (false for empty cells).
     pub fn boundary_cells(&self) -> Vec<bool> {
+        let offsets = self.neighbour_offsets();
+        let mut scratch = vec![0; 2 * self.dims.len()];
         (0..self.occupied.len())
-            .map(|l| self.occupied[l] && self.is_boundary_cell(l))
+            .map(|l| self.occupied[l] && self.has_empty_neighbour(l, &offsets, &mut scratch))
             .collect()
     }
 
@@ -410,28 +434,38 @@ pub fn boundary(points: &[&[f64]], concavity: f64, grid: usize) -> (Vec<usize>, 
         return (Vec::new(), OutputHull::Empty);
     }
     let dim = points[0].len();
-    let vox = VoxelGrid::new(points, grid);
+    let (vox, cells) = VoxelGrid::with_cells(points, grid);
     let degenerate = || OutputHull::Points(points.iter().map(|p| p.to_vec()).collect());
-    let centroid: Vec<f64> = (0..dim)
-        .map(|i| points.iter().map(|p| p[i]).sum::<f64>() / n as f64)
-        .collect();
+    // One pass for every axis; each sum in point order from `-0.0`, as `Iterator::sum`.
+    let mut centroid = vec![-0.0; dim];
+    for p in points {
+        for (c, v) in centroid.iter_mut().zip(p.iter()) {
+            *c += v;
+        }
+    }
+    for c in &mut centroid {
+        *c /= n as f64;
+    }
     let on_boundary = vox.boundary_cells();
-    // Ordered maps, not hash maps: std's hash seed is random per process, and with it the
-    // probe sequences and the iteration order, hence the instruction count of a step (the
-    // instruction gate compares counts across runs; the result is sorted either way).
-    let mut best: BTreeMap<usize, (f64, usize)> = BTreeMap::new();
-    for (k, p) in points.iter().enumerate() {
-        let c = vox.cell_of(p);
+    // Per cell, the first point and then any farther one (`NONE`: no point yet), a dense
+    // array over the cells.
+    const NONE: usize = usize::MAX;
+    let mut best: Vec<(f64, usize)> = vec![(0.0, NONE); vox.occupied.len()];
+    for (k, (p, &c)) in points.iter().zip(&cells).enumerate() {
         if !on_boundary[c] {
             continue;
         }
         let d: f64 = (0..dim).map(|i| (p[i] - centroid[i]).powi(2)).sum();
-        let e = best.entry(c).or_insert((d, k));
-        if d > e.0 {
+        let e = &mut best[c];
+        if e.1 == NONE || d > e.0 {
             *e = (d, k);
         }
     }
-    let mut reps: Vec<usize> = best.values().map(|&(_, k)| k).collect();
+    let mut reps: Vec<usize> = best
+        .iter()
+        .filter(|e| e.1 != NONE)
+        .map(|&(_, k)| k)
+        .collect();
     reps.sort_unstable();
     if dim != 2 {
         let flat = vox.cell == 0.0 || vox.dims.iter().filter(|&&d| d > 1).count() < dim;

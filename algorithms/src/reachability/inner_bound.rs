@@ -199,7 +199,7 @@ impl<'a> Replay<'a> {
     fn run(&mut self, x0: &DVector<f64>, inputs: &[DVector<f64>]) -> Option<(Vec<f64>, f64)> {
         let nv = self.model.nv();
         let mut x = x0.clone();
-        let (mut q, mut qd) = (DVector::zeros(nv), vec![0.0; nv]);
+        let (mut q, mut qd) = (vec![0.0; nv], vec![0.0; nv]);
         let mut change: f64 = 0.0;
         for u_nlp in inputs {
             let map = self.maps.build(&x).ok()?;
@@ -208,7 +208,7 @@ impl<'a> Replay<'a> {
                 change = change.max((a - b).abs() / e);
             }
             map.next_state(&u, self.dt, &mut q, &mut qd);
-            x.rows_mut(0, nv).copy_from(&q);
+            x.rows_mut(0, nv).copy_from_slice(&q);
             x.rows_mut(nv, nv).copy_from_slice(&qd);
         }
         let y = self

@@ -25,7 +25,9 @@
 //! J_c^T]`, contact rows and inequality rows, with the position rows scaled by `1/dt^2` and the
 //! velocity rows by `1/dt`), factorised once per state ([`step::MapBuilder`]). Each input then
 //! costs one `m x n_u` product for the checks, one `n_v x n_u` product for the next state, and the
-//! forward kinematics of `f_y(q_{k+1})`. Robots without contacts (`n_c = 0`: no `F_c`, no CWC) and
+//! forward kinematics of `f_y(q_{k+1})`: for a frame position, only the bodies that move the
+//! frame's origin (`robots::dynamics::OriginChain`; on the planar Draco the body frame's two
+//! prismatic base joints, no trigonometry). Robots without contacts (`n_c = 0`: no `F_c`, no CWC) and
 //! fixed bases work the same way. "`h_e(x_{k+1}) = 0`" holds to `O(dt^2)` per step (the
 //! acceleration-level rule); it is not re-projected.
 //!
@@ -52,13 +54,26 @@
 //! index)`, stream = the input chunk's index, so the result does not depend on the number of
 //! threads (work units are `(state, input chunk)` pairs, collected in order).
 //!
+//! # Cost (the paper-sized Draco segment, issue 27)
+//!
+//! Per propagation: the draw and its pull onto `P`, the next state and the output, written in
+//! place into the unit's slot of the step's set (one buffer per run, reused across steps; the
+//! slots of infeasible draws are closed up afterwards, in unit order). Per step, serially: the
+//! boundary's centroid, per-cell farthest points and 2-D concave hull (`hull::boundary`; the
+//! points' grid cells are computed in parallel), beside which the support, interior and
+//! target states are found (the support scan in parallel blocks, merged so that the first
+//! maximum is the serial one). Every parallel part returns what the serial code returned, so
+//! the sets are the same on any number of threads, and the same, bit for bit, as before these
+//! changes.
+//!
 //! # Modes
 //!
 //! - **Full** (eq. 31): every state reached at step `k` is propagated with `N_u` inputs. The
 //!   count grows as `N_u^k`. Before each step, the worst-case memory of the step (every
-//!   propagation feasible; a new state is held twice while the parallel work is gathered, and
-//!   its output is recorded: `2 (8 (n_x + n_y) + 12) + 8 n_y + 5` bytes, plus what is stored) is
-//!   estimated; over `memory_budget_mib`, the run stops with [`ReachStatus::MemoryBudget`],
+//!   propagation feasible; counted as a new state held twice, as when the parallel work was
+//!   gathered by copying (it is now written in place, once: the bound has a margin and stops
+//!   where it did), and its output recorded: `2 (8 (n_x + n_y) + 12) + 8 n_y + 5` bytes, plus
+//!   what is stored) is estimated; over `memory_budget_mib`, the run stops with [`ReachStatus::MemoryBudget`],
 //!   recording the last step completed and the bytes the next one would need. Nothing is
 //!   allocated past the budget.
 //! - **Boundary** (Algorithm 1, eq. 32): only the states whose outputs lie on the boundary of
@@ -149,6 +164,8 @@ use std::time::Instant;
 
 /// With a target cell: the newest step's states nearest its centre propagated each step.
 const TARGET_STATES: usize = 16;
+/// Candidates per parallel block of the support states' scan.
+const SUPPORT_BLOCK: usize = 8192;
 /// Salt of the identity hash that draws the interior states.
 const INTERIOR_SALT: u64 = 0x1a7e_5107_57a7_e5ed;
 
@@ -157,7 +174,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
-use robots::dynamics::{frame_placement, place_frame_chain};
+use robots::dynamics::OriginChain;
 use robots::{Contact, Data, Model};
 
 use crate::srs::OutputMap;
@@ -298,6 +315,38 @@ impl StateSet {
             id: Vec::with_capacity(n),
         }
     }
+    /// Room for `n` states, their values left as they are (a buffer of an earlier step,
+    /// reused: only its growth is zeroed; every slot is written before it is read).
+    fn resize_for(&mut self, nx: usize, ny: usize, n: usize) {
+        (self.nx, self.ny) = (nx, ny);
+        self.x.resize(n * nx, 0.0);
+        self.y.resize(n * ny, 0.0);
+        self.step.resize(n, 0);
+        self.id.resize(n, 0);
+    }
+    /// The set cut into consecutive slots, one per unit, of its `room` states.
+    fn slots(&mut self, units: &[Unit]) -> Vec<Slot<'_>> {
+        let (nx, ny) = (self.nx, self.ny);
+        let (mut x, mut y) = (self.x.as_mut_slice(), self.y.as_mut_slice());
+        let (mut step, mut id) = (self.step.as_mut_slice(), self.id.as_mut_slice());
+        let mut slots = Vec::with_capacity(units.len());
+        for &unit in units {
+            let n = unit.room;
+            let (xs, xr) = std::mem::take(&mut x).split_at_mut(n * nx);
+            let (ys, yr) = std::mem::take(&mut y).split_at_mut(n * ny);
+            let (ss, sr) = std::mem::take(&mut step).split_at_mut(n);
+            let (is, ir) = std::mem::take(&mut id).split_at_mut(n);
+            (x, y, step, id) = (xr, yr, sr, ir);
+            slots.push(Slot {
+                unit,
+                x: xs,
+                y: ys,
+                step: ss,
+                id: is,
+            });
+        }
+        slots
+    }
     pub fn len(&self) -> usize {
         self.step.len()
     }
@@ -315,12 +364,6 @@ impl StateSet {
         self.y.extend_from_slice(y);
         self.step.push(step);
         self.id.push(id);
-    }
-    fn extend(&mut self, o: &StateSet) {
-        self.x.extend_from_slice(&o.x);
-        self.y.extend_from_slice(&o.y);
-        self.step.extend_from_slice(&o.step);
-        self.id.extend_from_slice(&o.id);
     }
     fn select(&self, idx: &[usize]) -> StateSet {
         let mut s = StateSet::new(self.nx, self.ny);
@@ -485,11 +528,34 @@ pub fn input_moments(
     (mean, std)
 }
 
-/// One unit of work: inputs `[a, b)` of frontier state `j`.
+/// What one unit of work (inputs `[a, b)` of frontier state `j`) returns; its new states are
+/// written in place ([`Slot`]).
 struct UnitOut {
-    states: StateSet,
+    /// New states written at the start of the unit's slot.
+    written: usize,
     infeasible: u64,
     audit: Option<Transition>,
+}
+
+/// Inputs `[c chunk_size, c chunk_size + count)` of frontier state `state` (chunk `c`), and
+/// the room for their new states: one per input (every input feasible), none for a state
+/// that cannot draw (no map, or the feasible sampler's empty `P`).
+#[derive(Debug, Clone, Copy)]
+struct Unit {
+    state: usize,
+    chunk: usize,
+    count: usize,
+    room: usize,
+}
+
+/// One unit's place in the step's new states (its `room`); the unit fills it from the
+/// start, and [`compact`] closes the gaps.
+struct Slot<'a> {
+    unit: Unit,
+    x: &'a mut [f64],
+    y: &'a mut [f64],
+    step: &'a mut [u32],
+    id: &'a mut [u64],
 }
 
 /// Per-worker scratch of the propagation.
@@ -497,28 +563,52 @@ struct Scratch {
     data: Data<f64>,
     u: Vec<f64>,
     q: DVector<f64>,
-    qd: Vec<f64>,
-    x: Vec<f64>,
-    y: Vec<f64>,
 }
 
-/// `f_y(q)` into `y` without allocating: a frame position places the frame's chain only.
-fn output_into(
-    output: &OutputMap,
-    m: &Model,
-    data: &mut Data<f64>,
-    q: &DVector<f64>,
-    y: &mut [f64],
-) {
-    match output {
-        OutputMap::FramePosition { frame, axes } => {
-            place_frame_chain(m, data, q, *frame);
-            let p = frame_placement(m, data, *frame).translation;
-            for (yi, &a) in y.iter_mut().zip(axes) {
-                *yi = p[a];
+/// `f_y(q)` per propagation: a frame position from the frame's [`OriginChain`] (its
+/// supporting chain, without the joints that move no origin), the others by
+/// [`OutputMap::eval`].
+enum OutputEval<'a> {
+    Origin {
+        chain: OriginChain,
+        axes: &'a [usize],
+    },
+    Map(&'a OutputMap),
+}
+
+impl<'a> OutputEval<'a> {
+    fn new(m: &Model, output: &'a OutputMap) -> Self {
+        match output {
+            OutputMap::FramePosition { frame, axes } => OutputEval::Origin {
+                chain: OriginChain::new(m, *frame),
+                axes,
+            },
+            OutputMap::Com { .. } => OutputEval::Map(output),
+        }
+    }
+
+    /// `f_y(q)` into `y`; `q_buf` is scratch for the maps that need `q` as a vector.
+    #[inline]
+    fn eval_into(
+        &self,
+        m: &Model,
+        data: &mut Data<f64>,
+        q: &[f64],
+        q_buf: &mut DVector<f64>,
+        y: &mut [f64],
+    ) {
+        match self {
+            OutputEval::Origin { chain, axes } => {
+                let p = chain.origin(m, data, q);
+                for (yi, &a) in y.iter_mut().zip(axes.iter()) {
+                    *yi = p[a];
+                }
+            }
+            OutputEval::Map(output) => {
+                q_buf.copy_from_slice(q);
+                y.copy_from_slice(output.eval(m, data, q_buf).as_slice());
             }
         }
-        OutputMap::Com { .. } => y.copy_from_slice(output.eval(m, data, q).as_slice()),
     }
 }
 
@@ -536,15 +626,20 @@ struct Draw<'a> {
     mean: &'a DVector<f64>,
     std: &'a DVector<f64>,
     effort: &'a DVector<f64>,
-    /// The index of the first input for the feasible sampler's extremes (the particle's index
-    /// in RandUP mode, 0 otherwise) and the rotation of the extremes (see
-    /// [`FeasibleInputs::draw`]).
-    extreme_index: (usize, usize),
 }
 
 impl Draw<'_> {
-    /// Input `input` into `u`; `false`: drawn but infeasible.
-    fn input<R: Rng>(&self, state: &StateInputs, input: usize, rng: &mut R, u: &mut [f64]) -> bool {
+    /// Input `input` into `u`; `false`: drawn but infeasible. `extreme_index`: the index of
+    /// the first input for the feasible sampler's extremes (the particle's index in RandUP
+    /// mode, 0 otherwise) and the rotation of the extremes (see [`FeasibleInputs::draw`]).
+    fn input<R: Rng>(
+        &self,
+        state: &StateInputs,
+        input: usize,
+        extreme_index: (usize, usize),
+        rng: &mut R,
+        u: &mut [f64],
+    ) -> bool {
         match (self.sampler, &state.feasible) {
             (InputSampler::Gaussian, _) => {
                 for (k, uk) in u.iter_mut().enumerate() {
@@ -554,7 +649,7 @@ impl Draw<'_> {
                 state.map.admissible(u)
             }
             (InputSampler::Feasible, Some(f)) => {
-                let (first, offset) = self.extreme_index;
+                let (first, offset) = extreme_index;
                 f.draw(first + input, offset, self.effort, rng, u)
             }
             (InputSampler::Feasible, None) => false,
@@ -562,27 +657,37 @@ impl Draw<'_> {
     }
 }
 
+/// The shared inputs of a step's units.
+struct UnitContext<'a> {
+    problem: &'a ReachProblem<'a>,
+    output: OutputEval<'a>,
+    draw: Draw<'a>,
+    dt: f64,
+    want_audit: bool,
+}
+
+/// Draws the unit's inputs (`chunk` = (chunk index, index of its first input, inputs in
+/// it)) from `state` and writes each feasible input's next state, output, step and
+/// identity into `slot`, in input order.
 #[allow(clippy::too_many_arguments)]
 fn run_unit(
-    problem: &ReachProblem,
+    cx: &UnitContext,
     state: &StateInputs,
     sc: &mut Scratch,
     rng_seed: u64,
     parent: (u64, usize),
     chunk: (usize, usize, usize),
-    draw: &Draw,
-    dt: f64,
+    extreme_index: (usize, usize),
     next_step: u32,
-    want_audit: bool,
+    slot: &mut Slot,
 ) -> UnitOut {
-    let m = problem.model;
+    let m = cx.problem.model;
     let nv = m.nv();
-    let ny = problem.output.dim();
+    let (nx, ny) = (2 * nv, cx.problem.output.dim());
     let map = &state.map;
-    // (chunk index, index of its first input, inputs in it)
     let (chunk, first_input, count) = chunk;
     let mut out = UnitOut {
-        states: StateSet::with_capacity(2 * nv, ny, count),
+        written: 0,
         infeasible: 0,
         audit: None,
     };
@@ -591,26 +696,32 @@ fn run_unit(
     rng.set_stream(chunk as u64);
     for i in 0..count {
         let input = first_input + i;
-        for _attempt in 0..=draw.retries {
-            if !draw.input(state, input, &mut rng, &mut sc.u) {
+        for _attempt in 0..=cx.draw.retries {
+            if !cx
+                .draw
+                .input(state, input, extreme_index, &mut rng, &mut sc.u)
+            {
                 out.infeasible += 1;
                 continue;
             }
-            map.next_state(&sc.u, dt, &mut sc.q, &mut sc.qd);
-            sc.x[..nv].copy_from_slice(sc.q.as_slice());
-            sc.x[nv..].copy_from_slice(&sc.qd);
-            output_into(&problem.output, m, &mut sc.data, &sc.q, &mut sc.y);
-            out.states
-                .push(&sc.x, &sc.y, next_step, child_id(parent_id, step, input));
-            if want_audit && out.audit.is_none() {
-                let mut x = DVector::zeros(2 * nv);
-                x.rows_mut(0, nv).copy_from(&map.q);
-                x.rows_mut(nv, nv).copy_from(&map.qd);
+            let k = out.written;
+            let x = &mut slot.x[k * nx..(k + 1) * nx];
+            let (q, qd) = x.split_at_mut(nv);
+            map.next_state(&sc.u, cx.dt, q, qd);
+            let y = &mut slot.y[k * ny..(k + 1) * ny];
+            cx.output.eval_into(m, &mut sc.data, q, &mut sc.q, y);
+            slot.step[k] = next_step;
+            slot.id[k] = child_id(parent_id, step, input);
+            out.written += 1;
+            if cx.want_audit && out.audit.is_none() {
+                let mut x0 = DVector::zeros(nx);
+                x0.rows_mut(0, nv).copy_from(&map.q);
+                x0.rows_mut(nv, nv).copy_from(&map.qd);
                 out.audit = Some(Transition {
-                    x,
+                    x: x0,
                     u: DVector::from_column_slice(&sc.u),
                     wrench: map.wrench(&sc.u),
-                    next: DVector::from_column_slice(&sc.x),
+                    next: DVector::from_column_slice(x),
                 });
             }
             break;
@@ -651,8 +762,9 @@ fn record_outputs(set: &StateSet, mask: &[bool], cap: usize, reached: &mut Reach
     }
 }
 
-/// The worst case of a step of `propagations`: every one feasible. A new state is held twice
-/// while the work units are gathered (`8 (n_x + n_y) + 12` bytes each time), and its output is
+/// The worst case of a step of `propagations`: every one feasible. A new state is counted
+/// twice (`8 (n_x + n_y) + 12` bytes each time; it is written once, in place, since issue 27's
+/// speed-up, and the margin is kept so that the budget stops where it did), and its output is
 /// recorded (`8 n_y + 5`).
 fn step_bytes(propagations: usize, nx: usize, ny: usize) -> u64 {
     let per_new = 2 * (8 * (nx + ny) as u64 + 12) + 8 * ny as u64 + 5;
@@ -757,110 +869,138 @@ fn has_inputs(state: &Option<StateInputs>) -> bool {
     state.as_ref().is_some_and(|st| st.feasible.is_some())
 }
 
-/// Step `it` of the run seeded `seed`: `per_state` inputs from every frontier state, in
-/// units of `chunk_size` inputs, each unit on its own random stream.
+/// Step `it` of the run seeded `seed`: `per_state` inputs from every frontier state (its
+/// inputs' source in `states`), in
+/// units of `chunk_size` inputs, each unit on its own random stream. Each unit writes its new
+/// states in place, into its own slot of the step's set (no copy to gather them), held in
+/// `buffer` (an earlier step's, reused); returns the new states in unit order, the
+/// infeasible count and the units' audits in unit order.
 fn propagate_frontier(
     problem: &ReachProblem,
     s: &ReachabilitySettings,
     inputs: &Inputs,
-    states: &[Option<StateInputs>],
-    frontier: &StateSet,
+    (frontier, states): (&StateSet, &[Option<StateInputs>]),
     per_state: usize,
     (seed, it): (u64, usize),
-) -> Vec<UnitOut> {
+    buffer: StateSet,
+) -> (StateSet, u64, Vec<Transition>) {
     let m = problem.model;
     let (nv, nu, ny) = (m.nv(), m.nu(), problem.output.dim());
     let nx = 2 * nv;
     let chunks = per_state.div_ceil(s.chunk_size);
-    let units: Vec<(usize, usize)> = (0..frontier.len())
-        .flat_map(|j| (0..chunks).map(move |c| (j, c)))
-        .collect();
-    let retries = if s.mode == Mode::Randup {
-        s.randup_retries
-    } else {
-        0
+    // The feasible sampler knows a dead state (no map, or an empty `P`): it draws nothing.
+    // The Gaussian sampler draws, and counts every draw infeasible.
+    let gaussian = s.input_sampler == InputSampler::Gaussian;
+    let state = |j: usize| {
+        states[j]
+            .as_ref()
+            .filter(|st| gaussian || st.feasible.is_some())
     };
-    units
-        .par_iter()
+    let units: Vec<Unit> = (0..frontier.len())
+        .flat_map(move |j| {
+            let draws = state(j).is_some();
+            (0..chunks).map(move |c| {
+                let count = (per_state - c * s.chunk_size).min(s.chunk_size);
+                Unit {
+                    state: j,
+                    chunk: c,
+                    count,
+                    room: if draws { count } else { 0 },
+                }
+            })
+        })
+        .filter(|u| gaussian || u.room > 0)
+        .collect();
+    let mut next = buffer;
+    next.resize_for(nx, ny, units.iter().map(|u| u.room).sum());
+    let slots = next.slots(&units);
+    let cx = UnitContext {
+        problem,
+        output: OutputEval::new(m, &problem.output),
+        draw: Draw {
+            sampler: s.input_sampler,
+            retries: if s.mode == Mode::Randup {
+                s.randup_retries
+            } else {
+                0
+            },
+            mean: inputs.mean,
+            std: inputs.std,
+            effort: inputs.effort,
+        },
+        dt: s.dt,
+        want_audit: s.audit_per_step > 0,
+    };
+    let outs: Vec<UnitOut> = slots
+        .into_par_iter()
         .map_init(
             || Scratch {
                 data: Data::new(m),
                 u: vec![0.0; nu],
                 q: DVector::zeros(nv),
-                qd: vec![0.0; nv],
-                x: vec![0.0; nx],
-                y: vec![0.0; ny],
             },
-            |sc, &(j, c)| {
-                let count = (per_state - c * s.chunk_size).min(s.chunk_size);
-                // The feasible sampler knows a dead state (no map, or an empty `P`): it draws
-                // nothing. The Gaussian sampler draws, and counts every draw infeasible.
-                let gaussian = s.input_sampler == InputSampler::Gaussian;
-                let Some(state) = states[j]
-                    .as_ref()
-                    .filter(|st| gaussian || st.feasible.is_some())
-                else {
+            |sc, mut slot| {
+                let Unit {
+                    state: j,
+                    chunk: c,
+                    count,
+                    ..
+                } = slot.unit;
+                let Some(state) = state(j) else {
                     return UnitOut {
-                        states: StateSet::new(nx, ny),
-                        infeasible: if gaussian { count as u64 } else { 0 },
+                        written: 0,
+                        infeasible: count as u64,
                         audit: None,
                     };
                 };
                 let id = frontier.id[j];
-                let draw = Draw {
-                    sampler: s.input_sampler,
-                    retries,
-                    mean: inputs.mean,
-                    std: inputs.std,
-                    effort: inputs.effort,
-                    extreme_index: if s.mode == Mode::Randup {
-                        (j, 0)
-                    } else {
-                        (0, (id % s.extreme_directions.max(1) as u64) as usize)
-                    },
+                let extreme_index = if s.mode == Mode::Randup {
+                    (j, 0)
+                } else {
+                    (0, (id % s.extreme_directions.max(1) as u64) as usize)
                 };
                 run_unit(
-                    problem,
+                    &cx,
                     state,
                     sc,
                     stream_seed(seed, it, id),
                     (id, it),
                     (c, c * s.chunk_size, count),
-                    &draw,
-                    s.dt,
+                    extreme_index,
                     frontier.step[j] + 1,
-                    s.audit_per_step > 0,
+                    &mut slot,
                 )
             },
         )
-        .collect()
+        .collect();
+    let infeasible = outs.iter().map(|o| o.infeasible).sum();
+    compact(&mut next, &units, &outs);
+    let audits = outs.into_iter().filter_map(|o| o.audit).collect();
+    (next, infeasible, audits)
 }
 
-/// The units' new states in one set (in unit order), their infeasible count, and their
-/// audits appended while `audit` holds fewer than `max_audit`.
-fn gather(
-    outs: Vec<UnitOut>,
-    (nx, ny): (usize, usize),
-    audit: &mut Vec<Transition>,
-    max_audit: usize,
-) -> (StateSet, u64) {
-    let total: usize = outs.iter().map(|o| o.states.len()).sum();
-    let mut next = StateSet::new(nx, ny);
-    next.x.reserve_exact(total * nx);
-    next.y.reserve_exact(total * ny);
-    next.step.reserve_exact(total);
-    next.id.reserve_exact(total);
-    let mut infeasible = 0;
-    for o in outs {
-        next.extend(&o.states);
-        infeasible += o.infeasible;
-        if let Some(a) = o.audit {
-            if audit.len() < max_audit {
-                audit.push(a);
-            }
+/// Closes the gaps that infeasible inputs left in the units' slots of `next` (unit `i` wrote
+/// `outs[i].written` of its `units[i].room` states), keeping the unit order; nothing moves
+/// when every input was feasible (the feasible sampler's case).
+fn compact(next: &mut StateSet, units: &[Unit], outs: &[UnitOut]) {
+    let (nx, ny) = (next.nx, next.ny);
+    let (mut from, mut to) = (0, 0);
+    for (u, o) in units.iter().zip(outs) {
+        if from != to {
+            next.x
+                .copy_within(from * nx..(from + o.written) * nx, to * nx);
+            next.y
+                .copy_within(from * ny..(from + o.written) * ny, to * ny);
+            next.step.copy_within(from..from + o.written, to);
+            next.id.copy_within(from..from + o.written, to);
         }
+        from += u.room;
+        to += o.written;
     }
-    (next, infeasible)
+    next.x.truncate(to * nx);
+    next.y.truncate(to * ny);
+    next.step.truncate(to);
+    next.id.truncate(to);
 }
 
 /// Propagates the reachable set from `starts` (eqs. 30-31, Algorithm 1, or RandUP: see the
@@ -900,6 +1040,8 @@ pub fn propagate(
 
     // Candidates of the cumulative boundary (with their indices in `reached`).
     let mut cumulative = StateSet::new(nx, ny);
+    // The buffer of the next step's new states: the last step's, reused.
+    let mut spare = StateSet::new(nx, ny);
     let mut stats = Vec::new();
     let mut audit = Vec::new();
     let mut status = ReachStatus::Completed;
@@ -941,16 +1083,17 @@ pub fn propagate(
             0
         };
         let per_state = inputs_per_state(s, n - dead_states);
-        let outs = propagate_frontier(
+        let (next, infeasible, audits) = propagate_frontier(
             problem,
             s,
             &inputs,
-            &states,
-            &frontier,
+            (&frontier, &states),
             per_state,
             (seed, it),
+            std::mem::take(&mut spare),
         );
-        let (next, infeasible) = gather(outs, (nx, ny), &mut audit, s.audit_per_step * it);
+        let room = (s.audit_per_step * it).saturating_sub(audit.len());
+        audit.extend(audits.into_iter().take(room));
         // RandUP counts its redrawn inputs too.
         let propagations = if s.mode == Mode::Randup {
             next.len() as u64 + infeasible
@@ -998,6 +1141,7 @@ pub fn propagate(
             seconds: t0.elapsed().as_secs_f64(),
             bytes,
         });
+        spare = next;
     }
     Ok(ReachResult {
         status,
@@ -1044,14 +1188,17 @@ fn select(
                 .map(|i| cumulative.output(i))
                 .chain((0..next.len()).map(|i| next.output(i)))
                 .collect();
-            let (mut idx, _) = hull::boundary(&pts, s.concavity, s.boundary_grid);
-            idx.extend(
-                support_states(s, next)
-                    .into_iter()
-                    .chain(interior_states(s.interior_states, next))
-                    .chain(target.map_or(Vec::new(), |t| nearest_to_target(next, t)))
-                    .map(|i| i + offset),
+            // The boundary's concave hull is serial: the other rules run beside it.
+            let ((mut idx, _), extra) = rayon::join(
+                || hull::boundary(&pts, s.concavity, s.boundary_grid),
+                || {
+                    let mut extra = support_states(s, next);
+                    extra.extend(interior_states(s.interior_states, next));
+                    extra.extend(target.map_or(Vec::new(), |t| nearest_to_target(next, t)));
+                    extra
+                },
             );
+            idx.extend(extra.into_iter().map(|i| i + offset));
             idx.sort_unstable();
             idx.dedup();
             let mut frontier = StateSet::with_capacity(next.nx, next.ny, idx.len());
@@ -1095,8 +1242,12 @@ fn support_states(s: &ReachabilitySettings, next: &StateSet) -> Vec<usize> {
 }
 
 /// For each direction `d`, the candidate (an index into `next`) that maximises `d . y`, the
-/// first maximum: a later candidate replaces the best only when strictly larger. One pass over
-/// the candidates, the dot products in the order `d_0 y_0 + d_1 y_1 + ...`.
+/// first maximum: a later candidate replaces the best only when strictly larger, starting
+/// from the first candidate. The dot products are in the order `d_0 y_0 + d_1 y_1 + ...`.
+/// The candidates are scanned in parallel blocks, each giving its first maximum over its
+/// non-NaN values; merged in block order under the same strict rule, these give the serial
+/// scan's answer whatever the threads (a NaN never replaces a best, and a first candidate
+/// with a NaN value is never replaced).
 fn first_maxima<const NY: usize>(
     next: &StateSet,
     candidates: &[usize],
@@ -1113,12 +1264,33 @@ fn first_maxima<const NY: usize>(
     };
     let y0 = output(first);
     let mut best: Vec<(f64, usize)> = dirs.iter().map(|d| (dot(d, &y0), first)).collect();
-    for &i in &candidates[1..] {
-        let y = output(i);
-        for (d, b) in dirs.iter().zip(best.iter_mut()) {
-            let v = dot(d, &y);
-            if v > b.0 {
-                *b = (v, i);
+    let blocks: Vec<Vec<Option<(f64, usize)>>> = candidates[1..]
+        .par_chunks(SUPPORT_BLOCK)
+        .map(|block| {
+            let mut local: Vec<Option<(f64, usize)>> = vec![None; dirs.len()];
+            for &i in block {
+                let y = output(i);
+                for (d, b) in dirs.iter().zip(local.iter_mut()) {
+                    let v = dot(d, &y);
+                    // A NaN never enters a block's best.
+                    let better = match b {
+                        None => !v.is_nan(),
+                        Some((bv, _)) => v > *bv,
+                    };
+                    if better {
+                        *b = Some((v, i));
+                    }
+                }
+            }
+            local
+        })
+        .collect();
+    for local in blocks {
+        for (b, l) in best.iter_mut().zip(local) {
+            if let Some((v, i)) = l {
+                if v > b.0 {
+                    *b = (v, i);
+                }
             }
         }
     }

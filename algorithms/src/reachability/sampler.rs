@@ -407,7 +407,8 @@ impl FeasibleInputs {
         let nu = u.len();
         let mut t = 1.0f64;
         for (row, slack) in self.rows.chunks_exact(nu).zip(&self.slack) {
-            let a: f64 = row.iter().zip(u.iter()).map(|(k, d)| k * d).sum();
+            // `K_r (v - u_c)` from its first product (the sum's `-0.0` start adds nothing).
+            let a = (1..nu).fold(row[0] * u[0], |a, c| a + row[c] * u[c]);
             if a > 0.0 {
                 t = t.min(slack / a);
             }

@@ -135,18 +135,40 @@ impl StateMap {
     }
 
     /// The next state of semi-implicit Euler for input `u`, into `q_next` and `qd_next`.
-    #[inline]
-    pub fn next_state(&self, u: &[f64], dt: f64, q_next: &mut DVector<f64>, qd_next: &mut [f64]) {
+    /// `qdd = qdd0 + sum_c Q_c u_c` is accumulated column by column of the column-major `Q`
+    /// (the sum of each row in the order `c = 0, 1, ...`, as a row-wise dot product would
+    /// take it), into `qd_next`, which holds the accelerations until it is overwritten.
+    #[inline(always)]
+    pub fn next_state(&self, u: &[f64], dt: f64, q_next: &mut [f64], qd_next: &mut [f64]) {
         let nv = self.qd.len();
-        let qs = self.qdd_u.as_slice();
-        for i in 0..nv {
-            let mut a = self.qdd0[i];
-            for (c, uc) in u.iter().enumerate() {
-                a += qs[c * nv + i] * uc;
+        let (q_next, qd_next) = (&mut q_next[..nv], &mut qd_next[..nv]);
+        let (qdd0, qs) = (&self.qdd0.as_slice()[..nv], self.qdd_u.as_slice());
+        // The first column with `qdd0` (no separate copy: it would be a call to `memcpy`).
+        let Some((u0, rest)) = u.split_first() else {
+            qd_next.copy_from_slice(qdd0);
+            return self.integrate(dt, q_next, qd_next);
+        };
+        for ((a, a0), k) in qd_next.iter_mut().zip(qdd0).zip(&qs[..nv]) {
+            *a = a0 + k * u0;
+        }
+        for (c, uc) in rest.iter().enumerate() {
+            let column = &qs[(c + 1) * nv..(c + 2) * nv];
+            for (a, k) in qd_next.iter_mut().zip(column) {
+                *a += k * uc;
             }
-            let v = self.qd[i] + dt * a;
+        }
+        self.integrate(dt, q_next, qd_next);
+    }
+
+    /// Semi-implicit Euler from the accelerations in `qd_next`.
+    #[inline(always)]
+    fn integrate(&self, dt: f64, q_next: &mut [f64], qd_next: &mut [f64]) {
+        let nv = self.qd.len();
+        let (q, qd) = (&self.q.as_slice()[..nv], &self.qd.as_slice()[..nv]);
+        for i in 0..nv {
+            let v = qd[i] + dt * qd_next[i];
             qd_next[i] = v;
-            q_next[i] = self.q[i] + dt * v;
+            q_next[i] = q[i] + dt * v;
         }
     }
 
