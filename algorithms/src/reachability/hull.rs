@@ -245,14 +245,30 @@ impl VoxelGrid {
     /// on the threads).
     pub fn with_cells(points: &[&[f64]], cells: usize) -> (Self, Vec<usize>) {
         let n = points[0].len();
-        let mut lo = vec![f64::INFINITY; n];
-        let mut hi = vec![f64::NEG_INFINITY; n];
-        for p in points {
-            for i in 0..n {
-                lo[i] = lo[i].min(p[i]);
-                hi[i] = hi[i].max(p[i]);
+        // The bounds by blocks in parallel: `min` and `max` give the same bounds in any order
+        // (but for the sign of a zero bound, which changes no cell).
+        let bounds = |block: &[&[f64]]| {
+            let mut lo = vec![f64::INFINITY; n];
+            let mut hi = vec![f64::NEG_INFINITY; n];
+            for p in block {
+                for i in 0..n {
+                    lo[i] = lo[i].min(p[i]);
+                    hi[i] = hi[i].max(p[i]);
+                }
             }
-        }
+            (lo, hi)
+        };
+        let (lo, hi) = points
+            .par_chunks(PARALLEL_POINTS)
+            .map(bounds)
+            .reduce_with(|(mut lo, mut hi), (l, h)| {
+                for i in 0..n {
+                    lo[i] = lo[i].min(l[i]);
+                    hi[i] = hi[i].max(h[i]);
+                }
+                (lo, hi)
+            })
+            .expect("at least one point");
         let extent = (0..n).map(|i| hi[i] - lo[i]).fold(0.0, f64::max);
         // A zero extent gives a zero cell: every point is in the one cell.
         let cell = extent / cells as f64;
