@@ -440,6 +440,10 @@ impl VoxelGrid {
 /// (`O(grid^(n_y - 1))`), whatever the number of points, so the cost of a step does not grow
 /// with the set.
 ///
+/// Cost (issue 27, 1e5 points a step): the grid's bounds and each point's cell are computed
+/// in parallel blocks (the same values in any order); the centroid (a sum in point order), the
+/// per-cell farthest point (a dense array over the cells) and the concave hull are serial.
+///
 /// - 2-D: the concave hull (`geo::ConcaveHull`, `concavity`) of the representatives; the
 ///   boundary points are its vertices.
 /// - Other dimensions: the voxel-boundary rule: the representatives themselves.
