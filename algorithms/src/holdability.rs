@@ -186,10 +186,7 @@ impl Holdability {
         for k in 0..n {
             h[(k, k)] = 2.0 * if k < nu { settings.q_u } else { settings.q_c };
         }
-        let effort = DVector::from_iterator(
-            nu,
-            model.actuated.iter().map(|&j| model.joints[j].effort_limit),
-        );
+        let effort = model.effort_limits();
         let m_in = 2 * nu + cone_rows;
         let mut a_in = DMatrix::zeros(m_in, n);
         let mut b_in = DVector::zeros(m_in);

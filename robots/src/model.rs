@@ -219,6 +219,14 @@ impl Model {
         self.actuated.len()
     }
 
+    /// The effort limits of the actuated joints, in the order of `u` (`|u_k| <= effort_k`).
+    pub fn effort_limits(&self) -> DVector<f64> {
+        DVector::from_iterator(
+            self.nu(),
+            self.actuated.iter().map(|&j| self.joints[j].effort_limit),
+        )
+    }
+
     pub fn total_mass(&self) -> f64 {
         self.world_inertia.mass + self.joints.iter().map(|j| j.inertia.mass).sum::<f64>()
     }

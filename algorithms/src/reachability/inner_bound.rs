@@ -179,10 +179,7 @@ impl<'a> Replay<'a> {
     ) -> Self {
         let baumgarte = (s.baumgarte_omega, s.baumgarte_zeta);
         let maps = MapBuilder::new(model, contacts, s.dt, baumgarte, s.constraint_tolerance);
-        let effort = DVector::from_iterator(
-            model.nu(),
-            model.actuated.iter().map(|&j| model.joints[j].effort_limit),
-        );
+        let effort = model.effort_limits();
         Self {
             model,
             output,

@@ -510,7 +510,7 @@ pub fn input_moments(
 ) -> (DVector<f64>, DVector<f64>) {
     let m = problem.model;
     let nu = m.nu();
-    let effort = DVector::from_iterator(nu, m.actuated.iter().map(|&j| m.joints[j].effort_limit));
+    let effort = m.effort_limits();
     let mean = match &settings.input_mean {
         InputMean::Zero => DVector::zeros(nu),
         InputMean::Values(v) => DVector::from_column_slice(v),
@@ -1023,8 +1023,7 @@ pub fn propagate(
         )));
     }
     let (mean, std) = input_moments(problem, settings, &starts[0]);
-    let effort =
-        DVector::from_iterator(m.nu(), m.actuated.iter().map(|&j| m.joints[j].effort_limit));
+    let effort = m.effort_limits();
     let budget = (settings.memory_budget_mib * 1024.0 * 1024.0) as u64;
     let s = settings;
     let inputs = Inputs {

@@ -438,10 +438,7 @@ mod tests {
         fn new() -> Self {
             let model = fixtures::draco::model();
             let q = fixtures::draco::q_balanced();
-            let effort = DVector::from_iterator(
-                model.nu(),
-                model.actuated.iter().map(|&j| model.joints[j].effort_limit),
-            );
+            let effort = model.effort_limits();
             Self {
                 contacts: fixtures::draco::sole_at(&model, &q),
                 output: OutputMap::FramePosition {

@@ -356,10 +356,7 @@ impl Limits {
                 hi_s[j] = mid;
             }
         }
-        let effort = DVector::from_iterator(
-            model.actuated.len(),
-            model.actuated.iter().map(|&j| model.joints[j].effort_limit),
-        );
+        let effort = model.effort_limits();
         Self {
             lo_s,
             hi_s,
