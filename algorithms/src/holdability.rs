@@ -264,8 +264,8 @@ impl Holdability {
         let (nu, nc) = (self.nu, self.nc);
         let (q, zero) = (&self.q, &self.zero);
         contact_terms_into(model, &mut self.data, contacts, q, zero, &mut self.terms);
-        // The contact terms (of at least one contact) leave the placements of `q`: `g(q)`
-        // without the kinematics again (the same bits as `rnea`).
+        // The contact terms leave the placements of `q`: `g(q)` without the kinematics again
+        // (the same bits as `rnea`).
         let g = placed_rnea(model, &mut self.data, zero, zero, -model.gravity);
         // A_eq = [S^T  J_c^T], b_eq = g.
         self.a_eq.fill(0.0);

@@ -28,7 +28,9 @@
 
 use nalgebra::{DMatrix, DMatrixViewMut, DVector, DVectorViewMut, Matrix3};
 
-use crate::dynamics::{frame_classical_acceleration, frame_jacobian, frame_placement, Data};
+use crate::dynamics::{
+    forward_kinematics, frame_classical_acceleration, frame_jacobian, frame_placement, Data,
+};
 use crate::model::{FrameId, Model};
 use crate::spatial::{lift, lift_mat, lift_vec, log3, Real, Se3};
 
@@ -352,7 +354,9 @@ pub fn contact_terms<T: Real>(
 }
 
 /// [`contact_terms`] into `terms`, made by [`ContactTerms::zeros`] for the same model and
-/// contacts: no allocation (for hot loops). Same arithmetic, so the same bits.
+/// contacts: no allocation (for hot loops). Same arithmetic, so the same bits. Leaves the body
+/// placements of `q` in `data` (with no contact, by the kinematics alone), so that
+/// [`crate::dynamics::placed_rnea`] and [`crate::dynamics::placed_crba`] can follow it.
 ///
 /// # Panics
 /// When `terms` was sized for other contacts.
@@ -370,6 +374,9 @@ pub fn contact_terms_into<T: Real>(
         "contact terms sized for other contacts"
     );
     terms.cone.fill(T::zero());
+    if contacts.is_empty() {
+        forward_kinematics(model, data, q);
+    }
     let (mut row, mut cone_row) = (0, 0);
     for (c, (local, to_local)) in contacts.iter().zip(&mut terms.local_cones) {
         // The acceleration pass also leaves the body placements of `q` in `data`.

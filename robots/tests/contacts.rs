@@ -485,3 +485,30 @@ fn contact_terms_into_equals_the_assembled_terms() {
         }
     }
 }
+
+/// `contact_terms_into` leaves the body placements of `q` in `data`, with contacts and without
+/// any, so that `placed_rnea` and `placed_crba` after it give `rnea`'s and `crba`'s bits (the
+/// SRS's eq. 14 and the holdability test rely on it). The data start at another `q`, so stale
+/// placements would show.
+#[test]
+fn contact_terms_into_leaves_the_placements_of_q() {
+    use robots::contact::{contact_terms_into, ContactTerms};
+    use robots::dynamics::{crba, placed_crba, placed_rnea, rnea};
+    let mut rng = rng(43);
+    for (model, contacts, q0) in [draco_setup(), valkyrie_setup()] {
+        for contacts in [&contacts[..], &[]] {
+            let mut data = Data::<f64>::new(&model);
+            let mut terms = ContactTerms::zeros(&model, contacts);
+            let zero = DVector::zeros(model.nv());
+            crba(&model, &mut data, &q0);
+            let q = &q0 + random_vector(model.nq(), 0.2, &mut rng);
+            let qd = random_vector(model.nv(), 2.0, &mut rng);
+            contact_terms_into(&model, &mut data, contacts, &q, &qd, &mut terms);
+            let bias = placed_rnea(&model, &mut data, &qd, &zero, -model.gravity).clone();
+            let mass = placed_crba(&model, &mut data).clone();
+            let mut fresh = Data::<f64>::new(&model);
+            assert_eq!(bias, rnea(&model, &mut fresh, &q, &qd, &zero).clone());
+            assert_eq!(mass, crba(&model, &mut fresh, &q).clone());
+        }
+    }
+}

@@ -700,11 +700,8 @@ impl Feasibility {
         self.qd.copy_from(&x.rows(nq, nv));
         let (q, qd) = (&self.q, &self.qd);
         contact_terms_into(model, data, contacts, q, qd, &mut self.terms);
-        // The contact terms leave the placements of `q` in `data` (with a contact): `b` and `M`
-        // without the kinematics again (the same bits as `rnea` and `crba`).
-        if contacts.is_empty() {
-            forward_kinematics(model, data, q);
-        }
+        // The contact terms leave the placements of `q` in `data`: `b` and `M` without the
+        // kinematics again (the same bits as `rnea` and `crba`).
         self.c
             .copy_from(placed_rnea(model, data, qd, &self.zero, -model.gravity));
         self.mass.copy_from(placed_crba(model, data));
