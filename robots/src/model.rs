@@ -227,6 +227,22 @@ impl Model {
         )
     }
 
+    /// Whether joint `j` is a world translation: prismatic, with prismatic ancestors only (a
+    /// floating base's `x`, `y`, `z`). Its axis is then fixed in the world, and `q_j` moves its
+    /// subtree rigidly along it, so under uniform gravity no term that depends on relative
+    /// placements (inverse dynamics, contact Jacobians and wrench cones, their derivatives)
+    /// changes with `q_j`.
+    pub fn is_world_translation(&self, j: usize) -> bool {
+        let mut joint = Some(j);
+        while let Some(i) = joint {
+            if !self.joints[i].kind.is_prismatic() {
+                return false;
+            }
+            joint = self.joints[i].parent;
+        }
+        true
+    }
+
     pub fn total_mass(&self) -> f64 {
         self.world_inertia.mass + self.joints.iter().map(|j| j.inertia.mass).sum::<f64>()
     }

@@ -298,3 +298,66 @@ fn contracted_derivatives_equal_the_contracted_matrices() {
         }
     }
 }
+
+/// The world translations (`Model::is_world_translation`: a base's prismatic `x`, `y`, `z`)
+/// leave inverse dynamics, its derivatives and the contact wrench and cone derivatives
+/// unchanged (uniform gravity, relative placements only), which lets the transcription's
+/// Hessian skip their columns: each quantity at `q` and at `q` moved along every world
+/// translation, at random states.
+#[test]
+fn world_translations_leave_the_dynamics_derivatives_unchanged() {
+    let expected = [
+        vec!["virtual_x", "virtual_z"],
+        vec!["base_x", "base_y", "base_z"],
+        vec!["base_x", "base_z"],
+    ];
+    let mut r = rng(8);
+    for (model, expected) in models().into_iter().zip(expected) {
+        let nv = model.nv();
+        let translations: Vec<usize> = (0..nv).filter(|&j| model.is_world_translation(j)).collect();
+        let names: Vec<&str> = translations
+            .iter()
+            .map(|&j| model.joints[j].name.as_str())
+            .collect();
+        assert_eq!(names, expected, "{}", model.name);
+        let mut data = DerivativeData::<f64>::new(&model);
+        for _ in 0..5 {
+            let q = random_q(&model, &mut r);
+            let qd = random_vector(nv, 2.0, &mut r);
+            let qdd = random_vector(nv, 5.0, &mut r);
+            let wrench = random_vector(6, 50.0, &mut r);
+            let mut terms = |q: &DVector<f64>| -> Vec<f64> {
+                rnea_derivatives(&model, &mut data, q, &qd, &qdd);
+                let mut all = data.tau.as_slice().to_vec();
+                for m in [&data.dtau_dq, &data.dtau_dqd, &data.mass_matrix] {
+                    all.extend(flat(m));
+                }
+                for contact in contacts(&model, q) {
+                    let w = &wrench.as_slice()[..contact.dim()];
+                    let (f, n) = contact_wrench(&contact, w);
+                    let mut jtf = DMatrix::zeros(nv, nv);
+                    frame_wrench_derivative(&model, &data, contact.frame, &f, &n, 1.0, &mut jtf);
+                    let rot = frame_placement(&model, &data.kinematics, contact.frame).rotation;
+                    let world_cone = contact.cone.world_matrix(&rot);
+                    let mut cone = DMatrix::zeros(world_cone.nrows(), nv);
+                    cone_derivative(&model, &data, &contact, &world_cone, w, &mut cone);
+                    all.extend(flat(&jtf));
+                    all.extend(flat(&cone));
+                }
+                all
+            };
+            let at_q = terms(&q);
+            for &j in &translations {
+                let mut moved = q.clone();
+                moved[j] += 0.37;
+                let e = rel_err(&terms(&moved), &at_q);
+                assert!(
+                    e < 1e-12,
+                    "{} {}: moved by {e:.2e}",
+                    model.name,
+                    model.joints[j].name
+                );
+            }
+        }
+    }
+}

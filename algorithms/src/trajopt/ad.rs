@@ -1,9 +1,10 @@
 //! Forward-mode derivatives for the transcription.
 //!
-//! A Jacobian over `p` chosen inputs takes `ceil(p / CHUNK)` passes of [`DualJ`], a fixed-size
-//! vector dual number with `CHUNK` directions per pass (fixed at compile time so that the number
-//! is `Copy`, which the dynamics routines need; any input count works, the last chunk is
-//! shorter). Second derivatives use scalar hyper-dual numbers, one pass per lower-triangle pair:
+//! A Jacobian over `p` chosen inputs takes `ceil(p / N)` passes of a fixed-size vector dual
+//! number with `N` directions per pass (fixed at compile time so that the number is `Copy`,
+//! which the dynamics routines need; any input count works, the last chunk is shorter): [`DualJ`]
+//! (`N` = [`CHUNK`]) in general, and [`DualNarrow`] where fewer directions cost less
+//! ([`narrow_is_cheaper`]). Second derivatives use scalar hyper-dual numbers, one pass per lower-triangle pair:
 //! measured on the Draco transcription, num-dual's vector hyper-dual numbers
 //! (`HyperDualVec<6, 6>`, 36 entries per pass) cost about as much per entry as the scalar ones
 //! and more per pass than the 21 scalar passes of a `6 x 6` block.
@@ -17,22 +18,37 @@ pub(crate) const CHUNK: usize = 6;
 /// The scalar of the Jacobian passes.
 pub(crate) type DualJ = DualSVec64<CHUNK>;
 
-/// `out[(i, j)] = d f_i / d z[idx[j]]` at `z` (`out` is resized to `m x idx.len()`); returns
-/// `f(z)`.
-pub(crate) fn jacobian_columns<F>(
+/// The number of directions of [`DualNarrow`].
+const NARROW: usize = 4;
+
+/// A narrower pass: its entries cost less than [`DualJ`]'s, per pass (on the Draco interval
+/// Hessian, four columns on `DualNarrow` take about 36 % fewer instructions than on `DualJ`).
+pub(crate) type DualNarrow = DualSVec64<NARROW>;
+
+/// Whether `columns` inputs cost less on [`DualNarrow`] passes than on [`DualJ`] ones, counting
+/// per pass its directions and about two entries' worth of the value and its overhead.
+pub(crate) fn narrow_is_cheaper(columns: usize) -> bool {
+    let cost = |n: usize| columns.div_ceil(n) * (n + 2);
+    cost(NARROW) < cost(CHUNK)
+}
+
+/// `out[(i, j)] = d f_i / d z[idx[j]]` at `z` (`out` is resized to `m x idx.len()`), in passes
+/// of `N` directions; returns `f(z)` (empty, and `out` untouched, when `idx` is).
+pub(crate) fn jacobian_columns<const N: usize, F>(
     z: &[f64],
     idx: &[usize],
     mut f: F,
     out: &mut DMatrix<f64>,
 ) -> DVector<f64>
 where
-    F: FnMut(&DVector<DualJ>) -> DVector<DualJ>,
+    F: FnMut(&DVector<DualSVec64<N>>) -> DVector<DualSVec64<N>>,
 {
-    let mut zd: DVector<DualJ> = DVector::from_iterator(z.len(), z.iter().map(|&v| v.into()));
+    let mut zd: DVector<DualSVec64<N>> =
+        DVector::from_iterator(z.len(), z.iter().map(|&v| v.into()));
     let mut value = DVector::zeros(0);
-    for (c, chunk) in idx.chunks(CHUNK).enumerate() {
+    for (c, chunk) in idx.chunks(N).enumerate() {
         for (j, &i) in chunk.iter().enumerate() {
-            zd[i] = DualJ::from_re(z[i]).derivative(j);
+            zd[i] = DualSVec64::<N>::from_re(z[i]).derivative(j);
         }
         let y = f(&zd);
         if c == 0 {
@@ -41,7 +57,7 @@ where
         }
         for (r, yr) in y.iter().enumerate() {
             for j in 0..chunk.len() {
-                out[(r, c * CHUNK + j)] = yr.eps.0.as_ref().map_or(0.0, |e| e[j]);
+                out[(r, c * N + j)] = yr.eps.0.as_ref().map_or(0.0, |e| e[j]);
             }
         }
         for &i in chunk {
@@ -86,7 +102,12 @@ mod tests {
         let z: Vec<f64> = (0..9).map(|i| 0.3 + 0.1 * i as f64).collect();
         let idx: Vec<usize> = (0..9).collect();
         let mut jac = DMatrix::zeros(0, 0);
-        let v = jacobian_columns(&z, &idx, f, &mut jac);
+        let v = jacobian_columns::<CHUNK, _>(&z, &idx, f, &mut jac);
+        // The narrow passes (3 of them over 9 inputs) give the same numbers.
+        let mut narrow = DMatrix::zeros(0, 0);
+        let vn = jacobian_columns::<NARROW, _>(&z, &idx, f, &mut narrow);
+        assert_eq!((v.clone(), jac.clone()), (vn, narrow));
+        assert!(narrow_is_cheaper(4) && !narrow_is_cheaper(6));
         assert!((v[0] - (z[0] * z[0] * z[1] + z[7].sin())).abs() < 1e-15);
         assert!((jac[(0, 0)] - 2.0 * z[0] * z[1]).abs() < 1e-15);
         assert!((jac[(0, 7)] - z[7].cos()).abs() < 1e-15);

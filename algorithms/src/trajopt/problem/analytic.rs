@@ -377,7 +377,10 @@ impl<'a> SegmentProblem<'a> {
 
     /// [`Self::interval_hessian`] on the analytic derivatives: the block `[q_k, qd_k, F_k,
     /// qd_{k+1}] x q_k` of the dynamics and cone rows is the `q_k`-Jacobian of
-    /// [`Self::interval_gradient`] by dual numbers (`ceil(nv / CHUNK)` passes); the block
+    /// [`Self::interval_gradient`] by dual numbers, over the columns that are not world
+    /// translations (theirs are zero: the gradient depends on relative placements only,
+    /// [`Model::is_world_translation`]; on Draco 4 of 6 columns, one [`DualNarrow`] pass), the
+    /// passes of the cheaper width ([`narrow_is_cheaper`]); the block
     /// `qd_k x qd_k` in closed form in `f64` (RNEA is quadratic in the velocity:
     /// [`Self::velocity_hessian`]); the knot rows and the output cost of `q_k` (kinematics only) as the
     /// `q_k`-Jacobian of their analytic gradient ([`Self::knot_gradient`]) by dual numbers.
@@ -397,23 +400,39 @@ impl<'a> SegmentProblem<'a> {
         let obstacles = &self.obstacles;
         let (target, qy) = (&self.targets[k], &self.qy);
         let lam_h = self.output_set_multipliers(lambda, k);
-        let Workspace {
-            data,
-            jdata: jd,
-            dual_derivatives: ddj,
-            buf: [hb, hc, jb, ..],
-            ..
-        } = ws;
         let (lam_d, lam_w, lam_knot) = l.interval_multipliers(lambda, k);
         let f = &x[l.f(k)..l.f(k) + nc];
         let zs = &x[l.q(k)..l.q(k) + 2 * nv];
         let qd1 = DVector::from_column_slice(&x[l.qd(k + 1)..l.qd(k + 1) + nv]);
-        jacobian_columns(
-            zs,
-            &self.q_local,
-            |zd| Self::interval_gradient(model, contacts, ddj, dt, lam_d, lam_w, zd, &qd1, f),
-            jb,
-        );
+        let cols = &self.dynamics_q_columns;
+        let Workspace {
+            data,
+            jdata: jd,
+            dual_derivatives: ddj,
+            narrow_derivatives: ddn,
+            buf: [hb, hc, jb, ..],
+            ..
+        } = ws;
+        if narrow_is_cheaper(cols.len()) {
+            jacobian_columns(
+                zs,
+                cols,
+                |zd| Self::interval_gradient(model, contacts, ddn, dt, lam_d, lam_w, zd, &qd1, f),
+                jb,
+            );
+        } else {
+            jacobian_columns(
+                zs,
+                cols,
+                |zd| Self::interval_gradient(model, contacts, ddj, dt, lam_d, lam_w, zd, &qd1, f),
+                jb,
+            );
+        }
+        // Column `j` of `q_k` in `jb`, `None` for a world translation (a zero column).
+        let mut col_of = vec![None; nv];
+        for (c, &j) in cols.iter().enumerate() {
+            col_of[j] = Some(c);
+        }
         Self::velocity_hessian(
             model,
             data,
@@ -435,8 +454,9 @@ impl<'a> SegmentProblem<'a> {
         let mut e = 0;
         // Rows [q, qd, F, qd1] of G against q (G's row order is the Hessian row order).
         for i in 0..self.hess_rows.len() {
-            for j in 0..nv.min(i + 1) {
-                values[e] = jb[(i, j)] + if i < nv { hc[(i, j)] } else { 0.0 };
+            for (j, col) in col_of.iter().enumerate().take(nv.min(i + 1)) {
+                let dynamics = col.map_or(0.0, |c| jb[(i, c)]);
+                values[e] = dynamics + if i < nv { hc[(i, j)] } else { 0.0 };
                 e += 1;
             }
         }

@@ -21,7 +21,7 @@ use num_dual::HyperDual64;
 use rayon::prelude::*;
 use std::sync::Mutex;
 
-use super::ad::{hessian_pairs, jacobian_columns, DualJ};
+use super::ad::{hessian_pairs, jacobian_columns, narrow_is_cheaper, DualJ, DualNarrow};
 use super::obstacles::{smooth_obstacles, SmoothObstacle};
 use super::{
     DynamicsDerivatives, EndCondition, GoalShape, Margins, OutputMap, TrajoptError, TrajoptSettings,
@@ -106,6 +106,10 @@ pub struct SegmentProblem<'a> {
     /// interval: `[q_k, qd_k, F_k, qd_{k+1}]` against `q_k`, and `qd_k` against itself.
     hess_rows: Vec<usize>,
     q_local: Vec<usize>,
+    /// The `q` columns that the dynamics and cone rows' Lagrangian gradient depends on: all but
+    /// the world translations ([`Model::is_world_translation`]), whose Hessian columns of
+    /// those rows are zero.
+    dynamics_q_columns: Vec<usize>,
     /// The number of Jacobian entries of an interval without and with knot rows, and the
     /// number of Hessian entries of an interval.
     jac_per_interval: usize,
@@ -220,6 +224,9 @@ impl<'a> SegmentProblem<'a> {
                 .chain(2 * nv + layout.nu..layout.stride() + nv)
                 .collect(),
             q_local: (0..nv).collect(),
+            dynamics_q_columns: (0..nv)
+                .filter(|&j| !model.is_world_translation(j))
+                .collect(),
             jac_per_interval: 0,
             jac_per_knot: layout.knot_rows() * nv,
             hess_per_interval: 0,

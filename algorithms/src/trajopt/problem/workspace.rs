@@ -48,9 +48,11 @@ pub(super) struct Workspace {
     pub(super) data: Data<f64>,
     pub(super) jdata: Data<DualJ>,
     pub(super) hdata: Data<HyperDual64>,
-    /// The analytic derivatives, in `f64` (Jacobian) and on dual numbers (Hessian).
+    /// The analytic derivatives, in `f64` (Jacobian) and on dual numbers (Hessian), of both
+    /// widths.
     pub(super) derivatives: DerivativeData<f64>,
     pub(super) dual_derivatives: DerivativeData<DualJ>,
+    pub(super) narrow_derivatives: DerivativeData<DualNarrow>,
     pub(super) buf: [DMatrix<f64>; 4],
 }
 
@@ -62,6 +64,7 @@ impl Workspace {
             hdata: Data::new(model),
             derivatives: DerivativeData::new(model),
             dual_derivatives: DerivativeData::new(model),
+            narrow_derivatives: DerivativeData::new(model),
             buf: std::array::from_fn(|_| DMatrix::zeros(0, 0)),
         }
     }
