@@ -27,9 +27,44 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// upper triangle (row-major, `g[r * m + c]` for `c >= r`), which is overwritten by the
 /// Cholesky factor `U` (`G = U^T U`). `false` when `G` is not numerically positive definite.
 /// By hand: nalgebra's dynamic Cholesky costs about 700 instructions per factorise-and-solve
-/// of the SRS's 3 x 3 systems, this about 60, and it needs no allocation (nalgebra's LU
-/// allocates its permutation).
+/// of the SRS's 3 x 3 systems, and it allocates (nalgebra's LU allocates its permutation).
+/// [`cholesky_factor_upper`] then [`cholesky_solve_factored`]: the same bits, and a factor can
+/// be kept for more right-hand sides.
+#[inline]
 pub(crate) fn cholesky_solve_upper(g: &mut [f64], m: usize, b: &mut [f64]) -> bool {
+    cholesky_factor_upper(g, m) && {
+        cholesky_solve_factored(g, m, b);
+        true
+    }
+}
+
+/// The factor `U` of [`cholesky_solve_upper`] in place of `G`; `false` when `G` is not
+/// numerically positive definite. The sizes the SRS meets most (3: Draco's eq. 11 Gram
+/// matrices; 6: its holdability normal equations) run a copy compiled for that size (loops
+/// unrolled, no bounds checks): the same operations in the same order, so the same bits.
+#[inline]
+pub(crate) fn cholesky_factor_upper(g: &mut [f64], m: usize) -> bool {
+    match m {
+        3 => factor_upper_sized(&mut g[..9], 3),
+        6 => factor_upper_sized(&mut g[..36], 6),
+        _ => factor_upper_sized(g, m),
+    }
+}
+
+/// Solves `U^T U v = b` in place with `U` from [`cholesky_factor_upper`] (sizes 3 and 6
+/// compiled for their size, as there).
+#[inline]
+pub(crate) fn cholesky_solve_factored(u: &[f64], m: usize, b: &mut [f64]) {
+    match m {
+        3 => solve_factored_sized(&u[..9], 3, &mut b[..3]),
+        6 => solve_factored_sized(&u[..36], 6, &mut b[..6]),
+        _ => solve_factored_sized(u, m, b),
+    }
+}
+
+/// [`cholesky_factor_upper`] for any size (inlined at each constant size).
+#[inline(always)]
+fn factor_upper_sized(g: &mut [f64], m: usize) -> bool {
     for r in 0..m {
         let mut d = g[r * m + r];
         for k in 0..r {
@@ -49,6 +84,12 @@ pub(crate) fn cholesky_solve_upper(g: &mut [f64], m: usize, b: &mut [f64]) -> bo
             g[r * m + c] = v / d;
         }
     }
+    true
+}
+
+/// [`cholesky_solve_factored`] for any size (inlined at each constant size).
+#[inline(always)]
+fn solve_factored_sized(g: &[f64], m: usize, b: &mut [f64]) {
     // U^T w = b, then U v = w.
     for r in 0..m {
         let mut v = b[r];
@@ -64,7 +105,6 @@ pub(crate) fn cholesky_solve_upper(g: &mut [f64], m: usize, b: &mut [f64]) -> bo
         }
         b[r] = v / g[r * m + r];
     }
-    true
 }
 
 /// Overwrites the symmetric positive definite `n x n` matrix `a` (column-major, both triangles
@@ -152,5 +192,45 @@ mod tests {
         assert!(err < 1e-12, "error {err:e}");
         let mut singular = vec![1.0, 1.0, 1.0, 1.0];
         assert!(!cholesky_lower(&mut singular, 2));
+    }
+
+    /// The copies compiled for 3 x 3 and 6 x 6 against the any-size routines, bit for bit (the
+    /// factor and the solution) on random SPD matrices (some nearly singular, as the SRS's
+    /// Gram matrices with `rho` = 1e-8), and the same verdict on non-positive-definite ones.
+    #[test]
+    fn fixed_size_cholesky_is_bit_identical() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for trial in 0..2000 {
+            let m = if trial % 2 == 0 { 3 } else { 6 };
+            let k = rng.random_range(1..=m + 2);
+            let r = DMatrix::from_fn(m, k, |_, _| rng.random_range(-1.0..1.0));
+            let shift = if trial % 3 == 0 { 1e-8 } else { 1.0 };
+            let mut a = &r * r.transpose() + DMatrix::identity(m, m) * shift;
+            if trial % 7 == 0 {
+                a[(m - 1, m - 1)] = -1.0;
+            }
+            let mut upper = vec![0.0; m * m];
+            for i in 0..m {
+                for j in i..m {
+                    upper[i * m + j] = a[(i, j)];
+                }
+            }
+            let rhs: Vec<f64> = (0..m).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let (mut g_fixed, mut b_fixed) = (upper.clone(), rhs.clone());
+            let (mut g_any, mut b_any) = (upper, rhs);
+            let ok_fixed = cholesky_solve_upper(&mut g_fixed, m, &mut b_fixed);
+            let any = std::hint::black_box(m);
+            let ok_any = factor_upper_sized(&mut g_any, any) && {
+                solve_factored_sized(&g_any, any, &mut b_any);
+                true
+            };
+            assert_eq!(ok_fixed, ok_any, "trial {trial}");
+            if ok_any {
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&g_fixed), bits(&g_any), "trial {trial}: factor");
+                assert_eq!(bits(&b_fixed), bits(&b_any), "trial {trial}: solution");
+            }
+        }
     }
 }

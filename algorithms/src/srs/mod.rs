@@ -124,6 +124,7 @@
 //! covariance is a second pass over fixed chunks of the kept states. The results are therefore
 //! bit-identical for any number of threads.
 
+mod box_lsq;
 mod settings;
 #[cfg(test)]
 mod tests;
@@ -150,6 +151,7 @@ use crate::qp::{
     RowsAt,
 };
 use crate::small_linalg::cholesky_solve_upper;
+use box_lsq::{BoxProblem, BoxState, GramFactors};
 
 /// The output map `f_y` (a function of `q` only).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -909,9 +911,6 @@ struct Block {
     warm: Vec<usize>,
     /// `J_e[rows, cols]`, column-major.
     jb: Vec<f64>,
-    /// `J_F J_F^T + rho I` over the free coordinates (`m x m` row-major upper triangle,
-    /// `m` = rows), factorised in place.
-    gram: Vec<f64>,
     /// `(J_F J_F^T + rho I)^-1 r`, then the residual `J x + h`.
     v: Vec<f64>,
     /// Per coordinate: held at its upper bound (1), its lower bound (-1), or free (0).
@@ -956,7 +955,6 @@ impl Block {
             solution: QpSolution::with_dims(n, 0, 2 * n),
             warm: Vec::with_capacity(2 * n),
             jb: vec![0.0; n * m],
-            gram: vec![0.0; m * m],
             v: vec![0.0; m],
             held: vec![0; n],
             target: DVector::zeros(n),
@@ -1010,134 +1008,50 @@ impl Block {
         rho: f64,
         feas_tol: f64,
         warm: bool,
+        factors: &mut GramFactors,
     ) -> bool {
-        let (n, m, c0) = (self.cols.len(), self.rows.len(), self.cols.start);
+        let (n, c0) = (self.cols.len(), self.cols.start);
         let nx = b_full.len() / 2;
-        let up = |i: usize| b_full[c0 + i];
-        let lo = |i: usize| b_full[nx + c0 + i];
-        if (0..n).any(|i| !(up(i) >= 0.0 && lo(i) >= 0.0)) {
+        let b = b_full.as_slice();
+        let (up, lo) = (&b[c0..c0 + n], &b[nx + c0..nx + c0 + n]);
+        if (0..n).any(|i| !(up[i] >= 0.0 && lo[i] >= 0.0)) {
             return false;
         }
         // held[i]: 0 free, 1 at the upper bound, -1 at the lower one.
-        let held = &mut self.held;
-        held.fill(0);
+        self.held.fill(0);
         if warm {
             for &row in &self.solution.active_set {
-                held[row % n] = if row < n { 1 } else { -1 };
+                self.held[row % n] = if row < n { 1 } else { -1 };
             }
         }
-        let x = &mut self.solution.x;
-        for i in 0..n {
-            x[i] = match held[i] {
-                1 => up(i),
-                -1 => -lo(i),
-                _ => 0.0,
-            };
+        let problem = BoxProblem {
+            jb: &self.jb,
+            he,
+            up,
+            lo,
+            rho,
+            feas_tol,
+        };
+        let mut state = BoxState {
+            x: self.solution.x.as_mut_slice(),
+            target: self.target.as_mut_slice(),
+            v: &mut self.v,
+            held: &mut self.held,
+            factors,
+        };
+        if !box_lsq::solve(&problem, &mut state) {
+            return false;
         }
-        let jb = &self.jb;
-        let scale = jb.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        for _ in 0..4 * n + 4 {
-            // r = h + J_W Delta_W, then the free minimiser into `target`.
-            self.v.copy_from_slice(he);
-            for (i, col) in jb.chunks_exact(m).enumerate() {
-                if held[i] != 0 {
-                    for (v, a) in self.v.iter_mut().zip(col) {
-                        *v += a * x[i];
-                    }
-                }
+        self.solution.status = QpStatus::Optimal;
+        self.solution.active_set.clear();
+        for (i, &side) in self.held.iter().enumerate() {
+            match side {
+                1 => self.solution.active_set.push(i),
+                -1 => self.solution.active_set.push(n + i),
+                _ => {}
             }
-            let g = &mut self.gram;
-            g.fill(0.0);
-            for r in 0..m {
-                g[r * m + r] = rho;
-            }
-            for (k, col) in jb.chunks_exact(m).enumerate() {
-                if held[k] == 0 {
-                    for r in 0..m {
-                        for c in r..m {
-                            g[r * m + c] += col[r] * col[c];
-                        }
-                    }
-                }
-            }
-            if !cholesky_solve_upper(g, m, &mut self.v) {
-                return false;
-            }
-            let target = &mut self.target;
-            for (i, col) in jb.chunks_exact(m).enumerate() {
-                target[i] = if held[i] == 0 {
-                    -dot(col, &self.v)
-                } else {
-                    x[i]
-                };
-            }
-            let tinf = target.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            let beyond = |i: usize, t: f64| -> Option<i8> {
-                if up(i) - t < -feas_tol * (1.0 + up(i).abs() + tinf) {
-                    Some(1)
-                } else if lo(i) + t < -feas_tol * (1.0 + lo(i).abs() + tinf) {
-                    Some(-1)
-                } else {
-                    None
-                }
-            };
-            // The longest step toward `target` that keeps the box, and the bound that stops it.
-            let mut step = (1.0, usize::MAX, 0i8);
-            for i in (0..n).filter(|&i| held[i] == 0) {
-                if let Some(side) = beyond(i, target[i]) {
-                    let bound = if side == 1 { up(i) } else { -lo(i) };
-                    let t = ((bound - x[i]) / (target[i] - x[i])).clamp(0.0, 1.0);
-                    if t < step.0 {
-                        step = (t, i, side);
-                    }
-                }
-            }
-            if step.1 != usize::MAX {
-                let (t, i, side) = step;
-                for k in (0..n).filter(|&k| held[k] == 0) {
-                    x[k] += t * (target[k] - x[k]);
-                }
-                held[i] = side;
-                x[i] = if side == 1 { up(i) } else { -lo(i) };
-                continue;
-            }
-            x.copy_from(target);
-            // Multipliers of the held bounds: the gradient J^T (J x + h) + rho x (halved).
-            for (v, &h) in self.v.iter_mut().zip(he) {
-                *v = h;
-            }
-            for (i, col) in jb.chunks_exact(m).enumerate() {
-                for (v, a) in self.v.iter_mut().zip(col) {
-                    *v += a * x[i];
-                }
-            }
-            let mut release = (0.0, usize::MAX);
-            for (i, col) in jb.chunks_exact(m).enumerate() {
-                if held[i] != 0 {
-                    let grad = dot(col, &self.v) + rho * x[i];
-                    let wrong = grad * held[i] as f64;
-                    if wrong > release.0 {
-                        release = (wrong, i);
-                    }
-                }
-            }
-            let residual = self.v.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            if release.1 != usize::MAX && release.0 > 1e-12 * (1.0 + scale * residual) {
-                held[release.1] = 0;
-                continue;
-            }
-            self.solution.status = QpStatus::Optimal;
-            self.solution.active_set.clear();
-            for (i, &side) in held.iter().enumerate() {
-                match side {
-                    1 => self.solution.active_set.push(i),
-                    -1 => self.solution.active_set.push(n + i),
-                    _ => {}
-                }
-            }
-            return true;
         }
-        false
+        true
     }
 
     /// Writes the block QP into `qp`: `H = 2 (J^T J + rho I)` (unless `h_loaded`: then `qp`
@@ -1191,6 +1105,8 @@ struct Projection {
     blocks: Vec<Block>,
     /// The QP the blocks share (they have the same size).
     qp: QpProblem,
+    /// The Gram factors of the current `J` (shared by the blocks with the same `J`).
+    factors: GramFactors,
     solver: GoldfarbIdnani,
     /// The solver's feasibility tolerance, which the unconstrained steps are held to.
     feas_tol: f64,
@@ -1215,9 +1131,9 @@ impl Projection {
         blocks: Vec<(std::ops::Range<usize>, std::ops::Range<usize>, bool)>,
         s: &SrsSettings,
     ) -> Self {
-        let nb = blocks[0].1.len();
+        let (mb, nb) = (blocks[0].0.len(), blocks[0].1.len());
         assert!(
-            blocks.iter().all(|b| b.1.len() == nb),
+            blocks.iter().all(|b| b.0.len() == mb && b.1.len() == nb),
             "blocks of unequal size"
         );
         Self {
@@ -1226,6 +1142,7 @@ impl Projection {
                 .map(|(rows, cols, same_h)| Block::new(rows, cols, same_h))
                 .collect(),
             qp: box_qp(nb),
+            factors: GramFactors::new(mb),
             solver: GoldfarbIdnani::with_dims(GoldfarbIdnaniSettings::default(), nb, 0, 2 * nb),
             feas_tol: GoldfarbIdnaniSettings::default().feas_tol,
             dz: DVector::zeros(nx),
@@ -1267,8 +1184,11 @@ impl Projection {
         let mut h_of_previous = false;
         for b in &mut self.blocks {
             b.load_jacobian(con);
+            if !b.same_h {
+                self.factors.clear();
+            }
             let he = &con.he.as_slice()[b.rows.clone()];
-            if !b.box_least_squares(he, &self.b_in, rho, feas_tol, warm) {
+            if !b.box_least_squares(he, &self.b_in, rho, feas_tol, warm, &mut self.factors) {
                 let h_loaded = b.same_h && h_of_previous;
                 if b.assemble(con, &self.b_in, rho, h_loaded, &mut self.qp)
                     .is_err()

@@ -6,7 +6,9 @@ use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{box_qp, Block, Limits, OutputMap, SrsCounts, SrsProblem, SrsSettings, Worker};
+use super::{
+    box_qp, Block, GramFactors, Limits, OutputMap, SrsCounts, SrsProblem, SrsSettings, Worker,
+};
 use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpSolver, QpStatus};
 use std::f64::consts::PI;
 
@@ -58,7 +60,7 @@ fn box_least_squares_matches_the_qp_solver() {
         let rho = 1e-3;
         let reference = solver_optimum(&mut b, &he, &b_full, rho);
         assert!(
-            b.box_least_squares(&he, &b_full, rho, tol, false),
+            b.box_least_squares(&he, &b_full, rho, tol, false, &mut GramFactors::new(m)),
             "trial {trial}"
         );
         let cold = b.solution.x.clone();
@@ -66,12 +68,12 @@ fn box_least_squares_matches_the_qp_solver() {
         assert!(err < 1e-9, "trial {trial}: cold start differs by {err}");
         with_active_bounds += usize::from(!b.solution.active_set.is_empty());
         // Warm from the optimum's own active set: the same point.
-        assert!(b.box_least_squares(&he, &b_full, rho, tol, true));
+        assert!(b.box_least_squares(&he, &b_full, rho, tol, true, &mut GramFactors::new(m)));
         let err = (&b.solution.x - &cold).amax();
         assert!(err < 1e-12, "trial {trial}: warm start differs by {err}");
         // Warm from a wrong active set (every coordinate at its upper bound).
         b.solution.active_set = (0..n).collect();
-        assert!(b.box_least_squares(&he, &b_full, rho, tol, true));
+        assert!(b.box_least_squares(&he, &b_full, rho, tol, true, &mut GramFactors::new(m)));
         let err = (&b.solution.x - &cold).amax();
         assert!(
             err < 1e-9,
@@ -90,7 +92,7 @@ fn box_least_squares_declines_an_infeasible_start() {
     let (mut b, he, mut b_full) = random_block(&mut rng, 3, 6);
     b_full[2] = -0.1;
     let tol = GoldfarbIdnaniSettings::default().feas_tol;
-    assert!(!b.box_least_squares(&he, &b_full, 1e-8, tol, false));
+    assert!(!b.box_least_squares(&he, &b_full, 1e-8, tol, false, &mut GramFactors::new(3)));
 }
 
 /// The eq. 14 certificate ([`super::Certificate::find`]) against the Goldfarb-Idnani solver on the
