@@ -254,6 +254,35 @@ impl Holdability {
     pub fn check(&mut self, model: &Model, contacts: &[Contact], q: &DVector<f64>) -> HoldVerdict {
         let nq = model.nq();
         self.q.copy_from(&q.rows(0, nq));
+        let (q, zero) = (&self.q, &self.zero);
+        contact_terms_into(model, &mut self.data, contacts, q, zero, &mut self.terms);
+        self.decide(model, contacts)
+    }
+
+    /// [`Holdability::check`] from the kinematics of a pass at the configuration already done
+    /// elsewhere (the SRS's eq. 14 build of the kept state): `placements` holds the body
+    /// placements of `q` and `terms` its contact terms at any `qd` (only `J_c(q)` and `W_c(q)`
+    /// are read, which do not depend on `qd`). Copied in, they give the same bits as `check`.
+    pub(crate) fn check_placed(
+        &mut self,
+        model: &Model,
+        contacts: &[Contact],
+        placements: &Data<f64>,
+        terms: &ContactTerms<f64>,
+    ) -> HoldVerdict {
+        self.data
+            .world_m_body
+            .copy_from_slice(&placements.world_m_body);
+        self.data
+            .parent_m_body
+            .copy_from_slice(&placements.parent_m_body);
+        self.terms.jacobian.copy_from(&terms.jacobian);
+        self.terms.cone.copy_from(&terms.cone);
+        self.decide(model, contacts)
+    }
+
+    /// The verdict from the contact terms in `self.terms` and the placements in `self.data`.
+    fn decide(&mut self, model: &Model, contacts: &[Contact]) -> HoldVerdict {
         let numerical = HoldVerdict {
             status: HoldStatus::Numerical,
             cop_margin: f64::NAN,
@@ -262,8 +291,7 @@ impl Holdability {
             residual: f64::NAN,
         };
         let (nu, nc) = (self.nu, self.nc);
-        let (q, zero) = (&self.q, &self.zero);
-        contact_terms_into(model, &mut self.data, contacts, q, zero, &mut self.terms);
+        let zero = &self.zero;
         // The contact terms leave the placements of `q`: `g(q)` without the kinematics again
         // (the same bits as `rnea`).
         let g = placed_rnea(model, &mut self.data, zero, zero, -model.gravity);

@@ -29,7 +29,7 @@
 use nalgebra::{DMatrix, DMatrixViewMut, DVector, DVectorViewMut, Matrix3};
 
 use crate::dynamics::{
-    forward_kinematics, frame_classical_acceleration, frame_jacobian, frame_placement, Data,
+    forward_kinematics, frame_jacobian, frame_placement, placed_frame_classical_acceleration, Data,
 };
 use crate::model::{FrameId, Model};
 use crate::spatial::{lift, lift_mat, lift_vec, log3, Real, Se3};
@@ -368,19 +368,32 @@ pub fn contact_terms_into<T: Real>(
     qd: &DVector<T>,
     terms: &mut ContactTerms<T>,
 ) {
+    forward_kinematics(model, data, q);
+    placed_contact_terms_into(model, data, contacts, qd, terms);
+}
+
+/// [`contact_terms_into`] at the body placements of an earlier pass at the same `q` in `data`
+/// (after [`forward_kinematics`], or any pass that runs it): no kinematics, the same
+/// arithmetic, so the same bits.
+///
+/// # Panics
+/// When `terms` was sized for other contacts.
+pub fn placed_contact_terms_into<T: Real>(
+    model: &Model,
+    data: &mut Data<T>,
+    contacts: &[Contact],
+    qd: &DVector<T>,
+    terms: &mut ContactTerms<T>,
+) {
     assert_eq!(
         terms.local_cones.len(),
         contacts.len(),
         "contact terms sized for other contacts"
     );
     terms.cone.fill(T::zero());
-    if contacts.is_empty() {
-        forward_kinematics(model, data, q);
-    }
     let (mut row, mut cone_row) = (0, 0);
     for (c, (local, to_local)) in contacts.iter().zip(&mut terms.local_cones) {
-        // The acceleration pass also leaves the body placements of `q` in `data`.
-        let jdot = frame_classical_acceleration(model, data, q, qd, &terms.zero, c.frame);
+        let jdot = placed_frame_classical_acceleration(model, data, qd, &terms.zero, c.frame);
         frame_jacobian(model, data, c.frame, &mut terms.frame_jac);
         for (k, &r) in c.rows().iter().enumerate() {
             terms

@@ -139,20 +139,8 @@ pub fn forward_kinematics<T: Real>(model: &Model, data: &mut Data<T>, q: &DVecto
 }
 
 /// Velocities and accelerations of every body, in body frames, with the world accelerating at
-/// `base_acceleration` (use `-g` for dynamics, zero for kinematics).
-fn velocity_acceleration_pass<T: Real>(
-    model: &Model,
-    data: &mut Data<T>,
-    q: &DVector<T>,
-    qd: &DVector<T>,
-    qdd: &DVector<T>,
-    base_acceleration: Vector3<T>,
-) {
-    forward_kinematics(model, data, q);
-    placed_velocity_acceleration_pass(model, data, qd, qdd, base_acceleration);
-}
-
-/// [`velocity_acceleration_pass`] at the placements `parent_m_body` already in `data`.
+/// `base_acceleration` (use `-g` for dynamics, zero for kinematics), at the placements
+/// `parent_m_body` already in `data` (from [`forward_kinematics`]).
 fn placed_velocity_acceleration_pass<T: Real>(
     model: &Model,
     data: &mut Data<T>,
@@ -485,7 +473,20 @@ pub fn frame_classical_acceleration<T: Real>(
     qdd: &DVector<T>,
     frame: usize,
 ) -> Vector6<T> {
-    velocity_acceleration_pass(model, data, q, qd, qdd, Vector3::zeros());
+    forward_kinematics(model, data, q);
+    placed_frame_classical_acceleration(model, data, qd, qdd, frame)
+}
+
+/// [`frame_classical_acceleration`] at the placements of an earlier pass at the same `q` in
+/// `data` (no kinematics; the same arithmetic, so the same bits).
+pub fn placed_frame_classical_acceleration<T: Real>(
+    model: &Model,
+    data: &mut Data<T>,
+    qd: &DVector<T>,
+    qdd: &DVector<T>,
+    frame: usize,
+) -> Vector6<T> {
+    placed_velocity_acceleration_pass(model, data, qd, qdd, Vector3::zeros());
     let f = &model.frames[frame];
     let Some(body) = f.body else {
         return Vector6::zeros();

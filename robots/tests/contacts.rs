@@ -6,7 +6,7 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
 };
 use fixtures::random::{random_vector, rng, robot};
-use nalgebra::{DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rand::Rng;
 use robots::discrete::{step, Baumgarte};
 use robots::dynamics::Data;
@@ -509,6 +509,45 @@ fn contact_terms_into_leaves_the_placements_of_q() {
             let mut fresh = Data::<f64>::new(&model);
             assert_eq!(bias, rnea(&model, &mut fresh, &q, &qd, &zero).clone());
             assert_eq!(mass, crba(&model, &mut fresh, &q).clone());
+        }
+    }
+}
+
+/// `placed_contact_terms_into` after the kinematics of `q` (here those of another pass, the
+/// SRS's `h_e` evaluation) gives `contact_terms_into`'s bits: the SRS's eq. 14 build of a kept
+/// state relies on it. The data start at another `q` and another `qd`.
+#[test]
+fn placed_contact_terms_equal_the_contact_terms_bit_for_bit() {
+    use robots::contact::{contact_terms_into, placed_contact_terms_into, ContactTerms};
+    use robots::dynamics::forward_kinematics;
+    let bits = |m: &DMatrix<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    let vbits = |v: &DVector<f64>| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    let mut rng = rng(47);
+    for (model, contacts, q0) in [draco_setup(), valkyrie_setup()] {
+        let mut placed = Data::<f64>::new(&model);
+        let mut fresh = Data::<f64>::new(&model);
+        let mut placed_terms = ContactTerms::zeros(&model, &contacts);
+        let mut terms = ContactTerms::zeros(&model, &contacts);
+        for _ in 0..20 {
+            let other = &q0 + random_vector(model.nq(), 0.2, &mut rng);
+            let qd_other = random_vector(model.nv(), 2.0, &mut rng);
+            contact_terms_into(
+                &model,
+                &mut placed,
+                &contacts,
+                &other,
+                &qd_other,
+                &mut placed_terms,
+            );
+            let q = &q0 + random_vector(model.nq(), 0.2, &mut rng);
+            let qd = random_vector(model.nv(), 2.0, &mut rng);
+            forward_kinematics(&model, &mut placed, &q);
+            placed_contact_terms_into(&model, &mut placed, &contacts, &qd, &mut placed_terms);
+            contact_terms_into(&model, &mut fresh, &contacts, &q, &qd, &mut terms);
+            assert_eq!(vbits(&placed_terms.pose_error), vbits(&terms.pose_error));
+            assert_eq!(bits(&placed_terms.jacobian), bits(&terms.jacobian));
+            assert_eq!(vbits(&placed_terms.jdot_qd), vbits(&terms.jdot_qd));
+            assert_eq!(bits(&placed_terms.cone), bits(&terms.cone));
         }
     }
 }

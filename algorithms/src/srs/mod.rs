@@ -137,7 +137,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
-use robots::contact::{contact_dim, contact_terms, contact_terms_into, ContactTerms};
+use robots::contact::{
+    contact_dim, contact_terms, contact_terms_into, placed_contact_terms_into, ContactTerms,
+};
 use robots::dynamics::{
     center_of_mass, com_jacobian, forward_kinematics, frame_jacobian, frame_jacobian_from_q,
     frame_placement, placed_crba, placed_rnea,
@@ -145,7 +147,7 @@ use robots::dynamics::{
 use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
 
-use crate::holdability::{holdable_states, HoldSettings};
+use crate::holdability::{HoldSettings, Holdability};
 use crate::qp::{
     row_at, GoldfarbIdnani, GoldfarbIdnaniSettings, QpError, QpProblem, QpSolution, QpStatus,
     RowsAt,
@@ -220,6 +222,19 @@ impl OutputMap {
         };
         for (r, &axis) in axes.iter().enumerate() {
             jy.row_mut(r).copy_from(&rows.row(axis));
+        }
+    }
+
+    /// [`OutputMap::eval`] at the body placements of `q` already in `data` (after the
+    /// kinematics at `q`): a frame's position without the kinematics again (the same bits); the
+    /// COM runs them.
+    fn eval_placed(&self, model: &Model, data: &mut Data<f64>, q: &DVector<f64>) -> DVector<f64> {
+        match self {
+            OutputMap::FramePosition { frame, axes } => {
+                let p = frame_placement(model, data, *frame).translation;
+                DVector::from_iterator(axes.len(), axes.iter().map(|&a| p[a]))
+            }
+            OutputMap::Com { .. } => self.eval(model, data, q),
         }
     }
 
@@ -696,12 +711,45 @@ impl Feasibility {
         x: &DVector<f64>,
         s: &SrsSettings,
     ) -> bool {
-        let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
-        let nc = contact_dim(contacts);
+        let (nq, nv) = (model.nq(), model.nv());
         self.q.copy_from(&x.rows(0, nq));
         self.qd.copy_from(&x.rows(nq, nv));
+        contact_terms_into(model, data, contacts, &self.q, &self.qd, &mut self.terms);
+        self.fill_from_terms(model, contacts, data, limits, s)
+    }
+
+    /// [`Feasibility::fill`] when `data` holds the body placements of `x`'s `q` already (the
+    /// projection's last evaluation of `h_e`): the contact terms without the kinematics (the
+    /// same bits).
+    fn fill_placed(
+        &mut self,
+        model: &Model,
+        contacts: &[Contact],
+        data: &mut Data<f64>,
+        limits: &Limits,
+        x: &DVector<f64>,
+        s: &SrsSettings,
+    ) -> bool {
+        let (nq, nv) = (model.nq(), model.nv());
+        self.q.copy_from(&x.rows(0, nq));
+        self.qd.copy_from(&x.rows(nq, nv));
+        placed_contact_terms_into(model, data, contacts, &self.qd, &mut self.terms);
+        self.fill_from_terms(model, contacts, data, limits, s)
+    }
+
+    /// The rest of [`Feasibility::fill`], from the contact terms of `(self.q, self.qd)` and the
+    /// placements of `self.q` in `data`.
+    fn fill_from_terms(
+        &mut self,
+        model: &Model,
+        contacts: &[Contact],
+        data: &mut Data<f64>,
+        limits: &Limits,
+        s: &SrsSettings,
+    ) -> bool {
+        let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
+        let nc = contact_dim(contacts);
         let (q, qd) = (&self.q, &self.qd);
-        contact_terms_into(model, data, contacts, q, qd, &mut self.terms);
         // The contact terms leave the placements of `q` in `data`: `b` and `M` without the
         // kinematics again (the same bits as `rnea` and `crba`).
         self.c
@@ -1244,11 +1292,15 @@ struct Worker<'p> {
     feas: Feasibility,
     feas_solver: GoldfarbIdnani,
     feas_solution: QpSolution,
+    /// The holdability test of the kept states (with [`SrsSettings::holdability`]).
+    hold: Option<Holdability>,
 }
 
 /// What one chunk contributes to the result.
 struct ChunkSummary {
-    kept: Vec<(usize, DVector<f64>, DVector<f64>)>,
+    /// Per kept state: its sample index, the state, its output and (with
+    /// [`SrsSettings::holdability`]) whether it is holdable.
+    kept: Vec<(usize, DVector<f64>, DVector<f64>, Option<bool>)>,
     counts: SrsCounts,
     iter_total: u64,
     iter_max: usize,
@@ -1308,6 +1360,13 @@ impl<'p> Worker<'p> {
             feas,
             feas_solver: GoldfarbIdnani::with_dims(gi, nu + nc, nc, m_feas),
             feas_solution: QpSolution::with_dims(nu + nc, nc, m_feas),
+            hold: settings.holdability.then(|| {
+                let hold = HoldSettings {
+                    q_u: settings.q_u,
+                    q_c: settings.q_c,
+                };
+                Holdability::new(model, problem.contacts, hold)
+            }),
         }
     }
 
@@ -1419,7 +1478,8 @@ impl<'p> Worker<'p> {
     fn feasibility(&mut self, counts: &mut SrsCounts) -> Outcome {
         let p = self.problem;
         let feas = &mut self.feas;
-        if !feas.fill(
+        // `self.data` holds the placements of the last `h_e` evaluation, at `self.proj.z`.
+        if !feas.fill_placed(
             p.model,
             p.contacts,
             &mut self.data,
@@ -1488,9 +1548,15 @@ impl<'p> Worker<'p> {
                         }
                     }
                     let p = self.problem;
-                    let y = p.output.eval_state(p.model, &mut self.data, &z);
+                    // `self.data` holds the placements of `z` (its last `h_e` evaluation) and
+                    // `self.feas` its contact terms (its eq. 14 build).
+                    let y = p.output.eval_placed(p.model, &mut self.data, &self.feas.q);
+                    let holdable = self.hold.as_mut().map(|h| {
+                        h.check_placed(p.model, p.contacts, &self.data, &self.feas.terms)
+                            .holdable()
+                    });
                     sum.counts.kept += 1;
-                    sum.kept.push((index, z, y));
+                    sum.kept.push((index, z, y, holdable));
                 }
                 Outcome::NoConvergence => sum.counts.no_convergence += 1,
                 Outcome::ProjectionInfeasible => sum.counts.projection_infeasible += 1,
@@ -1609,6 +1675,7 @@ pub fn run_srs(
         })
         .collect();
     let (mut states, mut outputs, mut sample_indices) = (Vec::new(), Vec::new(), Vec::new());
+    let mut holdable = Vec::new();
     for s in summaries {
         let c = s.counts;
         counts.samples += c.samples;
@@ -1632,25 +1699,14 @@ pub fn run_srs(
             h.below_after += s.below_after[j];
             h.above_after += s.above_after[j];
         }
-        for (i, x, y) in s.kept {
+        for (i, x, y, h) in s.kept {
             sample_indices.push(i);
             states.push(x);
             outputs.push(y);
+            holdable.extend(h);
         }
     }
     let (mean, covariance) = chunked_mean_covariance(&states, nx, chunk);
-    let holdable: Vec<bool> = if settings.holdability {
-        let hold = HoldSettings {
-            q_u: settings.q_u,
-            q_c: settings.q_c,
-        };
-        holdable_states(model, problem.contacts, &states, hold, chunk)
-            .iter()
-            .map(|v| v.holdable())
-            .collect()
-    } else {
-        Vec::new()
-    };
     counts.holdable = holdable.iter().filter(|&&h| h).count();
     Ok(SrsResult {
         holdable,

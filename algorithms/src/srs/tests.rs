@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use super::{
     box_qp, Block, GramFactors, Limits, OutputMap, SrsCounts, SrsProblem, SrsSettings, Worker,
 };
+use crate::holdability::{holdable_states, HoldSettings};
 use crate::qp::{GoldfarbIdnani, GoldfarbIdnaniSettings, QpSolver, QpStatus};
 use std::f64::consts::PI;
 
@@ -95,14 +96,10 @@ fn box_least_squares_declines_an_infeasible_start() {
     assert!(!b.box_least_squares(&he, &b_full, 1e-8, tol, false, &mut GramFactors::new(3)));
 }
 
-/// The eq. 14 certificate ([`super::Certificate::find`]) against the Goldfarb-Idnani solver on the
-/// QPs of Draco's converged projections (the gate's scene): a state it shows feasible is one the
-/// solver solves, its point meets every row, and it decides most of the feasible ones.
-#[test]
-fn certificate_agrees_with_the_solver_on_draco() {
-    // The fixture's problem, rebuilt with this crate's types (fixtures links another copy).
-    let srs = fixtures::draco::Srs::new();
-    let problem = SrsProblem {
+/// The Draco SRS problem of the gate's scene, with this crate's types (fixtures links another
+/// copy of them).
+fn draco_problem(srs: &fixtures::draco::Srs) -> SrsProblem<'_> {
+    SrsProblem {
         model: &srs.model,
         contacts: &srs.contacts,
         mean: fixtures::draco::at_rest(&fixtures::draco::q_init()),
@@ -111,7 +108,49 @@ fn certificate_agrees_with_the_solver_on_draco() {
             frame: srs.model.frame_id("body").unwrap(),
             axes: vec![0, 2],
         },
+    }
+}
+
+/// The holdability of the kept states, decided in the sampling pass from the eq. 14 build's
+/// kinematics and contact terms (`Holdability::check_placed`), against the stand-alone test of
+/// each kept state (`holdable_states`, which runs the kinematics itself), and the outputs
+/// against `OutputMap::eval_state`: the same verdicts and the same bits.
+#[test]
+fn holdability_and_outputs_from_the_kept_states_kinematics_match_a_fresh_pass() {
+    let srs = fixtures::draco::Srs::new();
+    let problem = draco_problem(&srs);
+    let settings = SrsSettings {
+        samples: 400,
+        ..Default::default()
     };
+    let result = super::run_srs(&problem, &settings, 7).unwrap();
+    let hold = HoldSettings {
+        q_u: settings.q_u,
+        q_c: settings.q_c,
+    };
+    let fresh: Vec<bool> =
+        holdable_states(problem.model, problem.contacts, &result.states, hold, 64)
+            .iter()
+            .map(|v| v.holdable())
+            .collect();
+    assert!(result.states.len() > 200, "{} kept", result.states.len());
+    assert_eq!(result.holdable, fresh);
+    assert!(fresh.iter().any(|&h| h) && fresh.iter().any(|&h| !h));
+    let mut data = robots::Data::new(problem.model);
+    for (x, y) in result.states.iter().zip(&result.outputs) {
+        let expected = problem.output.eval_state(problem.model, &mut data, x);
+        let bits = |v: &DVector<f64>| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(y), bits(&expected));
+    }
+}
+
+/// The eq. 14 certificate ([`super::Certificate::find`]) against the Goldfarb-Idnani solver on the
+/// QPs of Draco's converged projections (the gate's scene): a state it shows feasible is one the
+/// solver solves, its point meets every row, and it decides most of the feasible ones.
+#[test]
+fn certificate_agrees_with_the_solver_on_draco() {
+    let srs = fixtures::draco::Srs::new();
+    let problem = draco_problem(&srs);
     let settings = SrsSettings::default();
     let limits = Limits::new(problem.model, settings.alpha);
     let mut w = Worker::new(&problem, &settings, &limits);
