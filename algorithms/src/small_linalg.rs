@@ -168,6 +168,103 @@ pub(crate) fn solve_lower_transposed(l: &[f64], n: usize, b: &mut [f64], cols: u
     }
 }
 
+/// nalgebra's Cholesky factorisation (`Matrix::cholesky`) of the symmetric positive definite
+/// `n x n` matrix `a` (column-major, both triangles stored), in place and without its
+/// allocation and generic indexing: the same operations in the same order (column `j` updated
+/// by `-l_jk` times column `k` as an `axpy`, then divided by its pivot's root), so the same
+/// bits. The factor `L` is left in the lower triangle; the strict upper triangle is not
+/// touched. `false` where nalgebra returns `None` (a pivot zero, negative or NaN).
+/// Draco's size (`n` = 6) runs a copy compiled for it.
+pub(crate) fn cholesky_like_nalgebra(a: &mut [f64], n: usize) -> bool {
+    match n {
+        6 => cholesky_like_nalgebra_sized(a, 6),
+        _ => cholesky_like_nalgebra_sized(a, n),
+    }
+}
+
+/// [`cholesky_like_nalgebra`] for any size (inlined at each constant size).
+#[inline(always)]
+fn cholesky_like_nalgebra_sized(a: &mut [f64], n: usize) -> bool {
+    let a = &mut a[..n * n];
+    for j in 0..n {
+        let (left, right) = a.split_at_mut(j * n);
+        let col_j = &mut right[j..n];
+        for k in 0..j {
+            let col_k = &left[k * n + j..(k + 1) * n];
+            let factor = -col_k[0];
+            for (y, x) in col_j.iter_mut().zip(col_k) {
+                *y = factor * x + *y;
+            }
+        }
+        let diag = col_j[0];
+        if diag == 0.0 || !(diag >= 0.0) {
+            return false;
+        }
+        let denom = diag.sqrt();
+        col_j[0] = denom;
+        for v in &mut col_j[1..] {
+            *v /= denom;
+        }
+    }
+    true
+}
+
+/// nalgebra's `Cholesky::solve_mut` for the `cols` columns of `b` (`n x cols`, column-major),
+/// with `l` from [`cholesky_like_nalgebra`]: `L w = b` by columns (`b_i / l_ii`, then an `axpy`
+/// into the rows below), then `L^T x = w` (`(w_i - l_{i+1.., i} . x_{i+1..}) / l_ii`, the dot
+/// product as nalgebra's), the same operations in the same order, so the same bits.
+/// Draco's size (`n` = 6) runs a copy compiled for it.
+pub(crate) fn cholesky_solve_like_nalgebra(l: &[f64], n: usize, b: &mut [f64], cols: usize) {
+    match n {
+        6 => solve_like_nalgebra_sized(&l[..36], 6, b, cols),
+        _ => solve_like_nalgebra_sized(l, n, b, cols),
+    }
+}
+
+/// [`cholesky_solve_like_nalgebra`] for any size (inlined at each constant size).
+#[inline(always)]
+fn solve_like_nalgebra_sized(l: &[f64], n: usize, b: &mut [f64], cols: usize) {
+    for col in b[..n * cols].chunks_exact_mut(n) {
+        for i in 0..n {
+            let coeff = col[i] / l[i * n + i];
+            col[i] = coeff;
+            for (y, x) in col[i + 1..].iter_mut().zip(&l[i * n + i + 1..(i + 1) * n]) {
+                *y = -coeff * x + *y;
+            }
+        }
+    }
+    for col in b[..n * cols].chunks_exact_mut(n) {
+        for i in (0..n).rev() {
+            let dot = dot_like_nalgebra(&l[i * n + i + 1..(i + 1) * n], &col[i + 1..]);
+            col[i] = (col[i] - dot) / l[i * n + i];
+        }
+    }
+}
+
+/// nalgebra's dot product of two dynamic vectors (`Matrix::dot`): eight partial sums over the
+/// blocks of eight, combined in pairs into `res`, then the remaining products added in order.
+#[inline(always)]
+fn dot_like_nalgebra(a: &[f64], b: &[f64]) -> f64 {
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let mut res = 0.0;
+    let mut acc = [0.0f64; 8];
+    let blocks = len / 8 * 8;
+    for (x, y) in a[..blocks].chunks_exact(8).zip(b[..blocks].chunks_exact(8)) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    res += acc[0] + acc[4];
+    res += acc[1] + acc[5];
+    res += acc[2] + acc[6];
+    res += acc[3] + acc[7];
+    for (x, y) in a[blocks..].iter().zip(&b[blocks..]) {
+        res += x * y;
+    }
+    res
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,6 +289,47 @@ mod tests {
         assert!(err < 1e-12, "error {err:e}");
         let mut singular = vec![1.0, 1.0, 1.0, 1.0];
         assert!(!cholesky_lower(&mut singular, 2));
+    }
+
+    /// The nalgebra-order Cholesky factor and solve against nalgebra's own, bit for bit, on
+    /// random SPD matrices of sizes 1 to 12 (dot products shorter and longer than nalgebra's
+    /// blocks of eight), with zero entries in the right-hand sides as `[S^T J_c^T]` has.
+    #[test]
+    fn cholesky_like_nalgebra_is_bit_identical_to_nalgebra() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for trial in 0..600 {
+            let n = trial % 12 + 1;
+            let r = DMatrix::from_fn(n, n + 2, |_, _| rng.random_range(-1.0..1.0));
+            let a = &r * r.transpose() + DMatrix::identity(n, n) * 1e-6;
+            let cols = trial % 4 + 1;
+            let b = DMatrix::from_fn(n, cols, |_, _| {
+                if rng.random_bool(0.3) {
+                    0.0
+                } else {
+                    rng.random_range(-3.0..3.0)
+                }
+            });
+            let chol = a.clone().cholesky().expect("SPD");
+            let mut expected = b.clone();
+            chol.solve_mut(&mut expected);
+            let mut factor = a.as_slice().to_vec();
+            assert!(cholesky_like_nalgebra(&mut factor, n));
+            assert_eq!(
+                bits(&factor),
+                bits(chol.unpack_dirty().as_slice()),
+                "trial {trial}"
+            );
+            let mut x = b.as_slice().to_vec();
+            cholesky_solve_like_nalgebra(&factor, n, &mut x, cols);
+            assert_eq!(bits(&x), bits(expected.as_slice()), "trial {trial}");
+        }
+        let mut indefinite = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky_like_nalgebra(&mut indefinite, 2));
+        assert!(DMatrix::from_column_slice(2, 2, &[1.0, 2.0, 2.0, 1.0])
+            .cholesky()
+            .is_none());
     }
 
     /// The copies compiled for 3 x 3 and 6 x 6 against the any-size routines, bit for bit (the

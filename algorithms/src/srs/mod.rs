@@ -152,7 +152,9 @@ use crate::qp::{
     row_at, GoldfarbIdnani, GoldfarbIdnaniSettings, QpError, QpProblem, QpSolution, QpStatus,
     RowsAt,
 };
-use crate::small_linalg::cholesky_solve_upper;
+use crate::small_linalg::{
+    cholesky_like_nalgebra, cholesky_solve_like_nalgebra, cholesky_solve_upper,
+};
 use box_lsq::{BoxProblem, BoxState, GramFactors};
 
 /// The output map `f_y` (a function of `q` only).
@@ -755,10 +757,11 @@ impl Feasibility {
         self.c
             .copy_from(placed_rnea(model, data, qd, &self.zero, -model.gravity));
         self.mass.copy_from(placed_crba(model, data));
-        let Some(chol) = std::mem::replace(&mut self.mass, DMatrix::zeros(0, 0)).cholesky() else {
-            self.mass = DMatrix::zeros(nv, nv);
+        // nalgebra's Cholesky factor and solves, operation for operation (the same bits),
+        // without their allocation and generic indexing.
+        if !cholesky_like_nalgebra(self.mass.as_mut_slice(), nv) {
             return false;
-        };
+        }
         let n = nu + nc;
         // [S^T  J_c^T] and P = M^-1 [S^T J_c^T]; c = -M^-1 b, so qdd = P y + c.
         let p = &mut self.p;
@@ -768,10 +771,10 @@ impl Feasibility {
         }
         let j = &self.terms.jacobian;
         p.view_mut((0, nu), (nv, nc)).tr_copy_from(j);
-        chol.solve_mut(p);
-        chol.solve_mut(&mut self.c);
+        let l = self.mass.as_slice();
+        cholesky_solve_like_nalgebra(l, nv, p.as_mut_slice(), n);
+        cholesky_solve_like_nalgebra(l, nv, self.c.as_mut_slice(), 1);
         self.c.neg_mut();
-        self.mass = chol.unpack_dirty();
         let (p, c) = (&self.p, &self.c);
         self.a_eq.gemm(1.0, j, p, 0.0);
         let two_zeta_omega = 2.0 * s.baumgarte_zeta * s.baumgarte_omega;
@@ -851,9 +854,11 @@ pub fn projection_qp(
 /// `b_in` of eq. 11 for the rules `box` and `alpha`: `[hi_s - z; z - lo_s]`.
 fn shrunk_box_rows(lim: &Limits, z: &DVector<f64>, b_in: &mut DVector<f64>) {
     let nx = z.len();
-    for j in 0..nx {
-        b_in[j] = lim.hi_s[j] - z[j];
-        b_in[nx + j] = z[j] - lim.lo_s[j];
+    let (upper, lower) = b_in.as_mut_slice().split_at_mut(nx);
+    let (hi, lo) = (&lim.hi_s.as_slice()[..nx], &lim.lo_s.as_slice()[..nx]);
+    for (j, &zj) in z.as_slice().iter().enumerate() {
+        upper[j] = hi[j] - zj;
+        lower[j] = zj - lo[j];
     }
 }
 
