@@ -193,11 +193,11 @@ fn cholesky_like_nalgebra_sized(a: &mut [f64], n: usize) -> bool {
             let col_k = &left[k * n + j..(k + 1) * n];
             let factor = -col_k[0];
             for (y, x) in col_j.iter_mut().zip(col_k) {
-                *y = factor * x + *y;
+                *y += factor * x;
             }
         }
         let diag = col_j[0];
-        if diag == 0.0 || !(diag >= 0.0) {
+        if diag.is_nan() || diag <= 0.0 {
             return false;
         }
         let denom = diag.sqrt();
@@ -229,7 +229,7 @@ fn solve_like_nalgebra_sized(l: &[f64], n: usize, b: &mut [f64], cols: usize) {
             let coeff = col[i] / l[i * n + i];
             col[i] = coeff;
             for (y, x) in col[i + 1..].iter_mut().zip(&l[i * n + i + 1..(i + 1) * n]) {
-                *y = -coeff * x + *y;
+                *y += -coeff * x;
             }
         }
     }

@@ -293,17 +293,35 @@ pub fn frame_jacobian<T: Real>(
     frame: usize,
     jacobian: &mut DMatrix<T>,
 ) {
+    let nr = jacobian.nrows();
+    assert!(nr >= 6, "frame_jacobian writes 6 rows");
     jacobian.fill(T::zero());
-    let point = frame_placement(model, data, frame).translation;
+    let point = frame_origin(model, data, frame);
+    let columns = jacobian.as_mut_slice();
     let mut ancestor = model.frames[frame].body;
     while let Some(k) = ancestor {
         let s = data.world_m_body[k].act_motion(&joint_axis::<T>(&model.joints[k]));
         let linear = s.linear + cross(&s.angular, &point);
+        let column = &mut columns[nr * k..nr * k + 6];
         for r in 0..3 {
-            jacobian[(r, k)] = linear[r];
-            jacobian[(r + 3, k)] = s.angular[r];
+            column[r] = linear[r];
+            column[r + 3] = s.angular[r];
         }
         ancestor = model.joints[k].parent;
+    }
+}
+
+/// The world position of a frame's origin: the translation of [`frame_placement`], by the same
+/// operations (so the same bits), without its rotation product.
+fn frame_origin<T: Real>(model: &Model, data: &Data<T>, frame: usize) -> Vector3<T> {
+    let f = &model.frames[frame];
+    let t = lift_vec::<T>(&f.placement.translation);
+    match f.body {
+        Some(b) => {
+            let w = &data.world_m_body[b];
+            mat_vec(&w.rotation, &t) + w.translation
+        }
+        None => t,
     }
 }
 

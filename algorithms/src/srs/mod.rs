@@ -25,7 +25,9 @@
 //! 5. (Not in the paper; [`SrsSettings::holdability`], on by default.) Record whether the kept
 //!    state's configuration can be held at rest ([`crate::holdability`]): eq. 14 asks for one
 //!    admissible step from `z`, which a falling robot also has; holdability asks for
-//!    `qd = qdd = 0`. A second parallel pass over the kept states, in fixed chunks.
+//!    `qd = qdd = 0`. Decided in the sampling pass, per kept state, from the kinematics and
+//!    contact terms of its eq. 14 build (the same verdicts as [`holdable_states`] on the kept
+//!    states).
 //!
 //! # Departures from the letter of the paper (DESIGN.md 2.5)
 //!
@@ -113,6 +115,22 @@
 //!   `rnea` and `crba`, without their two kinematics passes), and likewise `g(q)` in the
 //!   holdability pass: about 139 k instructions per sample (the gate's `srs_samples/draco_2000`,
 //!   277.7 M for 2000; 143.2 k before).
+//! - **Second pass, the same bits** (2026-12-21; every counter, kept state, output and
+//!   holdability bit-identical, 1 and 2 threads): the eq. 11 block kernel on slices, compiled
+//!   for Draco's 6 x 3 blocks (`box_lsq`: it was about 3.8 k instructions per block solve, mostly
+//!   nalgebra indexing and bounds checks), with the Gram factor of a free set shared by the two
+//!   blocks (both have `J = J_c`); the small Cholesky solves compiled for 3 x 3 and 6 x 6; the
+//!   kept state's kinematics once (the eq. 14 build reads the placements of the last `h_e`
+//!   evaluation, through `robots::contact::placed_contact_terms_into`; the output and the
+//!   holdability reuse them and the eq. 14 contact terms, so the holdability pass over the kept
+//!   states is gone); `M(q)`'s factor and the solves for `P` and `c` in nalgebra's own operation
+//!   order without its allocation (`small_linalg::cholesky_like_nalgebra`). The gate's
+//!   `srs_samples/draco_2000`: 277.7 M -> 189.6 M instructions (**138.8 k -> 94.8 k per
+//!   sample**, -31.7 %). What remains (callgrind, `srs_profile`, 2000 samples, inclusive): the
+//!   projection's `h_e`/`J_e` (forward kinematics, `frame_jacobian`, `phi`) 28 %, the eq. 14
+//!   build 17 %, the holdability 9 %, the Goldfarb-Idnani solves 6 %; the rest (about 40 %:
+//!   the eq. 11 kernel, the certificate, the iterate updates and the draws) is inlined into
+//!   `Worker::sample`.
 //! - **Solver side** (`crate::qp`): the box rows have one non-zero each, so their slacks and
 //!   `J^T n` cost one product (same numbers as the dense dot products); unchanged constraint
 //!   matrices keep their normals; the eq. 14 `H` is constant, so its factor is reused.
@@ -147,6 +165,8 @@ use robots::dynamics::{
 use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
 
+#[cfg(doc)]
+use crate::holdability::holdable_states;
 use crate::holdability::{HoldSettings, Holdability};
 use crate::qp::{
     row_at, GoldfarbIdnani, GoldfarbIdnaniSettings, QpError, QpProblem, QpSolution, QpStatus,
@@ -1301,11 +1321,18 @@ struct Worker<'p> {
     hold: Option<Holdability>,
 }
 
+/// A kept state, its sample index, its output and (with [`SrsSettings::holdability`]) whether
+/// it is holdable.
+struct KeptState {
+    index: usize,
+    state: DVector<f64>,
+    output: DVector<f64>,
+    holdable: Option<bool>,
+}
+
 /// What one chunk contributes to the result.
 struct ChunkSummary {
-    /// Per kept state: its sample index, the state, its output and (with
-    /// [`SrsSettings::holdability`]) whether it is holdable.
-    kept: Vec<(usize, DVector<f64>, DVector<f64>, Option<bool>)>,
+    kept: Vec<KeptState>,
     counts: SrsCounts,
     iter_total: u64,
     iter_max: usize,
@@ -1561,7 +1588,12 @@ impl<'p> Worker<'p> {
                             .holdable()
                     });
                     sum.counts.kept += 1;
-                    sum.kept.push((index, z, y, holdable));
+                    sum.kept.push(KeptState {
+                        index,
+                        state: z,
+                        output: y,
+                        holdable,
+                    });
                 }
                 Outcome::NoConvergence => sum.counts.no_convergence += 1,
                 Outcome::ProjectionInfeasible => sum.counts.projection_infeasible += 1,
@@ -1704,11 +1736,11 @@ pub fn run_srs(
             h.below_after += s.below_after[j];
             h.above_after += s.above_after[j];
         }
-        for (i, x, y, h) in s.kept {
-            sample_indices.push(i);
-            states.push(x);
-            outputs.push(y);
-            holdable.extend(h);
+        for k in s.kept {
+            sample_indices.push(k.index);
+            states.push(k.state);
+            outputs.push(k.output);
+            holdable.extend(k.holdable);
         }
     }
     let (mean, covariance) = chunked_mean_covariance(&states, nx, chunk);
