@@ -124,9 +124,9 @@
 //!   evaluation, through `robots::contact::placed_contact_terms_into`; the output and the
 //!   holdability reuse them and the eq. 14 contact terms, so the holdability pass over the kept
 //!   states is gone); `M(q)`'s factor and the solves for `P` and `c` in nalgebra's own operation
-//!   order without its allocation (`small_linalg::cholesky_like_nalgebra`). The gate's
-//!   `srs_samples/draco_2000`: 277.7 M -> 189.6 M instructions (**138.8 k -> 94.8 k per
-//!   sample**, -31.7 %). What remains (callgrind, `srs_profile`, 2000 samples, inclusive): the
+//!   order without its allocation (`small_linalg::cholesky_like_nalgebra`); `frame_jacobian`
+//!   without the frame's rotation product. The gate's `srs_samples/draco_2000`: 277.7 M ->
+//!   187.2 M instructions (**138.8 k -> 93.6 k per sample**, -32.6 %). What remains (callgrind, `srs_profile`, 2000 samples, inclusive): the
 //!   projection's `h_e`/`J_e` (forward kinematics, `frame_jacobian`, `phi`) 28 %, the eq. 14
 //!   build 17 %, the holdability 9 %, the Goldfarb-Idnani solves 6 %; the rest (about 40 %:
 //!   the eq. 11 kernel, the certificate, the iterate updates and the draws) is inlined into
