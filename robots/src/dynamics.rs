@@ -139,20 +139,8 @@ pub fn forward_kinematics<T: Real>(model: &Model, data: &mut Data<T>, q: &DVecto
 }
 
 /// Velocities and accelerations of every body, in body frames, with the world accelerating at
-/// `base_acceleration` (use `-g` for dynamics, zero for kinematics).
-fn velocity_acceleration_pass<T: Real>(
-    model: &Model,
-    data: &mut Data<T>,
-    q: &DVector<T>,
-    qd: &DVector<T>,
-    qdd: &DVector<T>,
-    base_acceleration: Vector3<T>,
-) {
-    forward_kinematics(model, data, q);
-    placed_velocity_acceleration_pass(model, data, qd, qdd, base_acceleration);
-}
-
-/// [`velocity_acceleration_pass`] at the placements `parent_m_body` already in `data`.
+/// `base_acceleration` (use `-g` for dynamics, zero for kinematics), at the placements
+/// `parent_m_body` already in `data` (from [`forward_kinematics`]).
 fn placed_velocity_acceleration_pass<T: Real>(
     model: &Model,
     data: &mut Data<T>,
@@ -305,17 +293,35 @@ pub fn frame_jacobian<T: Real>(
     frame: usize,
     jacobian: &mut DMatrix<T>,
 ) {
+    let nr = jacobian.nrows();
+    assert!(nr >= 6, "frame_jacobian writes 6 rows");
     jacobian.fill(T::zero());
-    let point = frame_placement(model, data, frame).translation;
+    let point = frame_origin(model, data, frame);
+    let columns = jacobian.as_mut_slice();
     let mut ancestor = model.frames[frame].body;
     while let Some(k) = ancestor {
         let s = data.world_m_body[k].act_motion(&joint_axis::<T>(&model.joints[k]));
         let linear = s.linear + cross(&s.angular, &point);
+        let column = &mut columns[nr * k..nr * k + 6];
         for r in 0..3 {
-            jacobian[(r, k)] = linear[r];
-            jacobian[(r + 3, k)] = s.angular[r];
+            column[r] = linear[r];
+            column[r + 3] = s.angular[r];
         }
         ancestor = model.joints[k].parent;
+    }
+}
+
+/// The world position of a frame's origin: the translation of [`frame_placement`], by the same
+/// operations (so the same bits), without its rotation product.
+fn frame_origin<T: Real>(model: &Model, data: &Data<T>, frame: usize) -> Vector3<T> {
+    let f = &model.frames[frame];
+    let t = lift_vec::<T>(&f.placement.translation);
+    match f.body {
+        Some(b) => {
+            let w = &data.world_m_body[b];
+            mat_vec(&w.rotation, &t) + w.translation
+        }
+        None => t,
     }
 }
 
@@ -485,7 +491,20 @@ pub fn frame_classical_acceleration<T: Real>(
     qdd: &DVector<T>,
     frame: usize,
 ) -> Vector6<T> {
-    velocity_acceleration_pass(model, data, q, qd, qdd, Vector3::zeros());
+    forward_kinematics(model, data, q);
+    placed_frame_classical_acceleration(model, data, qd, qdd, frame)
+}
+
+/// [`frame_classical_acceleration`] at the placements of an earlier pass at the same `q` in
+/// `data` (no kinematics; the same arithmetic, so the same bits).
+pub fn placed_frame_classical_acceleration<T: Real>(
+    model: &Model,
+    data: &mut Data<T>,
+    qd: &DVector<T>,
+    qdd: &DVector<T>,
+    frame: usize,
+) -> Vector6<T> {
+    placed_velocity_acceleration_pass(model, data, qd, qdd, Vector3::zeros());
     let f = &model.frames[frame];
     let Some(body) = f.body else {
         return Vector6::zeros();

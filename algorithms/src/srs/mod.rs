@@ -25,7 +25,9 @@
 //! 5. (Not in the paper; [`SrsSettings::holdability`], on by default.) Record whether the kept
 //!    state's configuration can be held at rest ([`crate::holdability`]): eq. 14 asks for one
 //!    admissible step from `z`, which a falling robot also has; holdability asks for
-//!    `qd = qdd = 0`. A second parallel pass over the kept states, in fixed chunks.
+//!    `qd = qdd = 0`. Decided in the sampling pass, per kept state, from the kinematics and
+//!    contact terms of its eq. 14 build (the same verdicts as [`holdable_states`] on the kept
+//!    states).
 //!
 //! # Departures from the letter of the paper (DESIGN.md 2.5)
 //!
@@ -113,6 +115,22 @@
 //!   `rnea` and `crba`, without their two kinematics passes), and likewise `g(q)` in the
 //!   holdability pass: about 139 k instructions per sample (the gate's `srs_samples/draco_2000`,
 //!   277.7 M for 2000; 143.2 k before).
+//! - **Second pass, the same bits** (2026-12-21; every counter, kept state, output and
+//!   holdability bit-identical, 1 and 2 threads): the eq. 11 block kernel on slices, compiled
+//!   for Draco's 6 x 3 blocks (`box_lsq`: it was about 3.8 k instructions per block solve, mostly
+//!   nalgebra indexing and bounds checks), with the Gram factor of a free set shared by the two
+//!   blocks (both have `J = J_c`); the small Cholesky solves compiled for 3 x 3 and 6 x 6; the
+//!   kept state's kinematics once (the eq. 14 build reads the placements of the last `h_e`
+//!   evaluation, through `robots::contact::placed_contact_terms_into`; the output and the
+//!   holdability reuse them and the eq. 14 contact terms, so the holdability pass over the kept
+//!   states is gone); `M(q)`'s factor and the solves for `P` and `c` in nalgebra's own operation
+//!   order without its allocation (`small_linalg::cholesky_like_nalgebra`); `frame_jacobian`
+//!   without the frame's rotation product. The gate's `srs_samples/draco_2000`: 277.7 M ->
+//!   187.2 M instructions (**138.8 k -> 93.6 k per sample**, -32.6 %). What remains (callgrind, `srs_profile`, 2000 samples, inclusive): the
+//!   projection's `h_e`/`J_e` (forward kinematics, `frame_jacobian`, `phi`) 28 %, the eq. 14
+//!   build 17 %, the holdability 9 %, the Goldfarb-Idnani solves 6 %; the rest (about 40 %:
+//!   the eq. 11 kernel, the certificate, the iterate updates and the draws) is inlined into
+//!   `Worker::sample`.
 //! - **Solver side** (`crate::qp`): the box rows have one non-zero each, so their slacks and
 //!   `J^T n` cost one product (same numbers as the dense dot products); unchanged constraint
 //!   matrices keep their normals; the eq. 14 `H` is constant, so its factor is reused.
@@ -124,6 +142,7 @@
 //! covariance is a second pass over fixed chunks of the kept states. The results are therefore
 //! bit-identical for any number of threads.
 
+mod box_lsq;
 mod settings;
 #[cfg(test)]
 mod tests;
@@ -136,7 +155,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
-use robots::contact::{contact_dim, contact_terms, contact_terms_into, ContactTerms};
+use robots::contact::{
+    contact_dim, contact_terms, contact_terms_into, placed_contact_terms_into, ContactTerms,
+};
 use robots::dynamics::{
     center_of_mass, com_jacobian, forward_kinematics, frame_jacobian, frame_jacobian_from_q,
     frame_placement, placed_crba, placed_rnea,
@@ -144,12 +165,17 @@ use robots::dynamics::{
 use robots::spatial::Real;
 use robots::{Contact, Data, FrameId, Model, WrenchCone};
 
-use crate::holdability::{holdable_states, HoldSettings};
+#[cfg(doc)]
+use crate::holdability::holdable_states;
+use crate::holdability::{HoldSettings, Holdability};
 use crate::qp::{
     row_at, GoldfarbIdnani, GoldfarbIdnaniSettings, QpError, QpProblem, QpSolution, QpStatus,
     RowsAt,
 };
-use crate::small_linalg::cholesky_solve_upper;
+use crate::small_linalg::{
+    cholesky_like_nalgebra, cholesky_solve_like_nalgebra, cholesky_solve_upper,
+};
+use box_lsq::{BoxProblem, BoxState, GramFactors};
 
 /// The output map `f_y` (a function of `q` only).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -218,6 +244,19 @@ impl OutputMap {
         };
         for (r, &axis) in axes.iter().enumerate() {
             jy.row_mut(r).copy_from(&rows.row(axis));
+        }
+    }
+
+    /// [`OutputMap::eval`] at the body placements of `q` already in `data` (after the
+    /// kinematics at `q`): a frame's position without the kinematics again (the same bits); the
+    /// COM runs them.
+    fn eval_placed(&self, model: &Model, data: &mut Data<f64>, q: &DVector<f64>) -> DVector<f64> {
+        match self {
+            OutputMap::FramePosition { frame, axes } => {
+                let p = frame_placement(model, data, *frame).translation;
+                DVector::from_iterator(axes.len(), axes.iter().map(|&a| p[a]))
+            }
+            OutputMap::Com { .. } => self.eval(model, data, q),
         }
     }
 
@@ -694,21 +733,55 @@ impl Feasibility {
         x: &DVector<f64>,
         s: &SrsSettings,
     ) -> bool {
-        let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
-        let nc = contact_dim(contacts);
+        let (nq, nv) = (model.nq(), model.nv());
         self.q.copy_from(&x.rows(0, nq));
         self.qd.copy_from(&x.rows(nq, nv));
+        contact_terms_into(model, data, contacts, &self.q, &self.qd, &mut self.terms);
+        self.fill_from_terms(model, contacts, data, limits, s)
+    }
+
+    /// [`Feasibility::fill`] when `data` holds the body placements of `x`'s `q` already (the
+    /// projection's last evaluation of `h_e`): the contact terms without the kinematics (the
+    /// same bits).
+    fn fill_placed(
+        &mut self,
+        model: &Model,
+        contacts: &[Contact],
+        data: &mut Data<f64>,
+        limits: &Limits,
+        x: &DVector<f64>,
+        s: &SrsSettings,
+    ) -> bool {
+        let (nq, nv) = (model.nq(), model.nv());
+        self.q.copy_from(&x.rows(0, nq));
+        self.qd.copy_from(&x.rows(nq, nv));
+        placed_contact_terms_into(model, data, contacts, &self.qd, &mut self.terms);
+        self.fill_from_terms(model, contacts, data, limits, s)
+    }
+
+    /// The rest of [`Feasibility::fill`], from the contact terms of `(self.q, self.qd)` and the
+    /// placements of `self.q` in `data`.
+    fn fill_from_terms(
+        &mut self,
+        model: &Model,
+        contacts: &[Contact],
+        data: &mut Data<f64>,
+        limits: &Limits,
+        s: &SrsSettings,
+    ) -> bool {
+        let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
+        let nc = contact_dim(contacts);
         let (q, qd) = (&self.q, &self.qd);
-        contact_terms_into(model, data, contacts, q, qd, &mut self.terms);
         // The contact terms leave the placements of `q` in `data`: `b` and `M` without the
         // kinematics again (the same bits as `rnea` and `crba`).
         self.c
             .copy_from(placed_rnea(model, data, qd, &self.zero, -model.gravity));
         self.mass.copy_from(placed_crba(model, data));
-        let Some(chol) = std::mem::replace(&mut self.mass, DMatrix::zeros(0, 0)).cholesky() else {
-            self.mass = DMatrix::zeros(nv, nv);
+        // nalgebra's Cholesky factor and solves, operation for operation (the same bits),
+        // without their allocation and generic indexing.
+        if !cholesky_like_nalgebra(self.mass.as_mut_slice(), nv) {
             return false;
-        };
+        }
         let n = nu + nc;
         // [S^T  J_c^T] and P = M^-1 [S^T J_c^T]; c = -M^-1 b, so qdd = P y + c.
         let p = &mut self.p;
@@ -718,10 +791,10 @@ impl Feasibility {
         }
         let j = &self.terms.jacobian;
         p.view_mut((0, nu), (nv, nc)).tr_copy_from(j);
-        chol.solve_mut(p);
-        chol.solve_mut(&mut self.c);
+        let l = self.mass.as_slice();
+        cholesky_solve_like_nalgebra(l, nv, p.as_mut_slice(), n);
+        cholesky_solve_like_nalgebra(l, nv, self.c.as_mut_slice(), 1);
         self.c.neg_mut();
-        self.mass = chol.unpack_dirty();
         let (p, c) = (&self.p, &self.c);
         self.a_eq.gemm(1.0, j, p, 0.0);
         let two_zeta_omega = 2.0 * s.baumgarte_zeta * s.baumgarte_omega;
@@ -801,9 +874,11 @@ pub fn projection_qp(
 /// `b_in` of eq. 11 for the rules `box` and `alpha`: `[hi_s - z; z - lo_s]`.
 fn shrunk_box_rows(lim: &Limits, z: &DVector<f64>, b_in: &mut DVector<f64>) {
     let nx = z.len();
-    for j in 0..nx {
-        b_in[j] = lim.hi_s[j] - z[j];
-        b_in[nx + j] = z[j] - lim.lo_s[j];
+    let (upper, lower) = b_in.as_mut_slice().split_at_mut(nx);
+    let (hi, lo) = (&lim.hi_s.as_slice()[..nx], &lim.lo_s.as_slice()[..nx]);
+    for (j, &zj) in z.as_slice().iter().enumerate() {
+        upper[j] = hi[j] - zj;
+        lower[j] = zj - lo[j];
     }
 }
 
@@ -909,9 +984,6 @@ struct Block {
     warm: Vec<usize>,
     /// `J_e[rows, cols]`, column-major.
     jb: Vec<f64>,
-    /// `J_F J_F^T + rho I` over the free coordinates (`m x m` row-major upper triangle,
-    /// `m` = rows), factorised in place.
-    gram: Vec<f64>,
     /// `(J_F J_F^T + rho I)^-1 r`, then the residual `J x + h`.
     v: Vec<f64>,
     /// Per coordinate: held at its upper bound (1), its lower bound (-1), or free (0).
@@ -956,7 +1028,6 @@ impl Block {
             solution: QpSolution::with_dims(n, 0, 2 * n),
             warm: Vec::with_capacity(2 * n),
             jb: vec![0.0; n * m],
-            gram: vec![0.0; m * m],
             v: vec![0.0; m],
             held: vec![0; n],
             target: DVector::zeros(n),
@@ -1010,134 +1081,50 @@ impl Block {
         rho: f64,
         feas_tol: f64,
         warm: bool,
+        factors: &mut GramFactors,
     ) -> bool {
-        let (n, m, c0) = (self.cols.len(), self.rows.len(), self.cols.start);
+        let (n, c0) = (self.cols.len(), self.cols.start);
         let nx = b_full.len() / 2;
-        let up = |i: usize| b_full[c0 + i];
-        let lo = |i: usize| b_full[nx + c0 + i];
-        if (0..n).any(|i| !(up(i) >= 0.0 && lo(i) >= 0.0)) {
+        let b = b_full.as_slice();
+        let (up, lo) = (&b[c0..c0 + n], &b[nx + c0..nx + c0 + n]);
+        if (0..n).any(|i| !(up[i] >= 0.0 && lo[i] >= 0.0)) {
             return false;
         }
         // held[i]: 0 free, 1 at the upper bound, -1 at the lower one.
-        let held = &mut self.held;
-        held.fill(0);
+        self.held.fill(0);
         if warm {
             for &row in &self.solution.active_set {
-                held[row % n] = if row < n { 1 } else { -1 };
+                self.held[row % n] = if row < n { 1 } else { -1 };
             }
         }
-        let x = &mut self.solution.x;
-        for i in 0..n {
-            x[i] = match held[i] {
-                1 => up(i),
-                -1 => -lo(i),
-                _ => 0.0,
-            };
+        let problem = BoxProblem {
+            jb: &self.jb,
+            he,
+            up,
+            lo,
+            rho,
+            feas_tol,
+        };
+        let mut state = BoxState {
+            x: self.solution.x.as_mut_slice(),
+            target: self.target.as_mut_slice(),
+            v: &mut self.v,
+            held: &mut self.held,
+            factors,
+        };
+        if !box_lsq::solve(&problem, &mut state) {
+            return false;
         }
-        let jb = &self.jb;
-        let scale = jb.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        for _ in 0..4 * n + 4 {
-            // r = h + J_W Delta_W, then the free minimiser into `target`.
-            self.v.copy_from_slice(he);
-            for (i, col) in jb.chunks_exact(m).enumerate() {
-                if held[i] != 0 {
-                    for (v, a) in self.v.iter_mut().zip(col) {
-                        *v += a * x[i];
-                    }
-                }
+        self.solution.status = QpStatus::Optimal;
+        self.solution.active_set.clear();
+        for (i, &side) in self.held.iter().enumerate() {
+            match side {
+                1 => self.solution.active_set.push(i),
+                -1 => self.solution.active_set.push(n + i),
+                _ => {}
             }
-            let g = &mut self.gram;
-            g.fill(0.0);
-            for r in 0..m {
-                g[r * m + r] = rho;
-            }
-            for (k, col) in jb.chunks_exact(m).enumerate() {
-                if held[k] == 0 {
-                    for r in 0..m {
-                        for c in r..m {
-                            g[r * m + c] += col[r] * col[c];
-                        }
-                    }
-                }
-            }
-            if !cholesky_solve_upper(g, m, &mut self.v) {
-                return false;
-            }
-            let target = &mut self.target;
-            for (i, col) in jb.chunks_exact(m).enumerate() {
-                target[i] = if held[i] == 0 {
-                    -dot(col, &self.v)
-                } else {
-                    x[i]
-                };
-            }
-            let tinf = target.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            let beyond = |i: usize, t: f64| -> Option<i8> {
-                if up(i) - t < -feas_tol * (1.0 + up(i).abs() + tinf) {
-                    Some(1)
-                } else if lo(i) + t < -feas_tol * (1.0 + lo(i).abs() + tinf) {
-                    Some(-1)
-                } else {
-                    None
-                }
-            };
-            // The longest step toward `target` that keeps the box, and the bound that stops it.
-            let mut step = (1.0, usize::MAX, 0i8);
-            for i in (0..n).filter(|&i| held[i] == 0) {
-                if let Some(side) = beyond(i, target[i]) {
-                    let bound = if side == 1 { up(i) } else { -lo(i) };
-                    let t = ((bound - x[i]) / (target[i] - x[i])).clamp(0.0, 1.0);
-                    if t < step.0 {
-                        step = (t, i, side);
-                    }
-                }
-            }
-            if step.1 != usize::MAX {
-                let (t, i, side) = step;
-                for k in (0..n).filter(|&k| held[k] == 0) {
-                    x[k] += t * (target[k] - x[k]);
-                }
-                held[i] = side;
-                x[i] = if side == 1 { up(i) } else { -lo(i) };
-                continue;
-            }
-            x.copy_from(target);
-            // Multipliers of the held bounds: the gradient J^T (J x + h) + rho x (halved).
-            for (v, &h) in self.v.iter_mut().zip(he) {
-                *v = h;
-            }
-            for (i, col) in jb.chunks_exact(m).enumerate() {
-                for (v, a) in self.v.iter_mut().zip(col) {
-                    *v += a * x[i];
-                }
-            }
-            let mut release = (0.0, usize::MAX);
-            for (i, col) in jb.chunks_exact(m).enumerate() {
-                if held[i] != 0 {
-                    let grad = dot(col, &self.v) + rho * x[i];
-                    let wrong = grad * held[i] as f64;
-                    if wrong > release.0 {
-                        release = (wrong, i);
-                    }
-                }
-            }
-            let residual = self.v.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            if release.1 != usize::MAX && release.0 > 1e-12 * (1.0 + scale * residual) {
-                held[release.1] = 0;
-                continue;
-            }
-            self.solution.status = QpStatus::Optimal;
-            self.solution.active_set.clear();
-            for (i, &side) in held.iter().enumerate() {
-                match side {
-                    1 => self.solution.active_set.push(i),
-                    -1 => self.solution.active_set.push(n + i),
-                    _ => {}
-                }
-            }
-            return true;
         }
-        false
+        true
     }
 
     /// Writes the block QP into `qp`: `H = 2 (J^T J + rho I)` (unless `h_loaded`: then `qp`
@@ -1191,6 +1178,8 @@ struct Projection {
     blocks: Vec<Block>,
     /// The QP the blocks share (they have the same size).
     qp: QpProblem,
+    /// The Gram factors of the current `J` (shared by the blocks with the same `J`).
+    factors: GramFactors,
     solver: GoldfarbIdnani,
     /// The solver's feasibility tolerance, which the unconstrained steps are held to.
     feas_tol: f64,
@@ -1215,9 +1204,9 @@ impl Projection {
         blocks: Vec<(std::ops::Range<usize>, std::ops::Range<usize>, bool)>,
         s: &SrsSettings,
     ) -> Self {
-        let nb = blocks[0].1.len();
+        let (mb, nb) = (blocks[0].0.len(), blocks[0].1.len());
         assert!(
-            blocks.iter().all(|b| b.1.len() == nb),
+            blocks.iter().all(|b| b.0.len() == mb && b.1.len() == nb),
             "blocks of unequal size"
         );
         Self {
@@ -1226,6 +1215,7 @@ impl Projection {
                 .map(|(rows, cols, same_h)| Block::new(rows, cols, same_h))
                 .collect(),
             qp: box_qp(nb),
+            factors: GramFactors::new(mb),
             solver: GoldfarbIdnani::with_dims(GoldfarbIdnaniSettings::default(), nb, 0, 2 * nb),
             feas_tol: GoldfarbIdnaniSettings::default().feas_tol,
             dz: DVector::zeros(nx),
@@ -1267,8 +1257,11 @@ impl Projection {
         let mut h_of_previous = false;
         for b in &mut self.blocks {
             b.load_jacobian(con);
+            if !b.same_h {
+                self.factors.clear();
+            }
             let he = &con.he.as_slice()[b.rows.clone()];
-            if !b.box_least_squares(he, &self.b_in, rho, feas_tol, warm) {
+            if !b.box_least_squares(he, &self.b_in, rho, feas_tol, warm, &mut self.factors) {
                 let h_loaded = b.same_h && h_of_previous;
                 if b.assemble(con, &self.b_in, rho, h_loaded, &mut self.qp)
                     .is_err()
@@ -1324,11 +1317,22 @@ struct Worker<'p> {
     feas: Feasibility,
     feas_solver: GoldfarbIdnani,
     feas_solution: QpSolution,
+    /// The holdability test of the kept states (with [`SrsSettings::holdability`]).
+    hold: Option<Holdability>,
+}
+
+/// A kept state, its sample index, its output and (with [`SrsSettings::holdability`]) whether
+/// it is holdable.
+struct KeptState {
+    index: usize,
+    state: DVector<f64>,
+    output: DVector<f64>,
+    holdable: Option<bool>,
 }
 
 /// What one chunk contributes to the result.
 struct ChunkSummary {
-    kept: Vec<(usize, DVector<f64>, DVector<f64>)>,
+    kept: Vec<KeptState>,
     counts: SrsCounts,
     iter_total: u64,
     iter_max: usize,
@@ -1388,6 +1392,13 @@ impl<'p> Worker<'p> {
             feas,
             feas_solver: GoldfarbIdnani::with_dims(gi, nu + nc, nc, m_feas),
             feas_solution: QpSolution::with_dims(nu + nc, nc, m_feas),
+            hold: settings.holdability.then(|| {
+                let hold = HoldSettings {
+                    q_u: settings.q_u,
+                    q_c: settings.q_c,
+                };
+                Holdability::new(model, problem.contacts, hold)
+            }),
         }
     }
 
@@ -1499,7 +1510,8 @@ impl<'p> Worker<'p> {
     fn feasibility(&mut self, counts: &mut SrsCounts) -> Outcome {
         let p = self.problem;
         let feas = &mut self.feas;
-        if !feas.fill(
+        // `self.data` holds the placements of the last `h_e` evaluation, at `self.proj.z`.
+        if !feas.fill_placed(
             p.model,
             p.contacts,
             &mut self.data,
@@ -1568,9 +1580,20 @@ impl<'p> Worker<'p> {
                         }
                     }
                     let p = self.problem;
-                    let y = p.output.eval_state(p.model, &mut self.data, &z);
+                    // `self.data` holds the placements of `z` (its last `h_e` evaluation) and
+                    // `self.feas` its contact terms (its eq. 14 build).
+                    let y = p.output.eval_placed(p.model, &mut self.data, &self.feas.q);
+                    let holdable = self.hold.as_mut().map(|h| {
+                        h.check_placed(p.model, p.contacts, &self.data, &self.feas.terms)
+                            .holdable()
+                    });
                     sum.counts.kept += 1;
-                    sum.kept.push((index, z, y));
+                    sum.kept.push(KeptState {
+                        index,
+                        state: z,
+                        output: y,
+                        holdable,
+                    });
                 }
                 Outcome::NoConvergence => sum.counts.no_convergence += 1,
                 Outcome::ProjectionInfeasible => sum.counts.projection_infeasible += 1,
@@ -1689,6 +1712,7 @@ pub fn run_srs(
         })
         .collect();
     let (mut states, mut outputs, mut sample_indices) = (Vec::new(), Vec::new(), Vec::new());
+    let mut holdable = Vec::new();
     for s in summaries {
         let c = s.counts;
         counts.samples += c.samples;
@@ -1712,25 +1736,14 @@ pub fn run_srs(
             h.below_after += s.below_after[j];
             h.above_after += s.above_after[j];
         }
-        for (i, x, y) in s.kept {
-            sample_indices.push(i);
-            states.push(x);
-            outputs.push(y);
+        for k in s.kept {
+            sample_indices.push(k.index);
+            states.push(k.state);
+            outputs.push(k.output);
+            holdable.extend(k.holdable);
         }
     }
     let (mean, covariance) = chunked_mean_covariance(&states, nx, chunk);
-    let holdable: Vec<bool> = if settings.holdability {
-        let hold = HoldSettings {
-            q_u: settings.q_u,
-            q_c: settings.q_c,
-        };
-        holdable_states(model, problem.contacts, &states, hold, chunk)
-            .iter()
-            .map(|v| v.holdable())
-            .collect()
-    } else {
-        Vec::new()
-    };
     counts.holdable = holdable.iter().filter(|&&h| h).count();
     Ok(SrsResult {
         holdable,
