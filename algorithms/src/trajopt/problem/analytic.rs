@@ -428,11 +428,6 @@ impl<'a> SegmentProblem<'a> {
                 jb,
             );
         }
-        // Column `j` of `q_k` in `jb`, `None` for a world translation (a zero column).
-        let mut col_of = vec![None; nv];
-        for (c, &j) in cols.iter().enumerate() {
-            col_of[j] = Some(c);
-        }
         Self::velocity_hessian(
             model,
             data,
@@ -453,9 +448,16 @@ impl<'a> SegmentProblem<'a> {
         );
         let mut e = 0;
         // Rows [q, qd, F, qd1] of G against q (G's row order is the Hessian row order).
+        // `jb` holds the columns `cols` (ascending); a world translation's column is zero.
         for i in 0..self.hess_rows.len() {
-            for (j, col) in col_of.iter().enumerate().take(nv.min(i + 1)) {
-                let dynamics = col.map_or(0.0, |c| jb[(i, c)]);
+            let mut next = 0;
+            for j in 0..nv.min(i + 1) {
+                let dynamics = if cols.get(next) == Some(&j) {
+                    next += 1;
+                    jb[(i, next - 1)]
+                } else {
+                    0.0
+                };
                 values[e] = dynamics + if i < nv { hc[(i, j)] } else { 0.0 };
                 e += 1;
             }
