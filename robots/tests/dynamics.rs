@@ -177,16 +177,8 @@ fn origin_chains_give_the_frame_origins_bit_for_bit() {
     }
     let draco = robot("draco_one_leg");
     let body = draco.frame_id("body").unwrap();
-    let vx = draco
-        .joints
-        .iter()
-        .position(|j| j.name == "virtual_x")
-        .unwrap();
-    let vz = draco
-        .joints
-        .iter()
-        .position(|j| j.name == "virtual_z")
-        .unwrap();
+    let vx = draco.joint_index("virtual_x").unwrap();
+    let vz = draco.joint_index("virtual_z").unwrap();
     assert_eq!(dynamics::OriginChain::new(&draco, body).bodies(), &[vx, vz]);
 }
 

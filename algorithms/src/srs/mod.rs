@@ -155,9 +155,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
-use robots::contact::{
-    contact_dim, contact_terms, contact_terms_into, placed_contact_terms_into, ContactTerms,
-};
+use robots::contact::{contact_dim, contact_terms, placed_contact_terms_into, ContactTerms};
 use robots::dynamics::{
     center_of_mass, com_jacobian, forward_kinematics, frame_jacobian, frame_jacobian_from_q,
     frame_placement, placed_crba, placed_rnea,
@@ -733,11 +731,10 @@ impl Feasibility {
         x: &DVector<f64>,
         s: &SrsSettings,
     ) -> bool {
-        let (nq, nv) = (model.nq(), model.nv());
-        self.q.copy_from(&x.rows(0, nq));
-        self.qd.copy_from(&x.rows(nq, nv));
-        contact_terms_into(model, data, contacts, &self.q, &self.qd, &mut self.terms);
-        self.fill_from_terms(model, contacts, data, limits, s)
+        // The kinematics of `q`, then what `fill_placed` does at them: `contact_terms_into`.
+        self.q.copy_from(&x.rows(0, model.nq()));
+        forward_kinematics(model, data, &self.q);
+        self.fill_placed(model, contacts, data, limits, x, s)
     }
 
     /// [`Feasibility::fill`] when `data` holds the body placements of `x`'s `q` already (the
